@@ -1,0 +1,23 @@
+# The two commands a user needs: `make demo` (the main job) and `make test`.
+export MUJOCO_GL ?= egl
+PY := .venv/bin/python
+
+.PHONY: setup demo test lint bench clean
+
+setup:
+	@bash scripts/setup.sh
+
+demo: setup
+	@$(PY) -m tasks.cli demo
+
+test: setup
+	@$(PY) -m pytest -q
+
+lint: setup
+	@.venv/bin/ruff check .
+
+bench: setup
+	@$(PY) scripts/bench_objects.py
+
+clean:
+	rm -rf .venv .pytest_cache .ruff_cache runs

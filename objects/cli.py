@@ -1,0 +1,108 @@
+"""`binpick objects ...`: list the library, check a user's mesh, rewrite the split file."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from tqdm import tqdm
+
+from objects.errors import ObjectLoadError
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("objects", help="list the object library, check a mesh file")
+    sub = parser.add_subparsers(dest="objects_command", required=True)
+
+    list_parser = sub.add_parser(
+        "list", help="name, source, split, diameter (mm) and number of grasps of each object"
+    )
+    list_parser.add_argument("--split", choices=["train", "test", "all"], default="all")
+    list_parser.add_argument(
+        "--procedural", type=int, default=0, metavar="N",
+        help="also list the first N procedural training objects (default 0; 500+ are available)",
+    )
+    list_parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    list_parser.set_defaults(func=run_list)
+
+    check = sub.add_parser("check", help="validate a mesh file (exit 0 with a summary, 2 with the reason)")
+    check.add_argument("path")
+    check.add_argument("--units", choices=["m", "cm", "mm"], default=None, help="declare the file's units")
+    check.add_argument("--no-grasps", action="store_true", help="skip grasp sampling")
+    check.set_defaults(func=run_check)
+
+    splits = sub.add_parser("splits", help="recompute objects/splits.json from the installed assets")
+    splits.add_argument("--write", action="store_true", help="write the file (default: print it)")
+    splits.set_defaults(func=run_splits)
+
+
+def _row(model, split: str) -> dict:
+    return {
+        "name": model.name,
+        "source": model.source,
+        "split": split,
+        "diameter_mm": round(model.diameter * 1000, 1),
+        "grasps": len(model.grasps),
+        "graspable": model.graspable,
+        "textured": model.texture.shape[0] > 4,
+        "mesh_hash": model.mesh_hash[:16],
+    }
+
+
+def run_list(args: argparse.Namespace) -> int:
+    from objects.library import load_object, split_names, split_of
+
+    names = split_names(args.split, n_procedural=args.procedural)
+    rows = []
+    for name in tqdm(names, desc="objects", unit="obj", disable=args.json or len(names) < 5, file=sys.stderr):
+        rows.append(_row(load_object(name), split_of(name)))
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    print(f"{'name':28s} {'source':11s} {'split':6s} {'diam mm':>8s} {'grasps':>6s}")
+    for row in rows:
+        print(
+            f"{row['name']:28s} {row['source']:11s} {row['split']:6s} {row['diameter_mm']:8.1f} {row['grasps']:6d}"
+        )
+    print(f"{len(rows)} objects")
+    return 0
+
+
+def run_check(args: argparse.Namespace) -> int:
+    from objects.mesh_io import load_mesh_file
+
+    try:
+        model = load_mesh_file(args.path, units=args.units)
+        summary = {
+            "name": model.name,
+            "units": model.metadata.get("units"),
+            "vertices": len(model.vertices),
+            "faces": len(model.faces),
+            "extent_mm": [round(float(x) * 1000, 1) for x in model.bbox_size],
+            "diameter_mm": round(model.diameter * 1000, 1),
+            "mass_kg": round(model.mass, 3),
+            "collision_parts": len(model.collision_parts),
+        }
+        if not args.no_grasps:
+            summary["grasps"] = len(model.grasps)
+            if not model.graspable:
+                summary["warning"] = "no feasible parallel-jaw grasp for the Panda hand"
+    except ObjectLoadError as error:
+        print(f"ObjectLoadError: {error}", file=sys.stderr)
+        return 2
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def run_splits(args: argparse.Namespace) -> int:
+    from objects.library import SPLITS_FILE, build_split_file
+
+    data = build_split_file()
+    text = json.dumps(data, indent=2) + "\n"
+    if args.write:
+        SPLITS_FILE.write_text(text)
+        print(f"wrote {SPLITS_FILE}: {len(data['test'])} test, {len(data['train_shipped'])} shipped train objects")
+    else:
+        print(text)
+    return 0

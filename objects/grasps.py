@@ -1,0 +1,178 @@
+"""Parallel-jaw antipodal grasps for the Franka hand, sampled on the mesh in the object frame.
+
+A grasp is the pose of the hand's tool centre point (TCP, between the finger pads) in the object frame:
+z is the approach direction (from the hand into the object), y the finger closing axis, x = y cross z.
+Candidates come from ray casts through the mesh (open3d's Embree scene); a pair of contacts is kept when
+both lie inside the friction cone of the closing line, the width fits the hand, and a box proxy of the
+open hand does not intersect the object's surface.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from objects import cache, geometry
+
+if TYPE_CHECKING:
+    from objects.model import ObjectModel
+
+GRASP_VERSION = "antipodal-v1"
+
+
+@dataclass(frozen=True)
+class HandGeometry:
+    """Box proxy of the Franka hand in the TCP frame (metres)."""
+
+    max_width: float = 0.08  # full opening of the fingers
+    min_width: float = 0.004
+    finger_width: float = 0.022  # along x
+    finger_thickness: float = 0.012  # along y, outside the opening
+    finger_length: float = 0.05  # along z, from the fingertip back to the palm
+    tip_beyond_tcp: float = 0.012  # fingertips reach this far past the TCP along z
+    palm_size: tuple[float, float, float] = (0.065, 0.21, 0.07)  # x, y, z extents behind the fingers
+    friction: float = 0.4  # Coulomb coefficient used for the friction cone
+
+
+PANDA_HAND = HandGeometry()
+
+
+@dataclass(frozen=True)
+class GraspSet:
+    """Grasps in the object frame, best first."""
+
+    poses: np.ndarray  # (N, 4, 4) T_obj_tcp
+    widths: np.ndarray  # (N,) distance between the two contacts, metres
+    scores: np.ndarray  # (N,) quality in [0, 1]
+
+    def __len__(self) -> int:
+        return len(self.poses)
+
+
+def _hand_boxes(hand: HandGeometry) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Axis-aligned boxes (lo, hi) of the open hand in the TCP frame."""
+    half_open = hand.max_width / 2
+    z_tip = hand.tip_beyond_tcp
+    z_root = z_tip - hand.finger_length
+    fx = hand.finger_width / 2
+    boxes = []
+    for sign in (-1.0, 1.0):
+        y_in, y_out = sign * half_open, sign * (half_open + hand.finger_thickness)
+        boxes.append(
+            (np.array([-fx, min(y_in, y_out), z_root]), np.array([fx, max(y_in, y_out), z_tip]))
+        )
+    px, py, pz = hand.palm_size
+    boxes.append((np.array([-px / 2, -py / 2, z_root - pz]), np.array([px / 2, py / 2, z_root])))
+    return boxes
+
+
+def _in_any_box(points: np.ndarray, boxes: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+    """points: (G, P, 3) in each grasp's TCP frame -> (G,) whether any point is inside any box."""
+    hit = np.zeros(points.shape[0], dtype=bool)
+    for lo, hi in boxes:
+        inside = np.all((points >= lo) & (points <= hi), axis=-1)
+        hit |= inside.any(axis=1)
+    return hit
+
+
+def _frames(centers: np.ndarray, closing: np.ndarray, approaches: np.ndarray) -> np.ndarray:
+    poses = np.tile(np.eye(4), (len(centers), 1, 1))
+    x_axis = np.cross(closing, approaches)
+    poses[:, :3, 0] = x_axis
+    poses[:, :3, 1] = closing
+    poses[:, :3, 2] = approaches
+    poses[:, :3, 3] = centers
+    return poses
+
+
+def sample_antipodal_grasps(
+    model: ObjectModel,
+    rng: np.random.Generator,
+    n_contacts: int = 1500,
+    approaches_per_pair: int = 8,
+    max_grasps: int = 300,
+    hand: HandGeometry = PANDA_HAND,
+) -> GraspSet:
+    """Sample, check and rank antipodal grasps on `model`."""
+    import open3d as o3d
+
+    vertices = model.vertices.astype(np.float32)
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(vertices, model.faces.astype(np.uint32))
+
+    points, normals, _ = geometry.sample_surface(model.vertices, model.faces, n_contacts, rng)
+    cos_cone = np.cos(np.arctan(hand.friction))
+    # Perturb the closing direction inside half the friction cone so grasps are not all on-normal.
+    tilt = rng.normal(size=(n_contacts, 3)) * np.tan(np.arctan(hand.friction) / 2) / np.sqrt(3)
+    direction = -normals + tilt - np.sum(tilt * -normals, axis=1, keepdims=True) * -normals
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    origins = points + direction * 1e-5
+    rays = o3d.core.Tensor(np.hstack([origins, direction]).astype(np.float32))
+    hits = scene.cast_rays(rays)
+    t_hit = hits["t_hit"].numpy().astype(np.float64)
+    exit_normals = hits["primitive_normals"].numpy().astype(np.float64)
+
+    width = t_hit
+    ok = np.isfinite(width) & (width >= hand.min_width) & (width <= hand.max_width - 0.006)
+    cos_entry = np.sum(direction * -normals, axis=1)
+    cos_exit = np.sum(direction * exit_normals, axis=1)  # outward normal at the exit points along the ray
+    ok &= (cos_entry >= cos_cone) & (np.abs(cos_exit) >= cos_cone)
+    if not ok.any():
+        return GraspSet(np.zeros((0, 4, 4)), np.zeros(0), np.zeros(0))
+
+    p1, d, w = points[ok], direction[ok], width[ok]
+    p2 = p1 + d * w[:, None]
+    centers = 0.5 * (p1 + p2)
+    alignment = np.minimum(cos_entry[ok], np.abs(cos_exit[ok]))
+    quality = (alignment - cos_cone) / (1 - cos_cone)
+
+    # Approach directions perpendicular to the closing axis, evenly spaced with a random phase.
+    helper = np.where(np.abs(d[:, [0]]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
+    u = np.cross(d, helper)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    v = np.cross(d, u)
+    phase = rng.random(len(d))[:, None]
+    angles = (np.arange(approaches_per_pair)[None, :] + phase) * (2 * np.pi / approaches_per_pair)
+    approach = np.cos(angles)[..., None] * u[:, None] + np.sin(angles)[..., None] * v[:, None]
+    pair = np.repeat(np.arange(len(d)), approaches_per_pair)
+    poses = _frames(centers[pair], d[pair], approach.reshape(-1, 3))
+
+    # Score: friction-cone margin, discounted by the distance of the grasp centre from the centroid.
+    centroid = model.vertices.mean(axis=0)
+    offset = np.linalg.norm(centers[pair] - centroid, axis=1) / max(model.diameter / 2, 1e-6)
+    score = quality[pair] * (1 - 0.5 * np.clip(offset, 0, 1))
+
+    # Collision of the open hand with the object surface, checked best-first until enough are found.
+    surface, _, _ = geometry.sample_surface(model.vertices, model.faces, 2500, rng)
+    boxes = _hand_boxes(hand)
+    order = np.argsort(-score, kind="stable")
+    kept: list[np.ndarray] = []
+    n_kept = 0
+    for start in range(0, len(order), 512):
+        block = order[start : start + 512]
+        rot, pos = poses[block, :3, :3], poses[block, :3, 3]
+        local = np.matmul(surface[None] - pos[:, None], rot)  # (G, P, 3) in each TCP frame
+        free = block[~_in_any_box(local, boxes)]
+        kept.append(free)
+        n_kept += len(free)
+        if n_kept >= max_grasps:
+            break
+    chosen = np.concatenate(kept)[:max_grasps] if kept else np.zeros(0, dtype=np.int64)
+    if len(chosen) == 0:
+        return GraspSet(np.zeros((0, 4, 4)), np.zeros(0), np.zeros(0))
+    return GraspSet(poses=poses[chosen], widths=w[pair][chosen], scores=score[chosen])
+
+
+def object_grasps(model: ObjectModel) -> GraspSet:
+    """Cached grasps of `model`, seeded by its mesh hash so every machine computes the same set."""
+    key = f"{model.mesh_hash}-{GRASP_VERSION}"
+
+    def compute() -> dict[str, np.ndarray]:
+        rng = np.random.default_rng(int(model.mesh_hash[:12], 16))
+        grasps = sample_antipodal_grasps(model, rng)
+        return {"poses": grasps.poses, "widths": grasps.widths, "scores": grasps.scores}
+
+    data = cache.cached("grasps", key, compute)
+    return GraspSet(poses=data["poses"], widths=data["widths"], scores=data["scores"])

@@ -1,0 +1,132 @@
+"""The object catalogue: names, splits, and loading any object by name.
+
+Splits are fixed by `splits.json` beside this file (written by `binpick objects splits --write`):
+`test` holds the HOPE grocery scans and nothing else ever trains on them; `train` holds the other
+shipped objects that fit the hand and the bin, plus procedural objects `proc-0`, `proc-1`, ...
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+
+from objects.errors import ObjectLoadError, UnknownObjectError
+from objects.model import ObjectModel
+from objects.procedural import parse_procedural_name, procedural_name, procedural_object
+from objects.shipped import load_shipped, shipped_objects
+
+SPLITS_FILE = Path(__file__).with_name("splits.json")
+SPLITS = ("train", "test")
+DEFAULT_PROCEDURAL = 500
+# An object fits when its thinnest side fits the open hand and its longest side fits the bin.
+MAX_THIN_SIDE = 0.075
+MAX_LONG_SIDE = 0.25
+
+
+@dataclass(frozen=True)
+class SplitFile:
+    test: tuple[str, ...]
+    train_shipped: tuple[str, ...]
+    excluded: dict[str, str]
+
+
+@cache
+def split_file() -> SplitFile:
+    data = json.loads(SPLITS_FILE.read_text())
+    return SplitFile(tuple(data["test"]), tuple(data["train_shipped"]), dict(data["excluded"]))
+
+
+def split_names(split: str, n_procedural: int = DEFAULT_PROCEDURAL) -> list[str]:
+    """Object names in a split ('train', 'test' or 'all'); train ends with `n_procedural` procedural ones."""
+    splits = split_file()
+    if split == "test":
+        return list(splits.test)
+    if split == "train":
+        return list(splits.train_shipped) + [procedural_name(i) for i in range(n_procedural)]
+    if split == "all":
+        return list(splits.test) + split_names("train", n_procedural)
+    raise ValueError(f"unknown split '{split}'; expected one of {(*SPLITS, 'all')}")
+
+
+def split_of(name: str) -> str:
+    """Which split an object belongs to ('excluded' for shipped objects that fit no split)."""
+    splits = split_file()
+    if name in splits.test:
+        return "test"
+    if name in splits.train_shipped or parse_procedural_name(name) is not None:
+        return "train"
+    if name in splits.excluded:
+        return "excluded"
+    raise UnknownObjectError(f"unknown object '{name}'")
+
+
+@cache
+def _load_cached(name: str) -> ObjectModel:
+    seed = parse_procedural_name(name)
+    if seed is not None:
+        return procedural_object(seed)
+    if name in shipped_objects():
+        return load_shipped(name)
+    known = ", ".join(sorted(shipped_objects())[:8])
+    raise UnknownObjectError(
+        f"unknown object '{name}': expected a shipped object ({known}, ...; see `binpick objects list`) "
+        f"or a procedural one like 'proc-12'"
+    )
+
+
+def load_object(name: str) -> ObjectModel:
+    """Load an object by name (memoised per process; on-disk caches make a fresh process fast too)."""
+    return _load_cached(name)
+
+
+def iter_objects(split: str, n_procedural: int = DEFAULT_PROCEDURAL) -> Iterator[ObjectModel]:
+    for name in split_names(split, n_procedural):
+        yield load_object(name)
+
+
+def oriented_extents(model: ObjectModel) -> np.ndarray:
+    """Sorted side lengths of the minimum-volume oriented bounding box."""
+    import trimesh
+
+    from objects.geometry import hull_vertices
+
+    hull = trimesh.points.PointCloud(hull_vertices(model.vertices))
+    return np.sort(np.asarray(hull.bounding_box_oriented.primitive.extents))
+
+
+def fit_reason(model: ObjectModel) -> str | None:
+    """Why a shipped object cannot be a bin object, or None if it fits the hand and the bin."""
+    extents = oriented_extents(model)
+    if extents[0] > MAX_THIN_SIDE:
+        return f"thinnest side {extents[0] * 1000:.0f} mm exceeds the hand opening ({MAX_THIN_SIDE * 1000:.0f} mm)"
+    if extents[-1] > MAX_LONG_SIDE:
+        return f"longest side {extents[-1] * 1000:.0f} mm does not fit the bin ({MAX_LONG_SIDE * 1000:.0f} mm)"
+    return None
+
+
+def build_split_file() -> dict:
+    """Recompute splits.json from the installed assets: HOPE -> test, other fitting objects -> train."""
+    test, train, excluded = [], [], {}
+    for name, entry in shipped_objects().items():
+        if entry.source == "hope":
+            test.append(name)
+            continue
+        try:
+            reason = fit_reason(load_shipped(name))
+        except ObjectLoadError as error:
+            reason = f"does not load: {error}"
+        if reason is None:
+            train.append(name)
+        else:
+            excluded[name] = reason
+    return {
+        "_comment": "Written by `binpick objects splits --write`. test = HOPE grocery objects only.",
+        "test": test,
+        "train_shipped": train,
+        "excluded": excluded,
+    }

@@ -1,0 +1,171 @@
+"""Seeded procedural training objects: boxes, cylinders, capsules, superquadrics and extrusions.
+
+`procedural_object(seed)` always returns the same object for the same seed; any non-negative integer
+is a valid seed, so the supply of distinct training objects is unbounded. Sizes are drawn so that at
+least one dimension fits the Panda hand (opening 0.08 m). Solid-coloured shapes declare their geometric
+symmetries; textured ones have none (the texture breaks them).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+
+from objects import texture as tex
+from objects.mesh_io import model_from_part
+from objects.model import ContinuousSymmetry, ObjectModel
+from objects.symmetry import rotation_about
+
+PREFIX = "proc-"
+KINDS = ("box", "cylinder", "capsule", "superquadric", "extrusion")
+NAMESPACE = 0x5EED_0B1
+TEXTURE_SIZE = 128
+
+
+def procedural_name(seed: int) -> str:
+    return f"{PREFIX}{seed}"
+
+
+def parse_procedural_name(name: str) -> int | None:
+    """The seed of a procedural object's name, or None if it is not one."""
+    if not name.startswith(PREFIX):
+        return None
+    digits = name[len(PREFIX) :]
+    return int(digits) if digits.isdigit() else None
+
+
+def _superquadric(axes: np.ndarray, e1: float, e2: float, n: int = 32) -> trimesh.Trimesh:
+    """Closed superquadric surface |x/a|^(2/e2)+... as a UV-sphere style grid."""
+
+    def spow(base: np.ndarray, exp: float) -> np.ndarray:
+        return np.sign(base) * np.abs(base) ** exp
+
+    eta = np.linspace(-np.pi / 2, np.pi / 2, n + 1)[1:-1]
+    omega = np.linspace(-np.pi, np.pi, 2 * n, endpoint=False)
+    eta_g, omega_g = np.meshgrid(eta, omega, indexing="ij")
+    x = axes[0] * spow(np.cos(eta_g), e1) * spow(np.cos(omega_g), e2)
+    y = axes[1] * spow(np.cos(eta_g), e1) * spow(np.sin(omega_g), e2)
+    z = axes[2] * spow(np.sin(eta_g), e1)
+    ring = np.stack([x, y, z], axis=-1).reshape(-1, 3)
+    vertices = np.vstack([ring, [[0, 0, -axes[2]], [0, 0, axes[2]]]])
+    rows, cols = eta_g.shape
+    south, north = len(ring), len(ring) + 1
+    faces = []
+    for r in range(rows - 1):
+        for c in range(cols):
+            a, b = r * cols + c, r * cols + (c + 1) % cols
+            faces += [[a, b, b + cols], [a, b + cols, a + cols]]
+    for c in range(cols):
+        faces.append([south, (c + 1) % cols, c])
+        top = (rows - 1) * cols
+        faces.append([north, top + c, top + (c + 1) % cols])
+    return trimesh.Trimesh(vertices, np.array(faces), process=False)
+
+
+def _extrusion(rng: np.random.Generator) -> trimesh.Trimesh:
+    """A prism over a random star-shaped polygon (fan-triangulated caps)."""
+    n = int(rng.integers(5, 10))
+    angles = np.sort(rng.uniform(0, 2 * np.pi, n))
+    radii = rng.uniform(0.025, 0.06, n)
+    outline = np.stack([radii * np.cos(angles), radii * np.sin(angles)], axis=1)
+    height = rng.uniform(0.02, 0.06)
+    bottom = np.hstack([outline, np.full((n, 1), -height / 2)])
+    top = np.hstack([outline, np.full((n, 1), height / 2)])
+    vertices = np.vstack([bottom, top, [[0, 0, -height / 2], [0, 0, height / 2]]])
+    cb, ct = 2 * n, 2 * n + 1
+    faces = []
+    for i in range(n):
+        j = (i + 1) % n
+        faces += [[i, j, n + j], [i, n + j, n + i], [cb, j, i], [ct, n + i, n + j]]
+    return trimesh.Trimesh(vertices, np.array(faces), process=False)
+
+
+def _shape(kind: str, rng: np.random.Generator) -> tuple[trimesh.Trimesh, np.ndarray, tuple]:
+    """Mesh plus the symmetries it has when uniformly coloured."""
+    flips = np.stack([rotation_about(axis, np.pi) for axis in np.eye(3)])
+    if kind == "box":
+        extents = np.array([rng.uniform(0.025, 0.07), rng.uniform(0.03, 0.14), rng.uniform(0.02, 0.12)])
+        return trimesh.creation.box(extents=rng.permutation(extents)), flips, ()
+    if kind == "cylinder":
+        mesh = trimesh.creation.cylinder(radius=rng.uniform(0.015, 0.036), height=rng.uniform(0.03, 0.15), sections=40)
+        return mesh, flips[:1], (ContinuousSymmetry((0.0, 0.0, 1.0)),)
+    if kind == "capsule":
+        mesh = trimesh.creation.capsule(height=rng.uniform(0.02, 0.1), radius=rng.uniform(0.015, 0.034), count=[24, 24])
+        return mesh, flips[:1], (ContinuousSymmetry((0.0, 0.0, 1.0)),)
+    if kind == "superquadric":
+        axes = np.array([rng.uniform(0.015, 0.035), rng.uniform(0.02, 0.06), rng.uniform(0.02, 0.06)])
+        return _superquadric(axes, rng.uniform(0.3, 1.5), rng.uniform(0.3, 1.5)), flips, ()
+    if kind == "extrusion":
+        return _extrusion(rng), np.zeros((0, 4, 4)), ()
+    raise ValueError(f"unknown procedural kind '{kind}'; expected one of {KINDS}")
+
+
+def _random_colour(rng: np.random.Generator) -> np.ndarray:
+    return rng.uniform(0.05, 0.95, 3)
+
+
+def random_texture(rng: np.random.Generator, size: int = TEXTURE_SIZE) -> np.ndarray:
+    """A seeded pattern: checker, stripes, smooth noise or a label of rectangles."""
+    pattern = rng.choice(["checker", "stripes", "noise", "label"])
+    c1, c2 = _random_colour(rng), _random_colour(rng)
+    yy, xx = np.mgrid[0:size, 0:size] / size
+    if pattern == "checker":
+        cells = rng.integers(2, 9)
+        mask = ((np.floor(xx * cells) + np.floor(yy * cells)) % 2).astype(bool)
+    elif pattern == "stripes":
+        freq, angle = rng.uniform(2, 10), rng.uniform(0, np.pi)
+        mask = np.sin(2 * np.pi * freq * (xx * np.cos(angle) + yy * np.sin(angle))) > 0
+    elif pattern == "noise":
+        import cv2
+
+        coarse = rng.random((int(rng.integers(3, 9)),) * 2).astype(np.float32)
+        mask = cv2.resize(coarse, (size, size), interpolation=cv2.INTER_CUBIC) > 0.5
+    else:
+        mask = np.zeros((size, size), dtype=bool)
+        for _ in range(int(rng.integers(3, 8))):
+            x0, y0 = rng.uniform(0, 0.8, 2)
+            w, h = rng.uniform(0.05, 0.4, 2)
+            mask |= (xx >= x0) & (xx < x0 + w) & (yy >= y0) & (yy < y0 + h)
+    image = np.where(mask[..., None], c1, c2)
+    return np.round(image * 255).astype(np.uint8)
+
+
+def _box_projection_uvs(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Face-corner UVs by projecting each face on the plane of its dominant normal axis."""
+    tri = vertices[faces]
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    dominant = np.abs(normal).argmax(axis=1)
+    lo, span = vertices.min(axis=0), np.ptp(vertices, axis=0).max()
+    scaled = (tri - lo) / span
+    plane_axes = np.array([[1, 2], [0, 2], [0, 1]])[dominant]
+    uv = np.take_along_axis(scaled, plane_axes[:, None, :].repeat(3, axis=1), axis=2)
+    return np.clip(uv, 0, 1).astype(np.float32)
+
+
+def procedural_object(seed: int) -> ObjectModel:
+    """The procedural training object of this seed."""
+    if seed < 0:
+        raise ValueError(f"procedural seeds are non-negative integers, got {seed}")
+    rng = np.random.default_rng([NAMESPACE, seed])
+    kind = KINDS[int(rng.integers(len(KINDS)))]
+    mesh, discrete, continuous = _shape(kind, rng)
+    vertices, faces = np.asarray(mesh.vertices), np.asarray(mesh.faces)
+    textured = rng.random() < 0.7
+    if textured:
+        texture = random_texture(rng)
+        uvs = _box_projection_uvs(vertices, faces)
+        discrete, continuous = np.zeros((0, 4, 4)), ()
+    else:
+        texture, uvs = tex.solid_texture(_random_colour(rng)), tex.uniform_uvs(len(faces))
+    part = tex.TexturedPart(vertices, faces, uvs, texture)
+    volume = float(mesh.convex_hull.volume)
+    return model_from_part(
+        part,
+        name=procedural_name(seed),
+        source="procedural",
+        recentre=True,
+        mass=float(np.clip(volume * rng.uniform(200, 600), 0.02, 1.0)),
+        symmetries_discrete=discrete,
+        symmetries_continuous=continuous,
+        metadata={"kind": kind, "seed": seed, "textured": textured},
+    )

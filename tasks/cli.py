@@ -1,0 +1,36 @@
+"""The `binpick` command: one entry point, sub-commands contributed by each package."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Sequence
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from objects import cli as objects_cli
+    from sim import cli as sim_cli
+    from tasks import demo
+
+    parser = argparse.ArgumentParser(
+        prog="binpick",
+        description="Simulated bin picking: unseen objects in MuJoCo bins, RGB-D, 6D pose estimation, grasping.",
+    )
+    parser.add_argument("-v", "--verbose", action="store_true", help="log more")
+    subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    objects_cli.add_parser(subparsers)
+    sim_cli.add_parsers(subparsers)
+    demo.add_parser(subparsers)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    return int(args.func(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,7 @@
+"""`binpick demo`: the main job."""
+
+import argparse
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    return None
