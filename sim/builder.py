@@ -1,0 +1,206 @@
+"""Build the bin-picking world with mujoco.MjSpec: table, bin, lights, Panda, camera, free objects.
+
+Visual geometry (group 2) keeps each object's textured mesh; physics uses its convex parts (group 3).
+Static scenery sits in groups 0-1, so renderers can isolate objects by geom group.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+import trimesh
+
+from objects.model import ObjectModel
+from sim import assets
+from sim.camera import look_at, mujoco_quat
+from sim.config import RandomizationConfig, SceneConfig
+
+SCENERY_GROUP = 0
+OBJECT_VISUAL_GROUP = 2
+OBJECT_COLLISION_GROUP = 3
+OVERHEAD = "overhead"
+TCP_SITE = "tcp"
+# Panda "observe" pose: the Menagerie home keyframe turned -90 deg about joint 1, fingers open. It keeps
+# the whole arm out of the overhead camera's view of the bin.
+HOME_QPOS = np.array([-1.5708, 0.0, 0.0, -1.57079, 0.0, 1.57079, -0.7853, 0.04, 0.04])
+HOME_CTRL = np.array([-1.5708, 0.0, 0.0, -1.57079, 0.0, 1.57079, -0.7853, 255.0])
+ARM_BODIES = ("link1", "link2", "link3", "link4", "link5", "link6", "link7", "hand", "left_finger", "right_finger")
+TABLE_SIZE = (0.9, 0.8, 0.02)  # half extents
+TABLE_CENTER_X = 0.35
+
+
+@dataclass
+class BuiltSpec:
+    spec: mujoco.MjSpec
+    object_bodies: list[str]
+    T_world_cam: np.ndarray
+
+
+def _solid_texture(spec: mujoco.MjSpec, name: str, image: np.ndarray) -> str:
+    texture = spec.add_texture(name=name, type=mujoco.mjtTexture.mjTEXTURE_2D)
+    texture.width, texture.height, texture.nchannel = image.shape[1], image.shape[0], 3
+    texture.data = np.ascontiguousarray(image, dtype=np.uint8).tobytes()
+    return name
+
+
+def _textured_material(spec: mujoco.MjSpec, name: str, image: np.ndarray, **kwargs: object) -> str:
+    texture = _solid_texture(spec, f"{name}_tex", image)
+    material = spec.add_material(name=name, **kwargs)
+    material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = texture
+    return name
+
+
+def overhead_camera_pose(config: SceneConfig) -> np.ndarray:
+    """T_world_cam (OpenCV) of the overhead camera: above the bin centre, image x along world +x."""
+    cx, cy = config.bin.center_xy
+    eye = np.array([cx, cy, config.bin.floor_z + config.camera.height_above_floor])
+    target = np.array([cx, cy, config.bin.floor_z])
+    return look_at(eye, target, image_right=np.array([1.0, 0.0, 0.0]))
+
+
+def _jitter_pose(T: np.ndarray, rng: np.random.Generator, dr: RandomizationConfig) -> np.ndarray:  # noqa: N803
+    from scipy.spatial.transform import Rotation
+
+    jittered = T.copy()
+    jittered[:3, 3] += rng.uniform(-1, 1, 3) * dr.camera_position_jitter
+    rotvec = rng.normal(size=3)
+    rotvec *= np.radians(dr.camera_rotation_jitter_deg) * rng.random() / max(np.linalg.norm(rotvec), 1e-9)
+    jittered[:3, :3] = Rotation.from_rotvec(rotvec).as_matrix() @ T[:3, :3]
+    return jittered
+
+
+def _add_scenery(spec: mujoco.MjSpec, config: SceneConfig, rng: np.random.Generator) -> None:
+    from objects.procedural import random_texture
+
+    dr = config.randomization
+    world = spec.worldbody
+    table_image = np.full((8, 8, 3), (150, 120, 90), np.uint8)
+    bin_image = np.full((8, 8, 3), (70, 90, 120), np.uint8)
+    if dr is not None and dr.table_bin_textures:
+        table_image, bin_image = random_texture(rng, 64), random_texture(rng, 64)
+    _textured_material(spec, "table_mat", table_image, texrepeat=[4, 4])
+    _textured_material(spec, "bin_mat", bin_image, texrepeat=[2, 2])
+    world.add_geom(
+        name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(TABLE_SIZE),
+        pos=[TABLE_CENTER_X, 0, -TABLE_SIZE[2]], material="table_mat", group=SCENERY_GROUP,
+    )
+    bin_cfg = config.bin
+    lx, ly, lz = bin_cfg.inner_size
+    t, tf = bin_cfg.wall_thickness, bin_cfg.floor_thickness
+    cx, cy = bin_cfg.center_xy
+    bin_body = world.add_body(name="bin", pos=[cx, cy, 0])
+    walls = {
+        "bin_floor": ([lx / 2 + t, ly / 2 + t, tf / 2], [0, 0, tf / 2]),
+        "bin_wall_xpos": ([t / 2, ly / 2 + t, lz / 2], [lx / 2 + t / 2, 0, tf + lz / 2]),
+        "bin_wall_xneg": ([t / 2, ly / 2 + t, lz / 2], [-lx / 2 - t / 2, 0, tf + lz / 2]),
+        "bin_wall_ypos": ([lx / 2, t / 2, lz / 2], [0, ly / 2 + t / 2, tf + lz / 2]),
+        "bin_wall_yneg": ([lx / 2, t / 2, lz / 2], [0, -ly / 2 - t / 2, tf + lz / 2]),
+    }
+    for name, (size, pos) in walls.items():
+        bin_body.add_geom(
+            name=name, type=mujoco.mjtGeom.mjGEOM_BOX, size=size, pos=pos,
+            material="bin_mat", group=SCENERY_GROUP, friction=[0.6, 0.005, 0.0001],
+        )
+    lights = [([cx - 0.3, cy - 0.4, 1.4], [0.55, 0.55, 0.55]), ([cx + 0.4, cy + 0.3, 1.2], [0.35, 0.35, 0.35])]
+    for i, (pos, diffuse) in enumerate(lights):
+        pos, diffuse = np.array(pos), np.array(diffuse)
+        if dr is not None:
+            pos = pos + rng.uniform(-1, 1, 3) * dr.light_position_jitter
+            diffuse = np.clip(diffuse * (1 + rng.uniform(-1, 1, 3) * dr.light_color_jitter), 0, 1)
+        direction = np.array([cx, cy, 0.0]) - pos
+        world.add_light(
+            name=f"light{i}", pos=pos.tolist(), dir=(direction / np.linalg.norm(direction)).tolist(),
+            diffuse=diffuse.tolist(), specular=[0.2, 0.2, 0.2], castshadow=(i == 0),
+            type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL if i == 1 else mujoco.mjtLightType.mjLIGHT_SPOT,
+            cutoff=60,
+        )
+    spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
+    spec.visual.headlight.diffuse = [0.25, 0.25, 0.25]
+
+
+def _add_robot(spec: mujoco.MjSpec) -> None:
+    for name in ARM_BODIES:
+        spec.body(name).gravcomp = 1.0
+    spec.body("hand").add_site(name=TCP_SITE, pos=[0, 0, 0.1034], size=[0.005, 0.005, 0.005], group=4)
+    for light in list(spec.lights):
+        if light.name == "top":
+            spec.delete(light)
+
+
+def _add_object_assets(spec: mujoco.MjSpec, model: ObjectModel, key: str) -> tuple[list[str], list[float]]:
+    """Visual mesh, texture, material and collision meshes of one object; returns part names and masses."""
+    _textured_material(spec, f"{key}_mat", model.texture, specular=0.3, shininess=0.3)
+    spec.add_mesh(
+        name=f"{key}_visual",
+        uservert=model.vertices.astype(np.float32).ravel().tolist(),
+        userface=model.faces.astype(np.int32).ravel().tolist(),
+        usertexcoord=model.face_uvs.reshape(-1).tolist(),
+        userfacetexcoord=np.arange(model.faces.size, dtype=np.int32).tolist(),
+        inertia=mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL,
+    )
+    parts = model.collision_parts
+    volumes = np.array([max(trimesh.Trimesh(v, f, process=False).convex_hull.volume, 1e-9) for v, f in parts])
+    masses = model.mass * volumes / volumes.sum()
+    names = []
+    for k, (vertices, _faces) in enumerate(parts):
+        name = f"{key}_part{k}"
+        spec.add_mesh(name=name, uservert=np.asarray(vertices, np.float32).ravel().tolist())
+        names.append(name)
+    return names, masses.tolist()
+
+
+def _add_object(
+    spec: mujoco.MjSpec, index: int, model: ObjectModel, mesh_key: str, parts: list[str], masses: list[float]
+) -> str:
+    body_name = f"obj{index}"
+    body = spec.worldbody.add_body(name=body_name, pos=[0, 0, -1.0 - index])
+    body.add_freejoint(name=f"{body_name}_joint")
+    body.add_geom(
+        name=f"{body_name}_visual", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"{mesh_key}_visual",
+        material=f"{mesh_key}_mat", contype=0, conaffinity=0, group=OBJECT_VISUAL_GROUP, mass=0,
+    )
+    for k, (part, mass) in enumerate(zip(parts, masses, strict=True)):
+        body.add_geom(
+            name=f"{body_name}_col{k}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=part, mass=mass,
+            group=OBJECT_COLLISION_GROUP, friction=[model.friction, 0.01, 0.0002], condim=4,
+            rgba=[0.5, 0.5, 0.5, 0.0], solref=[0.004, 1.0],
+        )
+    return body_name
+
+
+def build_spec(config: SceneConfig, models: list[ObjectModel], rng: np.random.Generator) -> BuiltSpec:
+    """The scene's MjSpec with every object parked below the table (placed by the dropper)."""
+    spec = mujoco.MjSpec.from_file(str(assets.panda_mjcf())) if config.with_robot else mujoco.MjSpec()
+    spec.modelname = "binpick"
+    spec.option.timestep = config.timestep
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.impratio = 10.0
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.noslip_iterations = 2
+    intr = config.camera.intrinsics
+    spec.visual.global_.offwidth = max(intr.width, 640)
+    spec.visual.global_.offheight = max(intr.height, 480)
+    spec.visual.quality.shadowsize = 2048
+    if config.with_robot:
+        _add_robot(spec)
+    _add_scenery(spec, config, rng)
+
+    T_world_cam = overhead_camera_pose(config)  # noqa: N806
+    if config.randomization is not None:
+        T_world_cam = _jitter_pose(T_world_cam, rng, config.randomization)  # noqa: N806
+    spec.worldbody.add_camera(
+        name=OVERHEAD, pos=T_world_cam[:3, 3].tolist(), quat=mujoco_quat(T_world_cam).tolist(),
+        fovy=intr.fovy_deg,
+    )
+
+    mesh_keys: dict[str, tuple[str, list[str], list[float]]] = {}
+    bodies = []
+    for i, model in enumerate(models):
+        if model.name not in mesh_keys:
+            key = f"m{len(mesh_keys)}"
+            mesh_keys[model.name] = (key, *_add_object_assets(spec, model, key))
+        key, parts, masses = mesh_keys[model.name]
+        bodies.append(_add_object(spec, i, model, key, parts, masses))
+    return BuiltSpec(spec=spec, object_bodies=bodies, T_world_cam=T_world_cam)

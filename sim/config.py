@@ -1,0 +1,93 @@
+"""Scene configuration: bin, camera, settling, noise and randomisation settings (SI units)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from sim.camera import CameraIntrinsics
+
+
+@dataclass(frozen=True)
+class BinConfig:
+    """An open box on the table; inner dimensions in metres, centred at `center_xy` in front of the robot."""
+
+    inner_size: tuple[float, float, float] = (0.36, 0.28, 0.12)
+    wall_thickness: float = 0.01
+    floor_thickness: float = 0.01
+    center_xy: tuple[float, float] = (0.5, 0.0)
+
+    @property
+    def floor_z(self) -> float:
+        return self.floor_thickness
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """The overhead RGB-D camera: straight down over the bin centre, image x along world +x."""
+
+    intrinsics: CameraIntrinsics = field(default_factory=CameraIntrinsics)
+    height_above_floor: float = 0.65
+    near: float = 0.05
+    far: float = 3.0
+    shadows: bool = True
+
+
+@dataclass(frozen=True)
+class SettleConfig:
+    """When dropped objects count as at rest, and how hard to try to keep them in the bin."""
+
+    max_time: float = 4.0  # simulated seconds per settling round
+    min_time: float = 0.4
+    max_linear_speed: float = 0.01  # m/s
+    max_angular_speed: float = 0.2  # rad/s
+    max_respawns: int = 4  # per object
+
+
+@dataclass(frozen=True)
+class DepthNoiseConfig:
+    """RealSense/Kinect-like depth noise; every term can be switched off by setting it to zero."""
+
+    axial_base: float = 0.0005  # m, sigma at zero depth
+    axial_quadratic: float = 0.0025  # m per m^2: sigma = base + quadratic * z^2
+    edge_threshold: float = 0.02  # m, depth jump that counts as a discontinuity
+    edge_dropout: float = 0.6  # probability a pixel on a discontinuity is lost
+    grazing_angle_deg: float = 75.0  # beyond this angle between ray and surface normal ...
+    grazing_dropout: float = 0.8  # ... pixels are lost with this probability
+    random_dropout: float = 0.002
+    quantization: float = 0.001  # m, depth step (0 = none)
+
+
+@dataclass(frozen=True)
+class RandomizationConfig:
+    """Domain randomisation for training data."""
+
+    light_position_jitter: float = 0.3  # m
+    light_color_jitter: float = 0.25  # per-channel multiplicative range
+    table_bin_textures: bool = True
+    camera_position_jitter: float = 0.03  # m
+    camera_rotation_jitter_deg: float = 3.0
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """Everything that defines a bin scene besides its seed."""
+
+    num_objects: int = 5
+    split: str = "test"
+    object_names: tuple[str, ...] | None = None  # fixed objects instead of a draw from `split`
+    bin: BinConfig = field(default_factory=BinConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    settle: SettleConfig = field(default_factory=SettleConfig)
+    depth_noise: DepthNoiseConfig | None = field(default_factory=DepthNoiseConfig)
+    randomization: RandomizationConfig | None = None
+    with_robot: bool = True
+    timestep: float = 0.002
+    n_procedural: int = 500  # procedural objects available to the train split
+
+    def __post_init__(self) -> None:
+        if self.object_names is None and not 1 <= self.num_objects <= 10:
+            raise ValueError(f"num_objects must be between 1 and 10, got {self.num_objects}")
+        if self.object_names is not None and not 1 <= len(self.object_names) <= 10:
+            raise ValueError(f"object_names must name 1 to 10 objects, got {len(self.object_names)}")
+        if any(s <= 0 for s in self.bin.inner_size):
+            raise ValueError(f"bin inner_size must be positive, got {self.bin.inner_size}")
