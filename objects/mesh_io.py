@@ -137,10 +137,14 @@ def model_from_part(
     )
 
 
-def load_mesh_file(path: str | Path, units: str | None = None, name: str | None = None) -> ObjectModel:
+def load_mesh_file(
+    path: str | Path, units: str | None = None, name: str | None = None, recentre: bool = True
+) -> ObjectModel:
     """Load a mesh file as an ObjectModel in metres.
 
-    `units` is "m", "cm" or "mm"; None detects it from the size and logs what it chose.
+    `units` is "m", "cm" or "mm"; None detects it from the size and logs what it chose. `recentre`
+    moves the object frame to the bounding-box centre; keep the file's frame (False) when poses given in
+    it must stay valid, as for BOP models.
     """
     path = Path(path)
     if not path.exists():
@@ -168,4 +172,7 @@ def load_mesh_file(path: str | Path, units: str | None = None, name: str | None 
         logger.info("mesh '%s': units detected as '%s' (largest extent %g)", path.name, units, raw_extent)
     merged.vertices = merged.vertices * UNIT_SCALE[units]
     check_extent(merged.vertices, path.name)
-    return model_from_part(merged, name=name or path.stem, source="file", metadata={"path": str(path), "units": units})
+    return model_from_part(
+        merged, name=name or path.stem, source="file", recentre=recentre,
+        metadata={"path": str(path), "units": units},
+    )

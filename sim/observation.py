@@ -23,6 +23,7 @@ class Observation:
     ids: np.ndarray  # (M,) visible instance ids
     names: dict[int, str] = field(default_factory=dict)
     camera: str = "overhead"
+    full_masks: dict[int, np.ndarray] = field(default_factory=dict)  # unoccluded silhouettes, if rendered
 
     @property
     def height(self) -> int:

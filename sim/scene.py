@@ -185,10 +185,10 @@ class BinScene:
     def _instances_of(self, geoms: np.ndarray) -> np.ndarray:
         return np.where(geoms >= 0, self.geom_instance[np.clip(geoms, 0, None)], 0).astype(np.int32)
 
-    def full_silhouettes(self, camera: str = OVERHEAD) -> dict[int, int]:
-        """Pixels each object would cover alone in the view (others parked, scenery hidden)."""
+    def full_silhouettes(self, camera: str = OVERHEAD) -> dict[int, np.ndarray]:
+        """Mask of each object as if alone in the view (others parked, scenery hidden), by instance id."""
         saved_qpos = self.data.qpos.copy()
-        counts = {}
+        masks = {}
         try:
             for index in range(len(self._bodies)):
                 for other, adr in enumerate(self._qpos_adr):
@@ -196,12 +196,12 @@ class BinScene:
                         self.data.qpos[adr : adr + 3] = [0.0, 0.0, PARK_Z - other]
                 mujoco.mj_kinematics(self.model, self.data)
                 geoms, _ = self.renderer.geoms_and_depth(self.data, camera, groups=(OBJECT_VISUAL_GROUP,))
-                counts[index + 1] = int(np.count_nonzero(self._instances_of(geoms) == index + 1))
+                masks[index + 1] = self._instances_of(geoms) == index + 1
                 self.data.qpos[:] = saved_qpos
         finally:
             self.data.qpos[:] = saved_qpos
             mujoco.mj_forward(self.model, self.data)
-        return counts
+        return masks
 
     def capture(self, camera: str = OVERHEAD, noise: bool | None = None, visibility: bool = True) -> Observation:
         """Render rgb, depth (noisy if `noise`, default: when configured) and the instance mask."""
@@ -216,15 +216,15 @@ class BinScene:
         if noise:
             depth = apply_depth_noise(depth, K, self.rng, noise_config or DepthNoiseConfig())
         ids = np.unique(mask[mask > 0])
-        if visibility:
-            full = self.full_silhouettes(camera)
-            for instance in self.instances:
-                visible = int(np.count_nonzero(mask == instance.instance_id))
-                total = full.get(instance.instance_id, 0)
-                instance.visib_fract[camera] = visible / total if total else 0.0
+        silhouettes = self.full_silhouettes(camera) if visibility else {}
+        for instance_id, silhouette in silhouettes.items():
+            total = int(np.count_nonzero(silhouette))
+            visible = int(np.count_nonzero(mask == instance_id))
+            self.instances[instance_id - 1].visib_fract[camera] = visible / total if total else 0.0
         return Observation(
             rgb=rgb, depth=depth, mask=mask, K=K, T_world_cam=self.camera_pose(camera), ids=ids,
             names={inst.instance_id: inst.name for inst in self.instances}, camera=camera,
+            full_masks=silhouettes,
         )
 
     def close(self) -> None:
