@@ -20,7 +20,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     )
     list_parser.add_argument("--split", choices=["train", "test", "all"], default="all")
     list_parser.add_argument(
-        "--procedural", type=int, default=0, metavar="N",
+        "--procedural",
+        type=int,
+        default=0,
+        metavar="N",
         help="also list the first N procedural training objects (default 0; 500+ are available)",
     )
     list_parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
@@ -102,7 +105,9 @@ def run_splits(args: argparse.Namespace) -> int:
     text = json.dumps(data, indent=2) + "\n"
     if args.write:
         SPLITS_FILE.write_text(text)
-        print(f"wrote {SPLITS_FILE}: {len(data['test'])} test, {len(data['train_shipped'])} shipped train objects")
+        print(
+            f"wrote {SPLITS_FILE}: {len(data['test'])} test, {len(data['train_shipped'])} shipped train objects"
+        )
     else:
         print(text)
     return 0

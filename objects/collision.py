@@ -43,13 +43,17 @@ def decompose(vertices: np.ndarray, faces: np.ndarray) -> list[tuple[np.ndarray,
     try:
         flat_faces = np.column_stack((np.full(len(faces), 3), faces)).ravel().astype(np.uint32)
         parts = compute_vhacd(np.asarray(vertices, dtype=np.float64), flat_faces, **VHACD_PARAMS)
-        parts = [(np.asarray(v), np.asarray(f, dtype=np.int64).reshape(-1, 3)) for v, f in parts if len(v) >= 4]
+        parts = [
+            (np.asarray(v), np.asarray(f, dtype=np.int64).reshape(-1, 3)) for v, f in parts if len(v) >= 4
+        ]
         if not parts:
             raise RuntimeError("V-HACD returned no part with at least 4 vertices")
         return parts
-    except Exception as error:  # noqa: BLE001 - any failure of the native library falls back
+    except Exception as error:
         warnings.warn(
-            f"convex decomposition failed ({error}); using the convex hull", DecompositionWarning, stacklevel=2
+            f"convex decomposition failed ({error}); using the convex hull",
+            DecompositionWarning,
+            stacklevel=2,
         )
         return [_convex_hull(vertices)]
 

@@ -19,7 +19,9 @@ from objects import cache, geometry
 if TYPE_CHECKING:
     from objects.model import ObjectModel
 
-GRASP_VERSION = "antipodal-v1"
+GRASP_VERSION = "antipodal-v2"
+MIN_GRASPS = 100  # below this, sample harder
+MIN_GRASPS_GRASPABLE = 20  # below this, the object is marked not graspable (its grasps are kept)
 
 
 @dataclass(frozen=True)
@@ -60,9 +62,7 @@ def _hand_boxes(hand: HandGeometry) -> list[tuple[np.ndarray, np.ndarray]]:
     boxes = []
     for sign in (-1.0, 1.0):
         y_in, y_out = sign * half_open, sign * (half_open + hand.finger_thickness)
-        boxes.append(
-            (np.array([-fx, min(y_in, y_out), z_root]), np.array([fx, max(y_in, y_out), z_tip]))
-        )
+        boxes.append((np.array([-fx, min(y_in, y_out), z_root]), np.array([fx, max(y_in, y_out), z_tip])))
     px, py, pz = hand.palm_size
     boxes.append((np.array([-px / 2, -py / 2, z_root - pz]), np.array([px / 2, py / 2, z_root])))
     return boxes
@@ -172,6 +172,8 @@ def object_grasps(model: ObjectModel) -> GraspSet:
     def compute() -> dict[str, np.ndarray]:
         rng = np.random.default_rng(int(model.mesh_hash[:12], 16))
         grasps = sample_antipodal_grasps(model, rng)
+        if len(grasps) < MIN_GRASPS:  # few graspable regions: look harder before settling for fewer
+            grasps = sample_antipodal_grasps(model, rng, n_contacts=8000, approaches_per_pair=12)
         return {"poses": grasps.poses, "widths": grasps.widths, "scores": grasps.scores}
 
     data = cache.cached("grasps", key, compute)

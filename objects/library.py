@@ -105,7 +105,9 @@ def fit_reason(model: ObjectModel) -> str | None:
     if extents[0] > MAX_THIN_SIDE:
         return f"thinnest side {extents[0] * 1000:.0f} mm exceeds the hand opening ({MAX_THIN_SIDE * 1000:.0f} mm)"
     if extents[-1] > MAX_LONG_SIDE:
-        return f"longest side {extents[-1] * 1000:.0f} mm does not fit the bin ({MAX_LONG_SIDE * 1000:.0f} mm)"
+        return (
+            f"longest side {extents[-1] * 1000:.0f} mm does not fit the bin ({MAX_LONG_SIDE * 1000:.0f} mm)"
+        )
     return None
 
 

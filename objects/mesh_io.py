@@ -43,6 +43,8 @@ def _as_single_mesh(loaded: trimesh.Trimesh | trimesh.Scene, path: Path) -> list
         meshes = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh)]
     elif isinstance(loaded, trimesh.Trimesh):
         meshes = [loaded]
+    elif isinstance(loaded, trimesh.PointCloud):
+        raise ObjectLoadError(f"mesh '{path.name}' has 0 faces (only {len(loaded.vertices)} points)")
     else:
         raise ObjectLoadError(f"'{path}' holds a {type(loaded).__name__}, not a triangle mesh")
     if not meshes:
@@ -69,7 +71,9 @@ def _textured_part(mesh: trimesh.Trimesh) -> tex.TexturedPart:
     if isinstance(visual, trimesh.visual.ColorVisuals) and visual.defined:
         face_colors = np.asarray(visual.face_colors)[:, :3]
         if len(np.unique(face_colors, axis=0)) == 1:
-            return tex.TexturedPart(vertices, faces, tex.uniform_uvs(len(faces)), tex.solid_texture(face_colors[0]))
+            return tex.TexturedPart(
+                vertices, faces, tex.uniform_uvs(len(faces)), tex.solid_texture(face_colors[0])
+            )
         texture, uvs = tex.bake_face_colors(face_colors)
         return tex.TexturedPart(vertices, faces, uvs, texture)
     return tex.TexturedPart(vertices, faces, tex.uniform_uvs(len(faces)), tex.solid_texture([0.7, 0.7, 0.7]))
@@ -106,7 +110,7 @@ def hull_mass(vertices: np.ndarray, density: float = DEFAULT_DENSITY) -> float:
     """Mass estimate from the convex hull volume, clamped to 20 g .. 1.5 kg."""
     try:
         volume = float(trimesh.Trimesh(vertices, process=False).convex_hull.volume)
-    except Exception:  # noqa: BLE001 - degenerate hulls are caught by validation earlier
+    except Exception:
         volume = 0.0
     return float(np.clip(volume * density, 0.02, 1.5))
 
@@ -158,7 +162,7 @@ def load_mesh_file(
         raise ObjectLoadError(f"units '{units}' unknown; use one of {sorted(UNIT_SCALE)}")
     try:
         loaded = trimesh.load(path, process=False)
-    except Exception as error:  # noqa: BLE001 - trimesh raises many types for bad files
+    except Exception as error:
         raise ObjectLoadError(f"mesh file '{path.name}' could not be read: {error}") from error
     meshes = _as_single_mesh(loaded, path)
     parts = [_textured_part(m) for m in meshes if len(m.faces) > 0]
@@ -173,6 +177,9 @@ def load_mesh_file(
     merged.vertices = merged.vertices * UNIT_SCALE[units]
     check_extent(merged.vertices, path.name)
     return model_from_part(
-        merged, name=name or path.stem, source="file", recentre=recentre,
+        merged,
+        name=name or path.stem,
+        source="file",
+        recentre=recentre,
         metadata={"path": str(path), "units": units},
     )

@@ -129,7 +129,10 @@ class ObjectModel:
 
     @property
     def graspable(self) -> bool:
-        return len(self.grasps) > 0
+        """Whether the hand has enough distinct ways to hold it (a handful of edge grasps is not enough)."""
+        from objects.grasps import MIN_GRASPS_GRASPABLE
+
+        return len(self.grasps) >= MIN_GRASPS_GRASPABLE
 
     def __repr__(self) -> str:
         return (

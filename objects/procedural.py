@@ -87,10 +87,14 @@ def _shape(kind: str, rng: np.random.Generator) -> tuple[trimesh.Trimesh, np.nda
         extents = np.array([rng.uniform(0.025, 0.07), rng.uniform(0.03, 0.14), rng.uniform(0.02, 0.12)])
         return trimesh.creation.box(extents=rng.permutation(extents)), flips, ()
     if kind == "cylinder":
-        mesh = trimesh.creation.cylinder(radius=rng.uniform(0.015, 0.036), height=rng.uniform(0.03, 0.15), sections=40)
+        mesh = trimesh.creation.cylinder(
+            radius=rng.uniform(0.015, 0.036), height=rng.uniform(0.03, 0.15), sections=40
+        )
         return mesh, flips[:1], (ContinuousSymmetry((0.0, 0.0, 1.0)),)
     if kind == "capsule":
-        mesh = trimesh.creation.capsule(height=rng.uniform(0.02, 0.1), radius=rng.uniform(0.015, 0.034), count=[24, 24])
+        mesh = trimesh.creation.capsule(
+            height=rng.uniform(0.02, 0.1), radius=rng.uniform(0.015, 0.034), count=[24, 24]
+        )
         return mesh, flips[:1], (ContinuousSymmetry((0.0, 0.0, 1.0)),)
     if kind == "superquadric":
         axes = np.array([rng.uniform(0.015, 0.035), rng.uniform(0.02, 0.06), rng.uniform(0.02, 0.06)])

@@ -122,8 +122,10 @@ def _extract(entry: ShippedObject) -> dict[str, np.ndarray]:
     try:
         spec = mujoco.MjSpec.from_file(str(entry.mjcf))
         model = spec.compile()
-    except Exception as error:  # noqa: BLE001 - MuJoCo raises ValueError with its own message
-        raise ObjectLoadError(f"object '{entry.name}': MuJoCo could not compile {entry.mjcf}: {error}") from error
+    except Exception as error:
+        raise ObjectLoadError(
+            f"object '{entry.name}': MuJoCo could not compile {entry.mjcf}: {error}"
+        ) from error
     body_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "object")
     if body_id < 0:
         raise ObjectLoadError(f"object '{entry.name}': {entry.mjcf.name} has no body named 'object'")

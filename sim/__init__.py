@@ -4,8 +4,8 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported; a user's choice wins
 
-from sim.camera import CameraIntrinsics  # noqa: E402
-from sim.config import (  # noqa: E402
+from sim.camera import CameraIntrinsics
+from sim.config import (
     BinConfig,
     CameraConfig,
     DepthNoiseConfig,
@@ -13,9 +13,9 @@ from sim.config import (  # noqa: E402
     SceneConfig,
     SettleConfig,
 )
-from sim.errors import RenderError, SceneError  # noqa: E402
-from sim.observation import ObjectInstance, Observation  # noqa: E402
-from sim.scene import BinScene  # noqa: E402
+from sim.errors import RenderError, SceneError
+from sim.observation import ObjectInstance, Observation
+from sim.scene import BinScene
 
 __all__ = [
     "BinConfig",

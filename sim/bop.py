@@ -42,7 +42,12 @@ def _bbox(mask: np.ndarray) -> list[int]:
     rows, cols = np.nonzero(mask)
     if len(rows) == 0:
         return [-1, -1, -1, -1]
-    return [int(cols.min()), int(rows.min()), int(cols.max() - cols.min() + 1), int(rows.max() - rows.min() + 1)]
+    return [
+        int(cols.min()),
+        int(rows.min()),
+        int(cols.max() - cols.min() + 1),
+        int(rows.max() - rows.min() + 1),
+    ]
 
 
 def object_ids(split: str, n_procedural: int) -> dict[str, int]:
@@ -55,8 +60,12 @@ def models_info_entry(model: ObjectModel) -> dict:
     lo, size = model.bbox_min * 1000, model.bbox_size * 1000
     entry = {
         "diameter": model.diameter * 1000,
-        "min_x": lo[0], "min_y": lo[1], "min_z": lo[2],
-        "size_x": size[0], "size_y": size[1], "size_z": size[2],
+        "min_x": lo[0],
+        "min_y": lo[1],
+        "min_z": lo[2],
+        "size_x": size[0],
+        "size_y": size[1],
+        "size_z": size[2],
     }
     if len(model.symmetries_discrete):
         discrete = []
@@ -67,7 +76,8 @@ def models_info_entry(model: ObjectModel) -> dict:
         entry["symmetries_discrete"] = discrete
     if model.symmetries_continuous:
         entry["symmetries_continuous"] = [
-            {"axis": list(s.axis), "offset": [o * 1000 for o in s.offset]} for s in model.symmetries_continuous
+            {"axis": list(s.axis), "offset": [o * 1000 for o in s.offset]}
+            for s in model.symmetries_continuous
         ]
     return {k: (float(v) if isinstance(v, np.floating) else v) for k, v in entry.items()}
 
@@ -119,10 +129,18 @@ def export_dataset(
     used: dict[int, ObjectModel] = {}
     failed: list[tuple[int, str]] = []
     intr = config.camera.intrinsics
-    _write_json(root / "camera.json", {
-        "cx": intr.cx, "cy": intr.cy, "fx": intr.fx, "fy": intr.fy,
-        "width": intr.width, "height": intr.height, "depth_scale": DEPTH_SCALE,
-    })
+    _write_json(
+        root / "camera.json",
+        {
+            "cx": intr.cx,
+            "cy": intr.cy,
+            "fx": intr.fx,
+            "fy": intr.fy,
+            "width": intr.width,
+            "height": intr.height,
+            "depth_scale": DEPTH_SCALE,
+        },
+    )
     targets = []
     for scene_index in tqdm(range(n_scenes), desc="scenes", unit="scene", disable=not progress):
         try:
@@ -139,7 +157,7 @@ def export_dataset(
             _save_png(folder / "rgb" / f"{im:06d}.png", obs.rgb[..., ::-1])
             depth_units = np.round(obs.depth * 1000.0 / DEPTH_SCALE)
             _save_png(folder / "depth" / f"{im:06d}.png", np.clip(depth_units, 0, 65535).astype(np.uint16))
-            T_cam_world = np.linalg.inv(obs.T_world_cam)  # noqa: N806
+            T_cam_world = np.linalg.inv(obs.T_world_cam)
             gt, gt_info = [], []
             counts: dict[int, int] = {}
             for gt_index, instance in enumerate(scene.instances):
@@ -147,29 +165,44 @@ def export_dataset(
                 obj_id = ids[model.name]
                 used[obj_id] = model
                 counts[obj_id] = counts.get(obj_id, 0) + 1
-                T_cam_obj = T_cam_world @ instance.T_world_obj  # noqa: N806
-                gt.append({
-                    "cam_R_m2c": T_cam_obj[:3, :3].reshape(-1).tolist(),
-                    "cam_t_m2c": (T_cam_obj[:3, 3] * 1000).tolist(),
-                    "obj_id": obj_id,
-                })
+                T_cam_obj = T_cam_world @ instance.T_world_obj
+                gt.append(
+                    {
+                        "cam_R_m2c": T_cam_obj[:3, :3].reshape(-1).tolist(),
+                        "cam_t_m2c": (T_cam_obj[:3, 3] * 1000).tolist(),
+                        "obj_id": obj_id,
+                    }
+                )
                 visib = obs.mask == instance.instance_id
                 full = obs.full_masks.get(instance.instance_id, visib)
                 _save_png(folder / "mask" / f"{im:06d}_{gt_index:06d}.png", full.astype(np.uint8) * 255)
-                _save_png(folder / "mask_visib" / f"{im:06d}_{gt_index:06d}.png", visib.astype(np.uint8) * 255)
+                _save_png(
+                    folder / "mask_visib" / f"{im:06d}_{gt_index:06d}.png", visib.astype(np.uint8) * 255
+                )
                 px_all = int(full.sum())
-                gt_info.append({
-                    "bbox_obj": _bbox(full), "bbox_visib": _bbox(visib), "px_count_all": px_all,
-                    "px_count_valid": int((full & (obs.depth > 0)).sum()), "px_count_visib": int(visib.sum()),
-                    "visib_fract": float(visib.sum() / px_all) if px_all else 0.0,
-                })
+                gt_info.append(
+                    {
+                        "bbox_obj": _bbox(full),
+                        "bbox_visib": _bbox(visib),
+                        "px_count_all": px_all,
+                        "px_count_valid": int((full & (obs.depth > 0)).sum()),
+                        "px_count_visib": int(visib.sum()),
+                        "visib_fract": float(visib.sum() / px_all) if px_all else 0.0,
+                    }
+                )
             _write_json(folder / "scene_gt.json", {str(im): gt})
             _write_json(folder / "scene_gt_info.json", {str(im): gt_info})
-            _write_json(folder / "scene_camera.json", {str(im): {
-                "cam_K": obs.K.reshape(-1).tolist(), "depth_scale": DEPTH_SCALE,
-                "cam_R_w2c": T_cam_world[:3, :3].reshape(-1).tolist(),
-                "cam_t_w2c": (T_cam_world[:3, 3] * 1000).tolist(),
-            }})
+            _write_json(
+                folder / "scene_camera.json",
+                {
+                    str(im): {
+                        "cam_K": obs.K.reshape(-1).tolist(),
+                        "depth_scale": DEPTH_SCALE,
+                        "cam_R_w2c": T_cam_world[:3, :3].reshape(-1).tolist(),
+                        "cam_t_w2c": (T_cam_world[:3, 3] * 1000).tolist(),
+                    }
+                },
+            )
             targets += [
                 {"im_id": im, "inst_count": n, "obj_id": obj_id, "scene_id": scene_index}
                 for obj_id, n in sorted(counts.items())
@@ -225,7 +258,9 @@ class BopDataset:
         return self._models[obj_id]
 
     def _load_model(self, obj_id: int) -> ObjectModel:
-        model = load_mesh_file(self.model_path(obj_id), units="mm", name=self.names.get(obj_id), recentre=False)
+        model = load_mesh_file(
+            self.model_path(obj_id), units="mm", name=self.names.get(obj_id), recentre=False
+        )
         info = self.models_info.get(obj_id, {})
         discrete = []
         for flat in info.get("symmetries_discrete", []):
@@ -241,7 +276,9 @@ class BopDataset:
         return model
 
     def scene_ids(self) -> list[int]:
-        return sorted(int(p.name) for p in (self.root / self.split).iterdir() if p.is_dir() and p.name.isdigit())
+        return sorted(
+            int(p.name) for p in (self.root / self.split).iterdir() if p.is_dir() and p.name.isdigit()
+        )
 
     def _scene_json(self, scene_id: int, name: str) -> dict:
         path = self.root / self.split / f"{scene_id:06d}" / name
@@ -268,7 +305,9 @@ class BopDataset:
         infos = self._scene_json(scene_id, "scene_gt_info.json").get(str(im_id), [])
         rgb = cv2.imread(str(self._image_path(folder, "rgb", im_id)), cv2.IMREAD_COLOR)[..., ::-1].copy()
         depth_raw = cv2.imread(str(self._image_path(folder, "depth", im_id)), cv2.IMREAD_UNCHANGED)
-        depth = (depth_raw.astype(np.float32) * float(cam.get("depth_scale", 1.0)) / 1000.0).astype(np.float32)
+        depth = (depth_raw.astype(np.float32) * float(cam.get("depth_scale", 1.0)) / 1000.0).astype(
+            np.float32
+        )
         mask = np.zeros(depth.shape, dtype=np.int32)
         truths = []
         for gt_index, gt in enumerate(gts):
@@ -281,19 +320,29 @@ class BopDataset:
             pose[:3, :3] = np.asarray(gt["cam_R_m2c"], dtype=np.float64).reshape(3, 3)
             pose[:3, 3] = np.asarray(gt["cam_t_m2c"], dtype=np.float64) / 1000.0
             info = infos[gt_index] if gt_index < len(infos) else {}
-            truths.append(BopGroundTruth(
-                instance_id=instance_id, obj_id=int(gt["obj_id"]), name=self.names.get(int(gt["obj_id"]), ""),
-                T_cam_obj=pose, visib_fract=info.get("visib_fract"),
-            ))
-        T_world_cam = np.eye(4)  # noqa: N806
+            truths.append(
+                BopGroundTruth(
+                    instance_id=instance_id,
+                    obj_id=int(gt["obj_id"]),
+                    name=self.names.get(int(gt["obj_id"]), ""),
+                    T_cam_obj=pose,
+                    visib_fract=info.get("visib_fract"),
+                )
+            )
+        T_world_cam = np.eye(4)
         if "cam_R_w2c" in cam:
-            T_cam_world = np.eye(4)  # noqa: N806
+            T_cam_world = np.eye(4)
             T_cam_world[:3, :3] = np.asarray(cam["cam_R_w2c"], dtype=np.float64).reshape(3, 3)
             T_cam_world[:3, 3] = np.asarray(cam["cam_t_w2c"], dtype=np.float64) / 1000.0
-            T_world_cam = np.linalg.inv(T_cam_world)  # noqa: N806
+            T_world_cam = np.linalg.inv(T_cam_world)
         obs = Observation(
-            rgb=rgb, depth=depth, mask=mask, K=np.asarray(cam["cam_K"], dtype=np.float64).reshape(3, 3),
-            T_world_cam=T_world_cam, ids=np.unique(mask[mask > 0]),
-            names={t.instance_id: t.name for t in truths}, camera=f"bop/{scene_id}/{im_id}",
+            rgb=rgb,
+            depth=depth,
+            mask=mask,
+            K=np.asarray(cam["cam_K"], dtype=np.float64).reshape(3, 3),
+            T_world_cam=T_world_cam,
+            ids=np.unique(mask[mask > 0]),
+            names={t.instance_id: t.name for t in truths},
+            camera=f"bop/{scene_id}/{im_id}",
         )
         return obs, truths

@@ -26,7 +26,18 @@ TCP_SITE = "tcp"
 # the whole arm out of the overhead camera's view of the bin.
 HOME_QPOS = np.array([-1.5708, 0.0, 0.0, -1.57079, 0.0, 1.57079, -0.7853, 0.04, 0.04])
 HOME_CTRL = np.array([-1.5708, 0.0, 0.0, -1.57079, 0.0, 1.57079, -0.7853, 255.0])
-ARM_BODIES = ("link1", "link2", "link3", "link4", "link5", "link6", "link7", "hand", "left_finger", "right_finger")
+ARM_BODIES = (
+    "link1",
+    "link2",
+    "link3",
+    "link4",
+    "link5",
+    "link6",
+    "link7",
+    "hand",
+    "left_finger",
+    "right_finger",
+)
 TABLE_SIZE = (0.9, 0.8, 0.02)  # half extents
 TABLE_CENTER_X = 0.35
 
@@ -60,7 +71,7 @@ def overhead_camera_pose(config: SceneConfig) -> np.ndarray:
     return look_at(eye, target, image_right=np.array([1.0, 0.0, 0.0]))
 
 
-def _jitter_pose(T: np.ndarray, rng: np.random.Generator, dr: RandomizationConfig) -> np.ndarray:  # noqa: N803
+def _jitter_pose(T: np.ndarray, rng: np.random.Generator, dr: RandomizationConfig) -> np.ndarray:
     from scipy.spatial.transform import Rotation
 
     jittered = T.copy()
@@ -83,8 +94,12 @@ def _add_scenery(spec: mujoco.MjSpec, config: SceneConfig, rng: np.random.Genera
     _textured_material(spec, "table_mat", table_image, texrepeat=[4, 4])
     _textured_material(spec, "bin_mat", bin_image, texrepeat=[2, 2])
     world.add_geom(
-        name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(TABLE_SIZE),
-        pos=[TABLE_CENTER_X, 0, -TABLE_SIZE[2]], material="table_mat", group=SCENERY_GROUP,
+        name="table",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=list(TABLE_SIZE),
+        pos=[TABLE_CENTER_X, 0, -TABLE_SIZE[2]],
+        material="table_mat",
+        group=SCENERY_GROUP,
     )
     bin_cfg = config.bin
     lx, ly, lz = bin_cfg.inner_size
@@ -100,10 +115,18 @@ def _add_scenery(spec: mujoco.MjSpec, config: SceneConfig, rng: np.random.Genera
     }
     for name, (size, pos) in walls.items():
         bin_body.add_geom(
-            name=name, type=mujoco.mjtGeom.mjGEOM_BOX, size=size, pos=pos,
-            material="bin_mat", group=SCENERY_GROUP, friction=[0.6, 0.005, 0.0001],
+            name=name,
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=size,
+            pos=pos,
+            material="bin_mat",
+            group=SCENERY_GROUP,
+            friction=[0.6, 0.005, 0.0001],
         )
-    lights = [([cx - 0.3, cy - 0.4, 1.4], [0.55, 0.55, 0.55]), ([cx + 0.4, cy + 0.3, 1.2], [0.35, 0.35, 0.35])]
+    lights = [
+        ([cx - 0.3, cy - 0.4, 1.4], [0.55, 0.55, 0.55]),
+        ([cx + 0.4, cy + 0.3, 1.2], [0.35, 0.35, 0.35]),
+    ]
     for i, (pos, diffuse) in enumerate(lights):
         pos, diffuse = np.array(pos), np.array(diffuse)
         if dr is not None:
@@ -111,8 +134,12 @@ def _add_scenery(spec: mujoco.MjSpec, config: SceneConfig, rng: np.random.Genera
             diffuse = np.clip(diffuse * (1 + rng.uniform(-1, 1, 3) * dr.light_color_jitter), 0, 1)
         direction = np.array([cx, cy, 0.0]) - pos
         world.add_light(
-            name=f"light{i}", pos=pos.tolist(), dir=(direction / np.linalg.norm(direction)).tolist(),
-            diffuse=diffuse.tolist(), specular=[0.2, 0.2, 0.2], castshadow=(i == 0),
+            name=f"light{i}",
+            pos=pos.tolist(),
+            dir=(direction / np.linalg.norm(direction)).tolist(),
+            diffuse=diffuse.tolist(),
+            specular=[0.2, 0.2, 0.2],
+            castshadow=(i == 0),
             type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL if i == 1 else mujoco.mjtLightType.mjLIGHT_SPOT,
             cutoff=60,
         )
@@ -158,14 +185,26 @@ def _add_object(
     body = spec.worldbody.add_body(name=body_name, pos=[0, 0, -1.0 - index])
     body.add_freejoint(name=f"{body_name}_joint")
     body.add_geom(
-        name=f"{body_name}_visual", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"{mesh_key}_visual",
-        material=f"{mesh_key}_mat", contype=0, conaffinity=0, group=OBJECT_VISUAL_GROUP, mass=0,
+        name=f"{body_name}_visual",
+        type=mujoco.mjtGeom.mjGEOM_MESH,
+        meshname=f"{mesh_key}_visual",
+        material=f"{mesh_key}_mat",
+        contype=0,
+        conaffinity=0,
+        group=OBJECT_VISUAL_GROUP,
+        mass=0,
     )
     for k, (part, mass) in enumerate(zip(parts, masses, strict=True)):
         body.add_geom(
-            name=f"{body_name}_col{k}", type=mujoco.mjtGeom.mjGEOM_MESH, meshname=part, mass=mass,
-            group=OBJECT_COLLISION_GROUP, friction=[model.friction, 0.01, 0.0002], condim=4,
-            rgba=[0.5, 0.5, 0.5, 0.0], solref=[0.004, 1.0],
+            name=f"{body_name}_col{k}",
+            type=mujoco.mjtGeom.mjGEOM_MESH,
+            meshname=part,
+            mass=mass,
+            group=OBJECT_COLLISION_GROUP,
+            friction=[model.friction, 0.01, 0.0002],
+            condim=4,
+            rgba=[0.5, 0.5, 0.5, 0.0],
+            solref=[0.004, 1.0],
         )
     return body_name
 
@@ -187,11 +226,13 @@ def build_spec(config: SceneConfig, models: list[ObjectModel], rng: np.random.Ge
         _add_robot(spec)
     _add_scenery(spec, config, rng)
 
-    T_world_cam = overhead_camera_pose(config)  # noqa: N806
+    T_world_cam = overhead_camera_pose(config)
     if config.randomization is not None:
-        T_world_cam = _jitter_pose(T_world_cam, rng, config.randomization)  # noqa: N806
+        T_world_cam = _jitter_pose(T_world_cam, rng, config.randomization)
     spec.worldbody.add_camera(
-        name=OVERHEAD, pos=T_world_cam[:3, 3].tolist(), quat=mujoco_quat(T_world_cam).tolist(),
+        name=OVERHEAD,
+        pos=T_world_cam[:3, 3].tolist(),
+        quat=mujoco_quat(T_world_cam).tolist(),
         fovy=intr.fovy_deg,
     )
 

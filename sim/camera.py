@@ -32,7 +32,7 @@ class CameraIntrinsics:
         return (self.height - 1) / 2.0
 
     @property
-    def K(self) -> np.ndarray:  # noqa: N802 - the standard name
+    def K(self) -> np.ndarray:
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
     @property
@@ -55,7 +55,7 @@ def pose_from_mujoco(cam_xpos: np.ndarray, cam_xmat: np.ndarray) -> np.ndarray:
     return transform
 
 
-def mujoco_quat(T_world_cam: np.ndarray) -> np.ndarray:  # noqa: N803
+def mujoco_quat(T_world_cam: np.ndarray) -> np.ndarray:
     """MuJoCo camera quaternion (w, x, y, z) for an OpenCV pose."""
     from scipy.spatial.transform import Rotation
 
@@ -79,13 +79,15 @@ def look_at(eye: np.ndarray, target: np.ndarray, image_right: np.ndarray) -> np.
     return transform
 
 
-def project(points_cam: np.ndarray, K: np.ndarray) -> np.ndarray:  # noqa: N803
+def project(points_cam: np.ndarray, K: np.ndarray) -> np.ndarray:
     """Pixel coordinates (u = column, v = row) of camera-frame points."""
     uvw = points_cam @ K.T
     return uvw[:, :2] / uvw[:, 2:3]
 
 
-def backproject(depth: np.ndarray, K: np.ndarray, mask: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:  # noqa: N803
+def backproject(
+    depth: np.ndarray, K: np.ndarray, mask: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Camera-frame points of valid depth pixels (inside `mask` if given) and their (row, col) indices."""
     valid = depth > 0
     if mask is not None:

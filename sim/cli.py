@@ -18,13 +18,19 @@ def add_parsers(subparsers: argparse._SubParsersAction) -> None:
     scene.add_argument("--seed", type=int, default=0)
     scene.add_argument("--objects", type=int, default=5, help="number of objects, 1..10 (default 5)")
     scene.add_argument("--split", choices=["train", "test"], default="test")
-    scene.add_argument("--out", type=Path, default=Path("runs/scene"), help="output folder (default runs/scene)")
+    scene.add_argument(
+        "--out", type=Path, default=Path("runs/scene"), help="output folder (default runs/scene)"
+    )
     scene.add_argument("--no-noise", action="store_true", help="write clean depth (noise is on by default)")
-    scene.add_argument("--randomize", action="store_true", help="domain randomisation (lights, textures, camera)")
+    scene.add_argument(
+        "--randomize", action="store_true", help="domain randomisation (lights, textures, camera)"
+    )
     scene.set_defaults(func=run_scene)
 
     dataset = subparsers.add_parser("dataset", help="render N seeded scenes into a BOP-format dataset")
-    dataset.add_argument("--split", choices=["train", "test"], default="test", help="object split (default test)")
+    dataset.add_argument(
+        "--split", choices=["train", "test"], default="test", help="object split (default test)"
+    )
     dataset.add_argument("--scenes", type=int, default=10)
     dataset.add_argument("--seed", type=int, default=0, help="scene i uses seed + i")
     dataset.add_argument("--objects", type=int, default=5)
@@ -62,12 +68,23 @@ def run_dataset(args: argparse.Namespace) -> int:
     from sim.bop import export_dataset
 
     summary = export_dataset(
-        args.out, split=args.split, n_scenes=args.scenes, seed=args.seed, config=_config(args),
+        args.out,
+        split=args.split,
+        n_scenes=args.scenes,
+        seed=args.seed,
+        config=_config(args),
         progress=True,
     )
     for scene_index, reason in summary.failed:
         print(f"scene {scene_index} skipped: {reason}", file=sys.stderr)
-    print(json.dumps({"root": str(summary.root), "scenes": summary.scenes, "objects": summary.objects,
-                      "failed": len(summary.failed)}))
+    print(
+        json.dumps(
+            {
+                "root": str(summary.root),
+                "scenes": summary.scenes,
+                "objects": summary.objects,
+                "failed": len(summary.failed),
+            }
+        )
+    )
     return 0 if summary.scenes > 0 else 1
-

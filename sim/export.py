@@ -30,8 +30,20 @@ def colorize_depth(depth: np.ndarray) -> np.ndarray:
 def colorize_mask(mask: np.ndarray) -> np.ndarray:
     """Instance ids as distinct BGR colours (background black)."""
     palette = np.array(
-        [[0, 0, 0], [230, 25, 75], [60, 180, 75], [255, 225, 25], [0, 130, 200], [245, 130, 48],
-         [145, 30, 180], [70, 240, 240], [240, 50, 230], [210, 245, 60], [250, 190, 212]], dtype=np.uint8
+        [
+            [0, 0, 0],
+            [230, 25, 75],
+            [60, 180, 75],
+            [255, 225, 25],
+            [0, 130, 200],
+            [245, 130, 48],
+            [145, 30, 180],
+            [70, 240, 240],
+            [240, 50, 230],
+            [210, 245, 60],
+            [250, 190, 212],
+        ],
+        dtype=np.uint8,
     )
     return palette[np.mod(mask, len(palette))][..., ::-1].copy()
 

@@ -9,7 +9,7 @@ from scipy import ndimage
 from sim.config import DepthNoiseConfig
 
 
-def surface_cosines(depth: np.ndarray, K: np.ndarray) -> np.ndarray:  # noqa: N803
+def surface_cosines(depth: np.ndarray, K: np.ndarray) -> np.ndarray:
     """|cos| of the angle between each pixel's viewing ray and the surface normal, from depth gradients.
 
     With P(u, v) = z(u, v) * r(u, v), r = ((u - cx) / fx, (v - cy) / fy, 1), the tangents are
@@ -34,7 +34,7 @@ def surface_cosines(depth: np.ndarray, K: np.ndarray) -> np.ndarray:  # noqa: N8
 
 def apply_depth_noise(
     depth: np.ndarray,
-    K: np.ndarray,  # noqa: N803
+    K: np.ndarray,
     rng: np.random.Generator,
     config: DepthNoiseConfig,
 ) -> np.ndarray:

@@ -28,8 +28,19 @@ def write_textured_ply(model: ObjectModel, path: Path, scale: float = 1000.0) ->
     normals = np.repeat(model.face_normals, 3, axis=0)
     vertex = np.zeros(
         n,
-        dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("nx", "<f4"), ("ny", "<f4"), ("nz", "<f4"),
-               ("red", "u1"), ("green", "u1"), ("blue", "u1"), ("texture_u", "<f4"), ("texture_v", "<f4")],
+        dtype=[
+            ("x", "<f4"),
+            ("y", "<f4"),
+            ("z", "<f4"),
+            ("nx", "<f4"),
+            ("ny", "<f4"),
+            ("nz", "<f4"),
+            ("red", "u1"),
+            ("green", "u1"),
+            ("blue", "u1"),
+            ("texture_u", "<f4"),
+            ("texture_v", "<f4"),
+        ],
     )
     positions = model.vertices[corners] * scale
     vertex["x"], vertex["y"], vertex["z"] = positions.T
@@ -39,14 +50,24 @@ def write_textured_ply(model: ObjectModel, path: Path, scale: float = 1000.0) ->
     face = np.zeros(len(model.faces), dtype=[("n", "u1"), ("v", "<i4", (3,))])
     face["n"] = 3
     face["v"] = np.arange(n, dtype=np.int32).reshape(-1, 3)
-    header = "\n".join([
-        "ply", "format binary_little_endian 1.0", f"comment TextureFile {texture_name}",
-        f"element vertex {n}",
-        *[f"property float {p}" for p in ("x", "y", "z", "nx", "ny", "nz")],
-        *[f"property uchar {p}" for p in ("red", "green", "blue")],
-        "property float texture_u", "property float texture_v",
-        f"element face {len(model.faces)}", "property list uchar int vertex_indices", "end_header",
-    ]) + "\n"
+    header = (
+        "\n".join(
+            [
+                "ply",
+                "format binary_little_endian 1.0",
+                f"comment TextureFile {texture_name}",
+                f"element vertex {n}",
+                *[f"property float {p}" for p in ("x", "y", "z", "nx", "ny", "nz")],
+                *[f"property uchar {p}" for p in ("red", "green", "blue")],
+                "property float texture_u",
+                "property float texture_v",
+                f"element face {len(model.faces)}",
+                "property list uchar int vertex_indices",
+                "end_header",
+            ]
+        )
+        + "\n"
+    )
     with open(path, "wb") as handle:
         handle.write(header.encode("ascii"))
         handle.write(vertex.tobytes())

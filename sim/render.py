@@ -32,7 +32,7 @@ class Renderer:
             self._gl = mujoco.GLContext(width, height)
             self._gl.make_current()
             self._context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
-        except Exception as error:  # noqa: BLE001 - GL start-up fails with many exception types
+        except Exception as error:
             raise RenderError(GL_HELP.format(backend=os.environ.get("MUJOCO_GL", ""), error=error)) from error
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
         self._context.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR  # reversed Z: precise far away
@@ -44,7 +44,11 @@ class Renderer:
         self._perturb = mujoco.MjvPerturb()
 
     def _update(self, data: mujoco.MjData, camera: str | int, groups: tuple[int, ...]) -> None:
-        cam_id = camera if isinstance(camera, int) else mujoco.mj_name2id(self._model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+        cam_id = (
+            camera
+            if isinstance(camera, int)
+            else mujoco.mj_name2id(self._model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+        )
         if cam_id < 0 or cam_id >= self._model.ncam:
             raise ValueError(f"camera {camera!r} does not exist in the model")
         self._camera.fixedcamid = cam_id
@@ -57,7 +61,9 @@ class Renderer:
             self._model, data, option, self._perturb, self._camera, mujoco.mjtCatBit.mjCAT_ALL, self._scene
         )
 
-    def rgb(self, data: mujoco.MjData, camera: str | int, groups: tuple[int, ...] = DEFAULT_GROUPS) -> np.ndarray:
+    def rgb(
+        self, data: mujoco.MjData, camera: str | int, groups: tuple[int, ...] = DEFAULT_GROUPS
+    ) -> np.ndarray:
         """Shaded colour image (H, W, 3) uint8."""
         self._update(data, camera, groups)
         image = np.empty((self.height, self.width, 3), dtype=np.uint8)
@@ -80,8 +86,10 @@ class Renderer:
         finally:
             flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = 0
         colours, zbuffer = np.flipud(colours), np.flipud(zbuffer)
-        segid = colours[..., 0].astype(np.int32) | (colours[..., 1].astype(np.int32) << 8) | (
-            colours[..., 2].astype(np.int32) << 16
+        segid = (
+            colours[..., 0].astype(np.int32)
+            | (colours[..., 1].astype(np.int32) << 8)
+            | (colours[..., 2].astype(np.int32) << 16)
         )
         lookup = np.full(self._scene.ngeom + 2, -1, dtype=np.int32)
         for geom in self._scene.geoms[: self._scene.ngeom]:
@@ -112,5 +120,5 @@ class Renderer:
     def __del__(self) -> None:
         try:
             self.close()
-        except Exception:  # noqa: BLE001, S110 - interpreter shutdown
+        except Exception:
             pass

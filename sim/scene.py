@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+
 import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -47,7 +48,7 @@ class BinScene:
         built = build_spec(self.config, self.object_models, self.rng)
         try:
             self.model = built.spec.compile()
-        except Exception as error:  # noqa: BLE001 - MuJoCo's compiler raises ValueError with details
+        except Exception as error:
             raise SceneError(f"the scene did not compile ({names}): {error}") from error
         extent = self.model.stat.extent
         self.model.vis.map.znear = self.config.camera.near / extent
@@ -86,7 +87,7 @@ class BinScene:
         transform[:3, 3] = self.data.xpos[body]
         return transform
 
-    def set_object_pose(self, instance_id: int, T_world_obj: np.ndarray) -> None:  # noqa: N803
+    def set_object_pose(self, instance_id: int, T_world_obj: np.ndarray) -> None:
         adr, dof = self._qpos_adr[instance_id - 1], self._dof_adr[instance_id - 1]
         x, y, z, w = Rotation.from_matrix(T_world_obj[:3, :3]).as_quat()
         self.data.qpos[adr : adr + 7] = [*T_world_obj[:3, 3], w, x, y, z]
@@ -128,7 +129,10 @@ class BinScene:
         return linear, angular
 
     def _check_stable(self) -> None:
-        if not np.all(np.isfinite(self.data.qpos)) or self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
+        if (
+            not np.all(np.isfinite(self.data.qpos))
+            or self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
+        ):
             raise SceneError(f"the simulation went unstable while settling (seed {self.seed})")
 
     def _drop_and_settle(self) -> dict[str, int]:
@@ -154,9 +158,14 @@ class BinScene:
             escaped = [i + 1 for i in range(len(self._bodies)) if not self._in_bin(i + 1)]
             if not escaped:
                 if not at_rest:
-                    logger.warning("objects still moving after %.1f s (max %.3f m/s)", settle.max_time, linear)
+                    logger.warning(
+                        "objects still moving after %.1f s (max %.3f m/s)", settle.max_time, linear
+                    )
                 return respawns
-            tops = [(self.data.xpos[b].copy(), m.diameter / 2) for b, m in zip(self._bodies, self.object_models, strict=True)]
+            tops = [
+                (self.data.xpos[b].copy(), m.diameter / 2)
+                for b, m in zip(self._bodies, self.object_models, strict=True)
+            ]
             for instance_id in escaped:
                 model = self.object_models[instance_id - 1]
                 respawns[model.name] += 1
@@ -203,10 +212,12 @@ class BinScene:
             mujoco.mj_forward(self.model, self.data)
         return masks
 
-    def capture(self, camera: str = OVERHEAD, noise: bool | None = None, visibility: bool = True) -> Observation:
+    def capture(
+        self, camera: str = OVERHEAD, noise: bool | None = None, visibility: bool = True
+    ) -> Observation:
         """Render rgb, depth (noisy if `noise`, default: when configured) and the instance mask."""
         mujoco.mj_forward(self.model, self.data)
-        K = self.config.camera.intrinsics.K  # noqa: N806
+        K = self.config.camera.intrinsics.K
         rgb = self.renderer.rgb(self.data, camera)
         geoms, depth = self.renderer.geoms_and_depth(self.data, camera)
         mask = self._instances_of(geoms)
@@ -222,8 +233,14 @@ class BinScene:
             visible = int(np.count_nonzero(mask == instance_id))
             self.instances[instance_id - 1].visib_fract[camera] = visible / total if total else 0.0
         return Observation(
-            rgb=rgb, depth=depth, mask=mask, K=K, T_world_cam=self.camera_pose(camera), ids=ids,
-            names={inst.instance_id: inst.name for inst in self.instances}, camera=camera,
+            rgb=rgb,
+            depth=depth,
+            mask=mask,
+            K=K,
+            T_world_cam=self.camera_pose(camera),
+            ids=ids,
+            names={inst.instance_id: inst.name for inst in self.instances},
+            camera=camera,
             full_masks=silhouettes,
         )
 

@@ -29,7 +29,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"{'id':>3s}  {'object':24s} {'visible':>7s}  position (m)")
     for inst in scene.instances:
         x, y, z = inst.T_world_obj[:3, 3]
-        print(f"{inst.instance_id:3d}  {inst.name:24s} {inst.visib_fract.get('overhead', 0):7.0%}  ({x:.3f}, {y:.3f}, {z:.3f})")
+        print(
+            f"{inst.instance_id:3d}  {inst.name:24s} {inst.visib_fract.get('overhead', 0):7.0%}  ({x:.3f}, {y:.3f}, {z:.3f})"
+        )
     print(f"done in {time.perf_counter() - start:.1f} s; images in {args.out}/:")
     for name, path in paths.items():
         print(f"  {name:9s} {path}")
