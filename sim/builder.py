@@ -222,6 +222,8 @@ def build_spec(config: SceneConfig, models: list[ObjectModel], rng: np.random.Ge
     spec.visual.global_.offwidth = max(intr.width, 640)
     spec.visual.global_.offheight = max(intr.height, 480)
     spec.visual.quality.shadowsize = 2048
+    # No multisampling: it would blend segmentation id colours at object edges (and costs 30 % here).
+    spec.visual.quality.offsamples = 0
     if config.with_robot:
         _add_robot(spec)
     _add_scenery(spec, config, rng)

@@ -19,7 +19,17 @@ GL_HELP = (
     "  - or software OSMesa: apt-get install -y libosmesa6 and set MUJOCO_GL=osmesa\n"
     "  - MUJOCO_GL must be set before mujoco is first imported (import sim or objects first)."
 )
-DEFAULT_GROUPS = (0, 1, 2)  # scenery, robot/object visuals; collision geoms (3) stay hidden
+DEFAULT_GROUPS = (0, 1, 2)
+
+
+def loaded_backend() -> str:
+    """The MUJOCO_GL value mujoco saw when it was imported (it ignores later changes)."""
+    try:
+        from mujoco.rendering.classic import gl_context
+
+        return str(getattr(gl_context, "_MUJOCO_GL", os.environ.get("MUJOCO_GL", "")))
+    except ImportError:
+        return os.environ.get("MUJOCO_GL", "")  # scenery, robot/object visuals; collision geoms (3) stay hidden
 
 
 class Renderer:
@@ -33,7 +43,7 @@ class Renderer:
             self._gl.make_current()
             self._context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
         except Exception as error:
-            raise RenderError(GL_HELP.format(backend=os.environ.get("MUJOCO_GL", ""), error=error)) from error
+            raise RenderError(GL_HELP.format(backend=loaded_backend(), error=error)) from error
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
         self._context.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR  # reversed Z: precise far away
         self._scene = mujoco.MjvScene(model, maxgeom=2000)

@@ -226,7 +226,8 @@ class BinScene:
             noise = noise_config is not None
         if noise:
             depth = apply_depth_noise(depth, K, self.rng, noise_config or DepthNoiseConfig())
-        ids = np.unique(mask[mask > 0])
+        counts = np.bincount(mask.ravel(), minlength=len(self.instances) + 1)
+        ids = np.nonzero(counts[1:])[0] + 1
         silhouettes = self.full_silhouettes(camera) if visibility else {}
         for instance_id, silhouette in silhouettes.items():
             total = int(np.count_nonzero(silhouette))
