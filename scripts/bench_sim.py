@@ -17,9 +17,9 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=3)
     args = parser.parse_args()
 
-    from sim import BinScene, SceneConfig  # before mujoco: sim selects the headless GL backend
-
     import mujoco
+
+    from sim import BinScene, SceneConfig  # before mujoco: sim selects the headless GL backend
 
     config = SceneConfig(num_objects=args.objects, split="test")
     BinScene(config, seed=0).close()  # warm the object caches

@@ -38,10 +38,10 @@ def test_overhead_camera_looks_down_with_image_x_along_world_x(clean_obs):
 
 def test_ground_truth_projects_into_the_rendered_mask_and_depth(clean_scene, clean_obs):
     obs = clean_obs
-    T_cam_world = np.linalg.inv(obs.T_world_cam)  # noqa: N806
+    T_cam_world = np.linalg.inv(obs.T_world_cam)
     for instance, model in zip(clean_scene.instances, clean_scene.object_models, strict=True):
         sample = model.sample_surface(4000, np.random.default_rng(0))
-        T_cam_obj = T_cam_world @ instance.T_world_obj  # noqa: N806
+        T_cam_obj = T_cam_world @ instance.T_world_obj
         points = sample.points @ T_cam_obj[:3, :3].T + T_cam_obj[:3, 3]
         normals = sample.normals @ T_cam_obj[:3, :3].T
         facing = np.sum(normals * points, axis=1) < -0.3 * np.linalg.norm(points, axis=1)
@@ -60,7 +60,7 @@ def test_ground_truth_projects_into_the_rendered_mask_and_depth(clean_scene, cle
 
 
 def test_backprojection_inverts_projection():
-    K = CameraIntrinsics().K  # noqa: N806
+    K = CameraIntrinsics().K
     depth = np.zeros((480, 640), np.float32)
     depth[100, 200] = 0.7
     depth[300, 500] = 0.5

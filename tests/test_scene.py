@@ -93,7 +93,7 @@ def test_an_object_that_cannot_stay_in_the_bin_is_named():
     tiny = BinConfig(inner_size=(0.03, 0.03, 0.02))
     config = SceneConfig(object_names=("ketchup",), bin=tiny, with_robot=False)
     config = replace(config, settle=replace(config.settle, max_respawns=1, max_time=1.0))
-    with pytest.raises(SceneError, match="object 'ketchup' .* could not be placed in the bin"):
+    with pytest.raises(SceneError, match=r"object 'ketchup' .* could not be placed in the bin"):
         BinScene(config, seed=0)
 
 
