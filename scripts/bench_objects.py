@@ -14,7 +14,9 @@ import time
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--objects", default="ketchup,milk,tomato_sauce,black_bowl,proc-4")
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
@@ -38,8 +40,12 @@ def main() -> None:
             warm.append(time.perf_counter() - start)
         cold_all.append(cold)
         warm_all.append(statistics.median(warm))
-        print(f"{name:16s} {len(model.faces):7d} {len(parts):5d} {len(grasps):6d} {cold:7.2f} {statistics.median(warm):8.3f}")
-    print(f"max cold load {max(cold_all):.2f} s (target < 5 s); max cached load {max(warm_all):.3f} s (target < 0.2 s)")
+        print(
+            f"{name:16s} {len(model.faces):7d} {len(parts):5d} {len(grasps):6d} {cold:7.2f} {statistics.median(warm):8.3f}"
+        )
+    print(
+        f"max cold load {max(cold_all):.2f} s (target < 5 s); max cached load {max(warm_all):.3f} s (target < 0.2 s)"
+    )
 
 
 if __name__ == "__main__":

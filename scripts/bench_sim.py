@@ -12,7 +12,9 @@ import time
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--objects", type=int, default=6)
     parser.add_argument("--seeds", type=int, default=3)
     args = parser.parse_args()
@@ -42,8 +44,12 @@ def main() -> None:
         physics.append((time.perf_counter() - start) / (steps * scene.model.opt.timestep))
         scene.close()
     print(f"build + settle, {args.objects} objects: median {statistics.median(builds):.2f} s (target < 3 s)")
-    print(f"capture rgb + depth + mask 640x480, with noise: median {statistics.median(captures) * 1000:.0f} ms")
-    print(f"capture without noise: median {statistics.median(clean_captures) * 1000:.0f} ms (target < 200 ms)")
+    print(
+        f"capture rgb + depth + mask 640x480, with noise: median {statistics.median(captures) * 1000:.0f} ms"
+    )
+    print(
+        f"capture without noise: median {statistics.median(clean_captures) * 1000:.0f} ms (target < 200 ms)"
+    )
     print(f"physics with the arm: {statistics.median(physics):.3f} s wall per s simulated")
 
 

@@ -29,7 +29,9 @@ def loaded_backend() -> str:
 
         return str(getattr(gl_context, "_MUJOCO_GL", os.environ.get("MUJOCO_GL", "")))
     except ImportError:
-        return os.environ.get("MUJOCO_GL", "")  # scenery, robot/object visuals; collision geoms (3) stay hidden
+        return os.environ.get(
+            "MUJOCO_GL", ""
+        )  # scenery, robot/object visuals; collision geoms (3) stay hidden
 
 
 class Renderer:
