@@ -21,6 +21,10 @@ SCENERY_GROUP = 0
 OBJECT_VISUAL_GROUP = 2
 OBJECT_COLLISION_GROUP = 3
 OVERHEAD = "overhead"
+HAND_CAMERA = "hand"
+# Hand camera: on the hand's flange side, looking along the hand's +z (MuJoCo cameras look along -z).
+HAND_CAMERA_POS = (0.06, 0.0, 0.03)
+HAND_CAMERA_QUAT = (0.0, 1.0, 0.0, 0.0)
 TCP_SITE = "tcp"
 # Panda "observe" pose: the Menagerie home keyframe turned -90 deg about joint 1, fingers open. It keeps
 # the whole arm out of the overhead camera's view of the bin.
@@ -226,6 +230,10 @@ def build_spec(config: SceneConfig, models: list[ObjectModel], rng: np.random.Ge
     spec.visual.quality.offsamples = 0
     if config.with_robot:
         _add_robot(spec)
+        if config.hand_camera:
+            spec.body("hand").add_camera(
+                name=HAND_CAMERA, pos=list(HAND_CAMERA_POS), quat=list(HAND_CAMERA_QUAT), fovy=intr.fovy_deg
+            )
     _add_scenery(spec, config, rng)
 
     T_world_cam = overhead_camera_pose(config)

@@ -66,3 +66,18 @@ def test_backprojection_inverts_projection():
     depth[300, 500] = 0.5
     points, pixels = backproject(depth, K)
     np.testing.assert_allclose(project(points, K), pixels[:, ::-1], atol=1e-9)
+
+
+def test_optional_hand_camera_looks_along_the_approach():
+    from dataclasses import replace
+
+    from sim import BinScene, SceneConfig
+
+    config = replace(SceneConfig(num_objects=2, depth_noise=None), hand_camera=True)
+    with BinScene(config, seed=1) as scene:
+        obs = scene.capture(camera="hand")
+        hand = scene.data.body("hand")
+        approach = hand.xmat.reshape(3, 3)[:, 2]
+        np.testing.assert_allclose(obs.T_world_cam[:3, 2], approach, atol=1e-9)
+        assert obs.camera == "hand" and obs.depth.shape == (480, 640)
+        assert all("hand" in inst.visib_fract for inst in scene.instances)
