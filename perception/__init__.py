@@ -1,0 +1,19 @@
+"""Pose estimation: the estimator interface and registry, point-cloud helpers, BOP metrics, baselines."""
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported; a user's choice wins
+
+from perception.estimator import EstimatorError, PoseEstimator, available, create, register
+from perception.types import Observation, PoseEstimate, Target
+
+__all__ = [
+    "EstimatorError",
+    "Observation",
+    "PoseEstimate",
+    "PoseEstimator",
+    "Target",
+    "available",
+    "create",
+    "register",
+]

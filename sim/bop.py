@@ -159,12 +159,13 @@ def export_dataset(
             _save_png(folder / "depth" / f"{im:06d}.png", np.clip(depth_units, 0, 65535).astype(np.uint16))
             T_cam_world = np.linalg.inv(obs.T_world_cam)
             gt, gt_info = [], []
-            counts: dict[int, int] = {}
+            counts: dict[int, int] = {}  # BOP19 targets: instances at least 10 % visible
             for gt_index, instance in enumerate(scene.instances):
                 model = scene.object_models[gt_index]
                 obj_id = ids[model.name]
                 used[obj_id] = model
-                counts[obj_id] = counts.get(obj_id, 0) + 1
+                if instance.visib_fract.get(obs.camera, 0.0) >= 0.1:
+                    counts[obj_id] = counts.get(obj_id, 0) + 1
                 T_cam_obj = T_cam_world @ instance.T_world_obj
                 gt.append(
                     {

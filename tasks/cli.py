@@ -10,6 +10,7 @@ from collections.abc import Sequence
 
 def build_parser() -> argparse.ArgumentParser:
     from objects import cli as objects_cli
+    from perception import cli as perception_cli
     from sim import cli as sim_cli
     from tasks import demo
 
@@ -21,6 +22,7 @@ def build_parser() -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     objects_cli.add_parser(subparsers)
     sim_cli.add_parsers(subparsers)
+    perception_cli.add_parsers(subparsers)
     demo.add_parser(subparsers)
     return parser
 

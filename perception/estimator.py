@@ -1,0 +1,87 @@
+"""The estimator protocol, the registry of named estimators, and loading a user's estimator by path."""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from typing import Any, Protocol, runtime_checkable
+
+from perception.types import Observation, PoseEstimate, Target
+
+
+@runtime_checkable
+class PoseEstimator(Protocol):
+    """Anything with a `name` and `estimate(obs, target) -> PoseEstimate | None`.
+
+    Return None when no pose can be given (the target counts as not estimated). Set the class attribute
+    `uses_ground_truth = True` only for oracles: they alone receive `target.T_cam_obj_true`.
+    """
+
+    name: str
+
+    def estimate(self, obs: Observation, target: Target) -> PoseEstimate | None: ...
+
+
+class EstimatorError(ValueError):
+    """An estimator name or import path that does not give a usable estimator."""
+
+
+_REGISTRY: dict[str, Callable[..., PoseEstimator]] = {}
+
+
+def register(name: str, factory: Callable[..., PoseEstimator]) -> None:
+    """Make `create(name, **options)` build an estimator with `factory(**options)`."""
+    _REGISTRY[name] = factory
+
+
+def available() -> list[str]:
+    _load_builtins()
+    return sorted(_REGISTRY)
+
+
+def _load_builtins() -> None:
+    # Importing the modules registers them; kept lazy so `import perception` stays light.
+    import perception.baselines  # noqa: F401
+
+
+def _from_import_path(path: str, options: dict[str, Any]) -> PoseEstimator:
+    module_name, _, attribute = path.partition(":")
+    if not module_name or not attribute:
+        raise EstimatorError(f"estimator path '{path}' must look like 'package.module:ClassOrFactory'")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as error:
+        raise EstimatorError(
+            f"estimator path '{path}': cannot import module '{module_name}': {error}"
+        ) from error
+    try:
+        factory = getattr(module, attribute)
+    except AttributeError as error:
+        raise EstimatorError(
+            f"estimator path '{path}': module '{module_name}' has no '{attribute}'"
+        ) from error
+    try:
+        estimator = factory(**options) if callable(factory) else factory
+    except TypeError as error:
+        raise EstimatorError(f"estimator path '{path}': could not construct it: {error}") from error
+    return estimator
+
+
+def create(name: str, **options: Any) -> PoseEstimator:
+    """A registered estimator by name, or a user's one by import path `package.module:Class`."""
+    _load_builtins()
+    if ":" in name:
+        estimator = _from_import_path(name, options)
+    elif name in _REGISTRY:
+        estimator = _REGISTRY[name](**options)
+    else:
+        raise EstimatorError(
+            f"unknown estimator '{name}'; registered: {', '.join(sorted(_REGISTRY))}; "
+            "or give an import path 'package.module:Class'"
+        )
+    if not isinstance(estimator, PoseEstimator) or not isinstance(getattr(estimator, "name", None), str):
+        raise EstimatorError(
+            f"'{name}' gave a {type(estimator).__name__}, which does not fit the estimator protocol: it needs "
+            "a str attribute `name` and a method `estimate(obs, target) -> PoseEstimate | None`"
+        )
+    return estimator

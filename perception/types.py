@@ -1,0 +1,40 @@
+"""What an estimator receives and returns."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from objects.model import ObjectModel
+from sim.observation import Observation
+
+__all__ = ["Observation", "PoseEstimate", "Target"]
+
+
+@dataclass
+class Target:
+    """One object to estimate: its instance mask in the observation and its CAD model.
+
+    `T_cam_obj_true` is filled only for estimators that declare `uses_ground_truth = True` (the oracles);
+    every other estimator sees None.
+    """
+
+    instance_id: int
+    mask: np.ndarray  # (H, W) bool
+    model: ObjectModel
+    obj_id: int | None = None
+    T_cam_obj_true: np.ndarray | None = None
+
+
+@dataclass
+class PoseEstimate:
+    """An estimated pose of the target in the camera frame, best hypothesis first."""
+
+    T_cam_obj: np.ndarray  # (4, 4)
+    score: float = 1.0
+    runtime: float = 0.0  # seconds, filled by the caller if the estimator leaves it at 0
+    hypotheses: list[tuple[np.ndarray, float]] = field(default_factory=list)  # (pose, score), ranked
+
+    def is_finite(self) -> bool:
+        return bool(np.all(np.isfinite(self.T_cam_obj)) and np.isfinite(self.score))
