@@ -41,7 +41,8 @@ def available() -> list[str]:
 
 def _load_builtins() -> None:
     # Importing the modules registers them; kept lazy so `import perception` stays light.
-    import perception.baselines  # noqa: F401
+    import perception.baselines
+    import perception.matchu.estimator  # noqa: F401
 
 
 def _from_import_path(path: str, options: dict[str, Any]) -> PoseEstimator:

@@ -11,6 +11,7 @@ from collections.abc import Sequence
 def build_parser() -> argparse.ArgumentParser:
     from objects import cli as objects_cli
     from perception import cli as perception_cli
+    from perception.matchu import cli as matchu_cli
     from sim import cli as sim_cli
     from tasks import demo
 
@@ -23,6 +24,7 @@ def build_parser() -> argparse.ArgumentParser:
     objects_cli.add_parser(subparsers)
     sim_cli.add_parsers(subparsers)
     perception_cli.add_parsers(subparsers)
+    matchu_cli.add_parser(subparsers)
     demo.add_parser(subparsers)
     return parser
 

@@ -1,0 +1,46 @@
+"""Saving and loading MatchU weights with the configuration they were trained with."""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from pathlib import Path
+
+import torch
+
+from perception.matchu.inputs import InputConfig
+from perception.matchu.network import MatchUNet, NetworkConfig
+
+SHIPPED_CHECKPOINT = Path(__file__).with_name("checkpoints") / "matchu.pt"
+
+
+class CheckpointError(FileNotFoundError):
+    """No usable MatchU checkpoint."""
+
+
+def save_weights(path: Path, net: MatchUNet, inputs: InputConfig, meta: dict) -> Path:
+    """Weights only (no optimiser): the file that ships."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    state = {k: v.detach().to(torch.float32).cpu() for k, v in net.state_dict().items()}
+    torch.save(
+        {"network": asdict(net.config), "inputs": asdict(inputs), "state_dict": state, "meta": meta}, tmp
+    )
+    tmp.replace(path)
+    return path
+
+
+def load_weights(path: str | Path | None = None, device: str = "cpu") -> tuple[MatchUNet, InputConfig, dict]:
+    path = Path(path) if path is not None else SHIPPED_CHECKPOINT
+    if not path.exists():
+        raise CheckpointError(
+            f"no MatchU checkpoint at {path}; train one with `binpick train --config "
+            "perception/matchu/configs/cpu.json --out runs/matchu` or pass checkpoint=PATH"
+        )
+    data = torch.load(path, map_location=device, weights_only=False)
+    network_config = NetworkConfig(
+        **{k: tuple(v) if isinstance(v, list) else v for k, v in data["network"].items()}
+    )
+    net = MatchUNet(network_config)
+    net.load_state_dict(data["state_dict"])
+    net.eval()
+    return net.to(device), InputConfig(**data["inputs"]), data.get("meta", {})

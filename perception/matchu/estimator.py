@@ -1,0 +1,104 @@
+"""The `matchu`, `matchu-fast` and `matchu-accurate` estimators."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+
+import numpy as np
+import torch
+
+from perception.baselines.common import refine_icp
+from perception.estimator import register
+from perception.matchu.batch import collate
+from perception.matchu.checkpoint import load_weights
+from perception.matchu.inputs import model_cloud, prepare_inputs
+from perception.matchu.pose import PoseConfig, correspondences, hypotheses, verify
+from perception.pointcloud import Cloud
+from perception.types import Observation, PoseEstimate, Target
+
+PRESETS = {
+    "matchu": PoseConfig(hypotheses=20, icp=True),
+    "matchu-fast": PoseConfig(hypotheses=1, icp=False),
+    "matchu-accurate": PoseConfig(hypotheses=64, icp=True),
+}
+
+
+class MatchUEstimator:
+    """MatchU: network correspondences, hypotheses by RANSAC, 3D + RGB verification, optional ICP.
+
+    Options override the preset: hypotheses, icp, kappa, ransac_iterations, rgb (False masks the colour
+    input: the fusion ablation), checkpoint (path), seed.
+    """
+
+    def __init__(
+        self,
+        preset: str = "matchu",
+        checkpoint: str | None = None,
+        rgb: bool = True,
+        seed: int = 0,
+        **overrides: object,
+    ) -> None:
+        self.pose_config = replace(PRESETS[preset], **overrides)  # type: ignore[arg-type]
+        self.net, self.input_config, self.meta = load_weights(checkpoint)
+        self.rgb = bool(rgb)
+        self.seed = int(seed)
+        suffix = "" if self.rgb else "-no-rgb"
+        custom = (
+            "" if not overrides else "(" + ",".join(f"{k}={v}" for k, v in sorted(overrides.items())) + ")"
+        )
+        self.name = f"{preset}{suffix}{custom}"
+        self._model_clouds: dict[str, Cloud] = {}
+
+    def _model_points(self, target: Target) -> Cloud:
+        key = target.model.mesh_hash
+        if key not in self._model_clouds:
+            rng = np.random.default_rng([self.seed, 7])
+            self._model_clouds[key] = model_cloud(target.model, self.input_config.n_points * 2, rng)
+        return self._model_clouds[key]
+
+    def estimate(self, obs: Observation, target: Target) -> PoseEstimate | None:
+        start = time.perf_counter()
+        rng = np.random.default_rng([self.seed, target.instance_id])
+        inputs = prepare_inputs(
+            obs, target.mask, target.model, self.input_config, rng, self._model_points(target)
+        )
+        if inputs is None:
+            return None
+        with torch.no_grad():
+            batch = collate([inputs], rgb=self.rgb)
+            outputs = self.net(batch)
+            model_idx, scene_idx, weights = correspondences(
+                outputs,
+                batch,
+                self.net.dustbin,
+                self.pose_config.kappa,
+                self.input_config.k_fine,
+                self.pose_config.min_confidence,
+            )
+        if len(model_idx) < 3:
+            return None
+        model_pts = inputs.model.points[model_idx]
+        scene_pts = inputs.scene.points[scene_idx]
+        poses = hypotheses(model_pts, scene_pts, weights, inputs.diameter, self.pose_config, rng)
+        if len(poses) == 1:
+            scored = [(poses[0], verify(poses[0], inputs, obs, target.mask, self.pose_config))]
+        else:
+            scored = sorted(
+                ((p, verify(p, inputs, obs, target.mask, self.pose_config)) for p in poses),
+                key=lambda h: -h[1],
+            )
+        best, score = scored[0]
+        if self.pose_config.icp:
+            model_cloud_ = Cloud(inputs.model.points, inputs.model.normals)
+            refined, _, _ = refine_icp(model_cloud_, inputs.scene_full, best, inputs.diameter * 0.05)
+            refined_score = verify(refined, inputs, obs, target.mask, self.pose_config)
+            if refined_score >= score:
+                best, score = refined, refined_score
+        return PoseEstimate(
+            T_cam_obj=best, score=float(score), runtime=time.perf_counter() - start, hypotheses=scored
+        )
+
+
+for _preset in PRESETS:
+    register(_preset, lambda _p=_preset, **options: MatchUEstimator(preset=_p, **options))

@@ -1,0 +1,216 @@
+"""MatchU training targets and losses: overlap-weighted circle losses for P'-Q', the Bridged
+Coarse-level Matching terms K'-Q' and K'-P', and the negative log-likelihood of Sinkhorn fine matching.
+
+Clouds are in diameter-normalised units; the radii below are fractions of the object diameter.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from perception.matchu.network import gather
+from perception.matchu.sinkhorn import log_sinkhorn_dustbin
+
+
+@dataclass(frozen=True)
+class LossConfig:
+    positive_radius: float = 0.1  # superpoints closer than this under the true pose match
+    negative_radius: float = 0.2  # ... and farther than this do not
+    fine_radius: float = 0.04  # fine points closer than this (mutual nearest) match
+    visible_radius: float = 0.05  # a model superpoint is visible if an observed point is this close
+    fine_pairs: int = 32  # coarse pairs per sample trained with the fine loss
+    lambda_bridge: float = 0.3  # paper weight of the bridged coarse loss
+    lambda_fine: float = 0.5  # paper weight of the fine matching loss
+    log_scale: float = 24.0
+    positive_margin: float = 0.1
+    negative_margin: float = 1.4
+    sinkhorn_iterations: int = 20
+
+
+def circle_loss(
+    features_a: torch.Tensor,
+    features_b: torch.Tensor,
+    positive: torch.Tensor,
+    negative: torch.Tensor,
+    weight: torch.Tensor,
+    config: LossConfig,
+) -> torch.Tensor:
+    """Circle loss (as in GeoTransformer) over rows and columns that have at least one positive."""
+    distances = torch.sqrt(torch.clamp(2 - 2 * features_a @ features_b.transpose(-1, -2), min=1e-8))
+    pos_w = torch.relu(distances - 1e5 * (~positive) - config.positive_margin).detach() * weight
+    neg_w = torch.relu(config.negative_margin - (distances + 1e5 * (~negative))).detach()
+    pos_term = config.log_scale * (distances - config.positive_margin) * pos_w
+    neg_term = config.log_scale * (config.negative_margin - distances) * neg_w
+    losses = []
+    for dim in (-1, -2):
+        has_pos = positive.any(dim=dim) & negative.any(dim=dim)
+        if has_pos.any():
+            row = (
+                torch.nn.functional.softplus(
+                    torch.logsumexp(pos_term.masked_fill(~positive, -1e9), dim=dim)
+                    + torch.logsumexp(neg_term.masked_fill(~negative, -1e9), dim=dim)
+                )
+                / config.log_scale
+            )
+            losses.append(row[has_pos].mean())
+    if not losses:
+        return features_a.sum() * 0
+    return sum(losses) / len(losses)
+
+
+def transform(T: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
+    return points @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3]
+
+
+def project(K: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
+    uvw = points @ K.transpose(1, 2)
+    return uvw[..., :2] / uvw[..., 2:3].clamp_min(1e-6)
+
+
+@dataclass
+class Targets:
+    """Ground truth derived from the true pose for one batch."""
+
+    coarse_positive: torch.Tensor  # (B, M, M)
+    coarse_negative: torch.Tensor
+    coarse_weight: torch.Tensor
+    q_pixel: torch.Tensor  # (B, M, P) positives of Q' superpoints among superpixels
+    q_pixel_negative: torch.Tensor
+    p_pixel: torch.Tensor
+    p_pixel_negative: torch.Tensor
+
+
+def _pixel_targets(
+    uv: torch.Tensor, valid: torch.Tensor, grid: int, cell: float
+) -> tuple[torch.Tensor, torch.Tensor]:
+    cells = torch.floor(uv / cell).long()
+    inside = valid & (cells >= 0).all(-1) & (cells < grid).all(-1)
+    index = cells[..., 1].clamp(0, grid - 1) * grid + cells[..., 0].clamp(0, grid - 1)
+    rows = torch.arange(grid, device=uv.device)
+    cy, cx = torch.meshgrid(rows, rows, indexing="ij")
+    centres = torch.stack([cx.reshape(-1), cy.reshape(-1)], -1).float()  # (P, 2) cell coordinates
+    cell_distance = (cells.unsqueeze(-2).float() - centres).abs().amax(-1)  # (B, M, P) Chebyshev distance
+    positive = (cell_distance == 0) & inside.unsqueeze(-1)
+    negative = (cell_distance > 1) & inside.unsqueeze(-1)
+    del index
+    return positive, negative
+
+
+def build_targets(batch: dict, config: LossConfig, grid: int, crop_size: int) -> Targets:
+    model, scene, T = batch["model"], batch["scene"], batch["T"]
+    p_centres = transform(T, gather(model["points"], model["superpoints"]))
+    q_centres = gather(scene["points"], scene["superpoints"])
+    distance = torch.cdist(p_centres, q_centres)
+    positive = distance < config.positive_radius
+    weight = torch.clamp(1 - distance / config.positive_radius, min=0.1)
+    visible = torch.cdist(p_centres, scene["points"]).amin(-1) < config.visible_radius
+    cell = crop_size / grid
+    q_pos, q_neg = _pixel_targets(project(batch["crop_K"], q_centres), torch.ones_like(visible), grid, cell)
+    p_pos, p_neg = _pixel_targets(project(batch["crop_K"], p_centres), visible, grid, cell)
+    return Targets(positive, distance > config.negative_radius, weight, q_pos, q_neg, p_pos, p_neg)
+
+
+def fine_patches(outputs: dict, batch: dict, pairs: torch.Tensor, k_fine: int) -> tuple[torch.Tensor, ...]:
+    """Fine features and points of the patches of coarse pairs (b, i, j): (n, k, d) and (n, k, 3)."""
+    model, scene = batch["model"], batch["scene"]
+    b, i, j = pairs.unbind(-1)
+    p_index = model["patches"][b, i, :k_fine]
+    q_index = scene["patches"][b, j, :k_fine]
+    p_feat = outputs["p_fine"][b.unsqueeze(-1), p_index]
+    q_feat = outputs["q_fine"][b.unsqueeze(-1), q_index]
+    p_pts = model["points"][b.unsqueeze(-1), p_index]
+    q_pts = scene["points"][b.unsqueeze(-1), q_index]
+    return p_feat, q_feat, p_pts, q_pts, p_index, q_index
+
+
+def fine_scores(p_feat: torch.Tensor, q_feat: torch.Tensor) -> torch.Tensor:
+    return p_feat @ q_feat.transpose(-1, -2) / p_feat.shape[-1] ** 0.5
+
+
+def fine_loss(
+    outputs: dict, batch: dict, targets: Targets, config: LossConfig, k_fine: int, dustbin: torch.Tensor
+):
+    """Sinkhorn NLL on ground-truth patch pairs; also returns the inlier ratio of its argmax matches."""
+    weight = targets.coarse_weight * targets.coarse_positive
+    pairs = []
+    for b in range(weight.shape[0]):
+        flat = weight[b].flatten()
+        count = int(min(config.fine_pairs, int((flat > 0).sum())))
+        if count == 0:
+            continue
+        top = torch.topk(flat, count).indices
+        m = weight.shape[-1]
+        pairs.append(torch.stack([torch.full_like(top, b), top // m, top % m], -1))
+    if not pairs:
+        zero = outputs["p_fine"].sum() * 0
+        return zero, torch.tensor(0.0)
+    pairs_t = torch.cat(pairs)
+    p_feat, q_feat, p_pts, q_pts, _, _ = fine_patches(outputs, batch, pairs_t, k_fine)
+    T = batch["T"][pairs_t[:, 0]]
+    p_cam = transform(T, p_pts)
+    distance = torch.cdist(p_cam, q_pts)  # (n, k, k)
+    nearest_q = distance.argmin(-1)
+    nearest_p = distance.argmin(-2)
+    rows = torch.arange(k_fine, device=distance.device)
+    mutual = nearest_p.gather(1, nearest_q) == rows
+    close = distance.gather(2, nearest_q.unsqueeze(-1)).squeeze(-1) < config.fine_radius
+    matched = mutual & close  # (n, k) rows of P with a partner
+    log_assign = log_sinkhorn_dustbin(fine_scores(p_feat, q_feat), dustbin, config.sinkhorn_iterations)
+    gt = torch.zeros_like(log_assign, dtype=torch.bool)
+    n_idx, r_idx = torch.nonzero(matched, as_tuple=True)
+    gt[n_idx, r_idx, nearest_q[n_idx, r_idx]] = True
+    gt[:, :k_fine, k_fine] = ~matched
+    col_matched = gt[:, :k_fine, :k_fine].any(1)
+    gt[:, k_fine, :k_fine] = ~col_matched
+    loss = -(log_assign[gt]).mean()
+    prediction = log_assign[:, :k_fine, :k_fine].argmax(-1)
+    predicted_distance = distance.gather(2, prediction.unsqueeze(-1)).squeeze(-1)
+    confident = log_assign[:, :k_fine, :k_fine].max(-1).values.exp() > 0.2
+    inlier_ratio = (
+        (predicted_distance[confident] < config.fine_radius * 1.5).float().mean()
+        if confident.any()
+        else torch.tensor(0.0)
+    )
+    return loss, inlier_ratio.detach()
+
+
+def matchu_loss(
+    outputs: dict, batch: dict, config: LossConfig, k_fine: int, dustbin: torch.Tensor
+) -> dict[str, torch.Tensor]:
+    grid = round(outputs["pixels"].shape[1] ** 0.5)
+    targets = build_targets(batch, config, grid, batch["crop"].shape[-1])
+    coarse = circle_loss(
+        outputs["p_coarse"],
+        outputs["q_coarse"],
+        targets.coarse_positive,
+        targets.coarse_negative,
+        targets.coarse_weight,
+        config,
+    )
+    bridge_q = circle_loss(
+        outputs["q_coarse"],
+        outputs["pixels"],
+        targets.q_pixel,
+        targets.q_pixel_negative,
+        torch.ones_like(targets.q_pixel, dtype=torch.float32),
+        config,
+    )
+    bridge_p = circle_loss(
+        outputs["p_coarse"],
+        outputs["pixels"],
+        targets.p_pixel,
+        targets.p_pixel_negative,
+        torch.ones_like(targets.p_pixel, dtype=torch.float32),
+        config,
+    )
+    fine, inlier_ratio = fine_loss(outputs, batch, targets, config, k_fine, dustbin)
+    total = coarse + config.lambda_bridge * (bridge_q + bridge_p) + config.lambda_fine * fine
+    return {
+        "loss": total,
+        "coarse": coarse.detach(),
+        "bridge": (bridge_q + bridge_p).detach(),
+        "fine": fine.detach(),
+        "inlier_ratio": inlier_ratio,
+    }

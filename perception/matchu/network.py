@@ -1,0 +1,316 @@
+"""The MatchU network: Fuse-Describe-Match, sized for a CPU.
+
+- 3D encoder (RoITr-style, rotation invariant): per-point MLP over point pair features with the k nearest
+  neighbours, then local attention from each superpoint over its patch with PPF positional terms.
+- 2D encoder: a small ResNet-FPN to 1/8 resolution with 2D sine positional encoding.
+- Latent Fusion Attention Module: a 3D-to-2D block (global transformer over P' and Q', then the
+  superpixels K' attend to Q' and to P') and a 2D-to-3D block (P' and Q' attend to K', then a global
+  transformer mixes P' and Q'). Fusion attention is linear (elu + 1); the global transformer's
+  self-attention carries a rotation-invariant bias from superpoint distances.
+- Decoder: fine point features from the point level and their superpoint (point-to-node grouping).
+Only distances, angles and colours enter the 3D branch, so descriptors are invariant to rigid motions.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    d_point: int = 64
+    d_model: int = 128
+    d_fine: int = 64
+    heads: int = 4
+    local_layers: int = 2
+    image_channels: tuple[int, int, int] = (32, 64, 128)
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def gather(features: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+    """features (B, N, C), index (B, ...) -> (B, ..., C)."""
+    batch = features.shape[0]
+    flat = index.reshape(batch, -1)
+    out = torch.gather(features, 1, flat.unsqueeze(-1).expand(-1, -1, features.shape[-1]))
+    return out.reshape(*index.shape, features.shape[-1])
+
+
+def point_pair_features(
+    p_ref: torch.Tensor, n_ref: torch.Tensor, p_nb: torch.Tensor, n_nb: torch.Tensor, radius: float
+) -> torch.Tensor:
+    """PPF (|d| / radius, cos(n1, d), cos(n2, d), cos(n1, n2)) of references (B, M, 3) against
+    neighbours (B, M, K, 3); `radius` brings the distance term to order one."""
+    d = p_nb - p_ref.unsqueeze(2)
+    length = d.norm(dim=-1, keepdim=True) / radius
+    unit = d / length.clamp_min(1e-8)
+    n1 = n_ref.unsqueeze(2).expand_as(n_nb)
+    return torch.cat(
+        [
+            length,
+            (n1 * unit).sum(-1, keepdim=True),
+            (n_nb * unit).sum(-1, keepdim=True),
+            (n1 * n_nb).sum(-1, keepdim=True),
+        ],
+        dim=-1,
+    )
+
+
+POINT_RADIUS = 0.05  # typical neighbour distance at 1024 points on a unit-diameter object
+PATCH_RADIUS = 0.15  # typical patch extent
+
+
+def mlp(*sizes: int, norm: bool = True) -> nn.Sequential:
+    """Linear layers with GELU (and LayerNorm when `norm`) between them."""
+    layers: list[nn.Module] = []
+    for i in range(len(sizes) - 1):
+        layers.append(nn.Linear(sizes[i], sizes[i + 1]))
+        if i < len(sizes) - 2:
+            layers += [nn.LayerNorm(sizes[i + 1]), nn.GELU()] if norm else [nn.GELU()]
+    return nn.Sequential(*layers)
+
+
+class CloudNorm(nn.Module):
+    """Normalise each channel over the points of a cloud (like instance norm), with a learned affine.
+
+    Smooth surfaces give nearly identical local PPFs, so raw features differ little between points; this
+    keeps the differences from being drowned by the shared component.
+    """
+
+    def __init__(self, d: int) -> None:
+        super().__init__()
+        self.weight = nn.Parameter(torch.ones(d))
+        self.bias = nn.Parameter(torch.zeros(d))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        mean = x.mean(dim=1, keepdim=True)
+        std = x.std(dim=1, keepdim=True)
+        return (x - mean) / (std + 1e-5) * self.weight + self.bias
+
+
+class LocalAttention(nn.Module):
+    """A superpoint attends over its patch; PPFs between superpoint and patch points act as positions."""
+
+    def __init__(self, d: int, d_point: int, heads: int) -> None:
+        super().__init__()
+        self.heads = heads
+        self.q = nn.Linear(d, d)
+        self.kv = nn.Linear(d_point, 2 * d)
+        self.pos = mlp(4, d // 2, 2 * d, norm=False)
+        self.out = nn.Linear(d, d)
+        self.norm1, self.norm2 = nn.LayerNorm(d), nn.LayerNorm(d)
+        self.ffn = mlp(d, 2 * d, d)
+
+    def forward(self, h: torch.Tensor, patch_feats: torch.Tensor, ppf: torch.Tensor) -> torch.Tensor:
+        batch, m, k, _ = patch_feats.shape
+        d = h.shape[-1]
+        key, value = (self.kv(patch_feats) + self.pos(ppf)).chunk(2, dim=-1)
+        q = self.q(self.norm1(h)).view(batch, m, self.heads, 1, d // self.heads)
+        key = key.view(batch, m, k, self.heads, d // self.heads).transpose(2, 3)
+        value = value.view(batch, m, k, self.heads, d // self.heads).transpose(2, 3)
+        attention = torch.softmax((q * key).sum(-1) / math.sqrt(d // self.heads), dim=-1)  # (B, M, H, K)
+        message = (attention.unsqueeze(-1) * value).sum(-2).reshape(batch, m, d)
+        h = h + self.out(message)
+        return h + self.ffn(self.norm2(h))
+
+
+class PointEncoder(nn.Module):
+    """Rotation-invariant point and superpoint descriptors from PPFs and colours."""
+
+    def __init__(self, config: NetworkConfig) -> None:
+        super().__init__()
+        self.ppf_mlp = mlp(4, 32, config.d_point, norm=False)
+        self.ppf_norm = CloudNorm(config.d_point)
+        self.point_mlp = mlp(config.d_point + 3, config.d_point, config.d_point)
+        self.point_norm = CloudNorm(config.d_point)
+        self.init = nn.Linear(config.d_point, config.d_model)
+        self.super_norm = CloudNorm(config.d_model)
+        self.layers = nn.ModuleList(
+            [LocalAttention(config.d_model, config.d_point, config.heads) for _ in range(config.local_layers)]
+        )
+
+    def forward(self, cloud: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        points, normals = cloud["points"], cloud["normals"]
+        neighbours = gather(points, cloud["knn"])
+        ppf = point_pair_features(points, normals, neighbours, gather(normals, cloud["knn"]), POINT_RADIUS)
+        point_feats = self.ppf_norm(self.ppf_mlp(ppf).max(dim=2).values)
+        point_feats = self.point_norm(self.point_mlp(torch.cat([point_feats, cloud["colors"]], dim=-1)))
+        centres = gather(points, cloud["superpoints"])
+        centre_normals = gather(normals, cloud["superpoints"])
+        patch_ppf = point_pair_features(
+            centres,
+            centre_normals,
+            gather(points, cloud["patches"]),
+            gather(normals, cloud["patches"]),
+            PATCH_RADIUS,
+        )
+        patch_feats = gather(point_feats, cloud["patches"])  # (B, M, K, d_point)
+        h = self.init(patch_feats).max(dim=2).values
+        for layer in self.layers:
+            h = layer(h, patch_feats, patch_ppf)
+        return point_feats, self.super_norm(h)
+
+
+class ResidualBlock(nn.Module):
+    def __init__(self, c_in: int, c_out: int, stride: int) -> None:
+        super().__init__()
+        self.conv1 = nn.Conv2d(c_in, c_out, 3, stride, 1, bias=False)
+        self.bn1 = nn.GroupNorm(8, c_out)
+        self.conv2 = nn.Conv2d(c_out, c_out, 3, 1, 1, bias=False)
+        self.bn2 = nn.GroupNorm(8, c_out)
+        self.skip = (
+            nn.Sequential()
+            if stride == 1 and c_in == c_out
+            else nn.Sequential(nn.Conv2d(c_in, c_out, 1, stride, bias=False), nn.GroupNorm(8, c_out))
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        y = F.relu(self.bn1(self.conv1(x)))
+        return F.relu(self.bn2(self.conv2(y)) + self.skip(x))
+
+
+class ImageEncoder(nn.Module):
+    """ResNet-FPN: 1/2, 1/4, 1/8 stages, merged top-down into d_model channels at 1/8."""
+
+    def __init__(self, config: NetworkConfig) -> None:
+        super().__init__()
+        c1, c2, c3 = config.image_channels
+        self.stage1 = nn.Sequential(
+            nn.Conv2d(4, c1, 5, 2, 2, bias=False), nn.GroupNorm(8, c1), nn.ReLU(), ResidualBlock(c1, c1, 1)
+        )
+        self.stage2 = nn.Sequential(ResidualBlock(c1, c2, 2), ResidualBlock(c2, c2, 1))
+        self.stage3 = nn.Sequential(ResidualBlock(c2, c3, 2), ResidualBlock(c3, c3, 1))
+        self.lateral2 = nn.Conv2d(c2, config.d_model, 1)
+        self.lateral3 = nn.Conv2d(c3, config.d_model, 1)
+        self.smooth = nn.Conv2d(config.d_model, config.d_model, 3, 2, 1)
+
+    def forward(self, image: torch.Tensor) -> torch.Tensor:
+        x1 = self.stage1(image)
+        x2 = self.stage2(x1)
+        x3 = self.stage3(x2)
+        top = self.lateral3(x3)
+        merged = self.lateral2(x2) + F.interpolate(
+            top, size=x2.shape[-2:], mode="bilinear", align_corners=False
+        )
+        return self.smooth(merged) + top  # (B, d, S/8, S/8)
+
+
+def sine_positional_encoding(d: int, height: int, width: int, device: torch.device) -> torch.Tensor:
+    """DETR-style 2D sine encoding, (H * W, d)."""
+    quarter = d // 4
+    freq = 1.0 / (10000 ** (torch.arange(quarter, device=device, dtype=torch.float32) / quarter))
+    ys = torch.arange(height, device=device, dtype=torch.float32)[:, None] * freq[None]
+    xs = torch.arange(width, device=device, dtype=torch.float32)[:, None] * freq[None]
+    pe_y = torch.cat([ys.sin(), ys.cos()], dim=-1)[:, None, :].expand(height, width, 2 * quarter)
+    pe_x = torch.cat([xs.sin(), xs.cos()], dim=-1)[None, :, :].expand(height, width, 2 * quarter)
+    return torch.cat([pe_y, pe_x], dim=-1).reshape(height * width, d)
+
+
+class Attention(nn.Module):
+    """Multi-head attention, softmax (with an optional additive bias) or linear (elu + 1 feature map)."""
+
+    def __init__(self, d: int, heads: int, linear: bool = False) -> None:
+        super().__init__()
+        self.heads, self.linear = heads, linear
+        self.q, self.k, self.v, self.out = (nn.Linear(d, d) for _ in range(4))
+        self.norm_q, self.norm_kv, self.norm_ffn = nn.LayerNorm(d), nn.LayerNorm(d), nn.LayerNorm(d)
+        self.ffn = mlp(d, 2 * d, d)
+
+    def forward(
+        self, x: torch.Tensor, source: torch.Tensor, bias: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        batch, n, d = x.shape
+        h = self.heads
+        q = self.q(self.norm_q(x)).view(batch, n, h, d // h).transpose(1, 2)
+        s = self.norm_kv(source)
+        k = self.k(s).view(batch, -1, h, d // h).transpose(1, 2)
+        v = self.v(s).view(batch, -1, h, d // h).transpose(1, 2)
+        if self.linear:
+            q, k = F.elu(q) + 1, F.elu(k) + 1
+            kv = torch.einsum("bhnd,bhne->bhde", k, v)
+            normaliser = 1.0 / (torch.einsum("bhnd,bhd->bhn", q, k.sum(dim=2)) + 1e-6)
+            message = torch.einsum("bhnd,bhde,bhn->bhne", q, kv, normaliser)
+        else:
+            logits = q @ k.transpose(-1, -2) / math.sqrt(d // h)
+            if bias is not None:
+                logits = logits + bias
+            message = torch.softmax(logits, dim=-1) @ v
+        x = x + self.out(message.transpose(1, 2).reshape(batch, n, d))
+        return x + self.ffn(self.norm_ffn(x))
+
+
+class GlobalTransformer(nn.Module):
+    """Self-attention in each cloud (distance-biased, rotation invariant) then cross-attention both ways."""
+
+    def __init__(self, d: int, heads: int) -> None:
+        super().__init__()
+        self.heads = heads
+        self.distance_bias = mlp(1, 16, heads, norm=False)
+        self.self_attention = Attention(d, heads)
+        self.cross_attention = Attention(d, heads)
+
+    def bias(self, centres: torch.Tensor) -> torch.Tensor:
+        distances = torch.cdist(centres, centres).unsqueeze(-1)
+        return self.distance_bias(distances).permute(0, 3, 1, 2)  # (B, H, M, M)
+
+    def forward(self, p: torch.Tensor, q: torch.Tensor, bias_p: torch.Tensor, bias_q: torch.Tensor):
+        p = self.self_attention(p, p, bias_p)
+        q = self.self_attention(q, q, bias_q)
+        return self.cross_attention(p, q), self.cross_attention(q, p)
+
+
+class MatchUNet(nn.Module):
+    """Fuse-Describe-Match: descriptors of P and Q superpoints and fine points, fused with the RGB crop."""
+
+    def __init__(self, config: NetworkConfig | None = None) -> None:
+        super().__init__()
+        self.config = config or NetworkConfig()
+        c = self.config
+        self.point_encoder = PointEncoder(c)
+        self.image_encoder = ImageEncoder(c)
+        self.pre_global = GlobalTransformer(c.d_model, c.heads)  # 3D-to-2D block, first half
+        self.pixels_from_q = Attention(c.d_model, c.heads, linear=True)
+        self.pixels_from_p = Attention(c.d_model, c.heads, linear=True)
+        self.p_from_pixels = Attention(c.d_model, c.heads, linear=True)  # 2D-to-3D block
+        self.q_from_pixels = Attention(c.d_model, c.heads, linear=True)
+        self.post_global = GlobalTransformer(c.d_model, c.heads)
+        self.coarse_norm = CloudNorm(c.d_model)
+        self.coarse_head = nn.Linear(c.d_model, c.d_model)
+        self.pixel_head = nn.Linear(c.d_model, c.d_model)
+        self.fine_decoder = mlp(c.d_point + c.d_model, c.d_model, c.d_fine)
+        self.dustbin = nn.Parameter(torch.tensor(1.0))
+
+    def forward(self, batch: dict[str, dict[str, torch.Tensor] | torch.Tensor]) -> dict[str, torch.Tensor]:
+        model, scene = batch["model"], batch["scene"]
+        p_points, p_super = self.point_encoder(model)
+        q_points, q_super = self.point_encoder(scene)
+        image = self.image_encoder(batch["crop"])
+        _b, d, hh, ww = image.shape
+        pixels = image.flatten(2).transpose(1, 2) + sine_positional_encoding(d, hh, ww, image.device)
+        bias_p = self.pre_global.bias(gather(model["points"], model["superpoints"]))
+        bias_q = self.pre_global.bias(gather(scene["points"], scene["superpoints"]))
+        # 3D-to-2D: the clouds exchange context, then the superpixels read Q' and P'.
+        p_super, q_super = self.pre_global(p_super, q_super, bias_p, bias_q)
+        pixels = self.pixels_from_q(pixels, q_super)
+        pixels = self.pixels_from_p(pixels, p_super)
+        # 2D-to-3D: each cloud reads the superpixels, then a global transformer mixes P' and Q'.
+        p_super = self.p_from_pixels(p_super, pixels)
+        q_super = self.q_from_pixels(q_super, pixels)
+        post_bias_p = self.post_global.bias(gather(model["points"], model["superpoints"]))
+        post_bias_q = self.post_global.bias(gather(scene["points"], scene["superpoints"]))
+        p_super, q_super = self.post_global(p_super, q_super, post_bias_p, post_bias_q)
+        p_fine = self.fine_decoder(torch.cat([p_points, gather(p_super, model["node"])], dim=-1))
+        q_fine = self.fine_decoder(torch.cat([q_points, gather(q_super, scene["node"])], dim=-1))
+        return {
+            "p_coarse": F.normalize(self.coarse_head(self.coarse_norm(p_super)), dim=-1),
+            "q_coarse": F.normalize(self.coarse_head(self.coarse_norm(q_super)), dim=-1),
+            "pixels": F.normalize(self.pixel_head(pixels), dim=-1),
+            "p_fine": p_fine,
+            "q_fine": q_fine,
+        }

@@ -1,0 +1,166 @@
+"""From network outputs to a pose: top-kappa coarse matches, Sinkhorn fine correspondences, RANSAC over
+Kabsch fits for each hypothesis, 3D + RGB verification, optional ICP."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from scipy.spatial import cKDTree
+
+from perception.matchu.inputs import MatchUInputs
+from perception.matchu.losses import fine_patches, fine_scores
+from perception.matchu.sinkhorn import log_sinkhorn_dustbin
+
+
+@dataclass(frozen=True)
+class PoseConfig:
+    kappa: int = 128  # coarse matches kept
+    hypotheses: int = 20
+    ransac_iterations: int = 200
+    inlier_threshold: float = 0.05  # fraction of the diameter
+    min_confidence: float = 0.05
+    verify_threshold: float = 0.03  # fraction of the diameter, 3D agreement
+    color_sigma: float = 0.15
+    icp: bool = True
+
+
+MIN_CORRESPONDENCES = 12
+
+
+def correspondences(
+    outputs: dict, batch: dict, net_dustbin: torch.Tensor, kappa: int, k_fine: int, min_confidence: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Fine correspondences (model index, scene index, weight) of sample 0."""
+    similarity = outputs["p_coarse"][0] @ outputs["q_coarse"][0].T
+    scores = torch.softmax(similarity / 0.1, 0) * torch.softmax(similarity / 0.1, 1)
+    top = torch.topk(scores.flatten(), min(kappa, scores.numel())).indices
+    m = scores.shape[1]
+    pairs = torch.stack([torch.zeros_like(top), top // m, top % m], -1)
+    p_feat, q_feat, _, _, p_index, q_index = fine_patches(outputs, batch, pairs, k_fine)
+    assign = log_sinkhorn_dustbin(fine_scores(p_feat, q_feat), net_dustbin)[:, :k_fine, :k_fine].exp()
+    best_q = assign.argmax(-1)
+    best_p = assign.argmax(-2)
+    rows = torch.arange(k_fine)
+    mutual = best_p.gather(1, best_q) == rows
+    confidence = assign.max(-1).values * scores.flatten()[top][:, None].sqrt()
+    keep = mutual & (assign.max(-1).values > min_confidence)
+    if int(keep.sum()) < MIN_CORRESPONDENCES:  # unsure network: fall back to the best mutual matches
+        ranked = torch.where(mutual, confidence, torch.full_like(confidence, -1.0)).flatten()
+        best = torch.topk(ranked, min(MIN_CORRESPONDENCES * 2, int(mutual.sum()))).indices
+        keep = torch.zeros_like(keep).flatten()
+        keep[best] = True
+        keep = keep.view_as(mutual)
+    model_idx = p_index[keep].numpy()
+    scene_idx = q_index.gather(1, best_q)[keep].numpy()
+    weights = confidence[keep].numpy()
+    # One correspondence per (model, scene) pair, keeping its best weight.
+    key = model_idx * 100_000 + scene_idx
+    order = np.lexsort((-weights, key))
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = key[order[1:]] != key[order[:-1]]
+    chosen = order[first]
+    return model_idx[chosen], scene_idx[chosen], weights[chosen]
+
+
+def kabsch(source: np.ndarray, target: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+    """Batched weighted Kabsch: (..., n, 3) -> (..., 4, 4) mapping source onto target."""
+    if weights is None:
+        weights = np.ones(source.shape[:-1])
+    w = weights / weights.sum(-1, keepdims=True)
+    mu_s = (w[..., None] * source).sum(-2)
+    mu_t = (w[..., None] * target).sum(-2)
+    cov = np.einsum("...n,...ni,...nj->...ij", w, source - mu_s[..., None, :], target - mu_t[..., None, :])
+    u, _, vt = np.linalg.svd(cov)
+    sign = np.sign(np.linalg.det(np.swapaxes(vt, -1, -2) @ np.swapaxes(u, -1, -2)))
+    correction = np.zeros(cov.shape)
+    correction[..., 0, 0] = correction[..., 1, 1] = 1
+    correction[..., 2, 2] = sign
+    rotation = np.swapaxes(vt, -1, -2) @ correction @ np.swapaxes(u, -1, -2)
+    pose = np.zeros((*cov.shape[:-2], 4, 4))
+    pose[..., :3, :3] = rotation
+    pose[..., :3, 3] = mu_t - np.einsum("...ij,...j->...i", rotation, mu_s)
+    pose[..., 3, 3] = 1
+    return pose
+
+
+def ransac(
+    source: np.ndarray,
+    target: np.ndarray,
+    weights: np.ndarray,
+    threshold: float,
+    iterations: int,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, int]:
+    """Best pose (refit on inliers) of minimal 3-point Kabsch samples drawn by weight."""
+    n = len(source)
+    if n < 3:
+        return np.eye(4), 0
+    probabilities = weights / weights.sum()
+    samples = np.stack([rng.choice(n, 3, replace=False, p=probabilities) for _ in range(iterations)])
+    poses = kabsch(source[samples], target[samples])
+    moved = np.einsum("kij,nj->kni", poses[:, :3, :3], source) + poses[:, None, :3, 3]
+    inliers = np.linalg.norm(moved - target[None], axis=-1) < threshold
+    best = int(np.argmax((inliers * weights[None]).sum(-1)))
+    mask = inliers[best]
+    if mask.sum() >= 3:
+        return kabsch(source[mask], target[mask], weights[mask]), int(mask.sum())
+    return poses[best], int(mask.sum())
+
+
+def verify(pose: np.ndarray, inputs: MatchUInputs, obs, mask: np.ndarray, config: PoseConfig) -> float:
+    """3D agreement of the observed points with the posed model, times RGB agreement of the projected
+    model colours with the image inside the mask."""
+    model = inputs.model
+    diameter = inputs.diameter
+    posed = model.points @ pose[:3, :3].T + pose[:3, 3]
+    observed = inputs.scene_full.points
+    distance, _ = cKDTree(posed).query(observed, k=1)
+    agreement_3d = float(np.mean(distance < config.verify_threshold * diameter))
+    normals = model.normals @ pose[:3, :3].T
+    facing = np.sum(normals * posed, axis=1) < 0
+    uvw = posed[facing] @ obs.K.T
+    uv = np.round(uvw[:, :2] / uvw[:, 2:3]).astype(int)
+    height, width = mask.shape
+    inside = (uv[:, 0] >= 0) & (uv[:, 0] < width) & (uv[:, 1] >= 0) & (uv[:, 1] < height)
+    if not inside.any():
+        return 0.0
+    uv, colors, z = uv[inside], model.colors[facing][inside], posed[facing][inside, 2]
+    in_mask = mask[uv[:, 1], uv[:, 0]]
+    depth = obs.depth[uv[:, 1], uv[:, 0]]
+    seen = in_mask & (np.abs(depth - z) < config.verify_threshold * diameter * 2)
+    if not seen.any():
+        return 0.0
+    observed_colors = obs.rgb[uv[seen, 1], uv[seen, 0]].astype(np.float64) / 255.0
+    similarity = np.exp(-np.sum((colors[seen] - observed_colors) ** 2, axis=1) / (2 * config.color_sigma**2))
+    agreement_rgb = float(similarity.mean()) * float(in_mask.mean())
+    return agreement_3d * (0.5 + 0.5 * agreement_rgb)
+
+
+def hypotheses(
+    model_pts: np.ndarray,
+    scene_pts: np.ndarray,
+    weights: np.ndarray,
+    diameter: float,
+    config: PoseConfig,
+    rng: np.random.Generator,
+) -> list[np.ndarray]:
+    """`config.hypotheses` poses, each RANSAC on a random half of the correspondences (all for one)."""
+    poses = []
+    for h in range(config.hypotheses):
+        if config.hypotheses == 1 or len(model_pts) < 12:
+            subset = np.arange(len(model_pts))
+        else:
+            subset = rng.choice(len(model_pts), size=max(6, len(model_pts) // 2), replace=False)
+        pose, _ = ransac(
+            model_pts[subset],
+            scene_pts[subset],
+            weights[subset],
+            config.inlier_threshold * diameter,
+            config.ransac_iterations,
+            rng,
+        )
+        poses.append(pose)
+        del h
+    return poses

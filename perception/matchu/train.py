@@ -1,0 +1,305 @@
+"""`binpick train`: render training data from the simulator (training split only), train MatchU, validate,
+checkpoint, resume. Everything is seeded; the log records samples seen and wall time."""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from perception.matchu.batch import collate
+from perception.matchu.checkpoint import save_weights
+from perception.matchu.data import DataConfig, Sample, load_shards, render_shards
+from perception.matchu.inputs import InputConfig
+from perception.matchu.losses import LossConfig, matchu_loss
+from perception.matchu.network import MatchUNet, NetworkConfig
+
+VALIDATION_SEED_BASE = 900_000  # validation scenes: training-split objects, seeds never used for training
+
+
+@dataclass
+class TrainConfig:
+    seed: int = 0
+    train_scenes: int = 3000
+    val_scenes: int = 40
+    batch_size: int = 4
+    learning_rate: float = 3e-4
+    weight_decay: float = 1e-4
+    steps: int = 20000
+    max_hours: float | None = None  # stop (after a checkpoint) when this much wall time has passed
+    log_every: int = 25
+    validate_every: int = 500
+    checkpoint_every: int = 250
+    val_pose_targets: int = 40
+    start_after_scenes: int | None = None  # start training once this many scenes are rendered (None: all)
+    reload_every: int = 250  # steps between looking for shards added by a parallel `--render-only` run
+    threads: int | None = None
+    network: NetworkConfig = field(default_factory=NetworkConfig)
+    inputs: InputConfig = field(default_factory=InputConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+    data: DataConfig = field(default_factory=DataConfig)
+
+    @classmethod
+    def from_json(cls, path: Path) -> TrainConfig:
+        raw = json.loads(Path(path).read_text())
+        sub = {"network": NetworkConfig, "inputs": InputConfig, "loss": LossConfig, "data": DataConfig}
+        kwargs = {}
+        for key, value in raw.items():
+            if key.startswith("_"):
+                continue
+            if key in sub:
+                fields = {k: tuple(v) if isinstance(v, list) else v for k, v in value.items()}
+                kwargs[key] = sub[key](**fields)
+            else:
+                kwargs[key] = value
+        return cls(**kwargs)
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def validate(net: MatchUNet, samples: list[Sample], config: TrainConfig) -> dict[str, float]:
+    """Mean losses and fine-match inlier ratio on held-out training-split scenes, plus pose AR."""
+    from perception.matchu.pose import PoseConfig, correspondences, hypotheses
+    from perception.metrics import MSSD_THRESHOLDS
+
+    net.eval()
+    totals: dict[str, float] = {}
+    batches = 0
+    mssd_recall = []
+    with torch.no_grad():
+        for start in range(0, len(samples), config.batch_size):
+            chunk = samples[start : start + config.batch_size]
+            batch = collate([s.inputs for s in chunk], [s.T_cam_obj for s in chunk])
+            losses = matchu_loss(net(batch), batch, config.loss, config.inputs.k_fine, net.dustbin)
+            for key, value in losses.items():
+                totals[key] = totals.get(key, 0.0) + float(value)
+            batches += 1
+        pose_config = PoseConfig(hypotheses=1, icp=False)
+        rng = np.random.default_rng(0)
+        for sample in samples[: config.val_pose_targets]:
+            batch = collate([sample.inputs])
+            out = net(batch)
+            m_idx, s_idx, w = correspondences(
+                out, batch, net.dustbin, pose_config.kappa, config.inputs.k_fine, pose_config.min_confidence
+            )
+            if len(m_idx) < 3:
+                mssd_recall.append(0.0)
+                continue
+            pose = hypotheses(
+                sample.inputs.model.points[m_idx],
+                sample.inputs.scene.points[s_idx],
+                w,
+                sample.inputs.diameter,
+                pose_config,
+                rng,
+            )[0]
+            points = sample.inputs.model.points
+            error = np.linalg.norm(
+                (points @ pose[:3, :3].T + pose[:3, 3])
+                - (points @ sample.T_cam_obj[:3, :3].T + sample.T_cam_obj[:3, 3]),
+                axis=1,
+            ).max()
+            mssd_recall.append(float(np.mean(error < MSSD_THRESHOLDS * sample.inputs.diameter)))
+    net.train()
+    result = {f"val_{k}": v / max(batches, 1) for k, v in totals.items()}
+    result["val_ar_mssd_fast"] = float(np.mean(mssd_recall)) if mssd_recall else 0.0
+    return result
+
+
+def plot_log(log_path: Path, out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [json.loads(line) for line in log_path.read_text().splitlines() if line.strip()]
+    train = [r for r in rows if r.get("kind") == "train"]
+    val = [r for r in rows if r.get("kind") == "val"]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for key in ("loss", "coarse", "bridge", "fine"):
+        axes[0].plot([r["samples"] for r in train], [r[key] for r in train], label=key)
+    for key in ("val_loss",):
+        axes[0].plot([r["samples"] for r in val], [r[key] for r in val], "o-", label=key)
+    axes[0].set_xlabel("training samples seen")
+    axes[0].set_ylabel("loss")
+    axes[0].legend()
+    axes[1].plot(
+        [r["samples"] for r in val], [r["val_inlier_ratio"] for r in val], "o-", label="fine inlier ratio"
+    )
+    axes[1].plot(
+        [r["samples"] for r in val],
+        [r["val_ar_mssd_fast"] for r in val],
+        "s-",
+        label="AR_MSSD (1 hyp, no ICP)",
+    )
+    axes[1].set_xlabel("training samples seen")
+    axes[1].set_ylim(0, 1)
+    axes[1].legend()
+    axes[1].set_title("held-out training-split scenes")
+    fig.tight_layout()
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+
+
+def training_seeds(config: TrainConfig) -> range:
+    return range(config.seed * 1_000_000, config.seed * 1_000_000 + config.train_scenes)
+
+
+def shard_paths(out: Path, seeds: range) -> list[Path]:
+    return [out / "cache" / "train" / f"scene_{seed:07d}.npz" for seed in seeds]
+
+
+def check_no_test_objects(samples: list[Sample]) -> None:
+    from objects import split_names
+
+    leaked = {s.name for s in samples} & set(split_names("test"))
+    if leaked:
+        raise RuntimeError(f"test objects found in the training data: {sorted(leaked)}")
+
+
+def render_only(config: TrainConfig, out: Path) -> None:
+    """Render the configured training and validation scenes (for a parallel renderer or a cache)."""
+    render_shards(
+        out / "cache" / "val",
+        range(VALIDATION_SEED_BASE, VALIDATION_SEED_BASE + config.val_scenes),
+        config.data,
+        config.inputs,
+        desc="validation scenes",
+    )
+    render_shards(
+        out / "cache" / "train", training_seeds(config), config.data, config.inputs, desc="training scenes"
+    )
+
+
+def train(config: TrainConfig, out: Path, export: Path | None = None) -> Path:
+    """Train (resuming from `out/checkpoint.pt` if present); returns the exported weights path."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.json").write_text(json.dumps(config.as_dict(), indent=1))
+    if config.threads:
+        torch.set_num_threads(config.threads)
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)
+    if config.data.split == "test":
+        raise ValueError("MatchU trains on the train split only; the test split is held out")
+    val_paths = render_shards(
+        out / "cache" / "val",
+        range(VALIDATION_SEED_BASE, VALIDATION_SEED_BASE + config.val_scenes),
+        config.data,
+        config.inputs,
+        desc="validation scenes",
+    )
+    val_samples = load_shards(val_paths)
+    train_seeds = training_seeds(config)
+    first = train_seeds[: config.start_after_scenes] if config.start_after_scenes else train_seeds
+    render_shards(out / "cache" / "train", first, config.data, config.inputs, desc="training scenes")
+    loaded: set[Path] = set()
+    samples: list[Sample] = []
+
+    def refresh() -> None:
+        fresh = [p for p in shard_paths(out, train_seeds) if p.exists() and p not in loaded]
+        new = load_shards(fresh)
+        check_no_test_objects(new)
+        samples.extend(new)
+        loaded.update(fresh)
+
+    refresh()
+
+    net = MatchUNet(config.network)
+    optimiser = torch.optim.AdamW(net.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
+    step, seen, wall = 0, 0, 0.0
+    checkpoint_path = out / "checkpoint.pt"
+    if checkpoint_path.exists():
+        state = torch.load(checkpoint_path, weights_only=False)
+        net.load_state_dict(state["network"])
+        optimiser.load_state_dict(state["optimiser"])
+        step, seen, wall = state["step"], state["samples"], state["wall"]
+        rng = np.random.default_rng([config.seed, step])
+        torch.manual_seed(config.seed + step)
+    log_path = out / "train_log.jsonl"
+    export = export or out / "matchu.pt"
+    scheduler_total = config.steps
+    net.train()
+    session_start = time.perf_counter()
+    progress = tqdm(total=config.steps, initial=step, desc="training", unit="step")
+    running: dict[str, float] = {}
+    with open(log_path, "a") as log:
+        while step < config.steps:
+            tick = time.perf_counter()
+            lr = config.learning_rate * 0.5 * (1 + np.cos(np.pi * min(step / scheduler_total, 1.0)))
+            for group in optimiser.param_groups:
+                group["lr"] = lr
+            chosen = rng.choice(len(samples), size=config.batch_size, replace=False)
+            batch = collate([samples[i].inputs for i in chosen], [samples[i].T_cam_obj for i in chosen])
+            losses = matchu_loss(net(batch), batch, config.loss, config.inputs.k_fine, net.dustbin)
+            optimiser.zero_grad()
+            losses["loss"].backward()
+            torch.nn.utils.clip_grad_norm_(net.parameters(), 1.0)
+            optimiser.step()
+            step += 1
+            seen += config.batch_size
+            wall += time.perf_counter() - tick
+            for key, value in losses.items():
+                running[key] = running.get(key, 0.0) + float(value.detach())
+            progress.update(1)
+            if step % config.log_every == 0:
+                row = {
+                    "kind": "train",
+                    "step": step,
+                    "samples": seen,
+                    "wall_s": round(wall, 1),
+                    "lr": lr,
+                    **{k: v / config.log_every for k, v in running.items()},
+                }
+                log.write(json.dumps(row) + "\n")
+                log.flush()
+                progress.set_postfix(loss=f"{row['loss']:.3f}", fine=f"{row['fine']:.3f}")
+                running = {}
+            if step % config.validate_every == 0 or step == config.steps:
+                row = {
+                    "kind": "val",
+                    "step": step,
+                    "samples": seen,
+                    "wall_s": round(wall, 1),
+                    **validate(net, val_samples, config),
+                }
+                log.write(json.dumps(row) + "\n")
+                log.flush()
+                plot_log(log_path, out / "loss_curve.png")
+            out_of_time = (
+                config.max_hours is not None and time.perf_counter() - session_start > config.max_hours * 3600
+            )
+            if step % config.checkpoint_every == 0 or step == config.steps or out_of_time:
+                torch.save(
+                    {
+                        "network": net.state_dict(),
+                        "optimiser": optimiser.state_dict(),
+                        "step": step,
+                        "samples": seen,
+                        "wall": wall,
+                    },
+                    checkpoint_path.with_suffix(".tmp"),
+                )
+                checkpoint_path.with_suffix(".tmp").replace(checkpoint_path)
+                meta = {
+                    "step": step,
+                    "samples_seen": seen,
+                    "train_wall_s": round(wall, 1),
+                    "seed": config.seed,
+                    "train_scenes_loaded": len(loaded),
+                    "train_samples": len(samples),
+                    "objects": "train split only (shipped non-HOPE scans + procedural)",
+                }
+                save_weights(export, net, config.inputs, meta)
+            if out_of_time:
+                break
+            if step % config.reload_every == 0 and len(loaded) < len(train_seeds):
+                refresh()
+    progress.close()
+    plot_log(log_path, out / "loss_curve.png")
+    return export

@@ -1,0 +1,88 @@
+"""Benchmark: pose estimators side by side on the same held-out BOP export (same scenes, same masks).
+
+Run: .venv/bin/python scripts/bench_estimators.py [--estimators fpfh,ppf] [--scenes 20] [--out runs/bench_est]
+Prints AR, AR_VSD/MSSD/MSPD, ADD(-S)-0.1d, median and p90 latency per object, per estimator.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--estimators", default="fpfh,ppf")
+    parser.add_argument("--scenes", type=int, default=20)
+    parser.add_argument("--objects", type=int, default=5)
+    parser.add_argument("--seed", type=int, default=1000, help="first scene seed of the held-out export")
+    parser.add_argument("--out", type=Path, default=Path("runs/bench_est"))
+    args = parser.parse_args()
+
+    from perception import create
+    from perception.runner import read_results, run_on_dataset, write_results
+    from perception.scoring import score_results
+    from sim import SceneConfig
+    from sim.bop import BopDataset, export_dataset
+
+    root = args.out / f"test_s{args.seed}_n{args.scenes}_k{args.objects}"
+    if not (root / "models" / "models_info.json").exists():
+        export_dataset(
+            root,
+            split="test",
+            n_scenes=args.scenes,
+            seed=args.seed,
+            config=SceneConfig(num_objects=args.objects),
+        )
+    dataset = BopDataset(root)
+    reports = {}
+    for spec in args.estimators.split(","):
+        name, _, option_text = spec.partition("?")
+        options = dict(kv.split("=") for kv in option_text.split("&")) if option_text else {}
+        options = {k: json.loads(v) for k, v in options.items()}
+        estimator = create(name, **options)
+        csv_path = args.out / f"{spec.replace('?', '_').replace('&', '_').replace('=', '-')}.csv"
+        write_results(run_on_dataset(estimator, dataset), csv_path)
+        reports[spec] = score_results(dataset, read_results(csv_path), progress=False)
+    names = list(reports)
+    print(f"\nheld-out test export: {args.scenes} scenes x {args.objects} objects (seed {args.seed}), {root}")
+    print(f"{'object':24s} " + " ".join(f"{n[:22]:>22s}" for n in names) + "   (AR / ADD-0.1d / median s)")
+    obj_ids = sorted({k for r in reports.values() for k in r.per_object})
+    for obj_id in obj_ids:
+        cells = []
+        for n in names:
+            score = reports[n].per_object.get(obj_id)
+            cells.append(
+                f"{score.ar:5.3f} {score.add_01d:5.3f} {score.median_time or 0:6.3f}" if score else " " * 18
+            )
+        label = next(r.per_object[obj_id].name for r in reports.values() if obj_id in r.per_object)
+        print(f"{label[:24]:24s} " + " ".join(f"{c:>22s}" for c in cells))
+    print()
+    heads = [
+        ("estimator", -24),
+        ("AR", 6),
+        ("AR_VSD", 7),
+        ("AR_MSSD", 7),
+        ("AR_MSPD", 7),
+        ("ADD.1d", 6),
+        ("med s", 6),
+        ("p90 s", 6),
+        ("n", 4),
+    ]
+    print(" ".join(f"{h:<{-w}s}" if w < 0 else f"{h:>{w}s}" for h, w in heads))
+    summary = {}
+    for n in names:
+        o = reports[n].overall
+        summary[n] = o.as_dict()
+        print(
+            f"{n[:24]:24s} {o.ar:6.3f} {o.ar_vsd:7.3f} {o.ar_mssd:7.3f} {o.ar_mspd:7.3f} {o.add_01d:6.3f} "
+            f"{o.median_time or 0:6.3f} {o.p90_time or 0:6.3f} {o.targets:4d}"
+        )
+    (args.out / "summary.json").write_text(json.dumps(summary, indent=1))
+
+
+if __name__ == "__main__":
+    main()

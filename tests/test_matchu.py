@@ -1,0 +1,137 @@
+"""MatchU network properties: rotation invariance, shapes, Sinkhorn marginals, losses that learn."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from scipy.spatial.transform import Rotation
+
+from perception.matchu.batch import collate
+from perception.matchu.inputs import InputConfig, cloud_inputs, crop_around_mask
+from perception.matchu.losses import LossConfig, matchu_loss
+from perception.matchu.network import MatchUNet, NetworkConfig
+from perception.matchu.sinkhorn import log_sinkhorn_dustbin
+from perception.pointcloud import Cloud
+
+SMALL = InputConfig(n_points=256, n_superpoints=32, k_point=8, k_patch=16, k_fine=8, crop_size=64)
+
+
+def _object_cloud(rng: np.random.Generator, n: int = 600) -> Cloud:
+    from objects.procedural import procedural_object
+
+    model = procedural_object(2)
+    sample = model.sample_surface(n, rng)
+    return Cloud(sample.points, sample.normals, sample.colors)
+
+
+def _inputs(seed: int = 0, pose: np.ndarray | None = None):
+    from perception.matchu.inputs import MatchUInputs
+
+    rng = np.random.default_rng(seed)
+    model = _object_cloud(rng)
+    pose = np.eye(4) if pose is None else pose
+    seen = model.select(np.nonzero(model.normals @ [0, 0, -1.0] > -0.2)[0])  # roughly one side
+    scene = Cloud(seen.points @ pose[:3, :3].T + pose[:3, 3], seen.normals @ pose[:3, :3].T, seen.colors)
+    crop = np.zeros((SMALL.crop_size, SMALL.crop_size, 4), np.uint8)
+    crop[16:48, 16:48] = 200
+    K = np.array([[300.0, 0, 32], [0, 300.0, 32], [0, 0, 1]])
+    return MatchUInputs(
+        cloud_inputs(model, SMALL, rng), cloud_inputs(scene, SMALL, rng), crop, K, 0.12, scene
+    ), pose
+
+
+def _rigid(inputs, transform):
+    from dataclasses import replace
+
+    def move(cloud, t):
+        return replace(
+            cloud, points=cloud.points @ t[:3, :3].T + t[:3, 3], normals=cloud.normals @ t[:3, :3].T
+        )
+
+    return replace(inputs, model=move(inputs.model, transform[0]), scene=move(inputs.scene, transform[1]))
+
+
+def _random_pose(rng: np.random.Generator) -> np.ndarray:
+    pose = np.eye(4)
+    pose[:3, :3] = Rotation.random(random_state=rng).as_matrix()
+    pose[:3, 3] = rng.normal(size=3)
+    return pose
+
+
+@pytest.fixture(scope="module")
+def net() -> MatchUNet:
+    torch.manual_seed(0)
+    return MatchUNet(NetworkConfig(d_point=32, d_model=64, d_fine=32, heads=4)).double().eval()
+
+
+def _double(items: list) -> dict:
+    return collate(items, dtype=torch.float64)
+
+
+def test_output_shapes(net):
+    inputs, _ = _inputs()
+    with torch.no_grad():
+        out = net(_double([inputs, inputs]))
+    assert out["p_coarse"].shape == (2, 32, 64) and out["q_coarse"].shape == (2, 32, 64)
+    assert out["p_fine"].shape == (2, 256, 32) and out["q_fine"].shape == (2, 256, 32)
+    assert out["pixels"].shape == (2, (64 // 8) ** 2, 64)
+    np.testing.assert_allclose(out["p_coarse"].norm(dim=-1).numpy(), 1, atol=1e-9)
+
+
+def test_descriptors_are_invariant_to_rigid_motions(net):
+    inputs, _ = _inputs()
+    rng = np.random.default_rng(3)
+    moved = _rigid(inputs, (_random_pose(rng), _random_pose(rng)))
+    with torch.no_grad():
+        a = net(_double([inputs]))
+        b = net(_double([moved]))
+    for key in ("p_coarse", "q_coarse", "p_fine", "q_fine", "pixels"):
+        change = (a[key] - b[key]).norm() / a[key].norm()
+        assert change < 1e-4, (key, float(change))
+
+
+def test_sinkhorn_marginals():
+    scores = torch.randn(3, 5, 7, dtype=torch.float64)
+    assign = log_sinkhorn_dustbin(scores, torch.tensor(0.5), iterations=200).exp()
+    np.testing.assert_allclose(assign[:, :5, :].sum(-1).numpy(), 1, atol=1e-6)  # each real row: mass 1
+    np.testing.assert_allclose(assign[:, :, :7].sum(-2).numpy(), 1, atol=1e-6)  # each real column: mass 1
+    np.testing.assert_allclose(assign[:, 5, :].sum(-1).numpy(), 7, atol=1e-5)  # dustbin row absorbs N
+    np.testing.assert_allclose(assign[:, :, 7].sum(-1).numpy(), 5, atol=1e-5)  # dustbin column absorbs M
+
+
+def test_losses_are_finite_and_decrease_on_a_tiny_batch():
+    torch.manual_seed(0)
+    model = MatchUNet(NetworkConfig(d_point=32, d_model=64, d_fine=32, heads=4))
+    rng = np.random.default_rng(5)
+    poses = [_random_pose(rng) for _ in range(2)]
+    for pose in poses:
+        pose[:3, 3] = [0.0, 0.0, 0.6]
+    items = [_inputs(seed=s, pose=pose) for s, pose in enumerate(poses)]
+    batch = collate([i for i, _ in items], [p for _, p in items])
+    optimiser = torch.optim.Adam(model.parameters(), lr=1e-3)
+    config = LossConfig(positive_radius=0.15, negative_radius=0.3, fine_pairs=8)
+    history = []
+    for _ in range(15):
+        losses = matchu_loss(model(batch), batch, config, SMALL.k_fine, model.dustbin)
+        assert all(torch.isfinite(v) for v in losses.values())
+        optimiser.zero_grad()
+        losses["loss"].backward()
+        optimiser.step()
+        history.append(float(losses["loss"].detach()))
+    assert history[-1] < 0.7 * history[0]
+
+
+def test_crop_intrinsics_map_pixels_into_the_crop():
+    rgb = np.zeros((480, 640, 3), np.uint8)
+    mask = np.zeros((480, 640), bool)
+    mask[100:200, 300:350] = True
+    K = np.array([[615.0, 0, 319.5], [0, 615.0, 239.5], [0, 0, 1]])
+    crop, crop_K = crop_around_mask(rgb, mask, K, size=128)
+    point = np.array([0.0, 0.0, 1.0])  # projects to (319.5, 239.5) in the image: outside this crop
+    pixel = (K @ point)[:2] / point[2]
+    crop_pixel = (crop_K @ point)[:2] / point[2]
+    scale = crop_K[0, 0] / K[0, 0]
+    centre = np.array([324.5, 149.5])  # mask box centre
+    np.testing.assert_allclose(crop_pixel, (pixel - centre) * scale + 64, atol=1e-9)
+    assert crop[..., 3].max() == 255 and crop.shape == (128, 128, 4)
