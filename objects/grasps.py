@@ -19,7 +19,7 @@ from objects import cache, geometry
 if TYPE_CHECKING:
     from objects.model import ObjectModel
 
-GRASP_VERSION = "antipodal-v2"
+GRASP_VERSION = "antipodal-v3"
 MIN_GRASPS = 100  # below this, sample harder
 MIN_GRASPS_GRASPABLE = 20  # below this, the object is marked not graspable (its grasps are kept)
 
@@ -33,7 +33,7 @@ class HandGeometry:
     finger_width: float = 0.022  # along x
     finger_thickness: float = 0.012  # along y, outside the opening
     finger_length: float = 0.05  # along z, from the fingertip back to the palm
-    tip_beyond_tcp: float = 0.012  # fingertips reach this far past the TCP along z
+    tip_beyond_tcp: float = 0.009  # fingertips reach this far past the TCP along z (Menagerie pads: 8 mm)
     palm_size: tuple[float, float, float] = (0.065, 0.21, 0.07)  # x, y, z extents behind the fingers
     friction: float = 0.4  # Coulomb coefficient used for the friction cone
 
@@ -53,8 +53,9 @@ class GraspSet:
         return len(self.poses)
 
 
-def _hand_boxes(hand: HandGeometry) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Axis-aligned boxes (lo, hi) of the open hand in the TCP frame."""
+def hand_boxes(hand: HandGeometry, sweep: float = 0.0) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Axis-aligned boxes (lo, hi) of the open hand in the TCP frame; `sweep` extends them back along -z
+    to cover the straight approach from the pre-grasp."""
     half_open = hand.max_width / 2
     z_tip = hand.tip_beyond_tcp
     z_root = z_tip - hand.finger_length
@@ -146,7 +147,7 @@ def sample_antipodal_grasps(
 
     # Collision of the open hand with the object surface, checked best-first until enough are found.
     surface, _, _ = geometry.sample_surface(model.vertices, model.faces, 2500, rng)
-    boxes = _hand_boxes(hand)
+    boxes = hand_boxes(hand)
     order = np.argsort(-score, kind="stable")
     kept: list[np.ndarray] = []
     n_kept = 0

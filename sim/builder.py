@@ -21,6 +21,9 @@ SCENERY_GROUP = 0
 OBJECT_VISUAL_GROUP = 2
 OBJECT_COLLISION_GROUP = 3
 OVERHEAD = "overhead"
+VIEWER = "viewer"  # an oblique camera for people (Gymnasium render_mode="rgb_array", videos)
+PROXY_BODY = "gripper_proxy"
+PROXY_GROUP = 5
 HAND_CAMERA = "hand"
 # Hand camera: on the hand's flange side, looking along the hand's +z (MuJoCo cameras look along -z).
 HAND_CAMERA_POS = (0.06, 0.0, 0.03)
@@ -151,9 +154,17 @@ def _add_scenery(spec: mujoco.MjSpec, config: SceneConfig, rng: np.random.Genera
     spec.visual.headlight.diffuse = [0.25, 0.25, 0.25]
 
 
+GRIPPER_STIFFNESS = 1500.0  # N/m; the Menagerie's 100 N/m squeezes with ~2 N, the real hand with up to 70 N
+
+
 def _add_robot(spec: mujoco.MjSpec) -> None:
     for name in ARM_BODIES:
         spec.body(name).gravcomp = 1.0
+    # Stiffer finger servo (same 0..255 command range, same 100 N force limit).
+    gripper = spec.actuator("actuator8")
+    gripper.gainprm[0] = GRIPPER_STIFFNESS * 0.04 / 255
+    gripper.biasprm[1] = -GRIPPER_STIFFNESS
+    gripper.biasprm[2] = -0.05 * GRIPPER_STIFFNESS
     spec.body("hand").add_site(name=TCP_SITE, pos=[0, 0, 0.1034], size=[0.005, 0.005, 0.005], group=4)
     for light in list(spec.lights):
         if light.name == "top":
@@ -213,6 +224,26 @@ def _add_object(
     return body_name
 
 
+def _add_gripper_proxy(spec: mujoco.MjSpec) -> None:
+    """A mocap body with box geoms of the open hand (and its approach sweep), for collision queries only:
+    it neither collides nor renders in the default groups."""
+    from objects.grasps import PANDA_HAND, hand_boxes
+
+    body = spec.worldbody.add_body(name=PROXY_BODY, mocap=True, pos=[0, 0, -10])
+    for k, (lo, hi) in enumerate(hand_boxes(PANDA_HAND, sweep=0.10)):
+        centre, half = (np.asarray(lo) + hi) / 2, (np.asarray(hi) - lo) / 2
+        body.add_geom(
+            name=f"proxy{k}",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=half.tolist(),
+            pos=centre.tolist(),
+            contype=0,
+            conaffinity=0,
+            group=PROXY_GROUP,
+            rgba=[1, 0, 0, 0.3],
+        )
+
+
 def build_spec(config: SceneConfig, models: list[ObjectModel], rng: np.random.Generator) -> BuiltSpec:
     """The scene's MjSpec with every object parked below the table (placed by the dropper)."""
     spec = mujoco.MjSpec.from_file(str(assets.panda_mjcf())) if config.with_robot else mujoco.MjSpec()
@@ -239,6 +270,13 @@ def build_spec(config: SceneConfig, models: list[ObjectModel], rng: np.random.Ge
     T_world_cam = overhead_camera_pose(config)
     if config.randomization is not None:
         T_world_cam = _jitter_pose(T_world_cam, rng, config.randomization)
+    viewer_pose = look_at(
+        np.array([1.25, -0.75, 0.85]), np.array([0.45, 0.0, 0.1]), np.array([0.5, 0.9, 0.0])
+    )
+    spec.worldbody.add_camera(
+        name=VIEWER, pos=viewer_pose[:3, 3].tolist(), quat=mujoco_quat(viewer_pose).tolist(), fovy=50
+    )
+    _add_gripper_proxy(spec)
     spec.worldbody.add_camera(
         name=OVERHEAD,
         pos=T_world_cam[:3, 3].tolist(),

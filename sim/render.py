@@ -17,9 +17,29 @@ GL_HELP = (
     "MuJoCo could not start an off-screen OpenGL context (MUJOCO_GL={backend!r}): {error}\n"
     "  - headless EGL (default): apt-get install -y libegl1 libegl-mesa0 libgl1-mesa-dri\n"
     "  - or software OSMesa: apt-get install -y libosmesa6 and set MUJOCO_GL=osmesa\n"
-    "  - MUJOCO_GL must be set before mujoco is first imported (import sim or objects first)."
+    "  - or a desktop session: MUJOCO_GL=glfw with a DISPLAY."
 )
 DEFAULT_GROUPS = (0, 1, 2)
+
+
+def gl_context_class() -> type:
+    """The GL context class for MUJOCO_GL as it is now (default egl), whatever mujoco saw when imported.
+
+    mujoco.GLContext is fixed when mujoco is first imported, so a program that imported mujoco before
+    this package would otherwise be stuck with GLFW, which needs a display.
+    """
+    backend = os.environ.get("MUJOCO_GL", "").lower().strip() or "egl"
+    if backend == "egl":
+        from mujoco.egl import GLContext
+    elif backend == "osmesa":
+        from mujoco.osmesa import GLContext
+    elif backend in ("glfw", "glx", "1", "true", "on", "enable", "enabled"):
+        from mujoco.glfw import GLContext
+    else:
+        raise RenderError(
+            f"MUJOCO_GL={backend!r} is not a backend MuJoCo offers here; use egl, osmesa or glfw"
+        )
+    return GLContext
 
 
 def loaded_backend() -> str:
@@ -41,11 +61,12 @@ class Renderer:
         self.width, self.height = width, height
         self._model = model
         try:
-            self._gl = mujoco.GLContext(width, height)
+            self._gl = gl_context_class()(width, height)
             self._gl.make_current()
             self._context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
         except Exception as error:
-            raise RenderError(GL_HELP.format(backend=loaded_backend(), error=error)) from error
+            backend = os.environ.get("MUJOCO_GL", "") or loaded_backend()
+            raise RenderError(GL_HELP.format(backend=backend, error=error)) from error
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
         self._context.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR  # reversed Z: precise far away
         self._scene = mujoco.MjvScene(model, maxgeom=2000)

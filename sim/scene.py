@@ -61,6 +61,7 @@ class BinScene:
         for index, body in enumerate(self._bodies):
             self.geom_instance[self.model.geom_bodyid == body] = index + 1
         self._renderer: Renderer | None = None
+        self.removed: set[int] = set()
         self._reset_robot()
         self.respawns = self._drop_and_settle()
         self.instances = [
@@ -95,6 +96,23 @@ class BinScene:
 
     def body_id(self, instance_id: int) -> int:
         return self._bodies[instance_id - 1]
+
+    def in_play(self, instance_id: int) -> bool:
+        """Whether the object is still in the scene (not removed after a pick)."""
+        return instance_id not in self.removed
+
+    def remove_object(self, instance_id: int) -> None:
+        """Take an object out of the scene: parked far away, weightless and without contacts."""
+        body = self._bodies[instance_id - 1]
+        self.removed.add(instance_id)
+        self.model.body_gravcomp[body] = 1.0
+        geoms = self.model.geom_bodyid == body
+        self.model.geom_contype[geoms] = 0
+        self.model.geom_conaffinity[geoms] = 0
+        park = np.eye(4)
+        park[:3, 3] = [-2.0 - instance_id, 2.0, 0.5]
+        self.set_object_pose(instance_id, park)
+        mujoco.mj_forward(self.model, self.data)
 
     # ---- dropping -------------------------------------------------------------------------------
     def _spawn_pose(self, index: int, occupied: list[tuple[np.ndarray, float]]) -> np.ndarray:

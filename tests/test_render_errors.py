@@ -13,7 +13,9 @@ def test_no_gl_backend_names_the_packages(monkeypatch):
     def no_gl(*args, **kwargs):
         raise RuntimeError("eglInitialize failed")
 
-    monkeypatch.setattr(mujoco, "GLContext", no_gl)
+    import sim.render
+
+    monkeypatch.setattr(sim.render, "gl_context_class", lambda: no_gl)
     model = mujoco.MjModel.from_xml_string("<mujoco><worldbody><geom size='0.1'/></worldbody></mujoco>")
     with pytest.raises(RenderError) as caught:
         Renderer(model, 64, 48)

@@ -1,0 +1,153 @@
+"""Gymnasium environments: `binpick/BinPick-v0`, one step = one pick attempt on a chosen object."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from perception.estimator import create
+from sim.builder import HOME_QPOS, VIEWER
+from sim.config import SceneConfig
+from sim.scene import BinScene
+from tasks.attempt import PickAttempt
+from tasks.controller import PickController
+from tasks.ik import ArmIK
+from tasks.outcome import Reason
+from tasks.planner import GraspPlanner
+
+MAX_OBJECTS = 10
+
+
+class BinPickEnv(gym.Env):
+    """Pick objects out of a seeded bin with a pose estimator in the loop.
+
+    Action: index of the object instance to pick (instance id - 1). Observation: the overhead camera's
+    `rgb`, `depth` (metres, 0 = no reading) and `segmentation` (instance ids). Reward 1 for a successful
+    pick. Terminated when the bin is empty; truncated after `max_attempts` attempts. `info` carries the
+    attempt's metrics: is_success, reason, estimator and runtime, pose errors, grasp, timings (simulated
+    seconds per phase). `wall_clock_metrics=False` leaves out the wall-clock figures for exact replays.
+    """
+
+    metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 4}
+
+    def __init__(
+        self,
+        split: str = "test",
+        num_objects: int = 5,
+        estimator: str = "oracle",
+        estimator_options: dict | None = None,
+        max_attempts: int | None = None,
+        depth_noise: bool = True,
+        wall_clock_metrics: bool = True,
+        render_mode: str | None = None,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode {render_mode!r} not supported; use one of {self.metadata['render_modes']}"
+            )
+        self.render_mode = render_mode
+        self._defaults = {
+            "split": split,
+            "num_objects": num_objects,
+            "estimator": estimator,
+            "estimator_options": estimator_options or {},
+            "max_attempts": max_attempts,
+        }
+        self.depth_noise = depth_noise
+        # Wall-clock figures (estimator runtime, attempt wall time) differ between identical runs; switch
+        # them off for exact replays such as gymnasium's env checker.
+        self.wall_clock_metrics = wall_clock_metrics
+        intr = SceneConfig().camera.intrinsics
+        h, w = intr.height, intr.width
+        self.observation_space = spaces.Dict(
+            {
+                "rgb": spaces.Box(0, 255, (h, w, 3), np.uint8),
+                "depth": spaces.Box(0.0, 10.0, (h, w), np.float32),
+                "segmentation": spaces.Box(0, MAX_OBJECTS, (h, w), np.int32),
+            }
+        )
+        self.action_space = spaces.Discrete(MAX_OBJECTS)
+        self.scene: BinScene | None = None
+        self._estimators: dict[tuple, Any] = {}
+        self._attempts = 0
+
+    def _estimator(self, name: str, options: dict) -> Any:
+        key = (name, tuple(sorted(options.items())))
+        if key not in self._estimators:
+            self._estimators[key] = create(name, **options)
+        return self._estimators[key]
+
+    def _observe(self) -> dict[str, np.ndarray]:
+        assert self.scene is not None
+        self._last_obs = self.scene.capture(noise=self.depth_noise, visibility=False)
+        return {"rgb": self._last_obs.rgb, "depth": self._last_obs.depth, "segmentation": self._last_obs.mask}
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        super().reset(seed=seed)
+        settings = {**self._defaults, **(options or {})}
+        if self.scene is not None:
+            self.scene.close()
+        scene_seed = int(self.np_random.integers(2**31 - 1))
+        config = SceneConfig(num_objects=int(settings["num_objects"]), split=settings["split"])
+        if not self.depth_noise:
+            from dataclasses import replace
+
+            config = replace(config, depth_noise=None)
+        self.scene = BinScene(config, seed=scene_seed)
+        self._max_attempts = int(settings["max_attempts"] or 2 * config.num_objects)
+        ik = ArmIK(HOME_QPOS[:7])
+        estimator = self._estimator(settings["estimator"], settings["estimator_options"])
+        self._attempt = PickAttempt(
+            self.scene, estimator, GraspPlanner(self.scene, ik), PickController(self.scene, ik)
+        )
+        self._attempts = 0
+        observation = self._observe()
+        info = {
+            "scene_seed": scene_seed,
+            "objects": {i.instance_id: i.name for i in self.scene.instances},
+            "estimator": estimator.name,
+        }
+        return observation, info
+
+    def remaining(self) -> list[int]:
+        """Instance ids still in the bin."""
+        assert self.scene is not None
+        return [i.instance_id for i in self.scene.instances if self.scene.in_play(i.instance_id)]
+
+    def step(self, action: int) -> tuple[dict, float, bool, bool, dict]:
+        if self.scene is None:
+            raise RuntimeError("call reset() before step()")
+        instance_id = int(action) + 1
+        self._attempts += 1
+        if instance_id not in self.remaining():
+            info = {
+                "is_success": False,
+                "reason": str(Reason.INVALID_ACTION),
+                "detail": f"no object with index {int(action)} in the bin; remaining indices: "
+                f"{[i - 1 for i in self.remaining()]}",
+                "attempt": self._attempts,
+            }
+            truncated = self._attempts >= self._max_attempts
+            return self._observe(), 0.0, False, truncated, info
+        report = self._attempt.run(instance_id, self._last_obs)
+        observation = self._observe()
+        terminated = not self.remaining()
+        truncated = not terminated and self._attempts >= self._max_attempts
+        info = {**report.as_info(), "attempt": self._attempts}
+        if not self.wall_clock_metrics:
+            info.pop("estimator_runtime")
+            info.pop("wall_time")
+        return observation, float(report.is_success), terminated, truncated, info
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array" or self.scene is None:
+            return None
+        return self.scene.renderer.rgb(self.scene.data, VIEWER)
+
+    def close(self) -> None:
+        if self.scene is not None:
+            self.scene.close()
+            self.scene = None

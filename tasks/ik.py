@@ -1,0 +1,91 @@
+"""Differential inverse kinematics of the Panda with mink, on a robot-only model (the scene's free
+objects never enter the QP)."""
+
+from __future__ import annotations
+
+from functools import cache
+
+import mink
+import mujoco
+import numpy as np
+
+from sim import assets
+from sim.builder import TCP_SITE
+
+ARM_DOF = 7
+
+
+@cache
+def robot_model() -> mujoco.MjModel:
+    """The Menagerie Panda with the testbed's TCP site, as in the scene (base at the world origin)."""
+    spec = mujoco.MjSpec.from_file(str(assets.panda_mjcf()))
+    spec.body("hand").add_site(name=TCP_SITE, pos=[0, 0, 0.1034])
+    return spec.compile()
+
+
+class ArmIK:
+    """A frame task on the TCP, a posture task, configuration and velocity limits, solved with daqp."""
+
+    def __init__(self, posture: np.ndarray, dt: float = 0.02, max_joint_speed: float = 1.5) -> None:
+        self.model = robot_model()
+        self.configuration = mink.Configuration(self.model)
+        self.dt = dt
+        self.tcp_task = mink.FrameTask(
+            TCP_SITE, "site", position_cost=1.0, orientation_cost=0.5, lm_damping=1e-3
+        )
+        self.posture_task = mink.PostureTask(self.model, cost=1e-2)
+        q = np.zeros(self.model.nq)
+        q[: len(posture)] = posture
+        self.configuration.update(q)
+        self.posture_task.set_target_from_configuration(self.configuration)
+        velocities = {self.model.joint(j).name: max_joint_speed for j in range(ARM_DOF)}
+        self.limits = [mink.ConfigurationLimit(self.model), mink.VelocityLimit(self.model, velocities)]
+
+    def reset(self, q_arm: np.ndarray) -> None:
+        q = self.configuration.q.copy()
+        q[:ARM_DOF] = q_arm[:ARM_DOF]
+        self.configuration.update(q)
+
+    @property
+    def q_arm(self) -> np.ndarray:
+        return self.configuration.q[:ARM_DOF].copy()
+
+    def tcp_pose(self) -> np.ndarray:
+        return self.configuration.get_transform_frame_to_world(TCP_SITE, "site").as_matrix()
+
+    def step(self, T_world_tcp: np.ndarray) -> np.ndarray:
+        """One IK step toward the target; returns the new arm joint command."""
+        self.tcp_task.set_target(mink.SE3.from_matrix(T_world_tcp))
+        velocity = mink.solve_ik(
+            self.configuration,
+            [self.tcp_task, self.posture_task],
+            self.dt,
+            "daqp",
+            damping=1e-3,
+            limits=self.limits,
+        )
+        self.configuration.integrate_inplace(velocity, self.dt)
+        return self.q_arm
+
+    def error(self, T_world_tcp: np.ndarray) -> tuple[float, float]:
+        """Position (m) and rotation (rad) error of the IK configuration to a target."""
+        current = self.tcp_pose()
+        position = float(np.linalg.norm(current[:3, 3] - T_world_tcp[:3, 3]))
+        cos = (np.trace(current[:3, :3].T @ T_world_tcp[:3, :3]) - 1) / 2
+        return position, float(np.arccos(np.clip(cos, -1, 1)))
+
+    def solve(
+        self,
+        T_world_tcp: np.ndarray,
+        q_start: np.ndarray,
+        iterations: int = 150,
+        tolerance: tuple[float, float] = (0.005, 0.05),
+    ) -> tuple[np.ndarray, bool]:
+        """Iterate to a target from `q_start`: (arm joints, whether the target was reached)."""
+        self.reset(q_start)
+        for _ in range(iterations):
+            self.step(T_world_tcp)
+            position, rotation = self.error(T_world_tcp)
+            if position < tolerance[0] and rotation < tolerance[1]:
+                return self.q_arm, True
+        return self.q_arm, False

@@ -1,0 +1,127 @@
+"""Closed-loop picking through the Gymnasium API: planner, controller, metrics in `info`."""
+
+from __future__ import annotations
+
+import collections
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import tasks  # noqa: F401  (registers binpick/BinPick-v0)
+from tasks.outcome import Reason
+
+
+def _pick_all(env: gym.Env, seed: int) -> tuple[int, list[dict]]:
+    """Try every object in turn (least-tried first) until the episode ends."""
+    env.reset(seed=seed)
+    tried: collections.Counter = collections.Counter()
+    infos, picked, done = [], 0, False
+    while not done:
+        remaining = env.unwrapped.remaining()
+        instance = min(remaining, key=lambda i: tried[i])
+        tried[instance] += 1
+        _, reward, terminated, truncated, info = env.step(instance - 1)
+        infos.append(info)
+        picked += int(reward)
+        done = terminated or truncated
+    return picked, infos
+
+
+@pytest.mark.e2e
+def test_oracle_picks_two_of_three_through_gymnasium():
+    env = gym.make("binpick/BinPick-v0", split="test", num_objects=3, estimator="oracle", max_attempts=9)
+    picked, infos = _pick_all(env, seed=0)
+    assert picked >= 2, [(i["object"], i["reason"], i["detail"]) for i in infos]
+    for info in infos:
+        assert info["estimator"] == "oracle" and info["reason"] in {r.value for r in Reason}
+        assert info["is_success"] == (info["reason"] == "success")
+        errors = info["pose_errors"]
+        # the oracle's estimate is the truth: every error is zero
+        assert errors["add_mm"] == pytest.approx(0, abs=1e-6) and errors["mssd_mm"] == pytest.approx(
+            0, abs=1e-6
+        )
+        assert errors["add_01d"] is True
+    successes = [i for i in infos if i["is_success"]]
+    for info in successes:
+        assert info["lift_height"] >= 0.10
+        assert set(info["timings"]) >= {"open", "pregrasp", "approach", "close", "lift", "hold"}
+        assert info["grasp"]["width"] <= 0.08
+    env.close()
+
+
+@pytest.mark.e2e
+def test_noisy_estimates_are_measured_not_hidden():
+    env = gym.make(
+        "binpick/BinPick-v0",
+        num_objects=3,
+        estimator="oracle-noisy",
+        estimator_options={"rotation_deg": 8.0, "translation_mm": 6.0},
+        max_attempts=3,
+    )
+    _, infos = _pick_all(env, seed=1)
+    for info in infos:
+        if info["reason"] != "invalid_action":
+            assert info["pose_errors"]["rotation_deg"] == pytest.approx(8.0, abs=1e-3)
+            assert info["pose_errors"]["translation_mm"] == pytest.approx(6.0, abs=1e-3)
+    env.close()
+
+
+def test_invalid_action_is_reported_not_raised():
+    env = gym.make("binpick/BinPick-v0", num_objects=2, estimator="oracle")
+    env.reset(seed=4)
+    observation, reward, terminated, _, info = env.step(7)
+    assert reward == 0.0 and not terminated
+    assert info["reason"] == "invalid_action" and "no object with index 7" in info["detail"]
+    assert env.observation_space.contains(observation)
+    env.close()
+
+
+def test_env_checker_passes():
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make(
+        "binpick/BinPick-v0", num_objects=2, estimator="oracle", max_attempts=4, wall_clock_metrics=False
+    ).unwrapped
+    check_env(env, skip_render_check=True)
+    env.close()
+
+
+def test_reset_is_seeded_and_options_choose_the_scene():
+    env = gym.make("binpick/BinPick-v0")
+    first, info_a = env.reset(seed=9, options={"num_objects": 2, "split": "test"})
+    second, info_b = env.reset(seed=9, options={"num_objects": 2, "split": "test"})
+    assert info_a["objects"] == info_b["objects"] and len(info_a["objects"]) == 2
+    np.testing.assert_array_equal(first["rgb"], second["rgb"])
+    np.testing.assert_array_equal(first["depth"], second["depth"])
+    env.close()
+
+
+def test_render_and_episode_statistics():
+    from gymnasium.wrappers import RecordEpisodeStatistics
+
+    env = RecordEpisodeStatistics(
+        gym.make(
+            "binpick/BinPick-v0", num_objects=1, estimator="oracle", max_attempts=1, render_mode="rgb_array"
+        )
+    )
+    env.reset(seed=2)
+    frame = env.render()
+    assert frame.shape == (480, 640, 3) and frame.std() > 5
+    _, _, terminated, truncated, info = env.step(0)
+    assert terminated or truncated
+    assert "episode" in info and info["episode"]["l"] == 1
+    env.close()
+
+
+def test_async_vector_env_gives_each_worker_its_own_renderer():
+    envs = gym.make_vec(
+        "binpick/BinPick-v0",
+        num_envs=2,
+        vectorization_mode="async",
+        kwargs={"num_objects": 1, "estimator": "oracle", "max_attempts": 1},
+    )
+    observations, infos = envs.reset(seed=[0, 1])
+    assert observations["rgb"].shape == (2, 480, 640, 3)
+    assert not np.array_equal(observations["rgb"][0], observations["rgb"][1])
+    envs.close()
