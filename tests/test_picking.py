@@ -119,9 +119,11 @@ def test_async_vector_env_gives_each_worker_its_own_renderer():
         "binpick/BinPick-v0",
         num_envs=2,
         vectorization_mode="async",
-        kwargs={"num_objects": 1, "estimator": "oracle", "max_attempts": 1},
+        num_objects=1,
+        estimator="oracle",
+        max_attempts=1,
     )
-    observations, infos = envs.reset(seed=[0, 1])
+    observations, _ = envs.reset(seed=[0, 1])
     assert observations["rgb"].shape == (2, 480, 640, 3)
     assert not np.array_equal(observations["rgb"][0], observations["rgb"][1])
     envs.close()
