@@ -104,6 +104,7 @@ class BinPickEnv(gym.Env):
             self.scene, estimator, GraspPlanner(self.scene, ik), PickController(self.scene, ik)
         )
         self._attempts = 0
+        self.last_estimate = None  # T_cam_obj the last attempt's grasp was planned from
         observation = self._observe()
         info = {
             "scene_seed": scene_seed,
@@ -133,6 +134,7 @@ class BinPickEnv(gym.Env):
             truncated = self._attempts >= self._max_attempts
             return self._observe(), 0.0, False, truncated, info
         report = self._attempt.run(instance_id, self._last_obs)
+        self.last_estimate = report.T_cam_obj_est
         observation = self._observe()
         terminated = not self.remaining()
         truncated = not terminated and self._attempts >= self._max_attempts

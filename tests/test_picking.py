@@ -127,3 +127,41 @@ def test_async_vector_env_gives_each_worker_its_own_renderer():
     assert observations["rgb"].shape == (2, 480, 640, 3)
     assert not np.array_equal(observations["rgb"][0], observations["rgb"][1])
     envs.close()
+
+
+@pytest.mark.e2e
+def test_matchu_in_the_loop_logs_metrics_that_match_a_recomputation():
+    """The shipped MatchU checkpoint drives picks; the reported pose error is recomputed independently."""
+    from perception.metrics import add, mssd, rotation_error_deg
+
+    env = gym.make(
+        "binpick/BinPick-v0", num_objects=3, estimator="matchu-fast", max_attempts=3, depth_noise=False
+    )
+    env.reset(seed=0)
+    unwrapped = env.unwrapped
+    scene = unwrapped.scene
+    for instance in list(unwrapped.remaining()):
+        if instance not in unwrapped.remaining():
+            continue
+        obs = unwrapped._last_obs
+        truth = np.linalg.inv(obs.T_world_cam) @ scene.object_pose(instance)
+        _, _, terminated, truncated, info = env.step(instance - 1)
+        assert info["estimator"] == "matchu-fast" and info["estimator_runtime"] > 0
+        if info["reason"] == "no_estimate":
+            continue
+        estimate = info["pose_errors"]
+        model = scene.object_models[instance - 1]
+        assert estimate["rotation_deg"] >= 0 and np.isfinite(estimate["add_mm"])
+        # independent recomputation from the estimate the attempt used
+        T_est = unwrapped.last_estimate
+        points = model.vertices  # every vertex (the env samples 1000)
+        assert estimate["rotation_deg"] == pytest.approx(
+            rotation_error_deg(T_est[:3, :3], truth[:3, :3]), abs=1e-6
+        )
+        assert estimate["add_mm"] == pytest.approx(add(T_est, truth, points) * 1000, rel=0.05)
+        assert estimate["mssd_mm"] == pytest.approx(
+            mssd(T_est, truth, points, np.eye(4)[None]) * 1000, rel=0.1
+        )
+        if terminated or truncated:
+            break
+    env.close()

@@ -1,0 +1,96 @@
+"""Benchmark: grasp success of the first attempt on every object of seeded test scenes, for the oracle
+and the noisy oracle at several noise levels (success vs. pose error), and wall time per attempt.
+
+Run: .venv/bin/python scripts/bench_picking.py [--scenes 50] [--objects 5] [--levels 0,5,10,20]
+A level L perturbs the true pose by L degrees about a random axis and L millimetres in a random direction.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import statistics
+import time
+from pathlib import Path
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--scenes", type=int, default=50)
+    parser.add_argument("--objects", type=int, default=5)
+    parser.add_argument("--seed", type=int, default=5000)
+    parser.add_argument(
+        "--levels", default="0,5,10,20", help="noise levels (deg and mm); 0 = the exact oracle"
+    )
+    parser.add_argument("--estimator", default=None, help="benchmark this estimator instead of the oracles")
+    parser.add_argument("--out", type=Path, default=Path("runs/bench_picking.json"))
+    args = parser.parse_args()
+
+    import gymnasium as gym
+
+    import tasks  # noqa: F401
+
+    runs = []
+    if args.estimator:
+        runs.append((args.estimator, {}))
+    else:
+        for level in (float(x) for x in args.levels.split(",")):
+            runs.append(
+                ("oracle", {})
+                if level == 0
+                else ("oracle-noisy", {"rotation_deg": level, "translation_mm": level})
+            )
+    results = {}
+    for name, options in runs:
+        env = gym.make(
+            "binpick/BinPick-v0",
+            split="test",
+            num_objects=args.objects,
+            estimator=name,
+            estimator_options=options,
+            max_attempts=args.objects,
+        )
+        reasons: collections.Counter = collections.Counter()
+        walls, successes, attempts = [], 0, 0
+        start = time.perf_counter()
+        for scene in range(args.scenes):
+            env.reset(seed=args.seed + scene)
+            for instance in list(env.unwrapped.remaining()):  # first attempt on each object, in id order
+                if instance not in env.unwrapped.remaining():
+                    continue
+                _, reward, terminated, truncated, info = env.step(instance - 1)
+                reasons[info["reason"]] += 1
+                walls.append(info["wall_time"])
+                successes += int(reward)
+                attempts += 1
+                if terminated or truncated:
+                    break
+        env.close()
+        label = (
+            name if not options else f"{name} {options['rotation_deg']:g}deg/{options['translation_mm']:g}mm"
+        )
+        planned = attempts - reasons["no_reachable_grasp"] - reasons["no_estimate"]
+        results[label] = {
+            "attempts": attempts,
+            "success_rate": successes / max(attempts, 1),
+            "success_rate_when_planned": successes / max(planned, 1),
+            "reasons": dict(reasons),
+            "median_wall_s": statistics.median(walls) if walls else None,
+            "p90_wall_s": sorted(walls)[int(0.9 * (len(walls) - 1))] if walls else None,
+            "total_s": time.perf_counter() - start,
+        }
+        r = results[label]
+        print(
+            f"{label:28s} success {r['success_rate']:.1%} of {attempts} (when a grasp was planned: "
+            f"{r['success_rate_when_planned']:.1%}); median {r['median_wall_s']:.2f} s/attempt; {dict(reasons)}",
+            flush=True,
+        )
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(results, indent=1))
+
+
+if __name__ == "__main__":
+    main()
