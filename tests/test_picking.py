@@ -115,10 +115,13 @@ def test_render_and_episode_statistics():
 
 
 def test_async_vector_env_gives_each_worker_its_own_renderer():
+    # "spawn": this test process has GL contexts already, and forking a process with a live Mesa
+    # context can deadlock the child (a fresh program can use the default "fork").
     envs = gym.make_vec(
         "binpick/BinPick-v0",
         num_envs=2,
         vectorization_mode="async",
+        vector_kwargs={"context": "spawn"},
         num_objects=1,
         estimator="oracle",
         max_attempts=1,
