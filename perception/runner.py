@@ -36,6 +36,12 @@ class TargetResult:
     def estimated(self) -> bool:
         return self.T_cam_obj is not None
 
+    def as_row(self) -> ResultRow | None:
+        """The BOP result row of this estimate (None when there is no pose), for in-memory scoring."""
+        if self.T_cam_obj is None:
+            return None
+        return ResultRow(self.scene_id, self.im_id, self.obj_id, self.score, self.T_cam_obj, self.time)
+
 
 def estimate_target(
     estimator: PoseEstimator, obs: Observation, target: Target

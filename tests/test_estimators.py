@@ -63,17 +63,7 @@ def test_oracle_is_perfect_and_noisy_oracle_degrades(dataset):
     ):
         results = list(run_on_dataset(estimator, dataset, progress=False))
         assert all(r.estimated for r in results)
-        rows = [
-            types.SimpleNamespace(
-                scene_id=r.scene_id,
-                im_id=r.im_id,
-                obj_id=r.obj_id,
-                score=r.score,
-                T_cam_obj=r.T_cam_obj,
-                time=r.time,
-            )
-            for r in results
-        ]
+        rows = [r.as_row() for r in results]
         ars.append(score_results(dataset, rows, progress=False).overall.ar)
     assert ars[0] == pytest.approx(1.0)
     assert ars[0] > ars[1] > ars[2] > ars[3]
@@ -112,18 +102,7 @@ def test_baselines_find_poses_and_are_deterministic(dataset, name):
 
 def test_ppf_beats_chance_on_rendered_scenes(dataset):
     results = list(run_on_dataset(create("ppf"), dataset, progress=False))
-    rows = [
-        types.SimpleNamespace(
-            scene_id=r.scene_id,
-            im_id=r.im_id,
-            obj_id=r.obj_id,
-            score=r.score,
-            T_cam_obj=r.T_cam_obj,
-            time=r.time,
-        )
-        for r in results
-        if r.estimated
-    ]
+    rows = [r.as_row() for r in results if r.estimated]
     assert score_results(dataset, rows, progress=False).overall.ar > 0.3
 
 
