@@ -18,6 +18,7 @@ lint: setup
 
 bench: setup
 	@$(PY) scripts/bench_objects.py
+	@$(PY) scripts/bench_sim.py
 
 clean:
 	rm -rf .venv .pytest_cache .ruff_cache runs

@@ -64,14 +64,14 @@ class PickController:
         pose[:3, 3] = self.scene.data.site_xpos[self._tcp]
         return pose
 
-    def _tick(self, q_arm: np.ndarray | None, gripper: float) -> None:
+    def tick(self, q_arm: np.ndarray | None, gripper: float) -> None:
         data = self.scene.data
         if q_arm is not None:
             data.ctrl[:ARM_DOF] = q_arm
         data.ctrl[ARM_DOF] = gripper
         mujoco.mj_step(self.scene.model, data, nstep=self._steps_per_tick)
         if not np.all(np.isfinite(data.qpos)) or data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
-            raise _Unstable()
+            raise SimulationUnstable()
 
     def _hand_touches_scenery(self) -> bool:
         data, model = self.scene.data, self.scene.model
@@ -100,7 +100,7 @@ class PickController:
     def finger_gap(self) -> float:
         return float(sum(self.scene.data.qpos[a] for a in self._finger_qpos))
 
-    def _move(
+    def move(
         self, goal: np.ndarray, duration: float, gripper: float, check_collision: bool = False
     ) -> tuple[bool, str]:
         """Interpolate the TCP from where the IK is to `goal`; then let the arm settle on it."""
@@ -114,12 +114,12 @@ class PickController:
             waypoint = np.eye(4)
             waypoint[:3, :3] = slerp([s]).as_matrix()[0]
             waypoint[:3, 3] = (1 - s) * start[:3, 3] + s * goal[:3, 3]
-            self._tick(self.ik.step(waypoint), gripper)
+            self.tick(self.ik.step(waypoint), gripper)
             if check_collision and self._hand_touches_scenery():
                 return False, "the hand touched the bin or the table"
         for _ in range(int(self.config.settle_time_limit / self.config.control_dt)):
             q = self.ik.step(goal)
-            self._tick(q, gripper)
+            self.tick(q, gripper)
             error = self._error(goal)
             if error[0] < self.config.position_tolerance and error[1] < self.config.rotation_tolerance:
                 return True, ""
@@ -135,7 +135,7 @@ class PickController:
 
     def _wait(self, duration: float, gripper: float, hold: np.ndarray | None = None) -> None:
         for _ in range(round(duration / self.config.control_dt)):
-            self._tick(self.ik.step(hold) if hold is not None else None, gripper)
+            self.tick(self.ik.step(hold) if hold is not None else None, gripper)
 
     # ---- the pick ---------------------------------------------------------------------------------
     def go_home(self) -> None:
@@ -147,7 +147,7 @@ class PickController:
         for tick in range(1, ticks + 1):
             s = tick / ticks
             q = (1 - s) * start + s * HOME_QPOS[:ARM_DOF]
-            self._tick(q, GRIPPER_OPEN)
+            self.tick(q, GRIPPER_OPEN)
         self._wait(0.3, GRIPPER_OPEN)
         self.ik.reset(HOME_QPOS[:ARM_DOF])
 
@@ -182,14 +182,14 @@ class PickController:
             self._wait(0.2, GRIPPER_OPEN)
             phase("open", t0)
             t0 = data.time
-            ok, why = self._move(above, config.transit_time, GRIPPER_OPEN)
+            ok, why = self.move(above, config.transit_time, GRIPPER_OPEN)
             if ok:
-                ok, why = self._move(pregrasp, config.pregrasp_time, GRIPPER_OPEN, check_collision=True)
+                ok, why = self.move(pregrasp, config.pregrasp_time, GRIPPER_OPEN, check_collision=True)
             phase("pregrasp", t0)
             if not ok:
                 return finish(Reason.COLLISION if "touched" in why else Reason.IK_FAILED, why)
             t0 = data.time
-            ok, why = self._move(grasp.T_world_tcp, config.approach_time, GRIPPER_OPEN, check_collision=True)
+            ok, why = self.move(grasp.T_world_tcp, config.approach_time, GRIPPER_OPEN, check_collision=True)
             phase("approach", t0)
             if not ok:
                 return finish(Reason.COLLISION if "touched" in why else Reason.IK_FAILED, why)
@@ -198,7 +198,7 @@ class PickController:
             still = 0
             for _ in range(int(config.close_time_limit / config.control_dt)):
                 gap_before = self.finger_gap()
-                self._tick(self.ik.step(hold), GRIPPER_CLOSED)
+                self.tick(self.ik.step(hold), GRIPPER_CLOSED)
                 still = still + 1 if abs(self.finger_gap() - gap_before) < 1e-4 else 0
                 if still >= 5:
                     break
@@ -208,12 +208,12 @@ class PickController:
             t0 = data.time
             lifted = grasp.T_world_tcp.copy()
             lifted[2, 3] += config.lift_height
-            self._move(lifted, config.lift_time, GRIPPER_CLOSED)
+            self.move(lifted, config.lift_time, GRIPPER_CLOSED)
             phase("lift", t0)
             t0 = data.time
             self._wait(config.hold_time, GRIPPER_CLOSED, hold=lifted)
             phase("hold", t0)
-        except _Unstable:
+        except SimulationUnstable:
             return finish(Reason.SIM_UNSTABLE, "the simulation diverged")
         lift = float(data.xpos[body][2]) - rest_z
         contacts = self.finger_contacts()
@@ -239,5 +239,5 @@ class PickController:
         )
 
 
-class _Unstable(RuntimeError):
-    pass
+class SimulationUnstable(RuntimeError):
+    """The physics diverged (NaN state or bad accelerations)."""

@@ -168,3 +168,18 @@ def test_matchu_in_the_loop_logs_metrics_that_match_a_recomputation():
         if terminated or truncated:
             break
     env.close()
+
+
+def test_eef_env_moves_the_hand_by_the_action_and_passes_the_checker():
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make("binpick/BinPickEEF-v0", num_objects=2, max_steps=10)
+    observation, _ = env.reset(seed=3)
+    start = observation["tcp_pose"][:3].copy()
+    up, hold = np.array([0, 0, 1.0, 0, 0, 0, 1.0]), np.array([0, 0, 0, 0, 0, 0, 1.0])
+    for action in (up, up, up, hold, hold):  # three 2 cm steps up, then let the arm catch up
+        observation, reward, terminated, _, info = env.step(action)
+    assert observation["tcp_pose"][2] - start[2] == pytest.approx(0.06, abs=0.01)
+    assert reward == 0.0 and not terminated and not info["is_success"]
+    env.close()
+    check_env(gym.make("binpick/BinPickEEF-v0", num_objects=1, max_steps=3).unwrapped, skip_render_check=True)

@@ -1,0 +1,143 @@
+"""`binpick/BinPickEEF-v0`: the low-level variant for learning. Each step moves the end effector by a
+small delta pose and commands the gripper, through the same mink controller; success is the same as in
+BinPick-v0 (an object at least 0.10 m above its resting height, held by both fingers)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from scipy.spatial.transform import Rotation
+
+from sim.builder import HOME_QPOS, VIEWER
+from sim.config import SceneConfig
+from sim.scene import BinScene
+from tasks.controller import (
+    GRIPPER_CLOSED,
+    GRIPPER_OPEN,
+    ControllerConfig,
+    PickController,
+    SimulationUnstable,
+)
+from tasks.env import MAX_OBJECTS
+from tasks.ik import ArmIK
+
+MAX_STEP_TRANSLATION = 0.02  # m per step at |action| = 1
+MAX_STEP_ROTATION = 0.15  # rad per step at |action| = 1
+STEP_TIME = 0.1  # simulated seconds per step
+READY_HEIGHT = 0.30  # TCP height above the bin floor at reset, pointing down
+
+
+class BinPickEEFEnv(gym.Env):
+    """Action: [dx, dy, dz, droll, dpitch, dyaw, gripper] in [-1, 1] (world-frame deltas; gripper > 0
+    opens). Observation: the overhead camera's rgb, depth and segmentation, plus the TCP pose and the
+    finger gap. Reward 1 when an object is lifted and held; the episode then terminates."""
+
+    metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        split: str = "test",
+        num_objects: int = 5,
+        max_steps: int = 200,
+        depth_noise: bool = True,
+        render_mode: str | None = None,
+    ) -> None:
+        self.render_mode = render_mode
+        self.split, self.num_objects, self.max_steps, self.depth_noise = (
+            split,
+            num_objects,
+            max_steps,
+            depth_noise,
+        )
+        intr = SceneConfig().camera.intrinsics
+        h, w = intr.height, intr.width
+        self.observation_space = spaces.Dict(
+            {
+                "rgb": spaces.Box(0, 255, (h, w, 3), np.uint8),
+                "depth": spaces.Box(0.0, 10.0, (h, w), np.float32),
+                "segmentation": spaces.Box(0, MAX_OBJECTS, (h, w), np.int32),
+                "tcp_pose": spaces.Box(-10.0, 10.0, (7,), np.float64),  # position, quaternion (w, x, y, z)
+                "finger_gap": spaces.Box(0.0, 0.1, (1,), np.float64),
+            }
+        )
+        self.action_space = spaces.Box(-1.0, 1.0, (7,), np.float32)
+        self.scene: BinScene | None = None
+
+    def _observe(self) -> dict[str, np.ndarray]:
+        assert self.scene is not None
+        obs = self.scene.capture(noise=self.depth_noise, visibility=False)
+        tcp = self.controller.tcp_pose()
+        x, y, z, w = Rotation.from_matrix(tcp[:3, :3]).as_quat()
+        gap = np.clip([self.controller.finger_gap()], 0.0, 0.1)
+        return {
+            "rgb": obs.rgb,
+            "depth": obs.depth,
+            "segmentation": obs.mask,
+            "tcp_pose": np.array([*tcp[:3, 3], w, x, y, z]),
+            "finger_gap": gap,
+        }
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        super().reset(seed=seed)
+        options = options or {}
+        if self.scene is not None:
+            self.scene.close()
+        config = SceneConfig(
+            num_objects=int(options.get("num_objects", self.num_objects)),
+            split=options.get("split", self.split),
+        )
+        if not self.depth_noise:
+            config = replace(config, depth_noise=None)
+        self.scene = BinScene(config, seed=int(self.np_random.integers(2**31 - 1)))
+        self.ik = ArmIK(HOME_QPOS[:7])
+        self.controller = PickController(self.scene, self.ik, ControllerConfig())
+        ready = np.eye(4)
+        ready[:3, :3] = np.diag([1.0, -1.0, -1.0])
+        ready[:3, 3] = [*config.bin.center_xy, config.bin.floor_z + READY_HEIGHT]
+        self.controller.move(ready, 2.0, GRIPPER_OPEN)
+        self._target_pose = ready
+        self._gripper = GRIPPER_OPEN
+        self._rest = {
+            i.instance_id: float(self.scene.object_pose(i.instance_id)[2, 3]) for i in self.scene.instances
+        }
+        self._steps = 0
+        return self._observe(), {"objects": {i.instance_id: i.name for i in self.scene.instances}}
+
+    def step(self, action: np.ndarray) -> tuple[dict, float, bool, bool, dict]:
+        if self.scene is None:
+            raise RuntimeError("call reset() before step()")
+        action = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        target = self._target_pose.copy()
+        target[:3, 3] += action[:3] * MAX_STEP_TRANSLATION
+        target[:3, :3] = Rotation.from_rotvec(action[3:6] * MAX_STEP_ROTATION).as_matrix() @ target[:3, :3]
+        self._target_pose = target
+        self._gripper = GRIPPER_OPEN if action[6] > 0 else GRIPPER_CLOSED
+        self._steps += 1
+        unstable = False
+        try:
+            for _ in range(round(STEP_TIME / self.controller.config.control_dt)):
+                self.controller.tick(self.ik.step(target), self._gripper)
+        except SimulationUnstable:
+            unstable = True
+        contacts = self.controller.finger_contacts()
+        held = set.intersection(*contacts.values()) if contacts else set()
+        lifted = {i: float(self.scene.object_pose(i)[2, 3]) - z for i, z in self._rest.items()}
+        success = any(lifted[i] >= self.controller.config.success_lift for i in held)
+        info = {"is_success": success, "held": sorted(held), "lift_heights": lifted, "sim_unstable": unstable}
+        terminated = success or unstable
+        truncated = not terminated and self._steps >= self.max_steps
+        return self._observe(), float(success), terminated, truncated, info
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array" or self.scene is None:
+            return None
+        return self.scene.renderer.rgb(self.scene.data, VIEWER)
+
+    def close(self) -> None:
+        if self.scene is not None:
+            self.scene.close()
+            self.scene = None
