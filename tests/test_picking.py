@@ -183,3 +183,21 @@ def test_eef_env_moves_the_hand_by_the_action_and_passes_the_checker():
     assert reward == 0.0 and not terminated and not info["is_success"]
     env.close()
     check_env(gym.make("binpick/BinPickEEF-v0", num_objects=1, max_steps=3).unwrapped, skip_render_check=True)
+
+
+def test_record_video(tmp_path):
+    from gymnasium.wrappers import RecordVideo
+
+    env = RecordVideo(
+        gym.make(
+            "binpick/BinPick-v0", num_objects=1, estimator="oracle", max_attempts=1, render_mode="rgb_array"
+        ),
+        video_folder=str(tmp_path),
+        episode_trigger=lambda episode: True,
+        disable_logger=True,
+    )
+    env.reset(seed=2)
+    env.step(0)
+    env.close()
+    videos = list(tmp_path.glob("*.mp4"))
+    assert videos and videos[0].stat().st_size > 1000
