@@ -192,12 +192,12 @@ def test_record_video(tmp_path):
         gym.make(
             "binpick/BinPick-v0", num_objects=1, estimator="oracle", max_attempts=1, render_mode="rgb_array"
         ),
-        video_folder=str(tmp_path),
+        video_folder=str(tmp_path / "videos"),
         episode_trigger=lambda episode: True,
         disable_logger=True,
     )
     env.reset(seed=2)
     env.step(0)
     env.close()
-    videos = list(tmp_path.glob("*.mp4"))
+    videos = list((tmp_path / "videos").glob("*.mp4"))
     assert videos and videos[0].stat().st_size > 1000
