@@ -177,8 +177,11 @@ def render_only(config: TrainConfig, out: Path) -> None:
     )
 
 
-def train(config: TrainConfig, out: Path, export: Path | None = None) -> Path:
-    """Train (resuming from `out/checkpoint.pt` if present); returns the exported weights path."""
+def train(
+    config: TrainConfig, out: Path, export: Path | None = None, init_weights: Path | None = None
+) -> Path:
+    """Train (resuming from `out/checkpoint.pt` if present, else starting from `init_weights` if given,
+    e.g. the shipped checkpoint on a fresh machine); returns the exported weights path."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(config.as_dict(), indent=1))
     if config.threads:
@@ -214,6 +217,11 @@ def train(config: TrainConfig, out: Path, export: Path | None = None) -> Path:
     optimiser = torch.optim.AdamW(net.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
     step, seen, wall = 0, 0, 0.0
     checkpoint_path = out / "checkpoint.pt"
+    if not checkpoint_path.exists() and init_weights is not None:
+        initial = torch.load(init_weights, map_location="cpu", weights_only=False)
+        net.load_state_dict(initial["state_dict"])
+        seen = int(initial.get("meta", {}).get("samples_seen", 0))
+        wall = float(initial.get("meta", {}).get("train_wall_s", 0.0))
     if checkpoint_path.exists():
         state = torch.load(checkpoint_path, weights_only=False)
         net.load_state_dict(state["network"])
