@@ -26,6 +26,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "--export", type=Path, default=None, help="where to write the weights-only checkpoint"
     )
     parser.add_argument(
+        "--init-weights",
+        type=Path,
+        default=None,
+        help="start from these weights when OUT has no checkpoint (e.g. the shipped matchu.pt)",
+    )
+    parser.add_argument(
         "--render-only", action="store_true", help="only render the training data (e.g. in parallel)"
     )
     parser.add_argument("--device", default=None, help="torch device (default: cuda if available, else cpu)")
