@@ -50,6 +50,16 @@ class MatchUEstimator:
         self.name = f"{preset}{suffix}{custom}"
         self._model_clouds: dict[str, Cloud] = {}
 
+    @classmethod
+    def from_network(cls, net, input_config, preset: str = "matchu-fast", seed: int = 0) -> MatchUEstimator:
+        """An estimator around an in-memory network (used for validation during training)."""
+        estimator = cls.__new__(cls)
+        estimator.pose_config = PRESETS[preset]
+        estimator.net, estimator.input_config, estimator.meta = net, input_config, {}
+        estimator.rgb, estimator.seed, estimator.name = True, seed, preset
+        estimator._model_clouds = {}
+        return estimator
+
     def _model_points(self, target: Target) -> Cloud:
         key = target.model.mesh_hash
         if key not in self._model_clouds:

@@ -36,6 +36,7 @@ class TrainConfig:
     validate_every: int = 500
     checkpoint_every: int = 250
     val_pose_targets: int = 40
+    val_bop_scenes: int = 5  # held-out training-split scenes exported in BOP format for a full AR
     start_after_scenes: int | None = None  # start training once this many scenes are rendered (None: all)
     reload_every: int = 250  # steps between looking for shards added by a parallel `--render-only` run
     threads: int | None = None
@@ -63,8 +64,47 @@ class TrainConfig:
         return asdict(self)
 
 
-def validate(net: MatchUNet, samples: list[Sample], config: TrainConfig) -> dict[str, float]:
-    """Mean losses and fine-match inlier ratio on held-out training-split scenes, plus pose AR."""
+def validation_export(out: Path, config: TrainConfig) -> Path | None:
+    """A small BOP export of held-out training-split scenes, for the full AR during validation."""
+    if config.val_bop_scenes <= 0:
+        return None
+    from sim import SceneConfig
+    from sim.bop import export_dataset
+
+    root = out / "cache" / "val_bop"
+    if not (root / "models" / "models_info.json").exists():
+        scene = SceneConfig(num_objects=5, split=config.data.split, n_procedural=config.data.n_procedural)
+        export_dataset(
+            root,
+            split=config.data.split,
+            n_scenes=config.val_bop_scenes,
+            seed=VALIDATION_SEED_BASE + 50_000,
+            config=scene,
+            progress=False,
+        )
+    return root
+
+
+def validation_ar(net: MatchUNet, config: TrainConfig, root: Path) -> dict[str, float]:
+    """BOP AR and ADD(-S)-0.1d of `matchu-fast` with the network being trained."""
+    from perception.matchu.estimator import MatchUEstimator
+    from perception.scoring import score_results
+    from sim.bop import BopDataset
+
+    dataset = BopDataset(root)
+    estimator = MatchUEstimator.from_network(net, config.inputs, preset="matchu-fast")
+    from perception.runner import run_on_dataset
+
+    rows = [r.as_row() for r in run_on_dataset(estimator, dataset, progress=False) if r.estimated]
+    overall = score_results(dataset, rows, progress=False).overall
+    return {"val_ar": overall.ar, "val_add_01d": overall.add_01d}
+
+
+def validate(
+    net: MatchUNet, samples: list[Sample], config: TrainConfig, bop_root: Path | None = None
+) -> dict[str, float]:
+    """Mean losses and fine-match inlier ratio on held-out training-split scenes, AR_MSSD of one-hypothesis
+    poses on their samples, and the full BOP AR of `matchu-fast` on a held-out BOP export."""
     from perception.matchu.pose import PoseConfig, correspondences, hypotheses
     from perception.metrics import MSSD_THRESHOLDS
 
@@ -106,9 +146,11 @@ def validate(net: MatchUNet, samples: list[Sample], config: TrainConfig) -> dict
                 axis=1,
             ).max()
             mssd_recall.append(float(np.mean(error < MSSD_THRESHOLDS * sample.inputs.diameter)))
+        result = {f"val_{k}": v / max(batches, 1) for k, v in totals.items()}
+        result["val_ar_mssd_fast"] = float(np.mean(mssd_recall)) if mssd_recall else 0.0
+        if bop_root is not None:
+            result.update(validation_ar(net, config, bop_root))
     net.train()
-    result = {f"val_{k}": v / max(batches, 1) for k, v in totals.items()}
-    result["val_ar_mssd_fast"] = float(np.mean(mssd_recall)) if mssd_recall else 0.0
     return result
 
 
@@ -198,6 +240,7 @@ def train(
         desc="validation scenes",
     )
     val_samples = load_shards(val_paths)
+    val_bop = validation_export(out, config)
     train_seeds = training_seeds(config)
     first = train_seeds[: config.start_after_scenes] if config.start_after_scenes else train_seeds
     render_shards(out / "cache" / "train", first, config.data, config.inputs, desc="training scenes")
@@ -274,7 +317,7 @@ def train(
                     "step": step,
                     "samples": seen,
                     "wall_s": round(wall, 1),
-                    **validate(net, val_samples, config),
+                    **validate(net, val_samples, config, val_bop),
                 }
                 log.write(json.dumps(row) + "\n")
                 log.flush()

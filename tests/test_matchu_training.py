@@ -1,0 +1,58 @@
+"""`binpick train`: renders training-split data, logs, validates with a full AR, checkpoints, resumes."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+import torch
+
+from perception.matchu.train import TrainConfig, train
+
+TINY = {
+    "seed": 3,
+    "train_scenes": 2,
+    "val_scenes": 1,
+    "val_bop_scenes": 1,
+    "batch_size": 2,
+    "steps": 3,
+    "log_every": 1,
+    "validate_every": 3,
+    "checkpoint_every": 3,
+    "val_pose_targets": 2,
+}
+
+
+def test_train_logs_validates_checkpoints_and_resumes(tmp_path):
+    config_path = tmp_path / "tiny.json"
+    config_path.write_text(json.dumps(TINY))
+    out = tmp_path / "run"
+    subprocess.run(
+        [sys.executable, "-m", "tasks.cli", "train", "--config", str(config_path), "--out", str(out)],
+        check=True,
+        capture_output=True,
+    )
+    rows = [json.loads(line) for line in (out / "train_log.jsonl").read_text().splitlines()]
+    train_rows = [r for r in rows if r["kind"] == "train"]
+    val_rows = [r for r in rows if r["kind"] == "val"]
+    assert [r["step"] for r in train_rows] == [1, 2, 3] and train_rows[-1]["samples"] == 6
+    assert len(val_rows) == 1 and 0.0 <= val_rows[0]["val_ar"] <= 1.0 and "val_inlier_ratio" in val_rows[0]
+    assert (out / "checkpoint.pt").exists() and (out / "loss_curve.png").exists()
+    weights = torch.load(out / "matchu.pt", weights_only=False)
+    assert weights["meta"]["samples_seen"] == 6 and weights["meta"]["seed"] == 3
+    # resume: two more steps continue the count instead of starting over
+    config = TrainConfig.from_json(config_path)
+    config.steps = 5
+    train(config, out)
+    rows = [json.loads(line) for line in (out / "train_log.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in rows if r["kind"] == "train"][-2:] == [4, 5]
+
+
+def test_training_on_the_test_split_is_refused(tmp_path):
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps({**TINY, "data": {"split": "test"}}))
+    config = TrainConfig.from_json(path)
+    with pytest.raises(ValueError, match="train split only"):
+        train(config, tmp_path / "run")
