@@ -49,6 +49,6 @@ def run(args: argparse.Namespace) -> int:
     if args.render_only:
         render_only(config, args.out)
         return 0
-    path = train(config, args.out, export=args.export, init_weights=args.init_weights)
+    path = train(config, args.out, export=args.export, init_weights=args.init_weights, device=args.device)
     print(f"weights: {path}")
     return 0

@@ -219,8 +219,19 @@ def render_only(config: TrainConfig, out: Path) -> None:
     )
 
 
+def pick_device(name: str | None = None) -> torch.device:
+    """The requested torch device, else CUDA when present, else the CPU."""
+    if name:
+        return torch.device(name)
+    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+
+
 def train(
-    config: TrainConfig, out: Path, export: Path | None = None, init_weights: Path | None = None
+    config: TrainConfig,
+    out: Path,
+    export: Path | None = None,
+    init_weights: Path | None = None,
+    device: str | None = None,
 ) -> Path:
     """Train (resuming from `out/checkpoint.pt` if present, else starting from `init_weights` if given,
     e.g. the shipped checkpoint on a fresh machine); returns the exported weights path."""
@@ -256,17 +267,18 @@ def train(
 
     refresh()
 
-    net = MatchUNet(config.network)
+    target_device = pick_device(device)
+    net = MatchUNet(config.network).to(target_device)
     optimiser = torch.optim.AdamW(net.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
     step, seen, wall = 0, 0, 0.0
     checkpoint_path = out / "checkpoint.pt"
     if not checkpoint_path.exists() and init_weights is not None:
-        initial = torch.load(init_weights, map_location="cpu", weights_only=False)
+        initial = torch.load(init_weights, map_location=target_device, weights_only=False)
         net.load_state_dict(initial["state_dict"])
         seen = int(initial.get("meta", {}).get("samples_seen", 0))
         wall = float(initial.get("meta", {}).get("train_wall_s", 0.0))
     if checkpoint_path.exists():
-        state = torch.load(checkpoint_path, weights_only=False)
+        state = torch.load(checkpoint_path, map_location=target_device, weights_only=False)
         net.load_state_dict(state["network"])
         optimiser.load_state_dict(state["optimiser"])
         step, seen, wall = state["step"], state["samples"], state["wall"]
@@ -286,7 +298,11 @@ def train(
             for group in optimiser.param_groups:
                 group["lr"] = lr
             chosen = rng.choice(len(samples), size=config.batch_size, replace=False)
-            batch = collate([samples[i].inputs for i in chosen], [samples[i].T_cam_obj for i in chosen])
+            batch = collate(
+                [samples[i].inputs for i in chosen],
+                [samples[i].T_cam_obj for i in chosen],
+                device=target_device,
+            )
             losses = matchu_loss(net(batch), batch, config.loss, config.inputs.k_fine, net.dustbin)
             optimiser.zero_grad()
             losses["loss"].backward()
@@ -317,8 +333,9 @@ def train(
                     "step": step,
                     "samples": seen,
                     "wall_s": round(wall, 1),
-                    **validate(net, val_samples, config, val_bop),
+                    **validate(net.cpu(), val_samples, config, val_bop),
                 }
+                net.to(target_device)  # validation runs on the CPU (the pose solver is numpy)
                 log.write(json.dumps(row) + "\n")
                 log.flush()
                 plot_log(log_path, out / "loss_curve.png")
