@@ -46,6 +46,7 @@ ARM_BODIES = (
     "right_finger",
 )
 TABLE_SIZE = (0.9, 0.8, 0.02)  # half extents
+STATIC_GEOMS = ("table", "bin_floor", "bin_wall_xpos", "bin_wall_xneg", "bin_wall_ypos", "bin_wall_yneg")
 TABLE_CENTER_X = 0.35
 
 

@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from sim.builder import HOME_QPOS, TCP_SITE
+from sim.builder import HOME_QPOS, STATIC_GEOMS, TCP_SITE
 from sim.scene import BinScene
 from tasks.ik import ARM_DOF, ArmIK
 from tasks.outcome import Grasp, Outcome, Reason
@@ -50,8 +50,7 @@ class PickController:
         self._steps_per_tick = max(1, round(self.config.control_dt / model.opt.timestep))
         self._finger_bodies = {model.body(n).id for n in FINGER_BODIES}
         self._hand_bodies = {model.body(n).id for n in HAND_BODIES}
-        static = ("table", "bin_floor", "bin_wall_xpos", "bin_wall_xneg", "bin_wall_ypos", "bin_wall_yneg")
-        self._static_geoms = {model.geom(n).id for n in static}
+        self._static_geoms = {model.geom(n).id for n in STATIC_GEOMS}
         self._tcp = model.site(TCP_SITE).id
         self._finger_qpos = [
             int(model.jnt_qposadr[model.joint(n).id]) for n in ("finger_joint1", "finger_joint2")

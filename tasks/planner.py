@@ -11,7 +11,7 @@ import mujoco
 import numpy as np
 
 from objects.model import ObjectModel
-from sim.builder import PROXY_BODY
+from sim.builder import PROXY_BODY, STATIC_GEOMS
 from sim.scene import BinScene
 from tasks.ik import ArmIK
 from tasks.outcome import Grasp
@@ -52,8 +52,7 @@ class GraspPlanner:
         self._proxy_body = model.body(PROXY_BODY).id
         self._mocap = int(model.body_mocapid[self._proxy_body])
         self._proxy_geoms = np.nonzero(model.geom_bodyid == self._proxy_body)[0]
-        names = ("table", "bin_floor", "bin_wall_xpos", "bin_wall_xneg", "bin_wall_ypos", "bin_wall_yneg")
-        self._static_geoms = [model.geom(n).id for n in names]
+        self._static_geoms = [model.geom(n).id for n in STATIC_GEOMS]
 
     def _obstacles(self, target_instance: int, near: np.ndarray) -> list[int]:
         """Static scenery plus collision geoms of other objects still in the bin near the grasp."""
