@@ -8,7 +8,6 @@ shipped objects that fit the hand and the bin, plus procedural objects `proc-0`,
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -82,11 +81,6 @@ def _load_cached(name: str) -> ObjectModel:
 def load_object(name: str) -> ObjectModel:
     """Load an object by name (memoised per process; on-disk caches make a fresh process fast too)."""
     return _load_cached(name)
-
-
-def iter_objects(split: str, n_procedural: int = DEFAULT_PROCEDURAL) -> Iterator[ObjectModel]:
-    for name in split_names(split, n_procedural):
-        yield load_object(name)
 
 
 def oriented_extents(model: ObjectModel) -> np.ndarray:

@@ -85,20 +85,11 @@ def run_on_dataset(
         for truth in truths:
             if truth.visib_fract is not None and truth.visib_fract < MIN_VISIB_FRACT:
                 continue
+            ids = (scene_id, im_id, truth.obj_id, truth.instance_id, truth.name)
             try:
                 model = dataset.model(truth.obj_id)
-            except Exception as error:
-                yield TargetResult(
-                    scene_id,
-                    im_id,
-                    truth.obj_id,
-                    truth.instance_id,
-                    truth.name,
-                    None,
-                    0.0,
-                    0.0,
-                    f"model could not be loaded: {error}",
-                )
+            except Exception as error:  # a missing or broken model is recorded, never fatal
+                yield TargetResult(*ids, None, 0.0, 0.0, f"model could not be loaded: {error}")
                 continue
             target = Target(
                 instance_id=truth.instance_id,
@@ -108,17 +99,11 @@ def run_on_dataset(
                 T_cam_obj_true=truth.T_cam_obj if uses_truth else None,
             )
             estimate, elapsed, reason = estimate_target(estimator, obs, target)
-            yield TargetResult(
-                scene_id,
-                im_id,
-                truth.obj_id,
-                truth.instance_id,
-                truth.name,
-                None if estimate is None else np.asarray(estimate.T_cam_obj, dtype=np.float64),
-                0.0 if estimate is None else float(estimate.score),
-                elapsed if estimate is None else float(estimate.runtime),
-                reason,
-            )
+            if estimate is None:
+                yield TargetResult(*ids, None, 0.0, elapsed, reason)
+            else:
+                pose = np.asarray(estimate.T_cam_obj, dtype=np.float64)
+                yield TargetResult(*ids, pose, float(estimate.score), float(estimate.runtime), reason)
 
 
 CSV_FIELDS = ["scene_id", "im_id", "obj_id", "score", "R", "t", "time"]

@@ -21,7 +21,25 @@ from tasks.planner import GraspPlanner
 MAX_OBJECTS = 10
 
 
-class BinPickEnv(gym.Env):
+class SceneEnv(gym.Env):
+    """What both binpick environments share: a BinScene, rendering from the viewer camera, closing."""
+
+    metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 4}
+    scene: BinScene | None = None
+    render_mode: str | None = None
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array" or self.scene is None:
+            return None
+        return self.scene.renderer.rgb(self.scene.data, VIEWER)
+
+    def close(self) -> None:
+        if self.scene is not None:
+            self.scene.close()
+            self.scene = None
+
+
+class BinPickEnv(SceneEnv):
     """Pick objects out of a seeded bin with a pose estimator in the loop.
 
     Action: index of the object instance to pick (instance id - 1). Observation: the overhead camera's
@@ -30,8 +48,6 @@ class BinPickEnv(gym.Env):
     attempt's metrics: is_success, reason, estimator and runtime, pose errors, grasp, timings (simulated
     seconds per phase). `wall_clock_metrics=False` leaves out the wall-clock figures for exact replays.
     """
-
-    metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 4}
 
     def __init__(
         self,
@@ -143,13 +159,3 @@ class BinPickEnv(gym.Env):
             info.pop("estimator_runtime")
             info.pop("wall_time")
         return observation, float(report.is_success), terminated, truncated, info
-
-    def render(self) -> np.ndarray | None:
-        if self.render_mode != "rgb_array" or self.scene is None:
-            return None
-        return self.scene.renderer.rgb(self.scene.data, VIEWER)
-
-    def close(self) -> None:
-        if self.scene is not None:
-            self.scene.close()
-            self.scene = None

@@ -7,12 +7,11 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import ClassVar
 
-import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from scipy.spatial.transform import Rotation
 
-from sim.builder import HOME_QPOS, VIEWER
+from sim.builder import HOME_QPOS
 from sim.config import SceneConfig
 from sim.scene import BinScene
 from tasks.controller import (
@@ -22,7 +21,7 @@ from tasks.controller import (
     PickController,
     SimulationUnstable,
 )
-from tasks.env import MAX_OBJECTS
+from tasks.env import MAX_OBJECTS, SceneEnv
 from tasks.ik import ArmIK
 
 MAX_STEP_TRANSLATION = 0.02  # m per step at |action| = 1
@@ -31,7 +30,7 @@ STEP_TIME = 0.1  # simulated seconds per step
 READY_HEIGHT = 0.30  # TCP height above the bin floor at reset, pointing down
 
 
-class BinPickEEFEnv(gym.Env):
+class BinPickEEFEnv(SceneEnv):
     """Action: [dx, dy, dz, droll, dpitch, dyaw, gripper] in [-1, 1] (world-frame deltas; gripper > 0
     opens). Observation: the overhead camera's rgb, depth and segmentation, plus the TCP pose and the
     finger gap. Reward 1 when an object is lifted and held; the episode then terminates."""
@@ -131,13 +130,3 @@ class BinPickEEFEnv(gym.Env):
         terminated = success or unstable
         truncated = not terminated and self._steps >= self.max_steps
         return self._observe(), float(success), terminated, truncated, info
-
-    def render(self) -> np.ndarray | None:
-        if self.render_mode != "rgb_array" or self.scene is None:
-            return None
-        return self.scene.renderer.rgb(self.scene.data, VIEWER)
-
-    def close(self) -> None:
-        if self.scene is not None:
-            self.scene.close()
-            self.scene = None

@@ -56,12 +56,3 @@ def refine_icp(
         o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=iterations),
     )
     return np.linalg.inv(np.asarray(result.transformation)), float(result.fitness), float(result.inlier_rmse)
-
-
-def visible_model_points(
-    model_points: np.ndarray, model_normals: np.ndarray, T_cam_obj: np.ndarray
-) -> np.ndarray:
-    """Mask of model points whose normals face the camera under a pose (a cheap self-occlusion test)."""
-    points = model_points @ T_cam_obj[:3, :3].T + T_cam_obj[:3, 3]
-    normals = model_normals @ T_cam_obj[:3, :3].T
-    return np.sum(points * normals, axis=1) < 0

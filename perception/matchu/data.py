@@ -6,7 +6,7 @@ training loop can read them back without the simulator.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -131,7 +131,3 @@ def load_shards(paths: list[Path]) -> list[Sample]:
         if len(arrays.get("diameter", [])):
             samples.extend(unpack(arrays))
     return samples
-
-
-def default_data_config() -> DataConfig:
-    return replace(DataConfig())

@@ -87,14 +87,12 @@ def _pixel_targets(
 ) -> tuple[torch.Tensor, torch.Tensor]:
     cells = torch.floor(uv / cell).long()
     inside = valid & (cells >= 0).all(-1) & (cells < grid).all(-1)
-    index = cells[..., 1].clamp(0, grid - 1) * grid + cells[..., 0].clamp(0, grid - 1)
     rows = torch.arange(grid, device=uv.device)
     cy, cx = torch.meshgrid(rows, rows, indexing="ij")
     centres = torch.stack([cx.reshape(-1), cy.reshape(-1)], -1).float()  # (P, 2) cell coordinates
     cell_distance = (cells.unsqueeze(-2).float() - centres).abs().amax(-1)  # (B, M, P) Chebyshev distance
     positive = (cell_distance == 0) & inside.unsqueeze(-1)
     negative = (cell_distance > 1) & inside.unsqueeze(-1)
-    del index
     return positive, negative
 
 
