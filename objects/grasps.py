@@ -19,8 +19,10 @@ from objects import cache, geometry
 if TYPE_CHECKING:
     from objects.model import ObjectModel
 
-GRASP_VERSION = "antipodal-v3"
+GRASP_VERSION = "antipodal-v7"
 MIN_GRASPS = 100  # below this, sample harder
+MAX_SLIDE = 0.012  # m; see GraspSet.slides
+SLIDE_STEP = 0.004
 MIN_GRASPS_GRASPABLE = 20  # below this, the object is marked not graspable (its grasps are kept)
 
 
@@ -29,10 +31,12 @@ class HandGeometry:
     """Box proxy of the Franka hand in the TCP frame (metres)."""
 
     max_width: float = 0.08  # full opening of the fingers
-    min_width: float = 0.004
+    min_width: float = 0.01  # thinner features (can rims, lid edges) slip out of the 8 mm pads
     finger_width: float = 0.022  # along x
     finger_thickness: float = 0.012  # along y, outside the opening
-    finger_length: float = 0.05  # along z, from the fingertip back to the palm
+    finger_length: float = (
+        0.046  # along z, from the fingertip back to the palm (Menagerie mesh: 37 mm behind the TCP)
+    )
     tip_beyond_tcp: float = 0.009  # fingertips reach this far past the TCP along z (Menagerie pads: 8 mm)
     palm_size: tuple[float, float, float] = (0.065, 0.21, 0.07)  # x, y, z extents behind the fingers
     friction: float = 0.4  # Coulomb coefficient used for the friction cone
@@ -48,15 +52,21 @@ class GraspSet:
     poses: np.ndarray  # (N, 4, 4) T_obj_tcp
     widths: np.ndarray  # (N,) distance between the two contacts, metres
     scores: np.ndarray  # (N,) quality in [0, 1]
+    # (N,) how far (m, up to MAX_SLIDE) each grasp can move back along its approach with both contacts
+    # still on the surface: on a box's side faces a grasp can be made higher up, away from the floor.
+    slides: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.poses)
 
 
-def hand_boxes(hand: HandGeometry, sweep: float = 0.0) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Axis-aligned boxes (lo, hi) of the open hand in the TCP frame; `sweep` extends them back along -z
-    to cover the straight approach from the pre-grasp."""
-    half_open = hand.max_width / 2
+def hand_boxes(
+    hand: HandGeometry, sweep: float = 0.0, opening: float | None = None
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Axis-aligned boxes (lo, hi) of the hand in the TCP frame: the two fingers (the -y one first) with
+    the given finger gap (default: fully open) and the palm. `sweep` extends the palm back along -z to
+    cover the straight approach from a pre-grasp that far back (the fingers' sweep lies inside it)."""
+    half_open = (hand.max_width if opening is None else min(opening, hand.max_width)) / 2
     z_tip = hand.tip_beyond_tcp
     z_root = z_tip - hand.finger_length
     fx = hand.finger_width / 2
@@ -65,7 +75,7 @@ def hand_boxes(hand: HandGeometry, sweep: float = 0.0) -> list[tuple[np.ndarray,
         y_in, y_out = sign * half_open, sign * (half_open + hand.finger_thickness)
         boxes.append((np.array([-fx, min(y_in, y_out), z_root]), np.array([fx, max(y_in, y_out), z_tip])))
     px, py, pz = hand.palm_size
-    boxes.append((np.array([-px / 2, -py / 2, z_root - pz]), np.array([px / 2, py / 2, z_root])))
+    boxes.append((np.array([-px / 2, -py / 2, z_root - pz - sweep]), np.array([px / 2, py / 2, z_root])))
     return boxes
 
 
@@ -145,25 +155,112 @@ def sample_antipodal_grasps(
     offset = np.linalg.norm(centers[pair] - centroid, axis=1) / max(model.diameter / 2, 1e-6)
     score = quality[pair] * (1 - 0.5 * np.clip(offset, 0, 1))
 
-    # Collision of the open hand with the object surface, checked best-first until enough are found.
+    # Collision of the open hand with the object surface, for every candidate.
     surface, _, _ = geometry.sample_surface(model.vertices, model.faces, 2500, rng)
     boxes = hand_boxes(hand)
-    order = np.argsort(-score, kind="stable")
-    kept: list[np.ndarray] = []
-    n_kept = 0
-    for start in range(0, len(order), 512):
-        block = order[start : start + 512]
-        rot, pos = poses[block, :3, :3], poses[block, :3, 3]
+    free = np.zeros(len(poses), dtype=bool)
+    for start in range(0, len(poses), 512):
+        rot, pos = poses[start : start + 512, :3, :3], poses[start : start + 512, :3, 3]
         local = np.matmul(surface[None] - pos[:, None], rot)  # (G, P, 3) in each TCP frame
-        free = block[~_in_any_box(local, boxes)]
-        kept.append(free)
-        n_kept += len(free)
-        if n_kept >= max_grasps:
-            break
-    chosen = np.concatenate(kept)[:max_grasps] if kept else np.zeros(0, dtype=np.int64)
-    if len(chosen) == 0:
+        free[start : start + 512] = ~_in_any_box(local, boxes)
+    candidates = np.nonzero(free)[0]
+    if len(candidates) == 0:
         return GraspSet(np.zeros((0, 4, 4)), np.zeros(0), np.zeros(0))
-    return GraspSet(poses=poses[chosen], widths=w[pair][chosen], scores=score[chosen])
+    chosen = _diverse_best(poses[candidates, :3, 2], score[candidates], max_grasps)
+    chosen = candidates[chosen]
+    slides = grasp_slides(model, poses[chosen], w[pair][chosen], scene)
+    return GraspSet(poses=poses[chosen], widths=w[pair][chosen], scores=score[chosen], slides=slides)
+
+
+_RAYCAST_SCENES: dict[str, object] = {}
+
+
+def _raycasting_scene(model: ObjectModel) -> object:
+    import open3d as o3d
+
+    if model.mesh_hash not in _RAYCAST_SCENES:
+        scene = o3d.t.geometry.RaycastingScene()
+        scene.add_triangles(model.vertices.astype(np.float32), model.faces.astype(np.uint32))
+        _RAYCAST_SCENES[model.mesh_hash] = scene
+    return _RAYCAST_SCENES[model.mesh_hash]
+
+
+def grasp_slides(
+    model: ObjectModel, poses: np.ndarray, widths: np.ndarray, scene: object | None = None
+) -> np.ndarray:
+    """How far each grasp (T_obj_tcp) can move back along its approach, in SLIDE_STEP steps up to
+    MAX_SLIDE, with both contacts still on the surface (a ray from 5 mm outside each contact, along the
+    closing axis, hits within 1.5 mm of it)."""
+    import open3d as o3d
+
+    scene = scene if scene is not None else _raycasting_scene(model)
+
+    closing, approach, centre = poses[:, :3, 1], poses[:, :3, 2], poses[:, :3, 3]
+    slides = np.zeros(len(poses))
+    still = np.ones(len(poses), dtype=bool)
+    for step in np.arange(SLIDE_STEP, MAX_SLIDE + 1e-9, SLIDE_STEP):
+        moved = centre - approach * step
+        starts = np.concatenate(
+            [moved - closing * (widths[:, None] / 2 + 0.005), moved + closing * (widths[:, None] / 2 + 0.005)]
+        )
+        directions = np.concatenate([closing, -closing])
+        rays = o3d.core.Tensor(np.hstack([starts, directions]).astype(np.float32))
+        t_hit = scene.cast_rays(rays)["t_hit"].numpy().reshape(2, -1)
+        still &= np.all(np.abs(t_hit - 0.005) < 0.0015, axis=0)
+        slides[still] = step
+    return slides
+
+
+# Approach directions in the object frame that grasps are balanced over: the 6 faces and 8 corners of a
+# cube. Without the balance the best-scored grasps can all come from one side, and an object resting on
+# that side has no grasp from above.
+_APPROACH_BINS = np.array(
+    [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]]
+    + [[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)],
+    dtype=float,
+)
+_APPROACH_BINS /= np.linalg.norm(_APPROACH_BINS, axis=1, keepdims=True)
+
+
+def _diverse_best(approaches: np.ndarray, scores: np.ndarray, count: int) -> np.ndarray:
+    """Indices of up to `count` grasps, taken best-first from each approach-direction bin in turn."""
+    bins = np.argmax(approaches @ _APPROACH_BINS.T, axis=1)
+    queues = [
+        members[np.argsort(-scores[members], kind="stable")]
+        for members in (np.nonzero(bins == b)[0] for b in range(len(_APPROACH_BINS)))
+        if len(members)
+    ]
+    picked: list[int] = []
+    depth = 0
+    while len(picked) < count and any(depth < len(q) for q in queues):
+        round_ = [int(q[depth]) for q in queues if depth < len(q)]
+        picked += sorted(round_, key=lambda i: -scores[i])
+        depth += 1
+    picked = picked[:count]
+    return np.array(sorted(picked, key=lambda i: -scores[i]), dtype=np.int64)
+
+
+def top_grasp_probability(
+    model: ObjectModel, cone_deg: float = 50.0, min_grasps: int = 5, hand: HandGeometry = PANDA_HAND
+) -> float:
+    """Probability that the object, dropped on a flat floor, comes to rest in a pose with at least
+    `min_grasps` grasps approaching from above within `cone_deg` (trimesh's quasi-static stable poses).
+    A flat box wider than the hand's opening (macaroni_and_cheese) scores low: lying flat, it can only be
+    grasped from the side."""
+    import trimesh
+
+    grasps = model.grasps
+    if len(grasps) == 0:
+        return 0.0
+    mesh = trimesh.Trimesh(model.vertices, model.faces, process=False)
+    transforms, probabilities = mesh.compute_stable_poses(n_samples=1)
+    cos_cone = np.cos(np.radians(cone_deg))
+    probability = 0.0
+    for transform, p in zip(transforms, probabilities, strict=True):
+        down = -(transform[:3, :3] @ grasps.poses[:, :3, 2].T)[2]
+        if np.count_nonzero(down >= cos_cone) >= min_grasps:
+            probability += float(p)
+    return probability / max(float(np.sum(probabilities)), 1e-12)
 
 
 def object_grasps(model: ObjectModel) -> GraspSet:
@@ -175,7 +272,12 @@ def object_grasps(model: ObjectModel) -> GraspSet:
         grasps = sample_antipodal_grasps(model, rng)
         if len(grasps) < MIN_GRASPS:  # few graspable regions: look harder before settling for fewer
             grasps = sample_antipodal_grasps(model, rng, n_contacts=8000, approaches_per_pair=12)
-        return {"poses": grasps.poses, "widths": grasps.widths, "scores": grasps.scores}
+        return {
+            "poses": grasps.poses,
+            "widths": grasps.widths,
+            "scores": grasps.scores,
+            "slides": grasps.slides if grasps.slides is not None else np.zeros(len(grasps)),
+        }
 
     data = cache.cached("grasps", key, compute)
-    return GraspSet(poses=data["poses"], widths=data["widths"], scores=data["scores"])
+    return GraspSet(poses=data["poses"], widths=data["widths"], scores=data["scores"], slides=data["slides"])

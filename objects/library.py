@@ -8,7 +8,7 @@ shipped objects that fit the hand and the bin, plus procedural objects `proc-0`,
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
 
@@ -22,6 +22,7 @@ from objects.shipped import load_shipped, shipped_objects
 SPLITS_FILE = Path(__file__).with_name("splits.json")
 SPLITS = ("train", "test")
 DEFAULT_PROCEDURAL = 500
+MIN_TOP_GRASP_PROBABILITY = 0.5  # below this a test object is not pickable from a bin (objects.grasps)
 # An object fits when its thinnest side fits the open hand and its longest side fits the bin.
 MAX_THIN_SIDE = 0.075
 MAX_LONG_SIDE = 0.25
@@ -32,23 +33,32 @@ class SplitFile:
     test: tuple[str, ...]
     train_shipped: tuple[str, ...]
     excluded: dict[str, str]
+    # Test objects the Panda hand cannot pick from a bin (name -> why), left out of pick scenes.
+    test_not_pickable: dict[str, str] = field(default_factory=dict)
 
 
 @cache
 def split_file() -> SplitFile:
     data = json.loads(SPLITS_FILE.read_text())
-    return SplitFile(tuple(data["test"]), tuple(data["train_shipped"]), dict(data["excluded"]))
+    return SplitFile(
+        tuple(data["test"]),
+        tuple(data["train_shipped"]),
+        dict(data["excluded"]),
+        dict(data.get("test_not_pickable", {})),
+    )
 
 
-def split_names(split: str, n_procedural: int = DEFAULT_PROCEDURAL) -> list[str]:
-    """Object names in a split ('train', 'test' or 'all'); train ends with `n_procedural` procedural ones."""
+def split_names(split: str, n_procedural: int = DEFAULT_PROCEDURAL, pickable_only: bool = False) -> list[str]:
+    """Object names in a split ('train', 'test' or 'all'); train ends with `n_procedural` procedural ones.
+    `pickable_only` leaves out the test objects the Panda hand cannot pick from a bin (every training
+    object fits the hand by construction of the split)."""
     splits = split_file()
     if split == "test":
-        return list(splits.test)
+        return [n for n in splits.test if not (pickable_only and n in splits.test_not_pickable)]
     if split == "train":
         return list(splits.train_shipped) + [procedural_name(i) for i in range(n_procedural)]
     if split == "all":
-        return list(splits.test) + split_names("train", n_procedural)
+        return split_names("test", pickable_only=pickable_only) + split_names("train", n_procedural)
     raise ValueError(f"unknown split '{split}'; expected one of {(*SPLITS, 'all')}")
 
 
@@ -107,10 +117,17 @@ def fit_reason(model: ObjectModel) -> str | None:
 
 def build_split_file() -> dict:
     """Recompute splits.json from the installed assets: HOPE -> test, other fitting objects -> train."""
-    test, train, excluded = [], [], {}
+    from objects.grasps import top_grasp_probability
+
+    test, train, excluded, not_pickable = [], [], {}, {}
     for name, entry in shipped_objects().items():
         if entry.source == "hope":
             test.append(name)
+            model = load_shipped(name)
+            if not model.graspable:
+                not_pickable[name] = "no parallel-jaw grasp fits the Panda hand"
+            elif (p := top_grasp_probability(model)) < MIN_TOP_GRASP_PROBABILITY:
+                not_pickable[name] = f"graspable from above in resting poses of probability {p:.2f} only"
             continue
         try:
             reason = fit_reason(load_shipped(name))
@@ -125,4 +142,5 @@ def build_split_file() -> dict:
         "test": test,
         "train_shipped": train,
         "excluded": excluded,
+        "test_not_pickable": not_pickable,
     }

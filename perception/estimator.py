@@ -68,6 +68,26 @@ def _from_import_path(path: str, options: dict[str, Any]) -> PoseEstimator:
     return estimator
 
 
+def parse_spec(spec: str) -> tuple[str, dict[str, Any]]:
+    """'name?key=value&key2=value2' -> (name, options); values are read as JSON where they parse
+    ('20' -> 20, 'false' -> False), else kept as strings."""
+    import json
+
+    name, _, option_text = spec.partition("?")
+    if not name:
+        raise EstimatorError(f"estimator spec '{spec}' has no name")
+    options: dict[str, Any] = {}
+    for item in filter(None, option_text.split("&")):
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise EstimatorError(f"estimator spec '{spec}': option '{item}' must look like key=value")
+        try:
+            options[key] = json.loads(value)
+        except json.JSONDecodeError:
+            options[key] = value
+    return name, options
+
+
 def create(name: str, **options: Any) -> PoseEstimator:
     """A registered estimator by name, or a user's one by import path `package.module:Class`."""
     _load_builtins()

@@ -180,8 +180,20 @@ class PoseErrors:
     def add_01d(self) -> bool:
         return self.add_or_adds < 0.1 * self.diameter
 
+    def recalls(self, image_width: int = 640) -> tuple[float, float, float]:
+        """This estimate's recall of VSD, MSSD and MSPD over the BOP thresholds (its share of the AR)."""
+        mspd_thresholds = MSPD_THRESHOLDS * (image_width / 640.0)
+        return (
+            float(np.mean(self.vsd[:, None] < VSD_THRESHOLDS[None, :])),
+            float(np.mean(self.mssd < MSSD_THRESHOLDS * self.diameter)),
+            float(np.mean(self.mspd < mspd_thresholds)),
+        )
+
     def as_dict(self) -> dict[str, float | bool]:
+        """Flat figures for logs; `ar` is this estimate's average recall (the mean over targets is the
+        BOP AR, at the default 640 px image width)."""
         return {
+            "ar": float(np.mean(self.recalls())),
             "add_mm": self.add * 1000,
             "adds_mm": self.adds * 1000,
             "mssd_mm": self.mssd * 1000,
@@ -261,13 +273,11 @@ def recall_scores(errors: list[PoseErrors | None], image_width: int = 640) -> Re
     count = len(errors)
     if count == 0:
         return RecallScores(0.0, 0.0, 0.0, 0.0, 0)
-    mspd_thresholds = MSPD_THRESHOLDS * (image_width / 640.0)
     vsd_hits = mssd_hits = mspd_hits = add_hits = 0.0
     for error in errors:
         if error is None:
             continue
-        vsd_hits += float(np.mean(error.vsd[:, None] < VSD_THRESHOLDS[None, :]))
-        mssd_hits += float(np.mean(error.mssd < MSSD_THRESHOLDS * error.diameter))
-        mspd_hits += float(np.mean(error.mspd < mspd_thresholds))
+        vsd, mssd, mspd = error.recalls(image_width)
+        vsd_hits, mssd_hits, mspd_hits = vsd_hits + vsd, mssd_hits + mssd, mspd_hits + mspd
         add_hits += float(error.add_01d)
     return RecallScores(vsd_hits / count, mssd_hits / count, mspd_hits / count, add_hits / count, count)

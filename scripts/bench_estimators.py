@@ -23,6 +23,7 @@ def main() -> None:
     args = parser.parse_args()
 
     from perception import create
+    from perception.estimator import parse_spec
     from perception.runner import read_results, run_on_dataset, write_results
     from perception.scoring import score_results
     from sim import SceneConfig
@@ -40,9 +41,7 @@ def main() -> None:
     dataset = BopDataset(root)
     reports = {}
     for spec in args.estimators.split(","):
-        name, _, option_text = spec.partition("?")
-        options = dict(kv.split("=") for kv in option_text.split("&")) if option_text else {}
-        options = {k: json.loads(v) for k, v in options.items()}
+        name, options = parse_spec(spec)
         estimator = create(name, **options)
         csv_path = args.out / f"{spec.replace('?', '_').replace('&', '_').replace('=', '-')}.csv"
         write_results(run_on_dataset(estimator, dataset), csv_path)

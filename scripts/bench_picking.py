@@ -26,12 +26,19 @@ def main() -> None:
         "--levels", default="0,5,10,20", help="noise levels (deg and mm); 0 = the exact oracle"
     )
     parser.add_argument("--estimator", default=None, help="benchmark this estimator instead of the oracles")
+    parser.add_argument(
+        "--order",
+        choices=("highest", "id"),
+        default="highest",
+        help="pick order: highest visible object first (tasks.policy.highest_first) or instance id order",
+    )
     parser.add_argument("--out", type=Path, default=Path("runs/bench_picking.json"))
     args = parser.parse_args()
 
     import gymnasium as gym
 
     import tasks  # noqa: F401
+    from tasks.policy import highest_first
 
     runs = []
     if args.estimator:
@@ -55,14 +62,25 @@ def main() -> None:
         )
         reasons: collections.Counter = collections.Counter()
         walls, successes, attempts = [], 0, 0
+        errors: dict[str, list[float]] = {"rotation_deg": [], "translation_mm": [], "mssd_mm": []}
         start = time.perf_counter()
         for scene in range(args.scenes):
-            env.reset(seed=args.seed + scene)
-            for instance in list(env.unwrapped.remaining()):  # first attempt on each object, in id order
-                if instance not in env.unwrapped.remaining():
-                    continue
-                _, reward, terminated, truncated, info = env.step(instance - 1)
+            observation, _ = env.reset(seed=args.seed + scene)
+            attempted: set[int] = set()
+            while True:  # the first attempt on each object, in the chosen order
+                candidates = [i for i in env.unwrapped.remaining() if i not in attempted]
+                if not candidates:
+                    break
+                if args.order == "highest":
+                    instance = highest_first(observation["depth"], observation["segmentation"], candidates)[0]
+                else:
+                    instance = candidates[0]
+                attempted.add(instance)
+                observation, reward, terminated, truncated, info = env.step(instance - 1)
                 reasons[info["reason"]] += 1
+                for key, values in errors.items():
+                    if key in info.get("pose_errors", {}):
+                        values.append(float(info["pose_errors"][key]))
                 walls.append(info["wall_time"])
                 successes += int(reward)
                 attempts += 1
@@ -78,6 +96,7 @@ def main() -> None:
             "success_rate": successes / max(attempts, 1),
             "success_rate_when_planned": successes / max(planned, 1),
             "reasons": dict(reasons),
+            "median_pose_error": {k: statistics.median(v) if v else None for k, v in errors.items()},
             "median_wall_s": statistics.median(walls) if walls else None,
             "p90_wall_s": sorted(walls)[int(0.9 * (len(walls) - 1))] if walls else None,
             "total_s": time.perf_counter() - start,

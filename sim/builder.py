@@ -32,6 +32,9 @@ TCP_SITE = "tcp"
 # Panda "observe" pose: the Menagerie home keyframe turned -90 deg about joint 1, fingers open. It keeps
 # the whole arm out of the overhead camera's view of the bin.
 HOME_QPOS = np.array([-1.5708, 0.0, 0.0, -1.57079, 0.0, 1.57079, -0.7853, 0.04, 0.04])
+# Panda "ready" pose: the Menagerie home keyframe, hand pointing down above the bin. Picks start from it
+# (joint-space from the observe pose), the IK seeds from it and its posture task pulls toward it.
+READY_QPOS = np.array([0.0, 0.0, 0.0, -1.57079, 0.0, 1.57079, -0.7853])
 HOME_CTRL = np.array([-1.5708, 0.0, 0.0, -1.57079, 0.0, 1.57079, -0.7853, 255.0])
 ARM_BODIES = (
     "link1",

@@ -9,12 +9,19 @@ from sim.camera import CameraIntrinsics
 
 @dataclass(frozen=True)
 class BinConfig:
-    """An open box on the table; inner dimensions in metres, centred at `center_xy` in front of the robot."""
+    """An open tray on the table; inner dimensions in metres, centred at `center_xy` in front of the robot.
 
-    inner_size: tuple[float, float, float] = (0.36, 0.28, 0.12)
+    Low walls on purpose: the Panda hand's palm is 0.21 m wide and sits 4 cm above the fingertips' grasp
+    centre, so in a deep box it cannot reach objects near the walls (with 0.12 m walls only ~40 % of the
+    objects had a collision-free grasp; with 0.06 m walls ~90 %, scripts/bench_picking.py)."""
+
+    inner_size: tuple[float, float, float] = (0.44, 0.34, 0.05)
     wall_thickness: float = 0.01
     floor_thickness: float = 0.01
     center_xy: tuple[float, float] = (0.5, 0.0)
+    # Objects are dropped over this central fraction of the floor (each axis): from there they tumble
+    # and pile up, and fewer come to rest against a wall, where no parallel-jaw grasp fits.
+    drop_fraction: float = 0.6
 
     @property
     def floor_z(self) -> float:
@@ -75,6 +82,7 @@ class SceneConfig:
     num_objects: int = 5
     split: str = "test"
     object_names: tuple[str, ...] | None = None  # fixed objects instead of a draw from `split`
+    pickable_only: bool = False  # leave out test objects the Panda hand cannot pick (objects.library)
     bin: BinConfig = field(default_factory=BinConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
     settle: SettleConfig = field(default_factory=SettleConfig)

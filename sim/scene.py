@@ -26,7 +26,7 @@ def choose_objects(config: SceneConfig, rng: np.random.Generator) -> list[str]:
     """Object names for a scene: the configured ones, or a draw from the split (distinct when possible)."""
     if config.object_names is not None:
         return list(config.object_names)
-    pool = split_names(config.split, n_procedural=config.n_procedural)
+    pool = split_names(config.split, n_procedural=config.n_procedural, pickable_only=config.pickable_only)
     replace_draw = len(pool) < config.num_objects
     picks = rng.choice(len(pool), size=config.num_objects, replace=replace_draw)
     return [pool[int(i)] for i in picks]
@@ -121,7 +121,9 @@ class BinScene:
         radius = self.object_models[index].diameter / 2
         half = np.array(bin_cfg.inner_size[:2]) / 2
         margin = np.minimum(radius, half * 0.8)
-        xy = np.array(bin_cfg.center_xy) + self.rng.uniform(-1, 1, 2) * (half - margin)
+        xy = (
+            np.array(bin_cfg.center_xy) + self.rng.uniform(-1, 1, 2) * (half - margin) * bin_cfg.drop_fraction
+        )
         z = bin_cfg.floor_z + bin_cfg.inner_size[2] + radius + 0.01
         for centre, other_radius in occupied:
             if np.linalg.norm(centre[:2] - xy) < radius + other_radius:
@@ -132,11 +134,16 @@ class BinScene:
         return pose
 
     def _in_bin(self, instance_id: int) -> bool:
+        """Whether the whole object is inside the walls (within 5 mm) and its centre not above the rim:
+        an object leaning over a low wall counts as escaped and is dropped again."""
         bin_cfg = self.config.bin
-        centre = self.data.xpos[self._bodies[instance_id - 1]]
+        pose = self.object_pose(instance_id)
+        vertices = self.object_models[instance_id - 1].vertices
+        points = vertices[:: max(1, len(vertices) // 200)] @ pose[:3, :3].T + pose[:3, 3]
         half = np.array(bin_cfg.inner_size[:2]) / 2
-        inside_xy = np.all(np.abs(centre[:2] - np.array(bin_cfg.center_xy)) <= half)
-        inside_z = bin_cfg.floor_z - 0.005 <= centre[2] <= bin_cfg.floor_z + bin_cfg.inner_size[2] + 0.03
+        inside_xy = np.all(np.abs(points[:, :2] - np.array(bin_cfg.center_xy)) <= half + 0.005)
+        centre_z = pose[2, 3]
+        inside_z = bin_cfg.floor_z - 0.005 <= centre_z <= bin_cfg.floor_z + bin_cfg.inner_size[2] + 0.03
         return bool(inside_xy and inside_z)
 
     def _max_speeds(self) -> tuple[float, float]:

@@ -100,7 +100,7 @@ class PickAttempt:
         errors = pose_errors(estimate.T_cam_obj, T_cam_obj_true, self._context(instance_id), obs.K, obs.depth)
         report.pose_errors = errors.as_dict()
         T_world_obj_est = obs.T_world_cam @ estimate.T_cam_obj
-        plan = self.planner.plan(T_world_obj_est, model, instance_id, self.scene.data.qpos[:7])
+        plan = self.planner.plan(T_world_obj_est, model, instance_id)
         if plan.grasp is None:
             report.reason, report.detail = Reason.NO_REACHABLE_GRASP, plan.reason
             report.wall_time = time.perf_counter() - start
@@ -112,6 +112,7 @@ class PickAttempt:
             "score": grasp.score,
             "clearance": grasp.clearance,
             "index": grasp.index,
+            "opening": grasp.opening,
         }
         outcome: Outcome = self.controller.execute(grasp, instance_id)
         report.reason, report.detail = outcome.reason, outcome.detail

@@ -13,7 +13,8 @@ def build_parser() -> argparse.ArgumentParser:
     from perception import cli as perception_cli
     from perception.matchu import cli as matchu_cli
     from sim import cli as sim_cli
-    from tasks import demo
+    from tasks import bench, demo
+    from tasks.campaign import cli as campaign_cli
 
     parser = argparse.ArgumentParser(
         prog="binpick",
@@ -25,7 +26,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim_cli.add_parsers(subparsers)
     perception_cli.add_parsers(subparsers)
     matchu_cli.add_parser(subparsers)
+    campaign_cli.add_parser(subparsers)
     demo.add_parser(subparsers)
+    bench.add_parser(subparsers)
     return parser
 
 

@@ -10,12 +10,13 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from sim.builder import HOME_QPOS, STATIC_GEOMS, TCP_SITE
+from sim.builder import HOME_QPOS, READY_QPOS, STATIC_GEOMS, TCP_SITE
 from sim.scene import BinScene
 from tasks.ik import ARM_DOF, ArmIK
 from tasks.outcome import Grasp, Outcome, Reason
 
 GRIPPER_OPEN, GRIPPER_CLOSED = 255.0, 0.0
+FULL_OPENING = 0.08  # m of finger gap at GRIPPER_OPEN; the hand's actuator is linear in between
 FINGER_BODIES = ("left_finger", "right_finger")
 HAND_BODIES = ("hand", "left_finger", "right_finger", "link7", "link6")
 
@@ -23,7 +24,8 @@ HAND_BODIES = ("hand", "left_finger", "right_finger", "link7", "link6")
 @dataclass(frozen=True)
 class ControllerConfig:
     control_dt: float = 0.02
-    transit_time: float = 2.0  # observe pose -> above the pre-grasp
+    ready_time: float = 1.0  # observe pose -> ready pose, in joint space
+    transit_time: float = 1.5  # ready pose -> above the pre-grasp
     pregrasp_time: float = 0.8
     approach_time: float = 1.0
     close_time_limit: float = 1.5
@@ -96,6 +98,11 @@ class PickController:
                         touched[finger].add(instance)
         return touched
 
+    @staticmethod
+    def gripper_command(opening: float) -> float:
+        """The hand actuator's control for a finger gap (metres)."""
+        return float(np.clip(opening / FULL_OPENING, 0.0, 1.0) * GRIPPER_OPEN)
+
     def finger_gap(self) -> float:
         return float(sum(self.scene.data.qpos[a] for a in self._finger_qpos))
 
@@ -137,21 +144,25 @@ class PickController:
             self.tick(self.ik.step(hold) if hold is not None else None, gripper)
 
     # ---- the pick ---------------------------------------------------------------------------------
-    def go_home(self) -> None:
-        """Open the hand and return to the observe pose (out of the camera's view)."""
-        config = self.config
-        self.ik.reset(self.scene.data.qpos[:ARM_DOF])
-        ticks = round(config.return_time / config.control_dt)
+    def _joint_move(self, q_goal: np.ndarray, duration: float, gripper: float) -> None:
+        """Straight line in joint space to `q_goal`, then a short settle; the IK follows."""
+        ticks = max(1, round(duration / self.config.control_dt))
         start = self.scene.data.qpos[:ARM_DOF].copy()
         for tick in range(1, ticks + 1):
             s = tick / ticks
-            q = (1 - s) * start + s * HOME_QPOS[:ARM_DOF]
-            self.tick(q, GRIPPER_OPEN)
-        self._wait(0.3, GRIPPER_OPEN)
-        self.ik.reset(HOME_QPOS[:ARM_DOF])
+            s = s * s * (3 - 2 * s)
+            self.tick((1 - s) * start + s * q_goal, gripper)
+        self._wait(0.3, gripper)
+        self.ik.reset(q_goal)
+
+    def go_home(self) -> None:
+        """Open the hand and return to the observe pose (out of the camera's view)."""
+        self.ik.reset(self.scene.data.qpos[:ARM_DOF])
+        self._joint_move(HOME_QPOS[:ARM_DOF], self.config.return_time, GRIPPER_OPEN)
 
     def execute(self, grasp: Grasp, instance_id: int) -> Outcome:
-        """Open, transit above the pre-grasp, descend, approach, close, lift, hold: an Outcome."""
+        """Open to the grasp's opening, transit above the pre-grasp, descend, approach, close, lift, hold:
+        an Outcome."""
         wall = time.perf_counter()
         timings: dict[str, float] = {}
         data, config = self.scene.data, self.config
@@ -176,19 +187,20 @@ class PickController:
                 reason=reason, timings=timings, wall_time=time.perf_counter() - wall, detail=detail, **extra
             )
 
+        opened = self.gripper_command(grasp.opening)
         try:
             t0 = data.time
-            self._wait(0.2, GRIPPER_OPEN)
+            self._joint_move(READY_QPOS, config.ready_time, opened)
             phase("open", t0)
             t0 = data.time
-            ok, why = self.move(above, config.transit_time, GRIPPER_OPEN)
+            ok, why = self.move(above, config.transit_time, opened)
             if ok:
-                ok, why = self.move(pregrasp, config.pregrasp_time, GRIPPER_OPEN, check_collision=True)
+                ok, why = self.move(pregrasp, config.pregrasp_time, opened, check_collision=True)
             phase("pregrasp", t0)
             if not ok:
                 return finish(Reason.COLLISION if "touched" in why else Reason.IK_FAILED, why)
             t0 = data.time
-            ok, why = self.move(grasp.T_world_tcp, config.approach_time, GRIPPER_OPEN, check_collision=True)
+            ok, why = self.move(grasp.T_world_tcp, config.approach_time, opened, check_collision=True)
             phase("approach", t0)
             if not ok:
                 return finish(Reason.COLLISION if "touched" in why else Reason.IK_FAILED, why)

@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from perception.estimator import create
-from sim.builder import HOME_QPOS, VIEWER
+from sim.builder import READY_QPOS, VIEWER
 from sim.config import SceneConfig
 from sim.scene import BinScene
 from tasks.attempt import PickAttempt
@@ -53,10 +53,11 @@ class BinPickEnv(SceneEnv):
         self,
         split: str = "test",
         num_objects: int = 5,
-        estimator: str = "oracle",
+        estimator: str | Any = "oracle",
         estimator_options: dict | None = None,
         max_attempts: int | None = None,
         depth_noise: bool = True,
+        pickable_only: bool = True,
         wall_clock_metrics: bool = True,
         render_mode: str | None = None,
     ) -> None:
@@ -73,6 +74,10 @@ class BinPickEnv(SceneEnv):
             "max_attempts": max_attempts,
         }
         self.depth_noise = depth_noise
+        # Test objects the hand cannot pick from a bin (bigger_milk: 81 mm thinnest side; a flat
+        # macaroni_and_cheese box) would measure the hand, not the estimator: they stay out of the bins
+        # unless asked for (objects/splits.json, test_not_pickable).
+        self.pickable_only = pickable_only
         # Wall-clock figures (estimator runtime, attempt wall time) differ between identical runs; switch
         # them off for exact replays such as gymnasium's env checker.
         self.wall_clock_metrics = wall_clock_metrics
@@ -90,7 +95,11 @@ class BinPickEnv(SceneEnv):
         self._estimators: dict[tuple, Any] = {}
         self._attempts = 0
 
-    def _estimator(self, name: str, options: dict) -> Any:
+    def _estimator(self, name: str | Any, options: dict) -> Any:
+        """A registry name or import path is created once per option set; an object with `estimate` is
+        used as it is."""
+        if not isinstance(name, str):
+            return name
         key = (name, tuple(sorted(options.items())))
         if key not in self._estimators:
             self._estimators[key] = create(name, **options)
@@ -98,8 +107,10 @@ class BinPickEnv(SceneEnv):
 
     def _observe(self) -> dict[str, np.ndarray]:
         assert self.scene is not None
-        self._last_obs = self.scene.capture(noise=self.depth_noise, visibility=False)
-        return {"rgb": self._last_obs.rgb, "depth": self._last_obs.depth, "segmentation": self._last_obs.mask}
+        # The full observation (intrinsics, camera pose) the next attempt will estimate from.
+        self.last_observation = self.scene.capture(noise=self.depth_noise, visibility=False)
+        obs = self.last_observation
+        return {"rgb": obs.rgb, "depth": obs.depth, "segmentation": obs.mask}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
         super().reset(seed=seed)
@@ -107,14 +118,18 @@ class BinPickEnv(SceneEnv):
         if self.scene is not None:
             self.scene.close()
         scene_seed = int(self.np_random.integers(2**31 - 1))
-        config = SceneConfig(num_objects=int(settings["num_objects"]), split=settings["split"])
+        config = SceneConfig(
+            num_objects=int(settings["num_objects"]),
+            split=settings["split"],
+            pickable_only=self.pickable_only,
+        )
         if not self.depth_noise:
             from dataclasses import replace
 
             config = replace(config, depth_noise=None)
         self.scene = BinScene(config, seed=scene_seed)
         self._max_attempts = int(settings["max_attempts"] or 2 * config.num_objects)
-        ik = ArmIK(HOME_QPOS[:7])
+        ik = ArmIK(READY_QPOS)
         estimator = self._estimator(settings["estimator"], settings["estimator_options"])
         self._attempt = PickAttempt(
             self.scene, estimator, GraspPlanner(self.scene, ik), PickController(self.scene, ik)
@@ -149,7 +164,7 @@ class BinPickEnv(SceneEnv):
             }
             truncated = self._attempts >= self._max_attempts
             return self._observe(), 0.0, False, truncated, info
-        report = self._attempt.run(instance_id, self._last_obs)
+        report = self._attempt.run(instance_id, self.last_observation)
         self.last_estimate = report.T_cam_obj_est
         observation = self._observe()
         terminated = not self.remaining()

@@ -11,7 +11,7 @@ import numpy as np
 from gymnasium import spaces
 from scipy.spatial.transform import Rotation
 
-from sim.builder import HOME_QPOS
+from sim.builder import READY_QPOS
 from sim.config import SceneConfig
 from sim.scene import BinScene
 from tasks.controller import (
@@ -92,7 +92,7 @@ class BinPickEEFEnv(SceneEnv):
         if not self.depth_noise:
             config = replace(config, depth_noise=None)
         self.scene = BinScene(config, seed=int(self.np_random.integers(2**31 - 1)))
-        self.ik = ArmIK(HOME_QPOS[:7])
+        self.ik = ArmIK(READY_QPOS)
         self.controller = PickController(self.scene, self.ik, ControllerConfig())
         ready = np.eye(4)
         ready[:3, :3] = np.diag([1.0, -1.0, -1.0])

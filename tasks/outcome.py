@@ -30,6 +30,7 @@ class Grasp:
     score: float
     clearance: float
     index: int  # which annotation of the object (in its grasp set)
+    opening: float = 0.08  # finger gap for the approach, metres
 
     @property
     def approach(self) -> np.ndarray:

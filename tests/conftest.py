@@ -12,6 +12,8 @@ import numpy as np
 import pytest
 import trimesh
 
+pytest_plugins = ["pytester"]  # the binpick plugin's own tests run user test files with it
+
 
 @pytest.fixture
 def box_file(tmp_path: Path):

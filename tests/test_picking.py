@@ -146,7 +146,7 @@ def test_matchu_in_the_loop_logs_metrics_that_match_a_recomputation():
     for instance in list(unwrapped.remaining()):
         if instance not in unwrapped.remaining():
             continue
-        obs = unwrapped._last_obs
+        obs = unwrapped.last_observation
         truth = np.linalg.inv(obs.T_world_cam) @ scene.object_pose(instance)
         _, _, terminated, truncated, info = env.step(instance - 1)
         assert info["estimator"] == "matchu-fast" and info["estimator_runtime"] > 0

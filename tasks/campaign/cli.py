@@ -1,0 +1,88 @@
+"""`binpick eval`: a campaign from the command line."""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+
+def add_arguments(parser: argparse.ArgumentParser, defaults: dict | None = None) -> None:
+    d = {"estimators": None, "episodes": 10, "objects": 3, "out": None, **(defaults or {})}
+    parser.add_argument(
+        "--estimators",
+        required=d["estimators"] is None,
+        default=d["estimators"],
+        help="comma-separated registry names or package.module:Class paths, options as "
+        "'name?key=value&key2=value' (e.g. matchu,fpfh,oracle-noisy?rotation_deg=10)",
+    )
+    parser.add_argument("--episodes", type=int, default=d["episodes"], help="seeded bins per estimator")
+    parser.add_argument("--seed", type=int, default=0, help="episode e uses seed + e, for every estimator")
+    parser.add_argument("--objects", type=int, default=d["objects"], help="objects per bin")
+    parser.add_argument("--split", default="test", choices=("test", "train"), help="object split")
+    parser.add_argument(
+        "--max-attempts", type=int, default=None, help="pick attempts per episode (default 2 x objects)"
+    )
+    parser.add_argument(
+        "--overlay-episodes", type=int, default=2, help="episodes per estimator with overlays"
+    )
+    parser.add_argument("--no-depth-noise", action="store_true", help="perfect depth instead of sensor noise")
+    parser.add_argument(
+        "--workers", type=int, default=min(4, os.cpu_count() or 1), help="parallel worker processes"
+    )
+    parser.add_argument("--backend", choices=("process", "ray"), default="process")
+    parser.add_argument("--ray-address", default=None, help="a Ray cluster to join (default: local Ray)")
+    parser.add_argument("--out", type=Path, required=d["out"] is None, default=d["out"], help="run folder")
+    parser.add_argument("--no-progress", action="store_true")
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "eval",
+        help="closed-loop pick campaign: estimators x seeded bins, in parallel, resumable, with a report",
+        description="Run seeded pick episodes for each estimator (all estimators see the same bins) and "
+        "write a run folder: config.json, episodes.jsonl (one line per attempt, appended as episodes "
+        "finish), summary.json/.md, plots, overlays and report.html. Killed at any point, --resume "
+        "continues it.",
+    )
+    add_arguments(parser)
+    parser.add_argument("--resume", action="store_true", help="continue the campaign in --out")
+    parser.set_defaults(func=run)
+
+
+def config_from_args(args: argparse.Namespace):
+    from tasks.campaign.config import CampaignConfig
+
+    return CampaignConfig(
+        estimators=tuple(s.strip() for s in args.estimators.split(",") if s.strip()),
+        episodes=args.episodes,
+        seed=args.seed,
+        objects=args.objects,
+        split=args.split,
+        max_attempts=args.max_attempts,
+        depth_noise=not args.no_depth_noise,
+        overlay_episodes=args.overlay_episodes,
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from tasks.campaign import CampaignError, run_campaign
+    from tasks.campaign.summary import table
+
+    try:
+        result = run_campaign(
+            config_from_args(args),
+            args.out,
+            workers=args.workers,
+            backend=args.backend,
+            resume=args.resume,
+            progress=not args.no_progress,
+            ray_address=args.ray_address,
+        )
+    except CampaignError as error:
+        print(f"error: {error}")
+        return 2
+    print()
+    print(table(result.summary))
+    print(f"\nreport: {result.report}")
+    return 0

@@ -1,0 +1,69 @@
+"""What defines a campaign: the estimators, the seeded episodes and the scene settings."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+CONFIG_FILE = "config.json"
+
+
+class CampaignError(RuntimeError):
+    """A campaign that cannot start or resume (the message says why and what to do)."""
+
+
+@dataclass(frozen=True)
+class CampaignConfig:
+    """Episode e of every estimator runs the scene of seed `seed + e`: all estimators see the same bins.
+
+    Estimators are registry names or import paths, optionally with options: 'matchu?hypotheses=5'.
+    `max_attempts` defaults to twice the number of objects. `overlay_episodes`: the first this many
+    episodes of each estimator save estimated-vs-true overlay images of their attempts.
+    """
+
+    estimators: tuple[str, ...]
+    episodes: int = 10
+    seed: int = 0
+    objects: int = 3
+    split: str = "test"
+    max_attempts: int | None = None
+    depth_noise: bool = True
+    overlay_episodes: int = 2
+
+    def __post_init__(self) -> None:
+        if not self.estimators:
+            raise CampaignError("a campaign needs at least one estimator")
+        if len(set(self.estimators)) != len(self.estimators):
+            raise CampaignError(f"estimators repeat: {list(self.estimators)}")
+        if self.episodes < 1 or self.objects < 1:
+            raise CampaignError("episodes and objects must be at least 1")
+
+    @property
+    def attempts_per_episode(self) -> int:
+        return self.max_attempts or 2 * self.objects
+
+    def as_dict(self) -> dict:
+        data = asdict(self)
+        data["estimators"] = list(self.estimators)
+        return data
+
+    @classmethod
+    def from_dict(cls, data: dict) -> CampaignConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = set(data) - known
+        if unknown:
+            raise CampaignError(f"unknown campaign settings {sorted(unknown)}")
+        return cls(**{**data, "estimators": tuple(data["estimators"])})
+
+    def write(self, folder: Path) -> None:
+        (folder / CONFIG_FILE).write_text(json.dumps(self.as_dict(), indent=1) + "\n")
+
+    @classmethod
+    def read(cls, folder: Path) -> CampaignConfig:
+        return cls.from_dict(json.loads((folder / CONFIG_FILE).read_text()))
+
+    def differences(self, other: CampaignConfig) -> list[str]:
+        """'key: ours -> theirs' for every setting that differs."""
+        mine, theirs = self.as_dict(), other.as_dict()
+        return [f"{k}: {mine[k]!r} -> {theirs[k]!r}" for k in mine if mine[k] != theirs[k]]

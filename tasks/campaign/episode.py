@@ -1,0 +1,160 @@
+"""One campaign episode in a worker: a seeded bin, pick attempts until it is empty (or nothing is left
+worth a try, or the attempt budget is spent), one row per attempt. Whatever goes wrong ends up in a row,
+never in the caller."""
+
+from __future__ import annotations
+
+import re
+import traceback
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tasks.campaign.config import CampaignConfig
+
+# Row fields that depend on the machine's speed, not on the seed: left out when comparing runs.
+WALL_CLOCK_FIELDS = ("estimator_runtime", "wall_time")
+EPISODE_ERROR = "episode_error"
+
+# Attempts that leave the bin as it was: trying the same object again before anything changes would
+# only repeat them.
+UNCHANGED_BIN_REASONS = ("no_estimate", "no_reachable_grasp", "invalid_action")
+
+_envs: dict[tuple, Any] = {}  # per worker process: one environment (and renderer) per estimator
+
+
+def _environment(config: CampaignConfig, estimator: str) -> Any:
+    import gymnasium as gym
+
+    import tasks  # noqa: F401
+    from perception.estimator import parse_spec
+
+    key = (estimator, config.objects, config.split, config.depth_noise, config.attempts_per_episode)
+    if key not in _envs:
+        name, options = parse_spec(estimator)
+        _envs[key] = gym.make(
+            "binpick/BinPick-v0",
+            split=config.split,
+            num_objects=config.objects,
+            estimator=name,
+            estimator_options=options,
+            max_attempts=config.attempts_per_episode,
+            depth_noise=config.depth_noise,
+        )
+    return _envs[key]
+
+
+def close_environments() -> None:
+    while _envs:
+        _envs.popitem()[1].close()
+
+
+def safe_name(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "-", text).strip("-")
+
+
+def _choose(observation: dict, remaining: list[int], tries: dict[int, int]) -> int:
+    """The least-tried object, highest first among equals (from the observation only)."""
+    from tasks.policy import highest_first
+
+    fewest = min(tries.get(i, 0) for i in remaining)
+    least_tried = [i for i in remaining if tries.get(i, 0) == fewest]
+    return highest_first(observation["depth"], observation["segmentation"], least_tried)[0]
+
+
+def _row(config: CampaignConfig, estimator: str, episode: int, attempt: int, **fields: Any) -> dict:
+    return {
+        "estimator": estimator,
+        "episode": episode,
+        "seed": config.seed + episode,
+        "attempt": attempt,
+        **fields,
+    }
+
+
+def run_episode(config: CampaignConfig, estimator: str, episode: int, out: Path | None = None) -> list[dict]:
+    """All attempt rows of one episode. Policy: the least-tried object, highest first; an object whose
+    attempt left the bin unchanged (no estimate, no reachable grasp) waits until another pick changes
+    the bin; the episode ends when the bin is empty, nothing is left worth a try, or the attempt budget
+    is spent. `attempts_in_episode` is set on each row at the end (a resumed run uses it to tell
+    complete episodes from cut ones)."""
+    rows: list[dict] = []
+    try:
+        _run(config, estimator, episode, out, rows)
+    except Exception as error:  # a crashing estimator or simulation is recorded and the run goes on
+        rows.append(
+            _row(
+                config,
+                estimator,
+                episode,
+                len(rows) + 1,
+                reason=EPISODE_ERROR,
+                is_success=False,
+                detail=f"{type(error).__name__}: {error}",
+                traceback=traceback.format_exc(limit=8),
+            )
+        )
+    for row in rows:
+        row["attempts_in_episode"] = len(rows)
+    return rows
+
+
+def _run(config: CampaignConfig, estimator: str, episode: int, out: Path | None, rows: list[dict]) -> None:
+    env = _environment(config, estimator)
+    observation, reset_info = env.reset(seed=config.seed + episode)
+    unwrapped = env.unwrapped
+    tries: dict[int, int] = {}
+    declined: set[int] = set()  # objects whose last attempt left the bin unchanged, since it last changed
+    while True:
+        remaining = unwrapped.remaining()
+        candidates = [i for i in remaining if i not in declined]
+        if not candidates:  # empty, or nothing left worth another try
+            break
+        instance = _choose(observation, candidates, tries)
+        tries[instance] = tries.get(instance, 0) + 1
+        seen = unwrapped.last_observation
+        T_cam_obj_true = np.linalg.inv(seen.T_world_cam) @ unwrapped.scene.object_pose(instance)
+        observation, _, terminated, truncated, info = env.step(instance - 1)
+        row = _row(
+            config,
+            estimator,
+            episode,
+            len(rows) + 1,
+            scene_seed=reset_info["scene_seed"],
+            first_try=tries[instance] == 1,
+            objects_in_bin=len(remaining),
+            estimator_name=info.get("estimator"),
+            **{k: v for k, v in info.items() if k not in ("grasp", "attempt", "estimator")},
+        )
+        if info.get("grasp"):
+            row["grasp"] = {k: info["grasp"][k] for k in ("width", "opening", "score", "clearance", "index")}
+        if out is not None and episode < config.overlay_episodes:
+            row["overlay"] = _save_overlay(
+                out, estimator, episode, len(rows) + 1, seen, instance, T_cam_obj_true, unwrapped
+            )
+        rows.append(row)
+        if info["reason"] in UNCHANGED_BIN_REASONS:
+            declined.add(instance)
+        else:
+            declined.clear()
+        if terminated or truncated:
+            break
+
+
+def _save_overlay(
+    out: Path,
+    estimator: str,
+    episode: int,
+    attempt: int,
+    seen: Any,
+    instance: int,
+    T_true: np.ndarray,
+    env: Any,
+) -> str:
+    from tasks.campaign.overlay import draw_overlay
+
+    model = env.scene.object_models[instance - 1]
+    relative = Path("overlays") / f"{safe_name(estimator)}_ep{episode:03d}_a{attempt:02d}.png"
+    draw_overlay(seen.rgb, seen.K, model, T_true, env.last_estimate, out / relative)
+    return str(relative)

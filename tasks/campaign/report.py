@@ -1,0 +1,79 @@
+"""report.html: the summary table, the plots and a sample of overlays on one self-contained page (images
+are linked from the run folder)."""
+
+from __future__ import annotations
+
+import html
+from pathlib import Path
+
+from tasks.campaign.plots import PLOT_FILES
+from tasks.campaign.summary import _num, _pct
+
+REPORT_FILE = "report.html"
+MAX_OVERLAYS = 24
+
+_STYLE = """
+body { font-family: system-ui, sans-serif; margin: 2em; color: #222; }
+table { border-collapse: collapse; margin: 1em 0; }
+th, td { border: 1px solid #ccc; padding: 4px 8px; text-align: right; }
+th:first-child, td:first-child { text-align: left; }
+img.plot { max-width: 100%; margin: 0.5em 0; }
+.grid { display: flex; flex-wrap: wrap; gap: 8px; }
+.grid figure { margin: 0; width: 320px; font-size: 12px; }
+.grid img { width: 320px; }
+.ok { color: #176f2c; } .fail { color: #a11; }
+"""
+
+
+def write_report(folder: Path, summary: dict, rows_by_estimator: dict[str, list[dict]]) -> Path:
+    c = summary["config"]
+    parts = [
+        f"<!doctype html><html><head><meta charset='utf-8'><title>binpick campaign</title><style>{_STYLE}</style>"
+        "</head><body>",
+        "<h1>binpick campaign</h1>",
+        f"<p>{c['episodes']} episodes per estimator, seed {c['seed']}, {c['objects']} objects per bin from the "
+        f"<b>{html.escape(c['split'])}</b> split; every estimator saw the same bins. Rows: "
+        "<a href='episodes.jsonl'>episodes.jsonl</a>, figures: <a href='summary.json'>summary.json</a>.</p>",
+        "<table><tr><th>estimator</th><th>grasp success</th><th>95 % CI</th><th>attempts</th><th>AR</th>"
+        "<th>ADD(-S)-0.1d</th><th>median rot err</th><th>median trans err</th><th>median latency</th>"
+        "<th>p90 latency</th><th>failure reasons</th></tr>",
+    ]
+    for name, s in summary["estimators"].items():
+        reasons = ", ".join(f"{k}&nbsp;{v}" for k, v in s["reasons"].items() if k != "success") or "-"
+        parts.append(
+            f"<tr><td><code>{html.escape(name)}</code></td><td>{_pct(s['success_rate'])}</td>"
+            f"<td>{_pct(s['success_ci95'][0])} - {_pct(s['success_ci95'][1])}</td><td>{s['attempts']}</td>"
+            f"<td>{s['ar']:.3f}</td><td>{_pct(s['add_01d'])}</td><td>{_num(s['median_rotation_deg'])} deg</td>"
+            f"<td>{_num(s['median_translation_mm'])} mm</td><td>{_num(s['timing']['median_latency_s'], 2)} s</td>"
+            f"<td>{_num(s['timing']['p90_latency_s'], 2)} s</td><td>{html.escape(reasons, quote=False)}</td></tr>"
+        )
+    parts.append("</table>")
+    for plot in PLOT_FILES:
+        if (folder / plot).exists():
+            parts.append(f"<img class='plot' src='{plot}' alt='{plot}'>")
+    overlays = [
+        (name, row)
+        for name, rows in rows_by_estimator.items()
+        for row in rows
+        if row.get("overlay") and (folder / row["overlay"]).exists()
+    ][:MAX_OVERLAYS]
+    if overlays:
+        parts.append("<h2>Estimated (magenta) vs. true (green) poses</h2><div class='grid'>")
+        for name, row in overlays:
+            errors = row.get("pose_errors") or {}
+            error_text = (
+                f"{errors['rotation_deg']:.1f} deg, {errors['translation_mm']:.1f} mm"
+                if errors
+                else "no estimate"
+            )
+            css = "ok" if row.get("is_success") else "fail"
+            parts.append(
+                f"<figure><img src='{html.escape(row['overlay'])}'><figcaption><code>{html.escape(name)}</code> "
+                f"episode {row['episode']} attempt {row['attempt']}: {html.escape(str(row.get('object', '?')))}, "
+                f"{error_text}, <span class='{css}'>{html.escape(row['reason'])}</span></figcaption></figure>"
+            )
+        parts.append("</div>")
+    parts.append("</body></html>")
+    path = folder / REPORT_FILE
+    path.write_text("\n".join(parts))
+    return path

@@ -1,0 +1,111 @@
+"""Run a campaign into a run folder: config.json, episodes.jsonl (appended as episodes finish),
+summary.json / summary.md, plots, overlays and report.html. Resumable after any interruption."""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from dataclasses import dataclass
+from pathlib import Path
+
+from tqdm import tqdm
+
+from tasks.campaign.backends import BACKENDS, run_processes, run_ray, run_serial
+from tasks.campaign.config import CONFIG_FILE, CampaignConfig, CampaignError
+from tasks.campaign.plots import write_plots
+from tasks.campaign.report import write_report
+from tasks.campaign.store import EpisodeLog, complete_episodes, read_rows
+from tasks.campaign.summary import summarize, write_summary
+
+
+@dataclass
+class CampaignResult:
+    folder: Path
+    summary: dict
+    report: Path
+    episodes_run: int  # by this call (a resumed run skips the finished ones)
+
+
+def _prepare(config: CampaignConfig, out: Path, resume: bool) -> dict[tuple[str, int], list[dict]]:
+    """Create or check the run folder; returns the episodes already complete in it."""
+    out.mkdir(parents=True, exist_ok=True)
+    log = EpisodeLog(out)
+    if (out / CONFIG_FILE).exists():
+        try:
+            previous = CampaignConfig.read(out)
+        except (ValueError, KeyError, TypeError) as error:
+            raise CampaignError(f"{out / CONFIG_FILE} is not a campaign config ({error})") from error
+        if not resume and log.path.exists() and log.path.stat().st_size > 0:
+            raise CampaignError(
+                f"{out} already holds a campaign; pass --resume to continue it, or choose another --out"
+            )
+        if resume and previous != config:
+            changes = "; ".join(previous.differences(config))
+            raise CampaignError(
+                f"cannot resume {out}: it was started with other settings ({changes}). Resume with the "
+                "original settings, or start the new campaign in another --out"
+            )
+    config.write(out)
+    done = complete_episodes(read_rows(log.path)) if resume else {}
+    log.keep_only(done)  # drops the lines of episodes cut short (they run again)
+    return done
+
+
+def run_campaign(
+    config: CampaignConfig,
+    out: Path,
+    workers: int = 1,
+    backend: str = "process",
+    resume: bool = False,
+    progress: bool = True,
+    ray_address: str | None = None,
+) -> CampaignResult:
+    """Run every (estimator, episode) not yet complete in `out`, then write the summary and report."""
+    if backend not in BACKENDS:
+        raise CampaignError(f"unknown backend '{backend}'; use one of {BACKENDS}")
+    out = Path(out)
+    done = _prepare(config, out, resume)
+    tasks = [
+        (estimator, episode)
+        for episode in range(config.episodes)
+        for estimator in config.estimators
+        if (estimator, episode) not in done
+    ]
+    if backend == "ray":
+        stream = run_ray(config, tasks, out, max(1, workers), ray_address)
+    elif workers > 1 and len(tasks) > 1:
+        stream = run_processes(config, tasks, out, min(workers, len(tasks)))
+    else:
+        stream = run_serial(config, tasks, out)
+    log = EpisodeLog(out)
+    attempts = sum(len(rows) for rows in done.values())
+    successes = sum(bool(r.get("is_success")) for rows in done.values() for r in rows)
+    bar = tqdm(total=len(tasks), desc="episodes", unit="ep", disable=not progress, dynamic_ncols=True)
+    for task, rows in stream:
+        log.append(rows)
+        done[task] = rows
+        attempts += len(rows)
+        successes += sum(bool(r.get("is_success")) for r in rows)
+        bar.set_postfix_str(f"success {successes}/{attempts} ({successes / max(attempts, 1):.0%})")
+        bar.update(1)
+    bar.close()
+    return finish(config, out, done, episodes_run=len(tasks))
+
+
+def finish(
+    config: CampaignConfig, out: Path, done: dict[tuple[str, int], list[dict]], episodes_run: int = 0
+) -> CampaignResult:
+    """Summary, plots and report from the complete episodes."""
+    summary = summarize(config, done)
+    write_summary(out, summary)
+    rows_by_estimator: dict[str, list[dict]] = defaultdict(list)
+    for (estimator, _), rows in sorted(done.items()):
+        rows_by_estimator[estimator].extend(rows)
+    ordered = {name: rows_by_estimator.get(name, []) for name in config.estimators}
+    write_plots(out, ordered)
+    report = write_report(out, summary, ordered)
+    return CampaignResult(out, summary, report, episodes_run)
+
+
+def load_summary(out: Path) -> dict:
+    return json.loads((Path(out) / "summary.json").read_text())

@@ -1,0 +1,118 @@
+"""Per-estimator figures of a campaign: grasp success with a 95 % confidence interval, pose accuracy of
+the estimates that were used (BOP AR, ADD(-S)-0.1d), latency and failure reasons."""
+
+from __future__ import annotations
+
+import json
+import math
+import statistics
+from collections import Counter
+from pathlib import Path
+
+from tasks.campaign.config import CampaignConfig
+
+SUMMARY_JSON, SUMMARY_MD = "summary.json", "summary.md"
+
+
+def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
+    """95 % Wilson score interval of a success rate (sensible at 0 %, 100 % and small counts)."""
+    if trials == 0:
+        return 0.0, 1.0
+    p = successes / trials
+    centre = (p + z * z / (2 * trials)) / (1 + z * z / trials)
+    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / (1 + z * z / trials)
+    low = 0.0 if successes == 0 else max(0.0, centre - half)
+    high = 1.0 if successes == trials else min(1.0, centre + half)
+    return low, high
+
+
+def _median(values: list[float]) -> float | None:
+    return float(statistics.median(values)) if values else None
+
+
+def _percentile(values: list[float], q: float) -> float | None:
+    if not values:
+        return None
+    ordered = sorted(values)
+    return float(ordered[min(len(ordered) - 1, round(q * (len(ordered) - 1)))])
+
+
+def summarize_estimator(rows: list[dict]) -> dict:
+    """Figures of one estimator's attempt rows (episode errors count as failed attempts)."""
+    attempts = len(rows)
+    successes = sum(bool(r.get("is_success")) for r in rows)
+    low, high = wilson_interval(successes, attempts)
+    first = [r for r in rows if r.get("first_try")]
+    estimated = [r for r in rows if r.get("pose_errors")]
+    episodes = {r["episode"] for r in rows}
+    objects = sum(r.get("objects_in_bin", 0) for r in rows if r.get("attempt") == 1)
+    return {
+        "episodes": len(episodes),
+        "attempts": attempts,
+        "successes": successes,
+        "success_rate": successes / attempts if attempts else 0.0,
+        "success_ci95": [low, high],
+        "first_try_success_rate": sum(bool(r.get("is_success")) for r in first) / len(first)
+        if first
+        else 0.0,
+        "objects_picked": successes,
+        "objects": objects,
+        # Pose accuracy over the attempts: an attempt without an estimate scores 0, as in BOP.
+        "ar": sum(r["pose_errors"]["ar"] for r in estimated) / attempts if attempts else 0.0,
+        "add_01d": sum(bool(r["pose_errors"]["add_01d"]) for r in estimated) / attempts if attempts else 0.0,
+        "median_rotation_deg": _median([r["pose_errors"]["rotation_deg"] for r in estimated]),
+        "median_translation_mm": _median([r["pose_errors"]["translation_mm"] for r in estimated]),
+        "reasons": dict(sorted(Counter(r["reason"] for r in rows).items(), key=lambda kv: (-kv[1], kv[0]))),
+        "timing": {  # wall-clock: differs between identical runs
+            "median_latency_s": _median([r["estimator_runtime"] for r in rows if "estimator_runtime" in r]),
+            "p90_latency_s": _percentile(
+                [r["estimator_runtime"] for r in rows if "estimator_runtime" in r], 0.9
+            ),
+            "median_attempt_s": _median([r["wall_time"] for r in rows if "wall_time" in r]),
+        },
+    }
+
+
+def summarize(config: CampaignConfig, episodes: dict[tuple[str, int], list[dict]]) -> dict:
+    per_estimator = {}
+    for estimator in config.estimators:
+        rows = [row for (name, _), group in sorted(episodes.items()) if name == estimator for row in group]
+        per_estimator[estimator] = summarize_estimator(rows)
+    return {"config": config.as_dict(), "estimators": per_estimator}
+
+
+def _pct(x: float | None) -> str:
+    return "-" if x is None else f"{100 * x:.1f} %"
+
+
+def _num(x: float | None, digits: int = 1) -> str:
+    return "-" if x is None else f"{x:.{digits}f}"
+
+
+def table(summary: dict) -> str:
+    """The summary as a Markdown table (also what `binpick eval` prints)."""
+    lines = [
+        "| estimator | grasp success | 95 % CI | attempts | AR | ADD(-S)-0.1d | median rot / trans err | "
+        "median latency | failure reasons |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, s in summary["estimators"].items():
+        reasons = ", ".join(f"{k} {v}" for k, v in s["reasons"].items() if k != "success") or "-"
+        lines.append(
+            f"| `{name}` | {_pct(s['success_rate'])} | {_pct(s['success_ci95'][0])} - {_pct(s['success_ci95'][1])} "
+            f"| {s['attempts']} | {s['ar']:.3f} | {_pct(s['add_01d'])} | {_num(s['median_rotation_deg'])} deg / "
+            f"{_num(s['median_translation_mm'])} mm | {_num(s['timing']['median_latency_s'], 2)} s | {reasons} |"
+        )
+    return "\n".join(lines)
+
+
+def write_summary(folder: Path, summary: dict) -> None:
+    (folder / SUMMARY_JSON).write_text(json.dumps(summary, indent=1) + "\n")
+    c = summary["config"]
+    header = (
+        f"# Campaign summary\n\n{c['episodes']} episodes per estimator, seed {c['seed']}, {c['objects']} objects "
+        f"per bin from the '{c['split']}' split, at most {c['max_attempts'] or 2 * c['objects']} attempts per "
+        "episode. Success rates count every attempt; AR and ADD(-S)-0.1d are over the same attempts (no "
+        "estimate scores 0).\n\n"
+    )
+    (folder / SUMMARY_MD).write_text(header + table(summary) + "\n")
