@@ -166,7 +166,7 @@ class PoseErrors:
     mssd: float
     mspd: float
     vsd: np.ndarray  # per tau
-    rotation_deg: float
+    rotation_deg: float  # smallest over the symmetries (continuous ones in 10 deg steps)
     translation_m: float
     diameter: float
     symmetric: bool
@@ -246,7 +246,8 @@ def pose_errors(
         mssd=mssd(T_est, T_gt, points, symmetries),
         mspd=mspd(T_est, T_gt, points, symmetries, K),
         vsd=vsd_errors,
-        rotation_deg=rotation_error_deg(T_est[:3, :3], T_gt[:3, :3]),
+        # The smallest over the object's symmetries: a can turned about its axis has no rotation error.
+        rotation_deg=min(rotation_error_deg(T_est[:3, :3], T_gt[:3, :3] @ S[:3, :3]) for S in symmetries),
         translation_m=translation_error(T_est[:3, 3], T_gt[:3, 3]),
         diameter=diameter,
         symmetric=len(symmetries) > 1,

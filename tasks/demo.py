@@ -20,7 +20,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "takes the same options for longer campaigns.",
     )
     add_arguments(
-        parser, {"estimators": "matchu,oracle", "episodes": 3, "objects": 3, "out": Path("runs/demo")}
+        parser, {"estimators": "matchu,oracle", "episodes": 4, "objects": 3, "out": Path("runs/demo")}
     )
     parser.set_defaults(func=run)
 
