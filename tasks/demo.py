@@ -18,6 +18,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         description="Render seeded bins of unseen test objects, estimate poses, pick from the estimates, "
         "and write a campaign run folder (report.html). Starts afresh in --out each time; `binpick eval` "
         "takes the same options for longer campaigns.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     add_arguments(
         parser, {"estimators": "matchu,oracle", "episodes": 4, "objects": 3, "out": Path("runs/demo")}
@@ -53,7 +54,12 @@ def run(args: argparse.Namespace) -> int:
     )
     try:
         result = run_campaign(
-            config, args.out, workers=args.workers, backend=args.backend, progress=not args.no_progress
+            config,
+            args.out,
+            workers=args.workers,
+            backend=args.backend,
+            progress=not args.no_progress,
+            ray_address=args.ray_address,
         )
     except CampaignError as error:
         print(f"error: {error}")

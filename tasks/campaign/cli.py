@@ -30,10 +30,12 @@ def add_arguments(parser: argparse.ArgumentParser, defaults: dict | None = None)
     parser.add_argument(
         "--workers", type=int, default=min(4, os.cpu_count() or 1), help="parallel worker processes"
     )
-    parser.add_argument("--backend", choices=("process", "ray"), default="process")
+    parser.add_argument(
+        "--backend", choices=("process", "ray"), default="process", help="worker processes, or Ray tasks"
+    )
     parser.add_argument("--ray-address", default=None, help="a Ray cluster to join (default: local Ray)")
     parser.add_argument("--out", type=Path, required=d["out"] is None, default=d["out"], help="run folder")
-    parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -44,6 +46,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "write a run folder: config.json, episodes.jsonl (one line per attempt, appended as episodes "
         "finish), summary.json/.md, plots, overlays and report.html. Killed at any point, --resume "
         "continues it.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     add_arguments(parser)
     parser.add_argument("--resume", action="store_true", help="continue the campaign in --out")

@@ -1,4 +1,5 @@
-"""Overlay images: the object's model points at the true pose (green) and the estimate (magenta)."""
+"""Overlay images: the object's model points at the true pose (green) and the estimate (magenta), on a
+crop of the RGB around the object."""
 
 from __future__ import annotations
 
@@ -27,21 +28,39 @@ def draw_overlay(
     T_true: np.ndarray,
     T_estimate: np.ndarray | None,
     path: Path,
-    n_points: int = 400,
+    n_points: int = 600,
+    size: int = 320,
 ) -> None:
-    """Write `path` (PNG): the RGB with model points at both poses; no estimate draws the truth only."""
+    """Write `path` (PNG): a square crop around the object, scaled to `size` pixels, with the model points
+    at both poses; no estimate draws the truth only."""
     import cv2
 
     points = model.sample_surface(n_points, np.random.default_rng(0)).points
-    image = np.ascontiguousarray(rgb.copy())
-    poses = [(T_true, TRUE_COLOUR)] + ([(T_estimate, ESTIMATE_COLOUR)] if T_estimate is not None else [])
-    for pose, colour in poses:
-        for u, v in project(points, K, np.asarray(pose)).round().astype(int):
-            if 0 <= u < image.shape[1] and 0 <= v < image.shape[0]:
-                cv2.circle(image, (int(u), int(v)), 1, colour, -1)
-    label = (
-        "green: true pose, magenta: estimate" if T_estimate is not None else "green: true pose, no estimate"
+    height, width = rgb.shape[:2]
+    poses = [(T_true, TRUE_COLOUR)] + (
+        [(np.asarray(T_estimate), ESTIMATE_COLOUR)] if T_estimate is not None else []
     )
-    cv2.putText(image, label, (8, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
+    projected = [(project(points, K, pose), colour) for pose, colour in poses]
+    inside = np.concatenate([uv for uv, _ in projected])
+    inside = inside[
+        (inside[:, 0] >= 0) & (inside[:, 0] < width) & (inside[:, 1] >= 0) & (inside[:, 1] < height)
+    ]
+    if len(inside) == 0:
+        inside = np.array([[width / 2, height / 2]])
+    (u0, v0), (u1, v1) = inside.min(axis=0), inside.max(axis=0)
+    half = max(u1 - u0, v1 - v0) / 2 + 30
+    cu, cv = (u0 + u1) / 2, (v0 + v1) / 2
+    left, top = int(np.clip(cu - half, 0, width - 1)), int(np.clip(cv - half, 0, height - 1))
+    right, bottom = int(np.clip(cu + half, left + 1, width)), int(np.clip(cv + half, top + 1, height))
+    scale = size / max(right - left, bottom - top)
+    crop = cv2.resize(
+        np.ascontiguousarray(rgb[top:bottom, left:right]),
+        (round((right - left) * scale), round((bottom - top) * scale)),
+        interpolation=cv2.INTER_LINEAR,
+    )
+    for uv, colour in projected:
+        for u, v in ((uv - [left, top]) * scale).round().astype(int):
+            if 0 <= u < crop.shape[1] and 0 <= v < crop.shape[0]:
+                cv2.circle(crop, (int(u), int(v)), 1, colour, -1)
     path.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(path), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    cv2.imwrite(str(path), cv2.cvtColor(crop, cv2.COLOR_RGB2BGR))
