@@ -191,29 +191,31 @@ class GraspPlanner:
             result.reason = "no grasp approaches from above within the cone"
             return result
         obstacles = self._obstacles(instance_id, T_world_obj[:3, 3])
-        # A turned grasp's palm was never checked against the object itself (the annotation's was).
+        # A turned grasp's palm was never checked against the object itself (the annotation's was): it
+        # is, against the object where the estimate puts it.
         target_geoms = self._collision_geoms(instance_id)
         ranked = []
-        try:
-            for k in np.nonzero(in_cone)[0]:
-                gap = self.clearance(
-                    poses[k],
-                    obstacles,
-                    self.config.clearance_cap,
-                    self.opening(widths[k]),
-                    palm_obstacles=target_geoms if turned[k] else (),
-                )
-                if gap < self.config.min_clearance:
-                    continue
-                score = (
-                    quality[k]
-                    + self.config.clearance_weight * gap / self.config.clearance_cap
-                    + self.config.verticality_weight * down[k]
-                    + 0.1 * comfort[k]
-                )
-                ranked.append((score, k, gap))
-        finally:
-            self._park_proxy()
+        with self.scene.object_moved_to(instance_id, T_world_obj):
+            try:
+                for k in np.nonzero(in_cone)[0]:
+                    gap = self.clearance(
+                        poses[k],
+                        obstacles,
+                        self.config.clearance_cap,
+                        self.opening(widths[k]),
+                        palm_obstacles=target_geoms if turned[k] else (),
+                    )
+                    if gap < self.config.min_clearance:
+                        continue
+                    score = (
+                        quality[k]
+                        + self.config.clearance_weight * gap / self.config.clearance_cap
+                        + self.config.verticality_weight * down[k]
+                        + 0.1 * comfort[k]
+                    )
+                    ranked.append((score, k, gap))
+            finally:
+                self._park_proxy()
         result.collision_free = len(ranked)
         if not ranked:
             result.reason = "every grasp in the cone collides with the bin or other objects"
