@@ -19,9 +19,12 @@ from objects import cache, geometry
 if TYPE_CHECKING:
     from objects.model import ObjectModel
 
-GRASP_VERSION = "antipodal-v7"
+GRASP_VERSION = "antipodal-v8"
 MIN_GRASPS = 100  # below this, sample harder
 MAX_SLIDE = 0.012  # m; see GraspSet.slides
+# Grasps narrower than this must hold on a surface reaching 2 x SLIDE_STEP both ways along the approach
+# from the contacts: a bowl's wall, not the thin lip of a can's lid (which the pads slip off).
+THIN_WIDTH = 0.012
 SLIDE_STEP = 0.004
 MIN_GRASPS_GRASPABLE = 20  # below this, the object is marked not graspable (its grasps are kept)
 
@@ -31,7 +34,7 @@ class HandGeometry:
     """Box proxy of the Franka hand in the TCP frame (metres)."""
 
     max_width: float = 0.08  # full opening of the fingers
-    min_width: float = 0.01  # thinner features (can rims, lid edges) slip out of the 8 mm pads
+    min_width: float = 0.004
     finger_width: float = 0.022  # along x
     finger_thickness: float = 0.012  # along y, outside the opening
     finger_length: float = (
@@ -81,9 +84,10 @@ def hand_boxes(
 
 def _in_any_box(points: np.ndarray, boxes: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
     """points: (G, P, 3) in each grasp's TCP frame -> (G,) whether any point is inside any box."""
+    x, y, z = (np.ascontiguousarray(points[..., axis]) for axis in range(3))  # axis-major: ~10x faster
     hit = np.zeros(points.shape[0], dtype=bool)
     for lo, hi in boxes:
-        inside = np.all((points >= lo) & (points <= hi), axis=-1)
+        inside = (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1]) & (z >= lo[2]) & (z <= hi[2])
         hit |= inside.any(axis=1)
     return hit
 
@@ -163,6 +167,14 @@ def sample_antipodal_grasps(
         rot, pos = poses[start : start + 512, :3, :3], poses[start : start + 512, :3, 3]
         local = np.matmul(surface[None] - pos[:, None], rot)  # (G, P, 3) in each TCP frame
         free[start : start + 512] = ~_in_any_box(local, boxes)
+    thin = free & (w[pair] < THIN_WIDTH)
+    if thin.any():
+        flipped = poses[thin].copy()
+        flipped[:, :3, 2] *= -1  # forward along the approach
+        deep = (grasp_slides(model, poses[thin], w[pair][thin], scene) >= 2 * SLIDE_STEP) & (
+            grasp_slides(model, flipped, w[pair][thin], scene) >= 2 * SLIDE_STEP
+        )
+        free[np.nonzero(thin)[0][~deep]] = False
     candidates = np.nonzero(free)[0]
     if len(candidates) == 0:
         return GraspSet(np.zeros((0, 4, 4)), np.zeros(0), np.zeros(0))
