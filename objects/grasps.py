@@ -37,9 +37,7 @@ class HandGeometry:
     min_width: float = 0.004
     finger_width: float = 0.022  # along x
     finger_thickness: float = 0.012  # along y, outside the opening
-    finger_length: float = (
-        0.046  # along z, from the fingertip back to the palm (Menagerie mesh: 37 mm behind the TCP)
-    )
+    finger_length: float = 0.046  # along z, from the fingertip back to the palm (37 mm behind the TCP)
     tip_beyond_tcp: float = 0.009  # fingertips reach this far past the TCP along z (Menagerie pads: 8 mm)
     palm_size: tuple[float, float, float] = (0.065, 0.21, 0.07)  # x, y, z extents behind the fingers
     friction: float = 0.4  # Coulomb coefficient used for the friction cone
@@ -252,9 +250,7 @@ def _diverse_best(approaches: np.ndarray, scores: np.ndarray, count: int) -> np.
     return np.array(sorted(picked, key=lambda i: -scores[i]), dtype=np.int64)
 
 
-def top_grasp_probability(
-    model: ObjectModel, cone_deg: float = 50.0, min_grasps: int = 5, hand: HandGeometry = PANDA_HAND
-) -> float:
+def top_grasp_probability(model: ObjectModel, cone_deg: float = 50.0, min_grasps: int = 5) -> float:
     """Probability that the object, dropped on a flat floor, comes to rest in a pose with at least
     `min_grasps` grasps approaching from above within `cone_deg` (trimesh's quasi-static stable poses).
     A flat box wider than the hand's opening (macaroni_and_cheese) scores low: lying flat, it can only be

@@ -44,3 +44,35 @@ def test_grasps_are_deterministic(box_file):
     a = load_mesh_file(box_file((40, 60, 80)), units="mm")
     b = load_mesh_file(box_file((40, 60, 80), name="again"), units="mm")
     np.testing.assert_array_equal(a.grasps.poses, b.grasps.poses)
+
+
+def test_grasps_cover_every_side_of_a_box(box_file):
+    """Balanced over approach directions: each face of a box that fits the hand gets grasps, so a box
+    resting on any face can be grasped from above."""
+    model = load_mesh_file(box_file((40, 50, 60)), units="mm")
+    approaches = model.grasps.poses[:, :3, 2]
+    for axis in range(3):
+        for sign in (1.0, -1.0):
+            assert np.count_nonzero(sign * approaches[:, axis] > 0.8) >= 10, (axis, sign)
+
+
+def test_slides_measure_how_far_a_grasp_can_move_up_a_face(box_file):
+    from objects.grasps import MAX_SLIDE, grasp_slides
+
+    model = load_mesh_file(box_file((40, 60, 80)), units="mm")
+    pose = np.eye(4)  # closing along y across the 60 mm side, approach +z (down the 80 mm side)
+    middle, near_top = pose.copy(), pose.copy()
+    middle[:3, 3] = [0.0, 0.0, 0.0]
+    near_top[:3, 3] = [0.0, 0.0, -0.034]  # 6 mm below the top face (z = -40 mm) of the box
+    slides = grasp_slides(model, np.stack([middle, near_top]), np.array([0.06, 0.06]))
+    assert slides[0] == pytest.approx(MAX_SLIDE)
+    assert slides[1] == pytest.approx(0.004)  # one 4 mm step, then the contacts leave the face
+
+
+def test_a_flat_box_wider_than_the_hand_is_rarely_graspable_from_above(box_file):
+    from objects.grasps import top_grasp_probability
+
+    flat = load_mesh_file(box_file((90, 120, 25)), units="mm", name="flat")
+    tall = load_mesh_file(box_file((50, 60, 140)), units="mm", name="tall")
+    assert top_grasp_probability(flat) < 0.5
+    assert top_grasp_probability(tall) > 0.9
