@@ -46,7 +46,9 @@ class BinPickEnv(SceneEnv):
     `rgb`, `depth` (metres, 0 = no reading) and `segmentation` (instance ids). Reward 1 for a successful
     pick. Terminated when the bin is empty; truncated after `max_attempts` attempts. `info` carries the
     attempt's metrics: is_success, reason, estimator and runtime, pose errors, grasp, timings (simulated
-    seconds per phase). `wall_clock_metrics=False` leaves out the wall-clock figures for exact replays.
+    seconds per phase). `wall_clock_metrics=False` leaves out the wall-clock figures for exact replays;
+    `pickable_only=False` lets the test objects the hand cannot pick into the bins too. `estimator` is a
+    registry name, an import path ('package.module:Class'), or an estimator object.
     """
 
     def __init__(
