@@ -17,6 +17,7 @@ lint: setup
 	@.venv/bin/ruff check .
 
 bench: setup
+	@$(PY) -m tasks.cli bench --out runs/bench.json
 	@$(PY) scripts/bench_objects.py
 	@$(PY) scripts/bench_sim.py
 

@@ -29,7 +29,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--estimators", default="fpfh,ppf,matchu-fast,matchu,oracle", help="comma-separated specs"
     )
-    parser.add_argument("--picks", type=int, default=12, help="pick attempts (oracle in the loop) to time")
+    parser.add_argument("--picks", type=int, default=30, help="pick attempts (oracle in the loop) to time")
     parser.add_argument("--out", type=Path, default=Path("bench.json"))
     parser.set_defaults(func=run)
 
@@ -119,26 +119,22 @@ def measure_estimator(spec: str, targets: list) -> dict:
 
 
 def measure_picks(attempts: int, seed: int) -> dict:
-    import gymnasium as gym
+    """Wall time of pick attempts with the oracle in the loop, episodes as a campaign runs them."""
+    from tasks.campaign import CampaignConfig
+    from tasks.campaign.episode import close_environments, run_episode
 
-    import tasks  # noqa: F401
-    from tasks.policy import highest_first
-
-    env = gym.make("binpick/BinPick-v0", split="test", num_objects=3, estimator="oracle")
-    walls, successes, episode = [], 0, 0
-    while len(walls) < attempts:
-        observation, _ = env.reset(seed=seed + episode)
+    config = CampaignConfig(estimators=("oracle",), seed=seed, objects=3, overlay_episodes=0)
+    rows: list[dict] = []
+    episode = 0
+    while len(rows) < attempts:
+        rows += run_episode(config, "oracle", episode)
         episode += 1
-        done = False
-        while not done and len(walls) < attempts:
-            remaining = env.unwrapped.remaining()
-            instance = highest_first(observation["depth"], observation["segmentation"], remaining)[0]
-            observation, reward, terminated, truncated, info = env.step(instance - 1)
-            walls.append(info["wall_time"])
-            successes += int(reward)
-            done = terminated or truncated
-    env.close()
-    return {"attempt": _stats(walls), "success_rate": successes / len(walls)}
+    close_environments()
+    walls = [r["wall_time"] for r in rows if "wall_time" in r]
+    return {
+        "attempt": _stats(walls),
+        "success_rate": sum(bool(r.get("is_success")) for r in rows) / len(rows),
+    }
 
 
 def _fmt(x: float | None, unit: str = " s") -> str:

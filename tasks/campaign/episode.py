@@ -17,9 +17,9 @@ from tasks.campaign.config import CampaignConfig
 WALL_CLOCK_FIELDS = ("estimator_runtime", "wall_time")
 EPISODE_ERROR = "episode_error"
 
-# Attempts that leave the bin as it was: trying the same object again before anything changes would
-# only repeat them.
-UNCHANGED_BIN_REASONS = ("no_estimate", "no_reachable_grasp", "invalid_action")
+# Attempts that end before the fingers close (the bin is as it was, or nearly): the same object tried
+# again before another pick changes the bin would only repeat them.
+UNCHANGED_BIN_REASONS = ("no_estimate", "no_reachable_grasp", "ik_failed", "collision", "invalid_action")
 
 _envs: dict[tuple, Any] = {}  # per worker process: one environment (and renderer) per estimator
 
@@ -75,10 +75,10 @@ def _row(config: CampaignConfig, estimator: str, episode: int, attempt: int, **f
 
 def run_episode(config: CampaignConfig, estimator: str, episode: int, out: Path | None = None) -> list[dict]:
     """All attempt rows of one episode. Policy: the least-tried object, highest first; an object whose
-    attempt left the bin unchanged (no estimate, no reachable grasp) waits until another pick changes
-    the bin; the episode ends when the bin is empty, nothing is left worth a try, or the attempt budget
-    is spent. `attempts_in_episode` is set on each row at the end (a resumed run uses it to tell
-    complete episodes from cut ones)."""
+    attempt ended before the fingers closed (no estimate, no reachable grasp, IK failure, the hand
+    touching the tray) waits until another pick changes the bin; the episode ends when the bin is empty,
+    nothing is left worth a try, or the attempt budget is spent. `attempts_in_episode` is set on each
+    row at the end (a resumed run uses it to tell complete episodes from cut ones)."""
     rows: list[dict] = []
     try:
         _run(config, estimator, episode, out, rows)
