@@ -130,12 +130,20 @@ def test_broken_estimators_are_recorded_and_the_run_completes(tmp_path):
 
 
 def test_parallel_and_serial_runs_give_identical_episodes(tmp_path):
-    config = CampaignConfig(estimators=(NOISY,), episodes=3, objects=2, overlay_episodes=0)
+    config = CampaignConfig(estimators=(NOISY, "matchu-fast"), episodes=2, objects=2, overlay_episodes=0)
     run_campaign(config, tmp_path / "serial", workers=1, progress=False)
     run_campaign(config, tmp_path / "parallel", workers=2, progress=False)
     serial = _deterministic(read_rows(tmp_path / "serial" / "episodes.jsonl"))
     parallel = _deterministic(read_rows(tmp_path / "parallel" / "episodes.jsonl"))
-    assert serial == parallel
+    assert serial == parallel  # MatchU's too: workers run single-threaded maths
+
+
+def test_in_process_run_matches_worker_run_for_a_deterministic_estimator(tmp_path):
+    config = CampaignConfig(estimators=(NOISY,), episodes=2, objects=2, overlay_episodes=0)
+    run_campaign(config, tmp_path / "here", workers=0, progress=False)
+    run_campaign(config, tmp_path / "worker", workers=1, progress=False)
+    here = _deterministic(read_rows(tmp_path / "here" / "episodes.jsonl"))
+    assert here == _deterministic(read_rows(tmp_path / "worker" / "episodes.jsonl"))
 
 
 def test_ray_backend_matches_the_process_backend(tmp_path):

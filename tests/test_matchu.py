@@ -135,3 +135,20 @@ def test_crop_intrinsics_map_pixels_into_the_crop():
     centre = np.array([324.5, 149.5])  # mask box centre
     np.testing.assert_allclose(crop_pixel, (pixel - centre) * scale + 64, atol=1e-9)
     assert crop[..., 3].max() == 255 and crop.shape == (128, 128, 4)
+
+
+def test_texture_variants_of_one_mesh_keep_their_own_colours(binpick_scene):
+    """ketchup-shaped objects share a mesh but not a texture: the estimate of one must not depend on
+    whether a sibling was estimated first (its coloured model cloud was reused once)."""
+    from perception import create
+    from perception.types import Target
+
+    scene = binpick_scene(seed=2, objects=2, object_names=("green_ketchup", "blue_ketchup"), depth_noise=None)
+    obs = scene.capture()
+    green, blue = (Target(i, obs.mask == i, scene.object_models[i - 1]) for i in (1, 2))
+    fresh = create("matchu-fast").estimate(obs, blue)
+    primed = create("matchu-fast")
+    primed.estimate(obs, green)
+    again = primed.estimate(obs, blue)
+    assert fresh is not None and again is not None
+    np.testing.assert_allclose(again.T_cam_obj, fresh.T_cam_obj, atol=1e-9)

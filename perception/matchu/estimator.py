@@ -48,7 +48,7 @@ class MatchUEstimator:
             "" if not overrides else "(" + ",".join(f"{k}={v}" for k, v in sorted(overrides.items())) + ")"
         )
         self.name = f"{preset}{suffix}{custom}"
-        self._model_clouds: dict[str, Cloud] = {}
+        self._model_clouds: dict[tuple[str, str], Cloud] = {}
 
     @classmethod
     def from_network(cls, net, input_config, preset: str = "matchu-fast", seed: int = 0) -> MatchUEstimator:
@@ -61,7 +61,8 @@ class MatchUEstimator:
         return estimator
 
     def _model_points(self, target: Target) -> Cloud:
-        key = target.model.mesh_hash
+        # Geometry and texture: ketchup, green_ketchup and blue_ketchup share a mesh, not their colours.
+        key = (target.model.mesh_hash, target.model.name)
         if key not in self._model_clouds:
             rng = np.random.default_rng([self.seed, 7])
             self._model_clouds[key] = model_cloud(target.model, self.input_config.n_points * 2, rng)

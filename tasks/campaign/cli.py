@@ -28,7 +28,10 @@ def add_arguments(parser: argparse.ArgumentParser, defaults: dict | None = None)
     )
     parser.add_argument("--no-depth-noise", action="store_true", help="perfect depth instead of sensor noise")
     parser.add_argument(
-        "--workers", type=int, default=min(4, os.cpu_count() or 1), help="parallel worker processes"
+        "--workers",
+        type=int,
+        default=min(4, os.cpu_count() or 1),
+        help="parallel worker processes (0: run in this process, for debugging)",
     )
     parser.add_argument(
         "--backend", choices=("process", "ray"), default="process", help="worker processes, or Ray tasks"

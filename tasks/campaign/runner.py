@@ -60,7 +60,9 @@ def run_campaign(
     progress: bool = True,
     ray_address: str | None = None,
 ) -> CampaignResult:
-    """Run every (estimator, episode) not yet complete in `out`, then write the summary and report."""
+    """Run every (estimator, episode) not yet complete in `out`, then write the summary and report.
+    Episodes run in `workers` spawned processes with single-threaded maths (1 worker included: the
+    results do not depend on the count); workers=0 runs them in this process."""
     if backend not in BACKENDS:
         raise CampaignError(f"unknown backend '{backend}'; use one of {BACKENDS}")
     out = Path(out)
@@ -73,7 +75,7 @@ def run_campaign(
     ]
     if backend == "ray":
         stream = run_ray(config, tasks, out, max(1, workers), ray_address)
-    elif workers > 1 and len(tasks) > 1:
+    elif workers >= 1 and tasks:
         stream = run_processes(config, tasks, out, min(workers, len(tasks)))
     else:
         stream = run_serial(config, tasks, out)
