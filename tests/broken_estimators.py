@@ -30,3 +30,15 @@ class ReturnsNone:
 
 def cannot_be_built(**options):
     raise ImportError("a missing CUDA library")
+
+
+class KillsItsProcess:
+    """Dies like a crash in native code would: no exception, no clean-up."""
+
+    name = "kills"
+
+    def estimate(self, obs, target):
+        import os
+        import signal
+
+        os.kill(os.getpid(), signal.SIGKILL)

@@ -187,3 +187,16 @@ def test_resume_after_a_hard_kill_gives_the_same_summary(tmp_path):
     straight_summary = json.loads((straight / "summary.json").read_text())
     assert _without_timing(resumed_summary) == _without_timing(straight_summary)
     assert _deterministic(read_rows(log)) == _deterministic(read_rows(straight / "episodes.jsonl"))
+
+
+def test_an_episode_that_kills_its_worker_is_recorded_and_the_run_goes_on(tmp_path):
+    config = CampaignConfig(
+        estimators=("broken_estimators:KillsItsProcess", "oracle"), episodes=2, objects=1, overlay_episodes=0
+    )
+    result = run_campaign(config, tmp_path, workers=2, progress=False)
+    rows = read_rows(tmp_path / "episodes.jsonl")
+    killed = [r for r in rows if r["estimator"] == "broken_estimators:KillsItsProcess"]
+    assert len(killed) == 2 and all(
+        r["reason"] == EPISODE_ERROR and "worker process died" in r["detail"] for r in killed
+    )
+    assert result.summary["estimators"]["oracle"]["episodes"] == 2  # the others all ran

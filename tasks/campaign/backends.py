@@ -9,7 +9,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from tasks.campaign.config import CampaignConfig, CampaignError
-from tasks.campaign.episode import close_environments, run_episode
+from tasks.campaign.episode import close_environments, crash_rows, run_episode
 
 Task = tuple[str, int]  # (estimator, episode)
 BACKENDS = ("process", "ray")
@@ -52,24 +52,64 @@ def run_serial(config: CampaignConfig, tasks: list[Task], out: Path) -> Iterator
         close_environments()
 
 
+def _pool(workers: int):
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    context = multiprocessing.get_context("spawn")
+    return ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_init_worker)
+
+
 def run_processes(
     config: CampaignConfig, tasks: list[Task], out: Path, workers: int
 ) -> Iterator[tuple[Task, list[dict]]]:
-    """Worker processes started with 'spawn': a forked copy of a process that has used OpenGL or torch
-    threads can deadlock."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    """Worker processes started with 'spawn' (a forked copy of a process that has used OpenGL or torch
+    threads can deadlock). A worker that dies outright (a crash in native code, a kill) breaks the pool:
+    the unfinished episodes then run one at a time until the one that kills its worker is found; it is
+    recorded as an episode error and the rest go on in parallel again."""
+    from concurrent.futures import as_completed
+    from concurrent.futures.process import BrokenProcessPool
 
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_init_worker) as pool:
-        with _environment(SINGLE_THREADED):  # the workers start while the tasks are submitted
-            futures = {pool.submit(run_episode, config, e, i, out): (e, i) for e, i in tasks}
+    pending = list(tasks)
+    while pending:
+        done: list[Task] = []
         try:
-            for future in as_completed(futures):
-                yield futures[future], future.result()
-        finally:
-            for future in futures:
-                future.cancel()
+            with _pool(min(workers, len(pending))) as pool:
+                with _environment(SINGLE_THREADED):  # the workers start while the tasks are submitted
+                    futures = {pool.submit(run_episode, config, e, i, out): (e, i) for e, i in pending}
+                try:
+                    for future in as_completed(futures):
+                        rows = future.result()
+                        done.append(futures[future])
+                        yield futures[future], rows
+                finally:
+                    for future in futures:
+                        future.cancel()
+            pending = []
+        except BrokenProcessPool:
+            pending = [task for task in pending if task not in done]
+            yield from _isolate_crash(config, pending, out)
+
+
+def _isolate_crash(
+    config: CampaignConfig, pending: list[Task], out: Path
+) -> Iterator[tuple[Task, list[dict]]]:
+    """Run `pending` one at a time in one worker until one kills it (recorded, removed) or all finish."""
+    from concurrent.futures.process import BrokenProcessPool
+
+    with _pool(1) as pool:
+        while pending:
+            task = pending[0]
+            try:
+                with _environment(SINGLE_THREADED):
+                    future = pool.submit(run_episode, config, task[0], task[1], out)
+                rows = future.result()
+            except BrokenProcessPool:
+                pending.pop(0)
+                yield task, crash_rows(config, task, "the worker process died (a crash in native code?)")
+                return
+            pending.pop(0)
+            yield task, rows
 
 
 def run_ray(

@@ -100,6 +100,13 @@ def run_episode(config: CampaignConfig, estimator: str, episode: int, out: Path 
     return rows
 
 
+def crash_rows(config: CampaignConfig, task: tuple[str, int], detail: str) -> list[dict]:
+    """The row of an episode whose worker died before it could report."""
+    estimator, episode = task
+    row = _row(config, estimator, episode, 1, reason=EPISODE_ERROR, is_success=False, detail=detail)
+    return [{**row, "attempts_in_episode": 1}]
+
+
 def _run(config: CampaignConfig, estimator: str, episode: int, out: Path | None, rows: list[dict]) -> None:
     env = _environment(config, estimator)
     observation, reset_info = env.reset(seed=config.seed + episode)
