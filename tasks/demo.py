@@ -31,10 +31,8 @@ def run(args: argparse.Namespace) -> int:
 
     import tasks  # noqa: F401
     from sim.export import write_scene_files
-    from tasks.campaign import CampaignError, run_campaign
-    from tasks.campaign.cli import config_from_args
+    from tasks.campaign.cli import config_from_args, run_and_report
     from tasks.campaign.config import CONFIG_FILE
-    from tasks.campaign.summary import table
 
     start = time.perf_counter()
     config = config_from_args(args)
@@ -52,20 +50,7 @@ def run(args: argparse.Namespace) -> int:
         f"objects, {args.workers} workers ...",
         flush=True,
     )
-    try:
-        result = run_campaign(
-            config,
-            args.out,
-            workers=args.workers,
-            backend=args.backend,
-            progress=not args.no_progress,
-            ray_address=args.ray_address,
-        )
-    except CampaignError as error:
-        print(f"error: {error}")
-        return 2
-    print()
-    print(table(result.summary))
-    print(f"\nreport: {result.report.resolve()}")
-    print(f"done in {time.perf_counter() - start:.0f} s")
-    return 0
+    status = run_and_report(config, args)
+    if status == 0:
+        print(f"done in {time.perf_counter() - start:.0f} s")
+    return status

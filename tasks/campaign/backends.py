@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -52,9 +53,8 @@ def run_serial(config: CampaignConfig, tasks: list[Task], out: Path) -> Iterator
         close_environments()
 
 
-def _pool(workers: int):
+def _pool(workers: int) -> ProcessPoolExecutor:
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
 
     context = multiprocessing.get_context("spawn")
     return ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_init_worker)

@@ -5,6 +5,10 @@ from __future__ import annotations
 import argparse
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from tasks.campaign.config import CampaignConfig
 
 
 def add_arguments(parser: argparse.ArgumentParser, defaults: dict | None = None) -> None:
@@ -56,7 +60,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
-def config_from_args(args: argparse.Namespace):
+def config_from_args(args: argparse.Namespace) -> CampaignConfig:
     from tasks.campaign.config import CampaignConfig
 
     return CampaignConfig(
@@ -71,17 +75,19 @@ def config_from_args(args: argparse.Namespace):
     )
 
 
-def run(args: argparse.Namespace) -> int:
+def run_and_report(config: CampaignConfig, args: argparse.Namespace, resume: bool = False) -> int:
+    """Run the campaign the arguments describe, print the summary table and the report's path; exit
+    status 2 with the reason when it cannot run."""
     from tasks.campaign import CampaignError, run_campaign
     from tasks.campaign.summary import table
 
     try:
         result = run_campaign(
-            config_from_args(args),
+            config,
             args.out,
             workers=args.workers,
             backend=args.backend,
-            resume=args.resume,
+            resume=resume,
             progress=not args.no_progress,
             ray_address=args.ray_address,
         )
@@ -90,5 +96,9 @@ def run(args: argparse.Namespace) -> int:
         return 2
     print()
     print(table(result.summary))
-    print(f"\nreport: {result.report}")
+    print(f"\nreport: {result.report.resolve()}")
     return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    return run_and_report(config_from_args(args), args, resume=args.resume)

@@ -3,7 +3,6 @@ summary.json / summary.md, plots, overlays and report.html. Resumable after any 
 
 from __future__ import annotations
 
-import json
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
@@ -107,7 +106,3 @@ def finish(
     write_plots(out, ordered)
     report = write_report(out, summary, ordered)
     return CampaignResult(out, summary, report, episodes_run)
-
-
-def load_summary(out: Path) -> dict:
-    return json.loads((Path(out) / "summary.json").read_text())
