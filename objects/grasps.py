@@ -55,7 +55,11 @@ class GraspSet:
     scores: np.ndarray  # (N,) quality in [0, 1]
     # (N,) how far (m, up to MAX_SLIDE) each grasp can move back along its approach with both contacts
     # still on the surface: on a box's side faces a grasp can be made higher up, away from the floor.
-    slides: np.ndarray | None = None
+    slides: np.ndarray | None = None  # None: no slide (zeros)
+
+    def __post_init__(self) -> None:
+        if self.slides is None:
+            object.__setattr__(self, "slides", np.zeros(len(self.poses)))
 
     def __len__(self) -> int:
         return len(self.poses)
@@ -284,7 +288,7 @@ def object_grasps(model: ObjectModel) -> GraspSet:
             "poses": grasps.poses,
             "widths": grasps.widths,
             "scores": grasps.scores,
-            "slides": grasps.slides if grasps.slides is not None else np.zeros(len(grasps)),
+            "slides": grasps.slides,
         }
 
     data = cache.cached("grasps", key, compute)

@@ -7,11 +7,12 @@ pose."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import mujoco
 import numpy as np
 
-from objects.grasps import PANDA_HAND, grasp_slides
+from objects.grasps import PANDA_HAND, grasp_slides, hand_boxes
 from objects.model import ObjectModel
 from sim.builder import PROXY_BODY, READY_QPOS, STATIC_GEOMS
 from sim.scene import BinScene
@@ -109,9 +110,8 @@ class GraspPlanner:
         from scipy.spatial.transform import Rotation
 
         model, data = self.scene.model, self.scene.data
-        half_gap = (PANDA_HAND.max_width if opening is None else opening) / 2
-        for sign, geom in zip((-1.0, 1.0), self._finger_geoms, strict=True):
-            model.geom_pos[geom][1] = sign * (half_gap + PANDA_HAND.finger_thickness / 2)
+        for centre, geom in zip(_finger_centres(opening), self._finger_geoms, strict=True):
+            model.geom_pos[geom] = centre
         x, y, z, w = Rotation.from_matrix(T_world_tcp[:3, :3]).as_quat()
         data.mocap_pos[self._mocap] = T_world_tcp[:3, 3]
         data.mocap_quat[self._mocap] = [w, x, y, z]
@@ -150,8 +150,7 @@ class GraspPlanner:
         turned = np.concatenate([np.zeros(len(base), dtype=bool), np.ones(int(moved.sum()), dtype=bool)])
         base = np.concatenate([base, upright[moved]])
         index = np.concatenate([index, index[moved]])
-        slides = grasps.slides if grasps.slides is not None else np.zeros(len(grasps))
-        slides = slides[index]
+        slides = grasps.slides[index]
         if turned.any():  # slides along the new approach, measured on the mesh in the object frame
             T_obj_tcp = np.einsum("ij,njk->nik", np.linalg.inv(T_world_obj), base[turned])
             slides[turned] = grasp_slides(model, T_obj_tcp, grasps.widths[index[turned]])
@@ -268,3 +267,9 @@ def _near(a: np.ndarray, b: np.ndarray, distance: float = 0.015, angle_deg: floa
     """Whether two TCP poses are within `distance` and `angle_deg` of each other."""
     cos = (np.trace(a[:3, :3].T @ b[:3, :3]) - 1) / 2
     return bool(np.linalg.norm(a[:3, 3] - b[:3, 3]) < distance and cos > np.cos(np.radians(angle_deg)))
+
+
+@lru_cache(maxsize=256)
+def _finger_centres(opening: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """Centres of the two finger boxes of `hand_boxes` (the -y one first) at this finger gap."""
+    return tuple((lo + hi) / 2 for lo, hi in hand_boxes(PANDA_HAND, opening=opening)[:2])
