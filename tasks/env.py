@@ -21,6 +21,17 @@ from tasks.planner import GraspPlanner
 MAX_OBJECTS = 10
 
 
+def camera_spaces() -> dict[str, spaces.Box]:
+    """The overhead camera's part of both environments' observation spaces."""
+    intr = SceneConfig().camera.intrinsics
+    h, w = intr.height, intr.width
+    return {
+        "rgb": spaces.Box(0, 255, (h, w, 3), np.uint8),
+        "depth": spaces.Box(0.0, 10.0, (h, w), np.float32),
+        "segmentation": spaces.Box(0, MAX_OBJECTS, (h, w), np.int32),
+    }
+
+
 class SceneEnv(gym.Env):
     """What both binpick environments share: a BinScene, rendering from the viewer camera, closing."""
 
@@ -83,15 +94,7 @@ class BinPickEnv(SceneEnv):
         # Wall-clock figures (estimator runtime, attempt wall time) differ between identical runs; switch
         # them off for exact replays such as gymnasium's env checker.
         self.wall_clock_metrics = wall_clock_metrics
-        intr = SceneConfig().camera.intrinsics
-        h, w = intr.height, intr.width
-        self.observation_space = spaces.Dict(
-            {
-                "rgb": spaces.Box(0, 255, (h, w, 3), np.uint8),
-                "depth": spaces.Box(0.0, 10.0, (h, w), np.float32),
-                "segmentation": spaces.Box(0, MAX_OBJECTS, (h, w), np.int32),
-            }
-        )
+        self.observation_space = spaces.Dict(camera_spaces())
         self.action_space = spaces.Discrete(MAX_OBJECTS)
         self.scene: BinScene | None = None
         self._estimators: dict[tuple, Any] = {}

@@ -21,7 +21,7 @@ from tasks.controller import (
     PickController,
     SimulationUnstable,
 )
-from tasks.env import MAX_OBJECTS, SceneEnv
+from tasks.env import SceneEnv, camera_spaces
 from tasks.ik import ArmIK
 
 MAX_STEP_TRANSLATION = 0.02  # m per step at |action| = 1
@@ -52,13 +52,9 @@ class BinPickEEFEnv(SceneEnv):
             max_steps,
             depth_noise,
         )
-        intr = SceneConfig().camera.intrinsics
-        h, w = intr.height, intr.width
         self.observation_space = spaces.Dict(
             {
-                "rgb": spaces.Box(0, 255, (h, w, 3), np.uint8),
-                "depth": spaces.Box(0.0, 10.0, (h, w), np.float32),
-                "segmentation": spaces.Box(0, MAX_OBJECTS, (h, w), np.int32),
+                **camera_spaces(),
                 "tcp_pose": spaces.Box(-10.0, 10.0, (7,), np.float64),  # position, quaternion (w, x, y, z)
                 "finger_gap": spaces.Box(0.0, 0.1, (1,), np.float64),
             }
