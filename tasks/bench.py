@@ -8,7 +8,6 @@ import argparse
 import json
 import os
 import platform
-import statistics
 import time
 from pathlib import Path
 
@@ -35,12 +34,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _stats(values: list[float]) -> dict:
-    ordered = sorted(values)
-    return {
-        "median_s": statistics.median(ordered) if ordered else None,
-        "p90_s": ordered[min(len(ordered) - 1, round(0.9 * (len(ordered) - 1)))] if ordered else None,
-        "n": len(ordered),
-    }
+    from tasks.campaign.summary import median, percentile
+
+    return {"median_s": median(values), "p90_s": percentile(values, 0.9), "n": len(values)}
 
 
 def machine() -> dict:

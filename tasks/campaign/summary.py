@@ -26,11 +26,13 @@ def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[f
     return low, high
 
 
-def _median(values: list[float]) -> float | None:
+def median(values: list[float]) -> float | None:
+    """The median, None for no values."""
     return float(statistics.median(values)) if values else None
 
 
-def _percentile(values: list[float], q: float) -> float | None:
+def percentile(values: list[float], q: float) -> float | None:
+    """The value at rank round(q x (n - 1)) of the sorted values, None for no values."""
     if not values:
         return None
     ordered = sorted(values)
@@ -55,20 +57,19 @@ def summarize_estimator(rows: list[dict]) -> dict:
         "first_try_success_rate": sum(bool(r.get("is_success")) for r in first) / len(first)
         if first
         else 0.0,
-        "objects_picked": successes,
         "objects": objects,
         # Pose accuracy over the attempts: an attempt without an estimate scores 0, as in BOP.
         "ar": sum(r["pose_errors"]["ar"] for r in estimated) / attempts if attempts else 0.0,
         "add_01d": sum(bool(r["pose_errors"]["add_01d"]) for r in estimated) / attempts if attempts else 0.0,
-        "median_rotation_deg": _median([r["pose_errors"]["rotation_deg"] for r in estimated]),
-        "median_translation_mm": _median([r["pose_errors"]["translation_mm"] for r in estimated]),
+        "median_rotation_deg": median([r["pose_errors"]["rotation_deg"] for r in estimated]),
+        "median_translation_mm": median([r["pose_errors"]["translation_mm"] for r in estimated]),
         "reasons": dict(sorted(Counter(r["reason"] for r in rows).items(), key=lambda kv: (-kv[1], kv[0]))),
         "timing": {  # wall-clock: differs between identical runs
-            "median_latency_s": _median([r["estimator_runtime"] for r in rows if "estimator_runtime" in r]),
-            "p90_latency_s": _percentile(
+            "median_latency_s": median([r["estimator_runtime"] for r in rows if "estimator_runtime" in r]),
+            "p90_latency_s": percentile(
                 [r["estimator_runtime"] for r in rows if "estimator_runtime" in r], 0.9
             ),
-            "median_attempt_s": _median([r["wall_time"] for r in rows if "wall_time" in r]),
+            "median_attempt_s": median([r["wall_time"] for r in rows if "wall_time" in r]),
         },
     }
 
