@@ -18,7 +18,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     list_parser = sub.add_parser(
         "list", help="name, source, split, diameter (mm) and number of grasps of each object"
     )
-    list_parser.add_argument("--split", choices=["train", "test", "all"], default="all")
+    list_parser.add_argument("--split", choices=["train", "val", "test", "all"], default="all")
     list_parser.add_argument(
         "--procedural",
         type=int,

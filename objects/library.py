@@ -1,8 +1,10 @@
 """The object catalogue: names, splits, and loading any object by name.
 
 Splits are fixed by `splits.json` beside this file (written by `binpick objects splits --write`):
-`test` holds the HOPE grocery scans and nothing else ever trains on them; `train` holds the other
-shipped objects that fit the hand and the bin, plus procedural objects `proc-0`, `proc-1`, ...
+`test` holds the HOPE grocery scans and nothing else ever trains on them; `val` holds a few other
+shipped scans (whole mesh families) and procedural objects from seed `VAL_PROCEDURAL_BASE` on, for model
+selection and tuning; `train` holds the remaining shipped objects that fit the hand and the bin, plus
+procedural objects `proc-0`, `proc-1`, ...
 """
 
 from __future__ import annotations
@@ -20,8 +22,20 @@ from objects.procedural import parse_procedural_name, procedural_name, procedura
 from objects.shipped import load_shipped, shipped_objects
 
 SPLITS_FILE = Path(__file__).with_name("splits.json")
-SPLITS = ("train", "test")
+SPLITS = ("train", "val", "test")
 DEFAULT_PROCEDURAL = 500
+# Validation: procedural seeds far from the training ones (proc-0 .. proc-<n_procedural - 1>).
+VAL_PROCEDURAL_BASE = 1_000_000
+DEFAULT_VAL_PROCEDURAL = 100
+# Shipped mesh families held out of training for validation (every texture variant of each mesh).
+VAL_SHIPPED = (
+    "glazed_rim_porcelain_ramekin",
+    "red_ramekin",
+    "yellow_book",
+    "red_yellow_book",
+    "libero_mug",
+    "libero_mug_yellow",
+)
 MIN_TOP_GRASP_PROBABILITY = 0.5  # below this a test object is not pickable from a bin (objects.grasps)
 # An object fits when its thinnest side fits the open hand and its longest side fits the bin.
 MAX_THIN_SIDE = 0.075
@@ -33,6 +47,7 @@ class SplitFile:
     test: tuple[str, ...]
     train_shipped: tuple[str, ...]
     excluded: dict[str, str]
+    val_shipped: tuple[str, ...] = ()
     # Test objects the Panda hand cannot pick from a bin (name -> why), left out of pick scenes.
     test_not_pickable: dict[str, str] = field(default_factory=dict)
 
@@ -44,12 +59,14 @@ def split_file() -> SplitFile:
         tuple(data["test"]),
         tuple(data["train_shipped"]),
         dict(data["excluded"]),
-        dict(data.get("test_not_pickable", {})),
+        val_shipped=tuple(data.get("val_shipped", ())),
+        test_not_pickable=dict(data.get("test_not_pickable", {})),
     )
 
 
 def split_names(split: str, n_procedural: int = DEFAULT_PROCEDURAL, pickable_only: bool = False) -> list[str]:
-    """Object names in a split ('train', 'test' or 'all'); train ends with `n_procedural` procedural ones.
+    """Object names in a split ('train', 'val', 'test' or 'all'); train ends with `n_procedural` procedural
+    ones (proc-0 ...), val with `DEFAULT_VAL_PROCEDURAL` from `VAL_PROCEDURAL_BASE` on.
     `pickable_only` leaves out the test objects the Panda hand cannot pick from a bin (every training
     object fits the hand by construction of the split)."""
     splits = split_file()
@@ -57,8 +74,16 @@ def split_names(split: str, n_procedural: int = DEFAULT_PROCEDURAL, pickable_onl
         return [n for n in splits.test if not (pickable_only and n in splits.test_not_pickable)]
     if split == "train":
         return list(splits.train_shipped) + [procedural_name(i) for i in range(n_procedural)]
+    if split == "val":
+        return list(splits.val_shipped) + [
+            procedural_name(VAL_PROCEDURAL_BASE + i) for i in range(DEFAULT_VAL_PROCEDURAL)
+        ]
     if split == "all":
-        return split_names("test", pickable_only=pickable_only) + split_names("train", n_procedural)
+        return (
+            split_names("test", pickable_only=pickable_only)
+            + split_names("train", n_procedural)
+            + split_names("val")
+        )
     raise ValueError(f"unknown split '{split}'; expected one of {(*SPLITS, 'all')}")
 
 
@@ -67,7 +92,12 @@ def split_of(name: str) -> str:
     splits = split_file()
     if name in splits.test:
         return "test"
-    if name in splits.train_shipped or parse_procedural_name(name) is not None:
+    if name in splits.val_shipped:
+        return "val"
+    seed = parse_procedural_name(name)
+    if seed is not None:
+        return "val" if seed >= VAL_PROCEDURAL_BASE else "train"
+    if name in splits.train_shipped:
         return "train"
     if name in splits.excluded:
         return "excluded"
@@ -119,7 +149,7 @@ def build_split_file() -> dict:
     """Recompute splits.json from the installed assets: HOPE -> test, other fitting objects -> train."""
     from objects.grasps import top_grasp_probability
 
-    test, train, excluded, not_pickable = [], [], {}, {}
+    test, train, val, excluded, not_pickable = [], [], [], {}, {}
     for name, entry in shipped_objects().items():
         if entry.source == "hope":
             test.append(name)
@@ -134,13 +164,14 @@ def build_split_file() -> dict:
         except ObjectLoadError as error:
             reason = f"does not load: {error}"
         if reason is None:
-            train.append(name)
+            (val if name in VAL_SHIPPED else train).append(name)
         else:
             excluded[name] = reason
     return {
         "_comment": "Written by `binpick objects splits --write`. test = HOPE grocery objects only.",
         "test": test,
         "train_shipped": train,
+        "val_shipped": val,
         "excluded": excluded,
         "test_not_pickable": not_pickable,
     }

@@ -17,7 +17,7 @@ def add_parsers(subparsers: argparse._SubParsersAction) -> None:
     )
     scene.add_argument("--seed", type=int, default=0)
     scene.add_argument("--objects", type=int, default=5, help="number of objects, 1..10 (default 5)")
-    scene.add_argument("--split", choices=["train", "test"], default="test")
+    scene.add_argument("--split", choices=["train", "val", "test"], default="test")
     scene.add_argument(
         "--out", type=Path, default=Path("runs/scene"), help="output folder (default runs/scene)"
     )
@@ -29,7 +29,7 @@ def add_parsers(subparsers: argparse._SubParsersAction) -> None:
 
     dataset = subparsers.add_parser("dataset", help="render N seeded scenes into a BOP-format dataset")
     dataset.add_argument(
-        "--split", choices=["train", "test"], default="test", help="object split (default test)"
+        "--split", choices=["train", "val", "test"], default="test", help="object split (default test)"
     )
     dataset.add_argument("--scenes", type=int, default=10)
     dataset.add_argument("--seed", type=int, default=0, help="scene i uses seed + i")

@@ -110,7 +110,7 @@ def test_losses_are_finite_and_decrease_on_a_tiny_batch():
     items = [_inputs(seed=s, pose=pose) for s, pose in enumerate(poses)]
     batch = collate([i for i, _ in items], [p for _, p in items])
     optimiser = torch.optim.Adam(model.parameters(), lr=1e-3)
-    config = LossConfig(positive_radius=0.15, negative_radius=0.3, fine_pairs=8)
+    config = LossConfig(overlap_radius=0.06, fine_pairs=8)
     history = []
     for _ in range(15):
         losses = matchu_loss(model(batch), batch, config, SMALL.k_fine, model.dustbin)

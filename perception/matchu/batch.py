@@ -9,7 +9,7 @@ from perception.matchu.inputs import CloudInputs, MatchUInputs
 
 
 def _cloud(
-    clouds: list[CloudInputs], scales: np.ndarray, device: torch.device, grey: bool, dtype: torch.dtype
+    clouds: list[CloudInputs], scales: np.ndarray, device: torch.device, dtype: torch.dtype
 ) -> dict[str, torch.Tensor]:
     def stack(name: str, kind: torch.dtype = dtype) -> torch.Tensor:
         return torch.as_tensor(np.stack([getattr(c, name) for c in clouds]), dtype=kind, device=device)
@@ -18,13 +18,10 @@ def _cloud(
     points = torch.as_tensor(
         np.stack([c.points for c in clouds]) / scales[:, None, None], dtype=dtype, device=device
     )
-    colors = stack("colors")
-    if grey:
-        colors = torch.full_like(colors, 0.5)
     return {
         "points": points,
         "normals": stack("normals"),
-        "colors": colors,
+        "colors": stack("colors"),
         "knn": stack("knn", torch.int64),
         "superpoints": stack("superpoints", torch.int64),
         "patches": stack("patches", torch.int64),
@@ -36,21 +33,15 @@ def collate(
     items: list[MatchUInputs],
     poses: list[np.ndarray] | None = None,
     device: torch.device | str = "cpu",
-    rgb: bool = True,
     dtype: torch.dtype = torch.float32,
 ) -> dict:
-    """Batch of inputs; `poses` (T_cam_obj in metres) become diameter-normalised `T` for training.
-
-    `rgb=False` masks out the colour input (crop colours zeroed, point colours grey): the fusion ablation.
-    """
+    """Batch of inputs; `poses` (T_cam_obj in metres) become diameter-normalised `T` for training."""
     device = torch.device(device)
     scales = np.array([item.diameter for item in items], dtype=np.float64)
     crops = np.stack([item.crop for item in items]).astype(np.float32) / 255.0
-    if not rgb:
-        crops[..., :3] = 0.0
     batch = {
-        "model": _cloud([i.model for i in items], scales, device, not rgb, dtype),
-        "scene": _cloud([i.scene for i in items], scales, device, not rgb, dtype),
+        "model": _cloud([i.model for i in items], scales, device, dtype),
+        "scene": _cloud([i.scene for i in items], scales, device, dtype),
         "crop": torch.as_tensor(crops, dtype=dtype, device=device).permute(0, 3, 1, 2).contiguous(),
         "crop_K": torch.as_tensor(np.stack([i.crop_K for i in items]), dtype=dtype, device=device),
     }

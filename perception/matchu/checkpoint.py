@@ -37,9 +37,10 @@ def load_weights(path: str | Path | None = None, device: str = "cpu") -> tuple[M
             "perception/matchu/configs/cpu.json --out runs/matchu` or pass checkpoint=PATH"
         )
     data = torch.load(path, map_location=device, weights_only=False)
-    network_config = NetworkConfig(
-        **{k: tuple(v) if isinstance(v, list) else v for k, v in data["network"].items()}
-    )
+    stored = dict(data["network"])
+    if "fusion" not in stored:  # written before the paper's fusion: the first shipped design
+        stored.update(fusion="v1", colors_in_3d=True)
+    network_config = NetworkConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in stored.items()})
     net = MatchUNet(network_config)
     net.load_state_dict(data["state_dict"])
     net.eval()

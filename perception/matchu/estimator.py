@@ -27,23 +27,21 @@ PRESETS = {
 class MatchUEstimator:
     """MatchU: network correspondences, hypotheses by RANSAC, 3D + RGB verification, optional ICP.
 
-    Options override the preset: hypotheses, icp, kappa, ransac_iterations, rgb (False masks the colour
-    input: the fusion ablation), checkpoint (path), seed.
+    Options override the preset: hypotheses, icp, kappa, ransac_iterations, checkpoint (path), seed.
+    The RGB ablation is a checkpoint trained without RGB (`NetworkConfig(rgb=False)`), not an option.
     """
 
     def __init__(
         self,
         preset: str = "matchu",
         checkpoint: str | None = None,
-        rgb: bool = True,
         seed: int = 0,
         **overrides: object,
     ) -> None:
         self.pose_config = replace(PRESETS[preset], **overrides)  # type: ignore[arg-type]
         self.net, self.input_config, self.meta = load_weights(checkpoint)
-        self.rgb = bool(rgb)
         self.seed = int(seed)
-        suffix = "" if self.rgb else "-no-rgb"
+        suffix = "" if self.net.config.rgb else "-no-rgb"
         custom = (
             "" if not overrides else "(" + ",".join(f"{k}={v}" for k, v in sorted(overrides.items())) + ")"
         )
@@ -56,7 +54,7 @@ class MatchUEstimator:
         estimator = cls.__new__(cls)
         estimator.pose_config = PRESETS[preset]
         estimator.net, estimator.input_config, estimator.meta = net, input_config, {}
-        estimator.rgb, estimator.seed, estimator.name = True, seed, preset
+        estimator.seed, estimator.name = seed, preset
         estimator._model_clouds = {}
         return estimator
 
@@ -77,7 +75,7 @@ class MatchUEstimator:
         if inputs is None:
             return None
         with torch.no_grad():
-            batch = collate([inputs], rgb=self.rgb)
+            batch = collate([inputs])
             outputs = self.net(batch)
             model_idx, scene_idx, weights = correspondences(
                 outputs,

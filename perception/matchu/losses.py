@@ -1,5 +1,15 @@
-"""MatchU training targets and losses: overlap-weighted circle losses for P'-Q', the Bridged
-Coarse-level Matching terms K'-Q' and K'-P', and the negative log-likelihood of Sinkhorn fine matching.
+"""MatchU training targets and losses (paper, Sec. 3.3):
+
+L = λc (λb L_P'Q' + (1 - λb)(L_K'Q' + L_K'P')) + (1 - λc) L_f, with λb = 0.3 and λc = 0.5.
+
+- L_P'Q': circle loss over superpoint pairs; a pair is positive when its patch overlap V (the share of
+  points of P's point-to-node group with a corresponding point, under the true pose, in Q's group; eq. 2;
+  averaged with the same share seen from Q) exceeds τr, negative when V = 0, and positives are weighted
+  by sqrt(V) as in GeoTransformer.
+- L_K'Q', L_K'P' (the Bridged Coarse-level Matching terms): circle losses between superpoints and the
+  superpixels they project into.
+- L_f: negative log-likelihood of Sinkhorn fine matching on the best-overlapping patch pairs.
+A network built without RGB has no superpixels: L = λc L_P'Q' + (1 - λc) L_f.
 
 Clouds are in diameter-normalised units; the radii below are fractions of the object diameter.
 """
@@ -9,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
+from torch.nn import functional as F
 
 from perception.matchu.network import gather
 from perception.matchu.sinkhorn import log_sinkhorn_dustbin
@@ -16,13 +27,13 @@ from perception.matchu.sinkhorn import log_sinkhorn_dustbin
 
 @dataclass(frozen=True)
 class LossConfig:
-    positive_radius: float = 0.1  # superpoints closer than this under the true pose match
-    negative_radius: float = 0.2  # ... and farther than this do not
+    overlap_radius: float = 0.04  # points closer than this under the true pose correspond (patch overlap)
+    overlap_threshold: float = 0.1  # τr: superpoints whose patches overlap more than this match
     fine_radius: float = 0.04  # fine points closer than this (mutual nearest) match
     visible_radius: float = 0.05  # a model superpoint is visible if an observed point is this close
     fine_pairs: int = 32  # coarse pairs per sample trained with the fine loss
-    lambda_bridge: float = 0.3  # paper weight of the bridged coarse loss
-    lambda_fine: float = 0.5  # paper weight of the fine matching loss
+    lambda_bridge: float = 0.3  # λb: the 3D-3D share of the bridged coarse loss (paper: 0.3)
+    lambda_coarse: float = 0.5  # λc: the coarse share of the total loss (paper: 0.5)
     log_scale: float = 24.0
     positive_margin: float = 0.1
     negative_margin: float = 1.4
@@ -96,18 +107,35 @@ def _pixel_targets(
     return positive, negative
 
 
+def patch_overlap(batch: dict, radius: float) -> torch.Tensor:
+    """V (B, M, M): for superpoints i of P and j of Q, the share of P's point-to-node group i with a
+    point of Q's group j within `radius` under the true pose (paper, eq. 2), averaged with the same
+    share seen from Q's side, so that both directions of the circle loss see one overlap."""
+    model, scene = batch["model"], batch["scene"]
+    m = model["superpoints"].shape[1]
+    p_cam = transform(batch["T"], model["points"])
+    close = (torch.cdist(p_cam, scene["points"]) < radius).float()  # (B, N_P, N_Q)
+    group_p = F.one_hot(model["node"], m).float()  # (B, N_P, M)
+    group_q = F.one_hot(scene["node"], m).float()
+    p_has = (close @ group_q > 0).float()  # (B, N_P, M): point u has a partner in Q's group j
+    q_has = (close.transpose(1, 2) @ group_p > 0).float()  # (B, N_Q, M)
+    from_p = group_p.transpose(1, 2) @ p_has / group_p.sum(1).clamp_min(1).unsqueeze(-1)
+    from_q = group_q.transpose(1, 2) @ q_has / group_q.sum(1).clamp_min(1).unsqueeze(-1)
+    return 0.5 * (from_p + from_q.transpose(1, 2))
+
+
 def build_targets(batch: dict, config: LossConfig, grid: int, crop_size: int) -> Targets:
     model, scene, T = batch["model"], batch["scene"], batch["T"]
     p_centres = transform(T, gather(model["points"], model["superpoints"]))
     q_centres = gather(scene["points"], scene["superpoints"])
-    distance = torch.cdist(p_centres, q_centres)
-    positive = distance < config.positive_radius
-    weight = torch.clamp(1 - distance / config.positive_radius, min=0.1)
+    overlap = patch_overlap(batch, config.overlap_radius)
+    positive = overlap > config.overlap_threshold
+    weight = overlap.sqrt()
     visible = torch.cdist(p_centres, scene["points"]).amin(-1) < config.visible_radius
-    cell = crop_size / grid
+    cell = crop_size / max(grid, 1)
     q_pos, q_neg = _pixel_targets(project(batch["crop_K"], q_centres), torch.ones_like(visible), grid, cell)
     p_pos, p_neg = _pixel_targets(project(batch["crop_K"], p_centres), visible, grid, cell)
-    return Targets(positive, distance > config.negative_radius, weight, q_pos, q_neg, p_pos, p_neg)
+    return Targets(positive, overlap == 0, weight, q_pos, q_neg, p_pos, p_neg)
 
 
 def fine_patches(outputs: dict, batch: dict, pairs: torch.Tensor, k_fine: int) -> tuple[torch.Tensor, ...]:
@@ -177,7 +205,8 @@ def fine_loss(
 def matchu_loss(
     outputs: dict, batch: dict, config: LossConfig, k_fine: int, dustbin: torch.Tensor
 ) -> dict[str, torch.Tensor]:
-    grid = round(outputs["pixels"].shape[1] ** 0.5)
+    has_pixels = "pixels" in outputs
+    grid = round(outputs["pixels"].shape[1] ** 0.5) if has_pixels else 1
     targets = build_targets(batch, config, grid, batch["crop"].shape[-1])
     coarse = circle_loss(
         outputs["p_coarse"],
@@ -187,28 +216,32 @@ def matchu_loss(
         targets.coarse_weight,
         config,
     )
-    bridge_q = circle_loss(
-        outputs["q_coarse"],
-        outputs["pixels"],
-        targets.q_pixel,
-        targets.q_pixel_negative,
-        torch.ones_like(targets.q_pixel, dtype=torch.float32),
-        config,
-    )
-    bridge_p = circle_loss(
-        outputs["p_coarse"],
-        outputs["pixels"],
-        targets.p_pixel,
-        targets.p_pixel_negative,
-        torch.ones_like(targets.p_pixel, dtype=torch.float32),
-        config,
-    )
+    if has_pixels:
+        bridge = circle_loss(
+            outputs["q_coarse"],
+            outputs["pixels"],
+            targets.q_pixel,
+            targets.q_pixel_negative,
+            torch.ones_like(targets.q_pixel, dtype=outputs["pixels"].dtype),
+            config,
+        ) + circle_loss(
+            outputs["p_coarse"],
+            outputs["pixels"],
+            targets.p_pixel,
+            targets.p_pixel_negative,
+            torch.ones_like(targets.p_pixel, dtype=outputs["pixels"].dtype),
+            config,
+        )
+        bridged = config.lambda_bridge * coarse + (1 - config.lambda_bridge) * bridge
+    else:
+        bridge = coarse * 0
+        bridged = coarse
     fine, inlier_ratio = fine_loss(outputs, batch, targets, config, k_fine, dustbin)
-    total = coarse + config.lambda_bridge * (bridge_q + bridge_p) + config.lambda_fine * fine
+    total = config.lambda_coarse * bridged + (1 - config.lambda_coarse) * fine
     return {
         "loss": total,
         "coarse": coarse.detach(),
-        "bridge": (bridge_q + bridge_p).detach(),
+        "bridge": bridge.detach(),
         "fine": fine.detach(),
         "inlier_ratio": inlier_ratio,
     }

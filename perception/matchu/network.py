@@ -1,14 +1,24 @@
 """The MatchU network: Fuse-Describe-Match, sized for a CPU.
 
 - 3D encoder (RoITr-style, rotation invariant): per-point MLP over point pair features with the k nearest
-  neighbours, then local attention from each superpoint over its patch with PPF positional terms.
-- 2D encoder: a small ResNet-FPN to 1/8 resolution with 2D sine positional encoding.
-- Latent Fusion Attention Module: a 3D-to-2D block (global transformer over P' and Q', then the
-  superpixels K' attend to Q' and to P') and a 2D-to-3D block (P' and Q' attend to K', then a global
-  transformer mixes P' and Q'). Fusion attention is linear (elu + 1); the global transformer's
-  self-attention carries a rotation-invariant bias from superpoint distances.
+  neighbours, then local attention from each superpoint over its patch with PPF positional terms. By
+  default the 3D branch sees geometry only (`colors_in_3d=False`); colour enters through the 2D encoder
+  and the fusion, as in the paper.
+- 2D encoder: a small ResNet-FPN to 1/8 resolution with 2D sine positional encoding (DETR).
+- Latent Fusion Attention Module (paper, Fig. 2b): a 3D-to-2D block (a Global Transformer over P' and
+  Q', then the superpixels K' fused with Q' and then with P' by Latent Fusion Transformers) and a
+  2D-to-3D block (P' and Q' each fused with K' by a Latent Fusion Transformer, then a Global
+  Transformer co-injects P' and Q'). A Latent Fusion Transformer stacks `fusion_layers` (g) pairs of
+  linear self- and cross-attention (LoFTR); 3D tokens carry PPF positional terms (PPFs to their nearest
+  superpoints), superpixels the sine encoding. A Global Transformer stacks `global_layers` pairs of
+  softmax self-attention, biased by the PPFs between superpoints (RoITr), and cross-attention both ways.
 - Decoder: fine point features from the point level and their superpoint (point-to-node grouping).
-Only distances, angles and colours enter the 3D branch, so descriptors are invariant to rigid motions.
+- `rgb=False` builds the geometry-only network (no 2D encoder, no fusion): the honest RGB ablation is
+  a network trained that way, not a colour mask at test time.
+Only distances and angles enter the 3D branch, so descriptors are invariant to rigid motions.
+
+`fusion="v1"` keeps the first shipped design (one linear cross-attention per fusion step, a distance
+bias, colours in the 3D branch) so that its checkpoint still loads for comparison.
 """
 
 from __future__ import annotations
@@ -29,6 +39,12 @@ class NetworkConfig:
     heads: int = 4
     local_layers: int = 2
     image_channels: tuple[int, int, int] = (32, 64, 128)
+    fusion_layers: int = 2  # g: self + cross attention pairs per Latent Fusion Transformer
+    global_layers: int = 2  # self + cross attention pairs per Global Transformer
+    position_neighbours: int = 8  # superpoints whose PPFs give a superpoint its positional term
+    colors_in_3d: bool = False  # the paper's 3D branch is geometric; True = "RoITr w/ RGB init"
+    rgb: bool = True  # False: geometry only (no 2D encoder, no fusion, no bridged loss)
+    fusion: str = "lft"  # "lft" (the paper's) or "v1" (the first shipped checkpoint's)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -127,7 +143,8 @@ class PointEncoder(nn.Module):
         super().__init__()
         self.ppf_mlp = mlp(4, 32, config.d_point, norm=False)
         self.ppf_norm = CloudNorm(config.d_point)
-        self.point_mlp = mlp(config.d_point + 3, config.d_point, config.d_point)
+        self.colors = config.colors_in_3d
+        self.point_mlp = mlp(config.d_point + (3 if self.colors else 0), config.d_point, config.d_point)
         self.point_norm = CloudNorm(config.d_point)
         self.init = nn.Linear(config.d_point, config.d_model)
         self.super_norm = CloudNorm(config.d_model)
@@ -140,7 +157,9 @@ class PointEncoder(nn.Module):
         neighbours = gather(points, cloud["knn"])
         ppf = point_pair_features(points, normals, neighbours, gather(normals, cloud["knn"]), POINT_RADIUS)
         point_feats = self.ppf_norm(self.ppf_mlp(ppf).max(dim=2).values)
-        point_feats = self.point_norm(self.point_mlp(torch.cat([point_feats, cloud["colors"]], dim=-1)))
+        if self.colors:
+            point_feats = torch.cat([point_feats, cloud["colors"]], dim=-1)
+        point_feats = self.point_norm(self.point_mlp(point_feats))
         centres = gather(points, cloud["superpoints"])
         centre_normals = gather(normals, cloud["superpoints"])
         patch_ppf = point_pair_features(
@@ -223,13 +242,20 @@ class Attention(nn.Module):
         self.ffn = mlp(d, 2 * d, d)
 
     def forward(
-        self, x: torch.Tensor, source: torch.Tensor, bias: torch.Tensor | None = None
+        self,
+        x: torch.Tensor,
+        source: torch.Tensor,
+        bias: torch.Tensor | None = None,
+        x_pos: torch.Tensor | None = None,
+        source_pos: torch.Tensor | None = None,
     ) -> torch.Tensor:
+        """`x` attends to `source`; positions (if given) are added to queries and keys, not values."""
         batch, n, d = x.shape
         h = self.heads
-        q = self.q(self.norm_q(x)).view(batch, n, h, d // h).transpose(1, 2)
+        xn = self.norm_q(x)
+        q = self.q(xn if x_pos is None else xn + x_pos).view(batch, n, h, d // h).transpose(1, 2)
         s = self.norm_kv(source)
-        k = self.k(s).view(batch, -1, h, d // h).transpose(1, 2)
+        k = self.k(s if source_pos is None else s + source_pos).view(batch, -1, h, d // h).transpose(1, 2)
         v = self.v(s).view(batch, -1, h, d // h).transpose(1, 2)
         if self.linear:
             q, k = F.elu(q) + 1, F.elu(k) + 1
@@ -265,6 +291,72 @@ class GlobalTransformer(nn.Module):
         return self.cross_attention(p, q), self.cross_attention(q, p)
 
 
+def superpoint_ppf(centres: torch.Tensor, normals: torch.Tensor) -> torch.Tensor:
+    """PPFs between every pair of superpoints, (B, M, M, 4): rotation-invariant relative positions."""
+    m = centres.shape[1]
+    return point_pair_features(
+        centres,
+        normals,
+        centres.unsqueeze(1).expand(-1, m, -1, -1),
+        normals.unsqueeze(1).expand(-1, m, -1, -1),
+        PATCH_RADIUS,
+    )
+
+
+class SuperpointPosition(nn.Module):
+    """A superpoint's positional term: its PPFs to its nearest superpoints, embedded and max-pooled.
+    Pose-agnostic (RoITr's use of PPFs as positions), local, so a partial view and the full model agree."""
+
+    def __init__(self, d: int, neighbours: int) -> None:
+        super().__init__()
+        self.neighbours = neighbours
+        self.embed = mlp(4, d // 2, d, norm=False)
+
+    def forward(self, ppf: torch.Tensor) -> torch.Tensor:
+        distance = ppf[..., 0]
+        k = min(self.neighbours + 1, distance.shape[-1])
+        nearest = distance.topk(k, dim=-1, largest=False).indices[..., 1:]  # (B, M, k-1), not itself
+        local = torch.gather(ppf, 2, nearest.unsqueeze(-1).expand(-1, -1, -1, 4))
+        return self.embed(local).max(dim=2).values
+
+
+class PairedGlobalTransformer(nn.Module):
+    """RoITr-style global transformer: `layers` x (PPF-biased self-attention in each cloud, then
+    cross-attention both ways)."""
+
+    def __init__(self, d: int, heads: int, layers: int) -> None:
+        super().__init__()
+        self.ppf_bias = mlp(4, 16, heads, norm=False)
+        self.self_layers = nn.ModuleList([Attention(d, heads) for _ in range(layers)])
+        self.cross_layers = nn.ModuleList([Attention(d, heads) for _ in range(layers)])
+
+    def bias(self, ppf: torch.Tensor) -> torch.Tensor:
+        return self.ppf_bias(ppf).permute(0, 3, 1, 2)  # (B, H, M, M)
+
+    def forward(self, p, q, ppf_p, ppf_q, pos_p, pos_q):
+        bias_p, bias_q = self.bias(ppf_p), self.bias(ppf_q)
+        for self_attention, cross_attention in zip(self.self_layers, self.cross_layers, strict=True):
+            p = self_attention(p, p, bias_p, pos_p, pos_p)
+            q = self_attention(q, q, bias_q, pos_q, pos_q)
+            p, q = cross_attention(p, q, None, pos_p, pos_q), cross_attention(q, p, None, pos_q, pos_p)
+        return p, q
+
+
+class LatentFusionTransformer(nn.Module):
+    """g x (linear self-attention, linear cross-attention to the other modality), as in the paper."""
+
+    def __init__(self, d: int, heads: int, layers: int) -> None:
+        super().__init__()
+        self.self_layers = nn.ModuleList([Attention(d, heads, linear=True) for _ in range(layers)])
+        self.cross_layers = nn.ModuleList([Attention(d, heads, linear=True) for _ in range(layers)])
+
+    def forward(self, x, x_pos, source, source_pos):
+        for self_attention, cross_attention in zip(self.self_layers, self.cross_layers, strict=True):
+            x = self_attention(x, x, None, x_pos, x_pos)
+            x = cross_attention(x, source, None, x_pos, source_pos)
+        return x
+
+
 class MatchUNet(nn.Module):
     """Fuse-Describe-Match: descriptors of P and Q superpoints and fine points, fused with the RGB crop."""
 
@@ -272,17 +364,32 @@ class MatchUNet(nn.Module):
         super().__init__()
         self.config = config or NetworkConfig()
         c = self.config
+        if c.fusion not in ("lft", "v1"):
+            raise ValueError(f"unknown fusion '{c.fusion}'; expected 'lft' or 'v1'")
         self.point_encoder = PointEncoder(c)
-        self.image_encoder = ImageEncoder(c)
-        self.pre_global = GlobalTransformer(c.d_model, c.heads)  # 3D-to-2D block, first half
-        self.pixels_from_q = Attention(c.d_model, c.heads, linear=True)
-        self.pixels_from_p = Attention(c.d_model, c.heads, linear=True)
-        self.p_from_pixels = Attention(c.d_model, c.heads, linear=True)  # 2D-to-3D block
-        self.q_from_pixels = Attention(c.d_model, c.heads, linear=True)
-        self.post_global = GlobalTransformer(c.d_model, c.heads)
+        if c.fusion == "v1":
+            self.image_encoder = ImageEncoder(c)
+            self.pre_global = GlobalTransformer(c.d_model, c.heads)
+            self.pixels_from_q = Attention(c.d_model, c.heads, linear=True)
+            self.pixels_from_p = Attention(c.d_model, c.heads, linear=True)
+            self.p_from_pixels = Attention(c.d_model, c.heads, linear=True)
+            self.q_from_pixels = Attention(c.d_model, c.heads, linear=True)
+            self.post_global = GlobalTransformer(c.d_model, c.heads)
+        else:
+            self.position = SuperpointPosition(c.d_model, c.position_neighbours)
+            self.pre_global = PairedGlobalTransformer(c.d_model, c.heads, c.global_layers)
+            if c.rgb:
+                self.image_encoder = ImageEncoder(c)
+                self.pixels_from_q = LatentFusionTransformer(c.d_model, c.heads, c.fusion_layers)
+                self.pixels_from_p = LatentFusionTransformer(c.d_model, c.heads, c.fusion_layers)
+                self.p_from_pixels = LatentFusionTransformer(c.d_model, c.heads, c.fusion_layers)
+                self.q_from_pixels = LatentFusionTransformer(c.d_model, c.heads, c.fusion_layers)
+                self.post_global = PairedGlobalTransformer(c.d_model, c.heads, c.global_layers)
+                self.pixel_head = nn.Linear(c.d_model, c.d_model)
+        if c.fusion == "v1":
+            self.pixel_head = nn.Linear(c.d_model, c.d_model)
         self.coarse_norm = CloudNorm(c.d_model)
         self.coarse_head = nn.Linear(c.d_model, c.d_model)
-        self.pixel_head = nn.Linear(c.d_model, c.d_model)
         self.fine_decoder = mlp(c.d_point + c.d_model, c.d_model, c.d_fine)
         self.dustbin = nn.Parameter(torch.tensor(1.0))
 
@@ -290,27 +397,65 @@ class MatchUNet(nn.Module):
         model, scene = batch["model"], batch["scene"]
         p_points, p_super = self.point_encoder(model)
         q_points, q_super = self.point_encoder(scene)
-        image = self.image_encoder(batch["crop"])
-        _b, d, hh, ww = image.shape
-        pixels = image.flatten(2).transpose(1, 2) + sine_positional_encoding(d, hh, ww, image.device)
-        bias_p = self.pre_global.bias(gather(model["points"], model["superpoints"]))
-        bias_q = self.pre_global.bias(gather(scene["points"], scene["superpoints"]))
-        # 3D-to-2D: the clouds exchange context, then the superpixels read Q' and P'.
-        p_super, q_super = self.pre_global(p_super, q_super, bias_p, bias_q)
-        pixels = self.pixels_from_q(pixels, q_super)
-        pixels = self.pixels_from_p(pixels, p_super)
-        # 2D-to-3D: each cloud reads the superpixels, then a global transformer mixes P' and Q'.
-        p_super = self.p_from_pixels(p_super, pixels)
-        q_super = self.q_from_pixels(q_super, pixels)
-        post_bias_p = self.post_global.bias(gather(model["points"], model["superpoints"]))
-        post_bias_q = self.post_global.bias(gather(scene["points"], scene["superpoints"]))
-        p_super, q_super = self.post_global(p_super, q_super, post_bias_p, post_bias_q)
+        if self.config.fusion == "v1":
+            p_super, q_super, pixels = self._fuse_v1(batch, p_super, q_super)
+        else:
+            p_super, q_super, pixels = self._fuse(batch, p_super, q_super)
         p_fine = self.fine_decoder(torch.cat([p_points, gather(p_super, model["node"])], dim=-1))
         q_fine = self.fine_decoder(torch.cat([q_points, gather(q_super, scene["node"])], dim=-1))
-        return {
+        out = {
             "p_coarse": F.normalize(self.coarse_head(self.coarse_norm(p_super)), dim=-1),
             "q_coarse": F.normalize(self.coarse_head(self.coarse_norm(q_super)), dim=-1),
-            "pixels": F.normalize(self.pixel_head(pixels), dim=-1),
             "p_fine": p_fine,
             "q_fine": q_fine,
         }
+        if pixels is not None:
+            out["pixels"] = F.normalize(self.pixel_head(pixels), dim=-1)
+        return out
+
+    def _pixels(self, crop: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        image = self.image_encoder(crop)
+        _b, d, hh, ww = image.shape
+        return image.flatten(2).transpose(1, 2), sine_positional_encoding(d, hh, ww, image.device)
+
+    def _fuse(self, batch, p_super, q_super):
+        """The paper's Latent Fusion Attention Module (or, without RGB, one Global Transformer)."""
+        model, scene = batch["model"], batch["scene"]
+        ppf_p = superpoint_ppf(
+            gather(model["points"], model["superpoints"]), gather(model["normals"], model["superpoints"])
+        )
+        ppf_q = superpoint_ppf(
+            gather(scene["points"], scene["superpoints"]), gather(scene["normals"], scene["superpoints"])
+        )
+        pos_p, pos_q = self.position(ppf_p), self.position(ppf_q)
+        # 3D-to-2D: a Global Transformer over P' and Q', then K' fused with Q' and then with P'.
+        p_super, q_super = self.pre_global(p_super, q_super, ppf_p, ppf_q, pos_p, pos_q)
+        if not self.config.rgb:
+            return p_super, q_super, None
+        pixels, pos_k = self._pixels(batch["crop"])
+        pixels = self.pixels_from_q(pixels, pos_k, q_super, pos_q)
+        pixels = self.pixels_from_p(pixels, pos_k, p_super, pos_p)
+        # 2D-to-3D: P' and Q' each fused with K', then a Global Transformer co-injects them.
+        p_super = self.p_from_pixels(p_super, pos_p, pixels, pos_k)
+        q_super = self.q_from_pixels(q_super, pos_q, pixels, pos_k)
+        p_super, q_super = self.post_global(p_super, q_super, ppf_p, ppf_q, pos_p, pos_q)
+        return p_super, q_super, pixels
+
+    def _fuse_v1(self, batch, p_super, q_super):
+        """The first shipped fusion: one linear cross-attention per step, distance-biased globals."""
+        model, scene = batch["model"], batch["scene"]
+        pixels, pos_k = self._pixels(batch["crop"])
+        pixels = pixels + pos_k
+        centres_p = gather(model["points"], model["superpoints"])
+        centres_q = gather(scene["points"], scene["superpoints"])
+        p_super, q_super = self.pre_global(
+            p_super, q_super, self.pre_global.bias(centres_p), self.pre_global.bias(centres_q)
+        )
+        pixels = self.pixels_from_q(pixels, q_super)
+        pixels = self.pixels_from_p(pixels, p_super)
+        p_super = self.p_from_pixels(p_super, pixels)
+        q_super = self.q_from_pixels(q_super, pixels)
+        p_super, q_super = self.post_global(
+            p_super, q_super, self.post_global.bias(centres_p), self.post_global.bias(centres_q)
+        )
+        return p_super, q_super, pixels

@@ -1,5 +1,6 @@
-"""`binpick train`: render training data from the simulator (training split only), train MatchU, validate,
-checkpoint, resume. Everything is seeded; the log records samples seen and wall time."""
+"""`binpick train`: render training data from the simulator (training split only), train MatchU, validate
+on the validation split (objects neither trained on nor tested on), checkpoint, resume. Everything is
+seeded; the log records samples seen and wall time; the weights that validate best are kept apart."""
 
 from __future__ import annotations
 
@@ -19,7 +20,8 @@ from perception.matchu.inputs import InputConfig
 from perception.matchu.losses import LossConfig, matchu_loss
 from perception.matchu.network import MatchUNet, NetworkConfig
 
-VALIDATION_SEED_BASE = 900_000  # validation scenes: training-split objects, seeds never used for training
+VALIDATION_SEED_BASE = 900_000  # validation scenes: validation-split objects, seeds never used for training
+PRECISIONS = ("fp32", "bf16")
 
 
 @dataclass
@@ -32,6 +34,8 @@ class TrainConfig:
     weight_decay: float = 1e-4
     steps: int = 20000
     max_hours: float | None = None  # stop (after a checkpoint) when this much wall time has passed
+    precision: str = "bf16"  # autocast of the forward pass on the CPU (AMX / avx512_bf16); "fp32" to turn off
+    val_split: str = "val"  # objects used for validation and model selection (never "test")
     log_every: int = 25
     validate_every: int = 500
     checkpoint_every: int = 250
@@ -65,18 +69,18 @@ class TrainConfig:
 
 
 def validation_export(out: Path, config: TrainConfig) -> Path | None:
-    """A small BOP export of held-out training-split scenes, for the full AR during validation."""
+    """A small BOP export of validation-split scenes, for the full AR during validation."""
     if config.val_bop_scenes <= 0:
         return None
     from sim import SceneConfig
     from sim.bop import export_dataset
 
-    root = out / "cache" / "val_bop"
+    root = out / "cache" / f"val_bop_{config.val_split}"
     if not (root / "models" / "models_info.json").exists():
-        scene = SceneConfig(num_objects=5, split=config.data.split, n_procedural=config.data.n_procedural)
+        scene = SceneConfig(num_objects=5, split=config.val_split, n_procedural=config.data.n_procedural)
         export_dataset(
             root,
-            split=config.data.split,
+            split=config.val_split,
             n_scenes=config.val_bop_scenes,
             seed=VALIDATION_SEED_BASE + 50_000,
             config=scene,
@@ -85,26 +89,32 @@ def validation_export(out: Path, config: TrainConfig) -> Path | None:
     return root
 
 
+VALIDATION_PRESETS = {"matchu-fast": "val_ar", "matchu": "val_ar_matchu"}  # preset -> log key
+
+
 def validation_ar(net: MatchUNet, config: TrainConfig, root: Path) -> dict[str, float]:
-    """BOP AR and ADD(-S)-0.1d of `matchu-fast` with the network being trained."""
+    """BOP AR and ADD(-S)-0.1d of `matchu-fast` and `matchu` with the network being trained."""
     from perception.matchu.estimator import MatchUEstimator
+    from perception.runner import run_on_dataset
     from perception.scoring import score_results
     from sim.bop import BopDataset
 
     dataset = BopDataset(root)
-    estimator = MatchUEstimator.from_network(net, config.inputs, preset="matchu-fast")
-    from perception.runner import run_on_dataset
-
-    rows = [r.as_row() for r in run_on_dataset(estimator, dataset, progress=False) if r.estimated]
-    overall = score_results(dataset, rows, progress=False).overall
-    return {"val_ar": overall.ar, "val_add_01d": overall.add_01d}
+    result = {}
+    for preset, key in VALIDATION_PRESETS.items():
+        estimator = MatchUEstimator.from_network(net, config.inputs, preset=preset)
+        rows = [r.as_row() for r in run_on_dataset(estimator, dataset, progress=False) if r.estimated]
+        overall = score_results(dataset, rows, progress=False).overall
+        result[key] = overall.ar
+        result[key.replace("_ar", "_add_01d")] = overall.add_01d
+    return result
 
 
 def validate(
     net: MatchUNet, samples: list[Sample], config: TrainConfig, bop_root: Path | None = None
 ) -> dict[str, float]:
-    """Mean losses and fine-match inlier ratio on held-out training-split scenes, AR_MSSD of one-hypothesis
-    poses on their samples, and the full BOP AR of `matchu-fast` on a held-out BOP export."""
+    """Mean losses and fine-match inlier ratio on validation-split scenes, AR_MSSD of one-hypothesis poses
+    on their samples, and the full BOP AR of `matchu-fast` and `matchu` on a validation BOP export."""
     from perception.matchu.pose import PoseConfig, correspondences, hypotheses
     from perception.metrics import MSSD_THRESHOLDS
 
@@ -180,10 +190,14 @@ def plot_log(log_path: Path, out: Path) -> None:
         "s-",
         label="AR_MSSD (1 hyp, no ICP)",
     )
+    for key, label in (("val_ar", "BOP AR matchu-fast"), ("val_ar_matchu", "BOP AR matchu")):
+        points = [(r["samples"], r[key]) for r in val if key in r]
+        if points:
+            axes[1].plot(*zip(*points, strict=True), "^-", label=label)
     axes[1].set_xlabel("training samples seen")
     axes[1].set_ylim(0, 1)
     axes[1].legend()
-    axes[1].set_title("held-out training-split scenes")
+    axes[1].set_title("validation split (unseen objects)")
     fig.tight_layout()
     fig.savefig(out, dpi=100)
     plt.close(fig)
@@ -205,18 +219,26 @@ def check_no_test_objects(samples: list[Sample]) -> None:
         raise RuntimeError(f"test objects found in the training data: {sorted(leaked)}")
 
 
-def render_only(config: TrainConfig, out: Path) -> None:
-    """Render the configured training and validation scenes (for a parallel renderer or a cache)."""
-    render_shards(
-        out / "cache" / "val",
+def validation_shards(config: TrainConfig, out: Path) -> list[Path]:
+    """Rendered validation-split scenes (their losses and one-hypothesis poses)."""
+    from dataclasses import replace
+
+    return render_shards(
+        out / "cache" / f"val_{config.val_split}",
         range(VALIDATION_SEED_BASE, VALIDATION_SEED_BASE + config.val_scenes),
-        config.data,
+        replace(config.data, split=config.val_split),
         config.inputs,
         desc="validation scenes",
     )
-    render_shards(
-        out / "cache" / "train", training_seeds(config), config.data, config.inputs, desc="training scenes"
-    )
+
+
+def render_only(config: TrainConfig, out: Path) -> None:
+    """Render the configured training and validation scenes (for a parallel renderer or a cache)."""
+    validation_shards(config, out)
+    # Last seed first: a training run started beside this renders the first seeds itself, and the two
+    # meet in the middle instead of rendering the same scenes twice.
+    seeds = training_seeds(config)
+    render_shards(out / "cache" / "train", seeds[::-1], config.data, config.inputs, desc="training scenes")
 
 
 def pick_device(name: str | None = None) -> torch.device:
@@ -224,6 +246,99 @@ def pick_device(name: str | None = None) -> torch.device:
     if name:
         return torch.device(name)
     return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+
+
+def check_config(config: TrainConfig) -> None:
+    """Refuse settings that would train on test objects or cannot run."""
+    if config.data.split != "train":
+        raise ValueError(f"MatchU trains on the train split only, not '{config.data.split}'")
+    if config.val_split not in ("val", "train"):
+        raise ValueError(f"validation uses the 'val' split (or 'train'), not '{config.val_split}'")
+    if config.precision not in PRECISIONS:
+        raise ValueError(f"unknown precision '{config.precision}'; expected one of {PRECISIONS}")
+
+
+@dataclass
+class TrainState:
+    """What a checkpoint resumes: the network, the optimiser and the counters."""
+
+    net: MatchUNet
+    optimiser: torch.optim.Optimizer
+    step: int = 0
+    seen: int = 0
+    wall: float = 0.0
+    best: float = -1.0  # best validation AR of `matchu` so far (model selection)
+
+
+def load_state(config: TrainConfig, out: Path, init_weights: Path | None, device: torch.device) -> TrainState:
+    """Resume from out/checkpoint.pt, else start from `init_weights` (when given), else from scratch."""
+    net = MatchUNet(config.network).to(device)
+    optimiser = torch.optim.AdamW(net.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
+    state = TrainState(net, optimiser)
+    checkpoint_path = out / "checkpoint.pt"
+    if checkpoint_path.exists():
+        saved = torch.load(checkpoint_path, map_location=device, weights_only=False)
+        net.load_state_dict(saved["network"])
+        optimiser.load_state_dict(saved["optimiser"])
+        state.step, state.seen, state.wall = saved["step"], saved["samples"], saved["wall"]
+        state.best = saved.get("best", -1.0)
+    elif init_weights is not None:
+        initial = torch.load(init_weights, map_location=device, weights_only=False)
+        net.load_state_dict(initial["state_dict"])
+        state.seen = int(initial.get("meta", {}).get("samples_seen", 0))
+        state.wall = float(initial.get("meta", {}).get("train_wall_s", 0.0))
+    return state
+
+
+def save_state(
+    state: TrainState, config: TrainConfig, out: Path, export: Path, loaded: int, samples: int
+) -> None:
+    checkpoint_path = out / "checkpoint.pt"
+    torch.save(
+        {
+            "network": state.net.state_dict(),
+            "optimiser": state.optimiser.state_dict(),
+            "step": state.step,
+            "samples": state.seen,
+            "wall": state.wall,
+            "best": state.best,
+        },
+        checkpoint_path.with_suffix(".tmp"),
+    )
+    checkpoint_path.with_suffix(".tmp").replace(checkpoint_path)
+    save_weights(export, state.net, config.inputs, weights_meta(state, config, loaded, samples))
+
+
+def weights_meta(state: TrainState, config: TrainConfig, loaded: int, samples: int) -> dict:
+    return {
+        "step": state.step,
+        "samples_seen": state.seen,
+        "train_wall_s": round(state.wall, 1),
+        "seed": config.seed,
+        "precision": config.precision,
+        "train_scenes_loaded": loaded,
+        "train_samples": samples,
+        "objects": "train split only (shipped non-HOPE, non-validation scans + procedural)",
+    }
+
+
+def train_step(state: TrainState, config: TrainConfig, batch: dict) -> dict[str, torch.Tensor]:
+    """One optimiser step; the forward pass under bf16 autocast when configured, the loss in fp32."""
+    lr = config.learning_rate * 0.5 * (1 + np.cos(np.pi * min(state.step / config.steps, 1.0)))
+    for group in state.optimiser.param_groups:
+        group["lr"] = lr
+    device_type = batch["crop"].device.type
+    with torch.autocast(device_type, dtype=torch.bfloat16, enabled=config.precision == "bf16"):
+        outputs = state.net(batch)
+    outputs = {k: v.float() for k, v in outputs.items()}
+    losses = matchu_loss(outputs, batch, config.loss, config.inputs.k_fine, state.net.dustbin)
+    state.optimiser.zero_grad()
+    losses["loss"].backward()
+    torch.nn.utils.clip_grad_norm_(state.net.parameters(), 1.0)
+    state.optimiser.step()
+    state.step += 1
+    state.seen += config.batch_size
+    return {**losses, "lr": torch.tensor(lr)}
 
 
 def train(
@@ -234,23 +349,16 @@ def train(
     device: str | None = None,
 ) -> Path:
     """Train (resuming from `out/checkpoint.pt` if present, else starting from `init_weights` if given,
-    e.g. the shipped checkpoint on a fresh machine); returns the exported weights path."""
+    e.g. the shipped checkpoint on a fresh machine); returns the exported weights path. The weights with
+    the best validation AR of `matchu` so far are kept in `best.pt` beside the export."""
+    check_config(config)
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(config.as_dict(), indent=1))
     if config.threads:
         torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
-    rng = np.random.default_rng(config.seed)
-    if config.data.split == "test":
-        raise ValueError("MatchU trains on the train split only; the test split is held out")
-    val_paths = render_shards(
-        out / "cache" / "val",
-        range(VALIDATION_SEED_BASE, VALIDATION_SEED_BASE + config.val_scenes),
-        config.data,
-        config.inputs,
-        desc="validation scenes",
-    )
-    val_samples = load_shards(val_paths)
+    # setup: validation data, the first training shards, the network
+    val_samples = load_shards(validation_shards(config, out))
     val_bop = validation_export(out, config)
     train_seeds = training_seeds(config)
     first = train_seeds[: config.start_after_scenes] if config.start_after_scenes else train_seeds
@@ -266,61 +374,40 @@ def train(
         loaded.update(fresh)
 
     refresh()
-
     target_device = pick_device(device)
-    net = MatchUNet(config.network).to(target_device)
-    optimiser = torch.optim.AdamW(net.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
-    step, seen, wall = 0, 0, 0.0
-    checkpoint_path = out / "checkpoint.pt"
-    if not checkpoint_path.exists() and init_weights is not None:
-        initial = torch.load(init_weights, map_location=target_device, weights_only=False)
-        net.load_state_dict(initial["state_dict"])
-        seen = int(initial.get("meta", {}).get("samples_seen", 0))
-        wall = float(initial.get("meta", {}).get("train_wall_s", 0.0))
-    if checkpoint_path.exists():
-        state = torch.load(checkpoint_path, map_location=target_device, weights_only=False)
-        net.load_state_dict(state["network"])
-        optimiser.load_state_dict(state["optimiser"])
-        step, seen, wall = state["step"], state["samples"], state["wall"]
-        rng = np.random.default_rng([config.seed, step])
-        torch.manual_seed(config.seed + step)
-    log_path = out / "train_log.jsonl"
+    state = load_state(config, out, init_weights, target_device)
+    rng = np.random.default_rng([config.seed, state.step])
+    if state.step:
+        torch.manual_seed(config.seed + state.step)
     export = export or out / "matchu.pt"
-    scheduler_total = config.steps
-    net.train()
+    best_path = export.with_name("best.pt")
+    log_path = out / "train_log.jsonl"
+    state.net.train()
     session_start = time.perf_counter()
-    progress = tqdm(total=config.steps, initial=step, desc="training", unit="step")
+    progress = tqdm(total=config.steps, initial=state.step, desc="training", unit="step")
     running: dict[str, float] = {}
+    # loop: step, log, validate, checkpoint, look for new shards
     with open(log_path, "a") as log:
-        while step < config.steps:
+        while state.step < config.steps:
             tick = time.perf_counter()
-            lr = config.learning_rate * 0.5 * (1 + np.cos(np.pi * min(step / scheduler_total, 1.0)))
-            for group in optimiser.param_groups:
-                group["lr"] = lr
             chosen = rng.choice(len(samples), size=config.batch_size, replace=False)
             batch = collate(
                 [samples[i].inputs for i in chosen],
                 [samples[i].T_cam_obj for i in chosen],
                 device=target_device,
             )
-            losses = matchu_loss(net(batch), batch, config.loss, config.inputs.k_fine, net.dustbin)
-            optimiser.zero_grad()
-            losses["loss"].backward()
-            torch.nn.utils.clip_grad_norm_(net.parameters(), 1.0)
-            optimiser.step()
-            step += 1
-            seen += config.batch_size
-            wall += time.perf_counter() - tick
+            losses = train_step(state, config, batch)
+            state.wall += time.perf_counter() - tick
             for key, value in losses.items():
                 running[key] = running.get(key, 0.0) + float(value.detach())
             progress.update(1)
+            step = state.step
             if step % config.log_every == 0:
                 row = {
                     "kind": "train",
                     "step": step,
-                    "samples": seen,
-                    "wall_s": round(wall, 1),
-                    "lr": lr,
+                    "samples": state.seen,
+                    "wall_s": round(state.wall, 1),
                     **{k: v / config.log_every for k, v in running.items()},
                 }
                 log.write(json.dumps(row) + "\n")
@@ -331,11 +418,21 @@ def train(
                 row = {
                     "kind": "val",
                     "step": step,
-                    "samples": seen,
-                    "wall_s": round(wall, 1),
-                    **validate(net.cpu(), val_samples, config, val_bop),
+                    "samples": state.seen,
+                    "wall_s": round(state.wall, 1),
+                    **validate(state.net.cpu(), val_samples, config, val_bop),
                 }
-                net.to(target_device)  # validation runs on the CPU (the pose solver is numpy)
+                state.net.to(target_device)  # validation runs on the CPU (the pose solver is numpy)
+                selected = row.get("val_ar_matchu", row.get("val_ar", -row["val_loss"]))
+                if selected > state.best:
+                    state.best = selected
+                    row["best"] = True
+                    save_weights(
+                        best_path,
+                        state.net,
+                        config.inputs,
+                        weights_meta(state, config, len(loaded), len(samples)),
+                    )
                 log.write(json.dumps(row) + "\n")
                 log.flush()
                 plot_log(log_path, out / "loss_curve.png")
@@ -343,27 +440,7 @@ def train(
                 config.max_hours is not None and time.perf_counter() - session_start > config.max_hours * 3600
             )
             if step % config.checkpoint_every == 0 or step == config.steps or out_of_time:
-                torch.save(
-                    {
-                        "network": net.state_dict(),
-                        "optimiser": optimiser.state_dict(),
-                        "step": step,
-                        "samples": seen,
-                        "wall": wall,
-                    },
-                    checkpoint_path.with_suffix(".tmp"),
-                )
-                checkpoint_path.with_suffix(".tmp").replace(checkpoint_path)
-                meta = {
-                    "step": step,
-                    "samples_seen": seen,
-                    "train_wall_s": round(wall, 1),
-                    "seed": config.seed,
-                    "train_scenes_loaded": len(loaded),
-                    "train_samples": len(samples),
-                    "objects": "train split only (shipped non-HOPE scans + procedural)",
-                }
-                save_weights(export, net, config.inputs, meta)
+                save_state(state, config, out, export, len(loaded), len(samples))
             if out_of_time:
                 break
             if step % config.reload_every == 0 and len(loaded) < len(train_seeds):

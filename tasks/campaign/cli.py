@@ -23,7 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser, defaults: dict | None = None)
     parser.add_argument("--episodes", type=int, default=d["episodes"], help="seeded bins per estimator")
     parser.add_argument("--seed", type=int, default=0, help="episode e uses seed + e, for every estimator")
     parser.add_argument("--objects", type=int, default=d["objects"], help="objects per bin")
-    parser.add_argument("--split", default="test", choices=("test", "train"), help="object split")
+    parser.add_argument("--split", default="test", choices=("test", "val", "train"), help="object split")
     parser.add_argument(
         "--max-attempts", type=int, default=None, help="pick attempts per episode (default 2 x objects)"
     )
