@@ -1,14 +1,23 @@
-"""Errors raised by the object library."""
+"""The root of every binpick error, and the errors raised by the object library.
+
+`BinpickError` lives here because `objects` is the package every other one builds on; each package has
+its own `errors.py` (`sim.errors`, `perception.errors`, `tasks.errors`) whose classes derive from it and
+keep a builtin base (ValueError, KeyError, RuntimeError, ...) so that existing `except` clauses work.
+"""
 
 
-class ObjectLoadError(ValueError):
+class BinpickError(Exception):
+    """Anything this project raises on purpose; the message says what was found and what was expected."""
+
+
+class ObjectLoadError(BinpickError, ValueError):
     """A mesh or object description could not be turned into an ObjectModel.
 
     The message always says what was found and what was expected.
     """
 
 
-class UnknownObjectError(KeyError):
+class UnknownObjectError(BinpickError, KeyError):
     """An object name that the library does not know."""
 
     def __str__(self) -> str:  # KeyError quotes its message; keep it readable.

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from objects import cache, geometry
+from sim.panda import PANDA_HAND, HandGeometry, hand_boxes
 
 if TYPE_CHECKING:
     from objects.model import ObjectModel
@@ -27,23 +28,6 @@ MAX_SLIDE = 0.012  # m; see GraspSet.slides
 THIN_WIDTH = 0.012
 SLIDE_STEP = 0.004
 MIN_GRASPS_GRASPABLE = 20  # below this, the object is marked not graspable (its grasps are kept)
-
-
-@dataclass(frozen=True)
-class HandGeometry:
-    """Box proxy of the Franka hand in the TCP frame (metres)."""
-
-    max_width: float = 0.08  # full opening of the fingers
-    min_width: float = 0.004
-    finger_width: float = 0.022  # along x
-    finger_thickness: float = 0.012  # along y, outside the opening
-    finger_length: float = 0.046  # along z, from the fingertip back to the palm (37 mm behind the TCP)
-    tip_beyond_tcp: float = 0.009  # fingertips reach this far past the TCP along z (Menagerie pads: 8 mm)
-    palm_size: tuple[float, float, float] = (0.065, 0.21, 0.07)  # x, y, z extents behind the fingers
-    friction: float = 0.4  # Coulomb coefficient used for the friction cone
-
-
-PANDA_HAND = HandGeometry()
 
 
 @dataclass(frozen=True)
@@ -63,25 +47,6 @@ class GraspSet:
 
     def __len__(self) -> int:
         return len(self.poses)
-
-
-def hand_boxes(
-    hand: HandGeometry, sweep: float = 0.0, opening: float | None = None
-) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Axis-aligned boxes (lo, hi) of the hand in the TCP frame: the two fingers (the -y one first) with
-    the given finger gap (default: fully open) and the palm. `sweep` extends the palm back along -z to
-    cover the straight approach from a pre-grasp that far back (the fingers' sweep lies inside it)."""
-    half_open = (hand.max_width if opening is None else min(opening, hand.max_width)) / 2
-    z_tip = hand.tip_beyond_tcp
-    z_root = z_tip - hand.finger_length
-    fx = hand.finger_width / 2
-    boxes = []
-    for sign in (-1.0, 1.0):
-        y_in, y_out = sign * half_open, sign * (half_open + hand.finger_thickness)
-        boxes.append((np.array([-fx, min(y_in, y_out), z_root]), np.array([fx, max(y_in, y_out), z_tip])))
-    px, py, pz = hand.palm_size
-    boxes.append((np.array([-px / 2, -py / 2, z_root - pz - sweep]), np.array([px / 2, py / 2, z_root])))
-    return boxes
 
 
 def _in_any_box(points: np.ndarray, boxes: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
@@ -104,20 +69,26 @@ def _frames(centers: np.ndarray, closing: np.ndarray, approaches: np.ndarray) ->
     return poses
 
 
-def sample_antipodal_grasps(
-    model: ObjectModel,
-    rng: np.random.Generator,
-    n_contacts: int = 1500,
-    approaches_per_pair: int = 8,
-    max_grasps: int = 300,
-    hand: HandGeometry = PANDA_HAND,
-) -> GraspSet:
-    """Sample, check and rank antipodal grasps on `model`."""
-    import open3d as o3d
+@dataclass
+class _ContactPairs:
+    """Antipodal contact pairs: first contacts, closing directions, widths and friction-cone quality."""
 
-    vertices = model.vertices.astype(np.float32)
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(vertices, model.faces.astype(np.uint32))
+    points: np.ndarray  # (K, 3) first contacts
+    closing: np.ndarray  # (K, 3) unit closing directions (from the first contact into the object)
+    widths: np.ndarray  # (K,) distance to the second contact
+    quality: np.ndarray  # (K,) friction-cone margin in [0, 1]
+
+    @property
+    def centres(self) -> np.ndarray:
+        return self.points + self.closing * (self.widths[:, None] / 2)
+
+
+def _contact_pairs(
+    model: ObjectModel, raycaster: object, rng: np.random.Generator, n_contacts: int, hand: HandGeometry
+) -> _ContactPairs | None:
+    """Surface points, closing rays through the object inside half the friction cone, and the exit
+    points they hit: pairs whose width fits the hand and whose both normals lie in the cone."""
+    import open3d as o3d
 
     points, normals, _ = geometry.sample_surface(model.vertices, model.faces, n_contacts, rng)
     cos_cone = np.cos(np.arctan(hand.friction))
@@ -127,25 +98,26 @@ def sample_antipodal_grasps(
     direction /= np.linalg.norm(direction, axis=1, keepdims=True)
     origins = points + direction * 1e-5
     rays = o3d.core.Tensor(np.hstack([origins, direction]).astype(np.float32))
-    hits = scene.cast_rays(rays)
-    t_hit = hits["t_hit"].numpy().astype(np.float64)
+    hits = raycaster.cast_rays(rays)
+    width = hits["t_hit"].numpy().astype(np.float64)
     exit_normals = hits["primitive_normals"].numpy().astype(np.float64)
-
-    width = t_hit
     ok = np.isfinite(width) & (width >= hand.min_width) & (width <= hand.max_width - 0.006)
     cos_entry = np.sum(direction * -normals, axis=1)
     cos_exit = np.sum(direction * exit_normals, axis=1)  # outward normal at the exit points along the ray
     ok &= (cos_entry >= cos_cone) & (np.abs(cos_exit) >= cos_cone)
     if not ok.any():
-        return GraspSet(np.zeros((0, 4, 4)), np.zeros(0), np.zeros(0))
-
-    p1, d, w = points[ok], direction[ok], width[ok]
-    p2 = p1 + d * w[:, None]
-    centers = 0.5 * (p1 + p2)
+        return None
     alignment = np.minimum(cos_entry[ok], np.abs(cos_exit[ok]))
-    quality = (alignment - cos_cone) / (1 - cos_cone)
+    return _ContactPairs(points[ok], direction[ok], width[ok], (alignment - cos_cone) / (1 - cos_cone))
 
-    # Approach directions perpendicular to the closing axis, evenly spaced with a random phase.
+
+def _grasp_frames(
+    model: ObjectModel, pairs: _ContactPairs, rng: np.random.Generator, approaches_per_pair: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """TCP poses for every pair at evenly spaced approaches perpendicular to the closing axis (random
+    phase): (poses, pair index of each pose, score). The score is the friction-cone margin, discounted
+    by the distance of the grasp centre from the centroid."""
+    d = pairs.closing
     helper = np.where(np.abs(d[:, [0]]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
     u = np.cross(d, helper)
     u /= np.linalg.norm(u, axis=1, keepdims=True)
@@ -154,14 +126,22 @@ def sample_antipodal_grasps(
     angles = (np.arange(approaches_per_pair)[None, :] + phase) * (2 * np.pi / approaches_per_pair)
     approach = np.cos(angles)[..., None] * u[:, None] + np.sin(angles)[..., None] * v[:, None]
     pair = np.repeat(np.arange(len(d)), approaches_per_pair)
-    poses = _frames(centers[pair], d[pair], approach.reshape(-1, 3))
+    centres = pairs.centres[pair]
+    poses = _frames(centres, d[pair], approach.reshape(-1, 3))
+    offset = np.linalg.norm(centres - model.vertices.mean(axis=0), axis=1) / max(model.diameter / 2, 1e-6)
+    return poses, pair, pairs.quality[pair] * (1 - 0.5 * np.clip(offset, 0, 1))
 
-    # Score: friction-cone margin, discounted by the distance of the grasp centre from the centroid.
-    centroid = model.vertices.mean(axis=0)
-    offset = np.linalg.norm(centers[pair] - centroid, axis=1) / max(model.diameter / 2, 1e-6)
-    score = quality[pair] * (1 - 0.5 * np.clip(offset, 0, 1))
 
-    # Collision of the open hand with the object surface, for every candidate.
+def _hand_clear_of_object(
+    model: ObjectModel,
+    poses: np.ndarray,
+    widths: np.ndarray,
+    raycaster: object,
+    rng: np.random.Generator,
+    hand: HandGeometry,
+) -> np.ndarray:
+    """Which grasps keep the open hand off the object's surface; thin grasps (< THIN_WIDTH) also need
+    a surface reaching 2 x SLIDE_STEP both ways along the approach (a wall, not a lip)."""
     surface, _, _ = geometry.sample_surface(model.vertices, model.faces, 2500, rng)
     boxes = hand_boxes(hand)
     free = np.zeros(len(poses), dtype=bool)
@@ -169,21 +149,43 @@ def sample_antipodal_grasps(
         rot, pos = poses[start : start + 512, :3, :3], poses[start : start + 512, :3, 3]
         local = np.matmul(surface[None] - pos[:, None], rot)  # (G, P, 3) in each TCP frame
         free[start : start + 512] = ~_in_any_box(local, boxes)
-    thin = free & (w[pair] < THIN_WIDTH)
+    thin = free & (widths < THIN_WIDTH)
     if thin.any():
         flipped = poses[thin].copy()
         flipped[:, :3, 2] *= -1  # forward along the approach
-        deep = (grasp_slides(model, poses[thin], w[pair][thin], scene) >= 2 * SLIDE_STEP) & (
-            grasp_slides(model, flipped, w[pair][thin], scene) >= 2 * SLIDE_STEP
+        deep = (grasp_slides(model, poses[thin], widths[thin], raycaster) >= 2 * SLIDE_STEP) & (
+            grasp_slides(model, flipped, widths[thin], raycaster) >= 2 * SLIDE_STEP
         )
         free[np.nonzero(thin)[0][~deep]] = False
-    candidates = np.nonzero(free)[0]
+    return free
+
+
+def sample_antipodal_grasps(
+    model: ObjectModel,
+    rng: np.random.Generator,
+    n_contacts: int = 1500,
+    approaches_per_pair: int = 8,
+    max_grasps: int = 300,
+    hand: HandGeometry = PANDA_HAND,
+) -> GraspSet:
+    """Sample antipodal contact pairs, turn them into hand poses, keep those clear of the object, and
+    choose the best spread over approach directions."""
+    import open3d as o3d
+
+    empty = GraspSet(np.zeros((0, 4, 4)), np.zeros(0), np.zeros(0))
+    raycaster = o3d.t.geometry.RaycastingScene()
+    raycaster.add_triangles(model.vertices.astype(np.float32), model.faces.astype(np.uint32))
+    pairs = _contact_pairs(model, raycaster, rng, n_contacts, hand)
+    if pairs is None:
+        return empty
+    poses, pair, score = _grasp_frames(model, pairs, rng, approaches_per_pair)
+    widths = pairs.widths[pair]
+    candidates = np.nonzero(_hand_clear_of_object(model, poses, widths, raycaster, rng, hand))[0]
     if len(candidates) == 0:
-        return GraspSet(np.zeros((0, 4, 4)), np.zeros(0), np.zeros(0))
-    chosen = _diverse_best(poses[candidates, :3, 2], score[candidates], max_grasps)
-    chosen = candidates[chosen]
-    slides = grasp_slides(model, poses[chosen], w[pair][chosen], scene)
-    return GraspSet(poses=poses[chosen], widths=w[pair][chosen], scores=score[chosen], slides=slides)
+        return empty
+    chosen = candidates[_diverse_best(poses[candidates, :3, 2], score[candidates], max_grasps)]
+    slides = grasp_slides(model, poses[chosen], widths[chosen], raycaster)
+    return GraspSet(poses=poses[chosen], widths=widths[chosen], scores=score[chosen], slides=slides)
 
 
 _RAYCAST_SCENES: dict[str, object] = {}

@@ -5,11 +5,10 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported; a user's choice wins
 
 from perception.estimator import EstimatorError, PoseEstimator, available, create, register
-from perception.types import Observation, PoseEstimate, Target
+from perception.types import PoseEstimate, Target
 
 __all__ = [
     "EstimatorError",
-    "Observation",
     "PoseEstimate",
     "PoseEstimator",
     "Target",

@@ -4,9 +4,23 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
-from perception.types import Observation, PoseEstimate, Target
+from perception.errors import EstimatorError
+from perception.types import PoseEstimate, Target
+from sim.observation import Observation
+
+__all__ = [
+    "BUILTIN_ESTIMATORS",
+    "EstimatorError",
+    "EstimatorSpec",
+    "PoseEstimator",
+    "available",
+    "create",
+    "parse_spec",
+    "register",
+]
 
 
 @runtime_checkable
@@ -22,27 +36,44 @@ class PoseEstimator(Protocol):
     def estimate(self, obs: Observation, target: Target) -> PoseEstimate | None: ...
 
 
-class EstimatorError(ValueError):
-    """An estimator name or import path that does not give a usable estimator."""
+@dataclass(frozen=True)
+class EstimatorSpec:
+    """A registered estimator: a factory, or the import path 'package.module:Factory' of one (imported
+    when first built, as Gymnasium does with entry points), with default options."""
+
+    entry_point: str | Callable[..., PoseEstimator]
+    defaults: dict[str, Any] = field(default_factory=dict)
+
+    def make(self, **options: Any) -> PoseEstimator:
+        options = {**self.defaults, **options}
+        if callable(self.entry_point):
+            return self.entry_point(**options)
+        return _from_import_path(self.entry_point, options)
 
 
-_REGISTRY: dict[str, Callable[..., PoseEstimator]] = {}
+# The built-in estimators, by entry point: nothing is imported until one is built.
+BUILTIN_ESTIMATORS: dict[str, EstimatorSpec] = {
+    "matchu": EstimatorSpec("perception.matchu.estimator:MatchUEstimator", {"preset": "matchu"}),
+    "matchu-fast": EstimatorSpec("perception.matchu.estimator:MatchUEstimator", {"preset": "matchu-fast"}),
+    "matchu-accurate": EstimatorSpec(
+        "perception.matchu.estimator:MatchUEstimator", {"preset": "matchu-accurate"}
+    ),
+    "ppf": EstimatorSpec("perception.baselines.ppf:PPFEstimator"),
+    "fpfh": EstimatorSpec("perception.baselines.fpfh:FPFHEstimator"),
+    "oracle": EstimatorSpec("perception.baselines.oracle:OracleEstimator"),
+    "oracle-noisy": EstimatorSpec("perception.baselines.oracle:NoisyOracleEstimator"),
+}
+_REGISTRY: dict[str, EstimatorSpec] = dict(BUILTIN_ESTIMATORS)
 
 
-def register(name: str, factory: Callable[..., PoseEstimator]) -> None:
-    """Make `create(name, **options)` build an estimator with `factory(**options)`."""
-    _REGISTRY[name] = factory
+def register(name: str, entry_point: str | Callable[..., PoseEstimator], **defaults: Any) -> None:
+    """Make `create(name, **options)` build an estimator with `factory(**defaults, **options)`;
+    `entry_point` is the factory or its import path 'package.module:Factory'."""
+    _REGISTRY[name] = EstimatorSpec(entry_point, dict(defaults))
 
 
 def available() -> list[str]:
-    _load_builtins()
     return sorted(_REGISTRY)
-
-
-def _load_builtins() -> None:
-    # Importing the modules registers them; kept lazy so `import perception` stays light.
-    import perception.baselines
-    import perception.matchu.estimator  # noqa: F401
 
 
 def _from_import_path(path: str, options: dict[str, Any]) -> PoseEstimator:
@@ -90,11 +121,10 @@ def parse_spec(spec: str) -> tuple[str, dict[str, Any]]:
 
 def create(name: str, **options: Any) -> PoseEstimator:
     """A registered estimator by name, or a user's one by import path `package.module:Class`."""
-    _load_builtins()
     if ":" in name:
         estimator = _from_import_path(name, options)
     elif name in _REGISTRY:
-        estimator = _REGISTRY[name](**options)
+        estimator = _REGISTRY[name].make(**options)
     else:
         raise EstimatorError(
             f"unknown estimator '{name}'; registered: {', '.join(sorted(_REGISTRY))}; "

@@ -13,7 +13,8 @@ import numpy as np
 from tqdm import tqdm
 
 from perception.estimator import PoseEstimator
-from perception.types import Observation, PoseEstimate, Target
+from perception.types import PoseEstimate, Target
+from sim.observation import Observation
 
 MIN_VISIB_FRACT = 0.1  # BOP19: targets are instances with at least 10 % visible
 

@@ -7,9 +7,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from objects.model import ObjectModel
-from sim.observation import Observation
 
-__all__ = ["Observation", "PoseEstimate", "Target"]
+__all__ = ["PoseEstimate", "Target"]  # the observation is `sim.Observation`
 
 
 @dataclass

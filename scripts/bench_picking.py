@@ -30,7 +30,7 @@ def main() -> None:
         "--order",
         choices=("highest", "id"),
         default="highest",
-        help="pick order: highest visible object first (tasks.policy.highest_first) or instance id order",
+        help="pick order: highest visible object first (tasks.grasping.policy.highest_first) or instance id order",
     )
     parser.add_argument("--out", type=Path, default=Path("runs/bench_picking.json"))
     args = parser.parse_args()
@@ -38,7 +38,7 @@ def main() -> None:
     import gymnasium as gym
 
     import tasks  # noqa: F401
-    from tasks.policy import highest_first
+    from tasks.grasping.policy import highest_first
 
     runs = []
     if args.estimator:
@@ -59,6 +59,7 @@ def main() -> None:
             estimator=name,
             estimator_options=options,
             max_attempts=args.objects,
+            wall_clock_metrics=True,
         )
         reasons: collections.Counter = collections.Counter()
         walls, successes, attempts = [], 0, 0

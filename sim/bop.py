@@ -107,6 +107,91 @@ class ExportSummary:
     failed: list[tuple[int, str]] = field(default_factory=list)
 
 
+def _write_camera(root: Path, config: SceneConfig) -> None:
+    intr = config.camera.intrinsics
+    _write_json(
+        root / "camera.json",
+        {
+            "cx": intr.cx,
+            "cy": intr.cy,
+            "fx": intr.fx,
+            "fy": intr.fy,
+            "width": intr.width,
+            "height": intr.height,
+            "depth_scale": DEPTH_SCALE,
+        },
+    )
+
+
+def _write_instance(
+    folder: Path, im: int, gt_index: int, obs, instance, T_cam_world: np.ndarray, obj_id: int
+):
+    """The masks of one instance, and its scene_gt and scene_gt_info entries."""
+    T_cam_obj = T_cam_world @ instance.T_world_obj
+    gt = {
+        "cam_R_m2c": T_cam_obj[:3, :3].reshape(-1).tolist(),
+        "cam_t_m2c": (T_cam_obj[:3, 3] * 1000).tolist(),
+        "obj_id": obj_id,
+    }
+    visib = obs.mask == instance.instance_id
+    full = obs.full_masks.get(instance.instance_id, visib)
+    _save_png(folder / "mask" / f"{im:06d}_{gt_index:06d}.png", full.astype(np.uint8) * 255)
+    _save_png(folder / "mask_visib" / f"{im:06d}_{gt_index:06d}.png", visib.astype(np.uint8) * 255)
+    px_all = int(full.sum())
+    info = {
+        "bbox_obj": _bbox(full),
+        "bbox_visib": _bbox(visib),
+        "px_count_all": px_all,
+        "px_count_valid": int((full & (obs.depth > 0)).sum()),
+        "px_count_visib": int(visib.sum()),
+        "visib_fract": float(visib.sum() / px_all) if px_all else 0.0,
+    }
+    return gt, info
+
+
+def _write_scene(
+    folder: Path, scene, ids: dict[str, int], used: dict[int, ObjectModel], scene_index: int
+) -> list[dict]:
+    """One rendered scene as a BOP scene folder (image 0); returns its BOP19 targets (instances at least
+    10 % visible) and records the models it used in `used`."""
+    obs = scene.capture()
+    for sub in ("rgb", "depth", "mask", "mask_visib"):
+        (folder / sub).mkdir(parents=True, exist_ok=True)
+    im = 0
+    _save_png(folder / "rgb" / f"{im:06d}.png", obs.rgb[..., ::-1])
+    depth_units = np.round(obs.depth * 1000.0 / DEPTH_SCALE)
+    _save_png(folder / "depth" / f"{im:06d}.png", np.clip(depth_units, 0, 65535).astype(np.uint16))
+    T_cam_world = np.linalg.inv(obs.T_world_cam)
+    gt, gt_info = [], []
+    counts: dict[int, int] = {}
+    for gt_index, instance in enumerate(scene.instances):
+        model = scene.object_models[gt_index]
+        obj_id = ids[model.name]
+        used[obj_id] = model
+        if instance.visib_fract.get(obs.camera, 0.0) >= 0.1:
+            counts[obj_id] = counts.get(obj_id, 0) + 1
+        entry, info = _write_instance(folder, im, gt_index, obs, instance, T_cam_world, obj_id)
+        gt.append(entry)
+        gt_info.append(info)
+    _write_json(folder / "scene_gt.json", {str(im): gt})
+    _write_json(folder / "scene_gt_info.json", {str(im): gt_info})
+    _write_json(
+        folder / "scene_camera.json",
+        {
+            str(im): {
+                "cam_K": obs.K.reshape(-1).tolist(),
+                "depth_scale": DEPTH_SCALE,
+                "cam_R_w2c": T_cam_world[:3, :3].reshape(-1).tolist(),
+                "cam_t_w2c": (T_cam_world[:3, 3] * 1000).tolist(),
+            }
+        },
+    )
+    return [
+        {"im_id": im, "inst_count": n, "obj_id": obj_id, "scene_id": scene_index}
+        for obj_id, n in sorted(counts.items())
+    ]
+
+
 def export_dataset(
     root: str | Path,
     split: str = "test",
@@ -128,19 +213,7 @@ def export_dataset(
     ids = object_ids(split, config.n_procedural)
     used: dict[int, ObjectModel] = {}
     failed: list[tuple[int, str]] = []
-    intr = config.camera.intrinsics
-    _write_json(
-        root / "camera.json",
-        {
-            "cx": intr.cx,
-            "cy": intr.cy,
-            "fx": intr.fx,
-            "fy": intr.fy,
-            "width": intr.width,
-            "height": intr.height,
-            "depth_scale": DEPTH_SCALE,
-        },
-    )
+    _write_camera(root, config)
     targets = []
     for scene_index in tqdm(range(n_scenes), desc="scenes", unit="scene", disable=not progress):
         try:
@@ -149,65 +222,9 @@ def export_dataset(
             failed.append((scene_index, str(error)))
             continue
         with scene:
-            obs = scene.capture()
-            folder = root / dataset_split / f"{scene_index:06d}"
-            for sub in ("rgb", "depth", "mask", "mask_visib"):
-                (folder / sub).mkdir(parents=True, exist_ok=True)
-            im = 0
-            _save_png(folder / "rgb" / f"{im:06d}.png", obs.rgb[..., ::-1])
-            depth_units = np.round(obs.depth * 1000.0 / DEPTH_SCALE)
-            _save_png(folder / "depth" / f"{im:06d}.png", np.clip(depth_units, 0, 65535).astype(np.uint16))
-            T_cam_world = np.linalg.inv(obs.T_world_cam)
-            gt, gt_info = [], []
-            counts: dict[int, int] = {}  # BOP19 targets: instances at least 10 % visible
-            for gt_index, instance in enumerate(scene.instances):
-                model = scene.object_models[gt_index]
-                obj_id = ids[model.name]
-                used[obj_id] = model
-                if instance.visib_fract.get(obs.camera, 0.0) >= 0.1:
-                    counts[obj_id] = counts.get(obj_id, 0) + 1
-                T_cam_obj = T_cam_world @ instance.T_world_obj
-                gt.append(
-                    {
-                        "cam_R_m2c": T_cam_obj[:3, :3].reshape(-1).tolist(),
-                        "cam_t_m2c": (T_cam_obj[:3, 3] * 1000).tolist(),
-                        "obj_id": obj_id,
-                    }
-                )
-                visib = obs.mask == instance.instance_id
-                full = obs.full_masks.get(instance.instance_id, visib)
-                _save_png(folder / "mask" / f"{im:06d}_{gt_index:06d}.png", full.astype(np.uint8) * 255)
-                _save_png(
-                    folder / "mask_visib" / f"{im:06d}_{gt_index:06d}.png", visib.astype(np.uint8) * 255
-                )
-                px_all = int(full.sum())
-                gt_info.append(
-                    {
-                        "bbox_obj": _bbox(full),
-                        "bbox_visib": _bbox(visib),
-                        "px_count_all": px_all,
-                        "px_count_valid": int((full & (obs.depth > 0)).sum()),
-                        "px_count_visib": int(visib.sum()),
-                        "visib_fract": float(visib.sum() / px_all) if px_all else 0.0,
-                    }
-                )
-            _write_json(folder / "scene_gt.json", {str(im): gt})
-            _write_json(folder / "scene_gt_info.json", {str(im): gt_info})
-            _write_json(
-                folder / "scene_camera.json",
-                {
-                    str(im): {
-                        "cam_K": obs.K.reshape(-1).tolist(),
-                        "depth_scale": DEPTH_SCALE,
-                        "cam_R_w2c": T_cam_world[:3, :3].reshape(-1).tolist(),
-                        "cam_t_w2c": (T_cam_world[:3, 3] * 1000).tolist(),
-                    }
-                },
+            targets += _write_scene(
+                root / dataset_split / f"{scene_index:06d}", scene, ids, used, scene_index
             )
-            targets += [
-                {"im_id": im, "inst_count": n, "obj_id": obj_id, "scene_id": scene_index}
-                for obj_id, n in sorted(counts.items())
-            ]
     write_models(root, used)
     _write_json(root / f"{dataset_split}_targets_bop19.json", targets)
     return ExportSummary(root=root, scenes=n_scenes - len(failed), objects=len(used), failed=failed)

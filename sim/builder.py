@@ -16,38 +16,18 @@ from objects.model import ObjectModel
 from sim import assets
 from sim.camera import look_at, mujoco_quat
 from sim.config import RandomizationConfig, SceneConfig
+from sim.panda import PANDA, hand_boxes
 
 SCENERY_GROUP = 0
 OBJECT_VISUAL_GROUP = 2
 OBJECT_COLLISION_GROUP = 3
 OVERHEAD = "overhead"
 VIEWER = "viewer"  # an oblique camera for people (Gymnasium render_mode="rgb_array", videos)
-PROXY_BODY = "gripper_proxy"
 PROXY_GROUP = 5
 HAND_CAMERA = "hand"
 # Hand camera: on the hand's flange side, looking along the hand's +z (MuJoCo cameras look along -z).
 HAND_CAMERA_POS = (0.06, 0.0, 0.03)
 HAND_CAMERA_QUAT = (0.0, 1.0, 0.0, 0.0)
-TCP_SITE = "tcp"
-# Panda "observe" pose: the Menagerie home keyframe turned -90 deg about joint 1, fingers open. It keeps
-# the whole arm out of the overhead camera's view of the bin.
-HOME_QPOS = np.array([-1.5708, 0.0, 0.0, -1.57079, 0.0, 1.57079, -0.7853, 0.04, 0.04])
-# Panda "ready" pose: the Menagerie home keyframe, hand pointing down above the bin. Picks start from it
-# (joint-space from the observe pose), the IK seeds from it and its posture task pulls toward it.
-READY_QPOS = np.array([0.0, 0.0, 0.0, -1.57079, 0.0, 1.57079, -0.7853])
-HOME_CTRL = np.array([-1.5708, 0.0, 0.0, -1.57079, 0.0, 1.57079, -0.7853, 255.0])
-ARM_BODIES = (
-    "link1",
-    "link2",
-    "link3",
-    "link4",
-    "link5",
-    "link6",
-    "link7",
-    "hand",
-    "left_finger",
-    "right_finger",
-)
 TABLE_SIZE = (0.9, 0.8, 0.02)  # half extents
 STATIC_GEOMS = ("table", "bin_floor", "bin_wall_xpos", "bin_wall_xneg", "bin_wall_ypos", "bin_wall_yneg")
 TABLE_CENTER_X = 0.35
@@ -162,14 +142,16 @@ GRIPPER_STIFFNESS = 1500.0  # N/m; the Menagerie's 100 N/m squeezes with ~2 N, t
 
 
 def _add_robot(spec: mujoco.MjSpec) -> None:
-    for name in ARM_BODIES:
+    for name in PANDA.arm_bodies:
         spec.body(name).gravcomp = 1.0
     # Stiffer finger servo (same 0..255 command range, same 100 N force limit).
     gripper = spec.actuator("actuator8")
     gripper.gainprm[0] = GRIPPER_STIFFNESS * 0.04 / 255
     gripper.biasprm[1] = -GRIPPER_STIFFNESS
     gripper.biasprm[2] = -0.05 * GRIPPER_STIFFNESS
-    spec.body("hand").add_site(name=TCP_SITE, pos=[0, 0, 0.1034], size=[0.005, 0.005, 0.005], group=4)
+    spec.body("hand").add_site(
+        name=PANDA.tcp_site, pos=[0, 0, PANDA.tcp_offset], size=[0.005, 0.005, 0.005], group=4
+    )
     for light in list(spec.lights):
         if light.name == "top":
             spec.delete(light)
@@ -230,14 +212,14 @@ def _add_object(
 
 def _add_gripper_proxy(spec: mujoco.MjSpec) -> None:
     """A mocap body with box geoms of the open hand (and its approach sweep), for collision queries only:
-    it neither collides nor renders in the default groups."""
-    from objects.grasps import PANDA_HAND, hand_boxes
-
-    body = spec.worldbody.add_body(name=PROXY_BODY, mocap=True, pos=[0, 0, -10])
-    for k, (lo, hi) in enumerate(hand_boxes(PANDA_HAND, sweep=0.10)):
+    it neither collides nor renders in the default groups. The planner resizes them per query (finger
+    opening, its own pre-grasp distance); they are named by `PANDA.proxy_geoms`."""
+    body = spec.worldbody.add_body(name=PANDA.proxy_body, mocap=True, pos=[0, 0, -10])
+    boxes = hand_boxes(PANDA.hand, sweep=PANDA.pregrasp_distance)
+    for name, (lo, hi) in zip(PANDA.proxy_geoms, boxes, strict=True):
         centre, half = (np.asarray(lo) + hi) / 2, (np.asarray(hi) - lo) / 2
         body.add_geom(
-            name=f"proxy{k}",
+            name=name,
             type=mujoco.mjtGeom.mjGEOM_BOX,
             size=half.tolist(),
             pos=centre.tolist(),

@@ -1,9 +1,11 @@
 """Errors raised while building, simulating or rendering scenes."""
 
+from objects.errors import BinpickError
 
-class SceneError(RuntimeError):
+
+class SceneError(BinpickError, RuntimeError):
     """A scene could not be built or settled; the message says which object or setting."""
 
 
-class RenderError(RuntimeError):
+class RenderError(BinpickError, RuntimeError):
     """Off-screen rendering could not start; the message names what to install."""

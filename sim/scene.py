@@ -12,12 +12,13 @@ from scipy.spatial.transform import Rotation
 
 from objects.library import load_object, split_names
 from objects.model import ObjectModel
-from sim.builder import HOME_CTRL, HOME_QPOS, OBJECT_VISUAL_GROUP, OVERHEAD, build_spec
+from sim.builder import OBJECT_VISUAL_GROUP, OVERHEAD, build_spec
 from sim.camera import pose_from_mujoco
 from sim.config import DepthNoiseConfig, SceneConfig
 from sim.errors import SceneError
 from sim.noise import apply_depth_noise
 from sim.observation import ObjectInstance, Observation
+from sim.panda import PANDA
 from sim.render import Renderer
 
 logger = logging.getLogger(__name__)
@@ -78,8 +79,8 @@ class BinScene:
 
     def _reset_robot(self) -> None:
         if self.has_robot:
-            self.data.qpos[: len(HOME_QPOS)] = HOME_QPOS
-            self.data.ctrl[: len(HOME_CTRL)] = HOME_CTRL
+            self.data.qpos[: len(PANDA.home_qpos)] = PANDA.home
+            self.data.ctrl[: len(PANDA.home_ctrl)] = PANDA.home_ctrl
         mujoco.mj_forward(self.model, self.data)
 
     def object_pose(self, instance_id: int) -> np.ndarray:

@@ -1,5 +1,6 @@
-"""`binpick demo`: the main job. A short pick campaign on unseen test objects with MatchU and the
-oracle in the loop (the same seeded bins for both), then the summary table and the report's path."""
+"""`binpick demo`: the main job. A short pick campaign on unseen test objects with MatchU, the PPF
+baseline it must beat and the oracle in the loop (the same seeded bins for all), then the summary table
+and the report's path."""
 
 from __future__ import annotations
 
@@ -14,14 +15,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
     parser = subparsers.add_parser(
         "demo",
-        help="the main job: a short closed-loop pick campaign with matchu and oracle, with a report",
+        help="the main job: a short closed-loop pick campaign with matchu, ppf and the oracle, with a report",
         description="Render seeded bins of unseen test objects, estimate poses, pick from the estimates, "
         "and write a campaign run folder (report.html). Starts afresh in --out each time; `binpick eval` "
         "takes the same options for longer campaigns.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     add_arguments(
-        parser, {"estimators": "matchu,oracle", "episodes": 4, "objects": 3, "out": Path("runs/demo")}
+        parser, {"estimators": "matchu,ppf,oracle", "episodes": 4, "objects": 3, "out": Path("runs/demo")}
     )
     parser.set_defaults(func=run)
 

@@ -15,9 +15,12 @@ from pathlib import Path
 import pytest
 
 from tasks.campaign import CampaignConfig, CampaignError, run_campaign
-from tasks.campaign.episode import EPISODE_ERROR, WALL_CLOCK_FIELDS
+from tasks.campaign.episode import WALL_CLOCK_FIELDS
 from tasks.campaign.store import complete_episodes, read_rows
 from tasks.campaign.summary import wilson_interval
+from tasks.grasping.outcome import Reason
+
+EPISODE_ERROR = str(Reason.EPISODE_ERROR)
 
 NOISY = "oracle-noisy?rotation_deg=8&translation_mm=8"
 ROOT = Path(__file__).resolve().parents[1]
@@ -127,6 +130,8 @@ def test_broken_estimators_are_recorded_and_the_run_completes(tmp_path):
     assert crashed["reason"] == EPISODE_ERROR and "CUDA" in crashed["detail"]
     assert result.summary["estimators"]["oracle"]["successes"] >= 1  # the others still ran
     assert result.summary["estimators"]["broken_estimators:Raises"]["success_rate"] == 0.0
+    report = (tmp_path / "report.html").read_text()
+    assert "no_estimate&nbsp;" in report and "&amp;nbsp;" not in report  # escaped once, not twice
 
 
 def test_parallel_and_serial_runs_give_identical_episodes(tmp_path):

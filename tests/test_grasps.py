@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from objects import load_mesh_file, load_object
-from objects.grasps import PANDA_HAND
+from sim.panda import PANDA_HAND
 
 
 @pytest.mark.parametrize("name", ["ketchup", "butter", "proc-0", "proc-9"])

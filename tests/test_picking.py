@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import tasks  # noqa: F401  (registers binpick/BinPick-v0)
-from tasks.outcome import Reason
+from tasks.grasping.outcome import Reason
 
 
 def _pick_all(env: gym.Env, seed: int) -> tuple[int, list[dict]]:
@@ -77,13 +77,19 @@ def test_invalid_action_is_reported_not_raised():
     env.close()
 
 
-def test_env_checker_passes():
+def test_default_environment_passes_the_env_checker():
     from gymnasium.utils.env_checker import check_env
 
-    env = gym.make(
-        "binpick/BinPick-v0", num_objects=2, estimator="oracle", max_attempts=4, wall_clock_metrics=False
-    ).unwrapped
+    env = gym.make("binpick/BinPick-v0").unwrapped  # the default, exactly as a user makes it
     check_env(env, skip_render_check=True)
+    env.close()
+
+
+def test_wall_clock_metrics_only_when_asked_for():
+    env = gym.make("binpick/BinPick-v0", num_objects=1, estimator="oracle", wall_clock_metrics=True)
+    env.reset(seed=2)
+    info = env.step(0)[-1]
+    assert info["wall_time"] > 0 and "estimator_runtime" in info
     env.close()
 
 
@@ -138,7 +144,12 @@ def test_matchu_in_the_loop_logs_metrics_that_match_a_recomputation():
     from perception.metrics import add, mssd, rotation_error_deg
 
     env = gym.make(
-        "binpick/BinPick-v0", num_objects=3, estimator="matchu-fast", max_attempts=3, depth_noise=False
+        "binpick/BinPick-v0",
+        num_objects=3,
+        estimator="matchu-fast",
+        max_attempts=3,
+        depth_noise=False,
+        wall_clock_metrics=True,
     )
     env.reset(seed=0)
     unwrapped = env.unwrapped

@@ -5,22 +5,23 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim.builder import READY_QPOS
-from tasks.ik import ArmIK
-from tasks.planner import GraspPlanner
+from sim.panda import PANDA
+from tasks.grasping.ik import ArmIK
+from tasks.grasping.outcome import Reason
+from tasks.grasping.planner import GraspCandidates, GraspPlanner, PlannerConfig
 
 
 @pytest.fixture
 def planner_scene(binpick_scene):
     scene = binpick_scene(seed=5, objects=3, pickable_only=True)
-    return scene, GraspPlanner(scene, ArmIK(READY_QPOS))
+    return scene, GraspPlanner(scene, ArmIK(PANDA.ready))
 
 
 def test_plan_opens_the_fingers_to_the_grasp_and_keeps_clear(planner_scene):
     scene, planner = planner_scene
     planned = [planner.plan(scene.object_pose(i), scene.object_models[i - 1], i) for i in (1, 2, 3)]
     grasps = [p.grasp for p in planned if p.grasp is not None]
-    assert grasps, [p.reason for p in planned]
+    assert grasps, [p.detail for p in planned]
     for grasp in grasps:
         assert grasp.opening == pytest.approx(min(0.08, grasp.width + 2 * planner.config.finger_margin))
         assert -grasp.approach[2] >= np.cos(np.radians(planner.config.approach_cone_deg)) - 1e-9
@@ -47,4 +48,30 @@ def test_an_object_with_no_grasps_is_refused_with_a_reason(planner_scene, box_fi
     scene, planner = planner_scene
     too_wide = load_mesh_file(box_file((150, 150, 150)), units="mm")
     result = planner.plan(scene.object_pose(1), too_wide, 1)
-    assert result.grasp is None and "no grasp the hand can make" in result.reason
+    assert result.grasp is None and result.reason == Reason.NO_REACHABLE_GRASP
+    assert "no grasp the hand can make" in result.detail
+
+
+def test_candidates_are_typed_and_aligned(planner_scene):
+    scene, planner = planner_scene
+    found = planner.candidates(scene.object_pose(1), scene.object_models[0])
+    assert isinstance(found, GraspCandidates) and len(found) > 0
+    assert found.poses.shape == (len(found), 4, 4)
+    for column in (found.quality, found.widths, found.index, found.turned):
+        assert len(column) == len(found)
+
+
+def test_pregrasp_distance_of_the_config_sets_the_proxy_sweep_and_the_grasp(binpick_scene):
+    scene = binpick_scene(seed=5, objects=3, pickable_only=True)
+    planner = GraspPlanner(scene, ArmIK(PANDA.ready), PlannerConfig(pregrasp_distance=0.06))
+    palm = scene.model.geom(PANDA.proxy_geoms[2]).id
+    default_half_z = 0.5 * (PANDA.hand.palm_size[2] + PANDA.pregrasp_distance)
+    assert scene.model.geom_size[palm][2] == pytest.approx(default_half_z - 0.02)
+    grasp = next(
+        p.grasp
+        for i in (1, 2, 3)
+        if (p := planner.plan(scene.object_pose(i), scene.object_models[i - 1], i)).ok
+    )
+    assert grasp.pregrasp_distance == 0.06
+    offset = grasp.T_world_tcp[:3, 3] - grasp.T_world_pregrasp[:3, 3]
+    np.testing.assert_allclose(offset, grasp.approach * 0.06, atol=1e-12)

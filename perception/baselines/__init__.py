@@ -1,3 +1,1 @@
-"""Baseline and oracle estimators; importing this package registers them."""
-
-from perception.baselines import fpfh, oracle, ppf  # noqa: F401
+"""Baseline and oracle estimators (registered by entry point in `perception.estimator`)."""

@@ -5,12 +5,10 @@ from __future__ import annotations
 import numpy as np
 import open3d as o3d
 
+from perception.errors import NoDepthError
 from perception.pointcloud import Cloud, estimate_normals, lift_masked_depth, voxel_downsample
-from perception.types import Observation, Target
-
-
-class NoDepthError(ValueError):
-    """The target has no usable depth inside its mask."""
+from perception.types import Target
+from sim.observation import Observation
 
 
 def observed_cloud(obs: Observation, target: Target, voxel: float, min_points: int = 30) -> Cloud:

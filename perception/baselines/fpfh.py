@@ -8,8 +8,8 @@ import numpy as np
 import open3d as o3d
 
 from perception.baselines.common import NoDepthError, model_cloud, observed_cloud, refine_icp
-from perception.estimator import register
-from perception.types import Observation, PoseEstimate, Target
+from perception.types import PoseEstimate, Target
+from sim.observation import Observation
 
 o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
 
@@ -67,6 +67,3 @@ class FPFHEstimator:
         if self.icp:
             pose, fitness, _ = refine_icp(model, scene, pose, voxel * 1.5)
         return PoseEstimate(T_cam_obj=pose, score=fitness, runtime=time.perf_counter() - start)
-
-
-register("fpfh", FPFHEstimator)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from perception.estimator import register
-from perception.types import Observation, PoseEstimate, Target
+from perception.types import PoseEstimate, Target
+from sim.observation import Observation
 
 
 class OracleEstimator:
@@ -50,7 +50,3 @@ class NoisyOracleEstimator:
         pose[:3, :3] = pose[:3, :3] @ noise[:3, :3]
         pose[:3, 3] += direction * self.translation_mm / 1000.0
         return PoseEstimate(T_cam_obj=pose, score=1.0)
-
-
-register("oracle", OracleEstimator)
-register("oracle-noisy", NoisyOracleEstimator)

@@ -18,9 +18,9 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from perception.baselines.common import NoDepthError, model_cloud, observed_cloud, refine_icp
-from perception.estimator import register
 from perception.pointcloud import Cloud
-from perception.types import Observation, PoseEstimate, Target
+from perception.types import PoseEstimate, Target
+from sim.observation import Observation
 
 
 def _align_to_x(normals: np.ndarray) -> np.ndarray:
@@ -238,6 +238,3 @@ class PPFEstimator:
         return PoseEstimate(
             T_cam_obj=best, score=score, runtime=time.perf_counter() - start, hypotheses=hypotheses
         )
-
-
-register("ppf", PPFEstimator)

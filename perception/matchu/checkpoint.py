@@ -7,14 +7,11 @@ from pathlib import Path
 
 import torch
 
+from perception.errors import CheckpointError
 from perception.matchu.inputs import InputConfig
 from perception.matchu.network import MatchUNet, NetworkConfig
 
 SHIPPED_CHECKPOINT = Path(__file__).with_name("checkpoints") / "matchu.pt"
-
-
-class CheckpointError(FileNotFoundError):
-    """No usable MatchU checkpoint."""
 
 
 def save_weights(path: Path, net: MatchUNet, inputs: InputConfig, meta: dict) -> Path:

@@ -9,13 +9,13 @@ import numpy as np
 import torch
 
 from perception.baselines.common import refine_icp
-from perception.estimator import register
 from perception.matchu.batch import collate
 from perception.matchu.checkpoint import load_weights
 from perception.matchu.inputs import model_cloud, prepare_inputs
 from perception.matchu.pose import PoseConfig, correspondences, hypotheses, verify
 from perception.pointcloud import Cloud
-from perception.types import Observation, PoseEstimate, Target
+from perception.types import PoseEstimate, Target
+from sim.observation import Observation
 
 PRESETS = {
     "matchu": PoseConfig(hypotheses=20, icp=True),
@@ -84,6 +84,7 @@ class MatchUEstimator:
                 self.pose_config.kappa,
                 self.input_config.k_fine,
                 self.pose_config.min_confidence,
+                self.pose_config.matching_temperature,
             )
         if len(model_idx) < 3:
             return None
@@ -107,7 +108,3 @@ class MatchUEstimator:
         return PoseEstimate(
             T_cam_obj=best, score=float(score), runtime=time.perf_counter() - start, hypotheses=scored
         )
-
-
-for _preset in PRESETS:
-    register(_preset, lambda _p=_preset, **options: MatchUEstimator(preset=_p, **options))

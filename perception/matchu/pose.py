@@ -17,6 +17,8 @@ from perception.matchu.sinkhorn import log_sinkhorn_dustbin
 @dataclass(frozen=True)
 class PoseConfig:
     kappa: int = 128  # coarse matches kept
+    # Temperature of the dual softmax over coarse descriptor similarities (cosines in [-1, 1]).
+    matching_temperature: float = 0.1
     hypotheses: int = 20
     ransac_iterations: int = 200
     inlier_threshold: float = 0.05  # fraction of the diameter
@@ -30,11 +32,17 @@ MIN_CORRESPONDENCES = 12
 
 
 def correspondences(
-    outputs: dict, batch: dict, net_dustbin: torch.Tensor, kappa: int, k_fine: int, min_confidence: float
+    outputs: dict,
+    batch: dict,
+    net_dustbin: torch.Tensor,
+    kappa: int,
+    k_fine: int,
+    min_confidence: float,
+    temperature: float = PoseConfig.matching_temperature,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Fine correspondences (model index, scene index, weight) of sample 0."""
     similarity = outputs["p_coarse"][0] @ outputs["q_coarse"][0].T
-    scores = torch.softmax(similarity / 0.1, 0) * torch.softmax(similarity / 0.1, 1)
+    scores = torch.softmax(similarity / temperature, 0) * torch.softmax(similarity / temperature, 1)
     top = torch.topk(scores.flatten(), min(kappa, scores.numel())).indices
     m = scores.shape[1]
     pairs = torch.stack([torch.zeros_like(top), top // m, top % m], -1)

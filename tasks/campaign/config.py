@@ -6,11 +6,10 @@ import json
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
+from tasks.errors import CampaignError
+
 CONFIG_FILE = "config.json"
-
-
-class CampaignError(RuntimeError):
-    """A campaign that cannot start or resume (the message says why and what to do)."""
+__all__ = ["CONFIG_FILE", "CampaignConfig", "CampaignError"]
 
 
 @dataclass(frozen=True)

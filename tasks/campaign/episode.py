@@ -12,14 +12,10 @@ from typing import Any
 import numpy as np
 
 from tasks.campaign.config import CampaignConfig
+from tasks.grasping.outcome import Reason
 
 # Row fields that depend on the machine's speed, not on the seed: left out when comparing runs.
 WALL_CLOCK_FIELDS = ("estimator_runtime", "wall_time")
-EPISODE_ERROR = "episode_error"
-
-# Attempts that end before the fingers close (the bin is as it was, or nearly): the same object tried
-# again before another pick changes the bin would only repeat them.
-UNCHANGED_BIN_REASONS = ("no_estimate", "no_reachable_grasp", "ik_failed", "collision", "invalid_action")
 
 _envs: dict[tuple, Any] = {}  # per worker process: one environment (and renderer) per estimator
 
@@ -41,6 +37,7 @@ def _environment(config: CampaignConfig, estimator: str) -> Any:
             estimator_options=options,
             max_attempts=config.attempts_per_episode,
             depth_noise=config.depth_noise,
+            wall_clock_metrics=True,
         )
     return _envs[key]
 
@@ -56,7 +53,7 @@ def safe_name(text: str) -> str:
 
 def _choose(observation: dict, remaining: list[int], tries: dict[int, int]) -> int:
     """The least-tried object, highest first among equals (from the observation only)."""
-    from tasks.policy import highest_first
+    from tasks.grasping.policy import highest_first
 
     fewest = min(tries.get(i, 0) for i in remaining)
     least_tried = [i for i in remaining if tries.get(i, 0) == fewest]
@@ -89,7 +86,7 @@ def run_episode(config: CampaignConfig, estimator: str, episode: int, out: Path 
                 estimator,
                 episode,
                 len(rows) + 1,
-                reason=EPISODE_ERROR,
+                reason=str(Reason.EPISODE_ERROR),
                 is_success=False,
                 detail=f"{type(error).__name__}: {error}",
                 traceback=traceback.format_exc(limit=8),
@@ -103,7 +100,9 @@ def run_episode(config: CampaignConfig, estimator: str, episode: int, out: Path 
 def crash_rows(config: CampaignConfig, task: tuple[str, int], detail: str) -> list[dict]:
     """The row of an episode whose worker died before it could report."""
     estimator, episode = task
-    row = _row(config, estimator, episode, 1, reason=EPISODE_ERROR, is_success=False, detail=detail)
+    row = _row(
+        config, estimator, episode, 1, reason=str(Reason.EPISODE_ERROR), is_success=False, detail=detail
+    )
     return [{**row, "attempts_in_episode": 1}]
 
 
@@ -141,7 +140,7 @@ def _run(config: CampaignConfig, estimator: str, episode: int, out: Path | None,
                 out, estimator, episode, len(rows) + 1, seen, instance, T_cam_obj_true, unwrapped
             )
         rows.append(row)
-        if info["reason"] in UNCHANGED_BIN_REASONS:
+        if Reason(info["reason"]).leaves_bin_unchanged:
             declined.add(instance)
         else:
             declined.clear()

@@ -39,13 +39,16 @@ def write_report(folder: Path, summary: dict, rows_by_estimator: dict[str, list[
         "<th>p90 latency</th><th>failure reasons</th></tr>",
     ]
     for name, s in summary["estimators"].items():
-        reasons = ", ".join(f"{k}&nbsp;{v}" for k, v in s["reasons"].items() if k != "success") or "-"
+        # Escape each reason, then join with non-breaking spaces (escaping the joined text showed "&nbsp;").
+        reasons = (
+            ", ".join(f"{html.escape(k)}&nbsp;{v}" for k, v in s["reasons"].items() if k != "success") or "-"
+        )
         parts.append(
             f"<tr><td><code>{html.escape(name)}</code></td><td>{_pct(s['success_rate'])}</td>"
             f"<td>{_pct(s['success_ci95'][0])} - {_pct(s['success_ci95'][1])}</td><td>{s['attempts']}</td>"
             f"<td>{s['ar']:.3f}</td><td>{_pct(s['add_01d'])}</td><td>{_num(s['median_rotation_deg'])} deg</td>"
             f"<td>{_num(s['median_translation_mm'])} mm</td><td>{_num(s['timing']['median_latency_s'], 2)} s</td>"
-            f"<td>{_num(s['timing']['p90_latency_s'], 2)} s</td><td>{html.escape(reasons, quote=False)}</td></tr>"
+            f"<td>{_num(s['timing']['p90_latency_s'], 2)} s</td><td>{reasons}</td></tr>"
         )
     parts.append("</table>")
     for plot in PLOT_FILES:

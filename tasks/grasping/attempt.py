@@ -13,9 +13,9 @@ from perception.runner import estimate_target
 from perception.types import Target
 from sim.observation import Observation
 from sim.scene import BinScene
-from tasks.controller import PickController
-from tasks.outcome import Outcome, Reason
-from tasks.planner import GraspPlanner
+from tasks.grasping.controller import PickController
+from tasks.grasping.outcome import Outcome, Reason
+from tasks.grasping.planner import GraspPlanner
 
 
 @dataclass
@@ -37,7 +37,7 @@ class AttemptReport:
 
     @property
     def is_success(self) -> bool:
-        return self.reason == Reason.SUCCESS
+        return self.reason.is_success
 
     def as_info(self) -> dict:
         return {
@@ -102,18 +102,11 @@ class PickAttempt:
         T_world_obj_est = obs.T_world_cam @ estimate.T_cam_obj
         plan = self.planner.plan(T_world_obj_est, model, instance_id)
         if plan.grasp is None:
-            report.reason, report.detail = Reason.NO_REACHABLE_GRASP, plan.reason
+            report.reason, report.detail = Reason.NO_REACHABLE_GRASP, plan.detail
             report.wall_time = time.perf_counter() - start
             return report
         grasp = plan.grasp
-        report.grasp = {
-            "T_world_tcp": grasp.T_world_tcp.tolist(),
-            "width": grasp.width,
-            "score": grasp.score,
-            "clearance": grasp.clearance,
-            "index": grasp.index,
-            "opening": grasp.opening,
-        }
+        report.grasp = grasp.as_dict()
         outcome: Outcome = self.controller.execute(grasp, instance_id)
         report.reason, report.detail = outcome.reason, outcome.detail
         report.timings, report.lift_height = outcome.timings, outcome.lift_height

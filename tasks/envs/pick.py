@@ -9,14 +9,15 @@ import numpy as np
 from gymnasium import spaces
 
 from perception.estimator import create
-from sim.builder import READY_QPOS, VIEWER
+from sim.builder import VIEWER
 from sim.config import SceneConfig
+from sim.panda import PANDA
 from sim.scene import BinScene
-from tasks.attempt import PickAttempt
-from tasks.controller import PickController
-from tasks.ik import ArmIK
-from tasks.outcome import Reason
-from tasks.planner import GraspPlanner
+from tasks.grasping.attempt import PickAttempt
+from tasks.grasping.controller import PickController
+from tasks.grasping.ik import ArmIK
+from tasks.grasping.outcome import Reason
+from tasks.grasping.planner import GraspPlanner
 
 MAX_OBJECTS = 10
 
@@ -57,7 +58,9 @@ class BinPickEnv(SceneEnv):
     `rgb`, `depth` (metres, 0 = no reading) and `segmentation` (instance ids). Reward 1 for a successful
     pick. Terminated when the bin is empty; truncated after `max_attempts` attempts. `info` carries the
     attempt's metrics: is_success, reason, estimator and runtime, pose errors, grasp, timings (simulated
-    seconds per phase). `wall_clock_metrics=False` leaves out the wall-clock figures for exact replays;
+    seconds per phase). `wall_clock_metrics=True` adds the wall-clock figures (estimator_runtime,
+    wall_time), which differ between identical runs (campaigns ask for them; replays and Gymnasium's
+    env checker need them off, the default);
     `pickable_only=False` lets the test objects the hand cannot pick into the bins too. `estimator` is a
     registry name, an import path ('package.module:Class'), or an estimator object.
     """
@@ -71,7 +74,7 @@ class BinPickEnv(SceneEnv):
         max_attempts: int | None = None,
         depth_noise: bool = True,
         pickable_only: bool = True,
-        wall_clock_metrics: bool = True,
+        wall_clock_metrics: bool = False,
         render_mode: str | None = None,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -91,8 +94,8 @@ class BinPickEnv(SceneEnv):
         # macaroni_and_cheese box) would measure the hand, not the estimator: they stay out of the bins
         # unless asked for (objects/splits.json, test_not_pickable).
         self.pickable_only = pickable_only
-        # Wall-clock figures (estimator runtime, attempt wall time) differ between identical runs; switch
-        # them off for exact replays such as gymnasium's env checker.
+        # Wall-clock figures (estimator runtime, attempt wall time) differ between identical runs: only
+        # when asked for, so that the default environment replays exactly (gymnasium's env checker).
         self.wall_clock_metrics = wall_clock_metrics
         self.observation_space = spaces.Dict(camera_spaces())
         self.action_space = spaces.Discrete(MAX_OBJECTS)
@@ -134,7 +137,7 @@ class BinPickEnv(SceneEnv):
             config = replace(config, depth_noise=None)
         self.scene = BinScene(config, seed=scene_seed)
         self._max_attempts = int(settings["max_attempts"] or 2 * config.num_objects)
-        ik = ArmIK(READY_QPOS)
+        ik = ArmIK(PANDA.ready)
         estimator = self._estimator(settings["estimator"], settings["estimator_options"])
         self._attempt = PickAttempt(
             self.scene, estimator, GraspPlanner(self.scene, ik), PickController(self.scene, ik)

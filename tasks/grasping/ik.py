@@ -10,16 +10,17 @@ import mujoco
 import numpy as np
 
 from sim import assets
-from sim.builder import TCP_SITE
+from sim.panda import PANDA
 
-ARM_DOF = 7
+ARM_DOF = PANDA.arm_dof  # the first ARM_DOF joints of the model are the arm's
+TCP_SITE = PANDA.tcp_site
 
 
 @cache
 def robot_model() -> mujoco.MjModel:
     """The Menagerie Panda with the testbed's TCP site, as in the scene (base at the world origin)."""
     spec = mujoco.MjSpec.from_file(str(assets.panda_mjcf()))
-    spec.body("hand").add_site(name=TCP_SITE, pos=[0, 0, 0.1034])
+    spec.body("hand").add_site(name=TCP_SITE, pos=[0, 0, PANDA.tcp_offset])
     return spec.compile()
 
 

@@ -11,18 +11,16 @@ import numpy as np
 from gymnasium import spaces
 from scipy.spatial.transform import Rotation
 
-from sim.builder import READY_QPOS
 from sim.config import SceneConfig
+from sim.panda import PANDA
 from sim.scene import BinScene
-from tasks.controller import (
-    GRIPPER_CLOSED,
-    GRIPPER_OPEN,
+from tasks.envs.pick import SceneEnv, camera_spaces
+from tasks.grasping.controller import (
     ControllerConfig,
     PickController,
     SimulationUnstable,
 )
-from tasks.env import SceneEnv, camera_spaces
-from tasks.ik import ArmIK
+from tasks.grasping.ik import ArmIK
 
 MAX_STEP_TRANSLATION = 0.02  # m per step at |action| = 1
 MAX_STEP_ROTATION = 0.15  # rad per step at |action| = 1
@@ -88,14 +86,14 @@ class BinPickEEFEnv(SceneEnv):
         if not self.depth_noise:
             config = replace(config, depth_noise=None)
         self.scene = BinScene(config, seed=int(self.np_random.integers(2**31 - 1)))
-        self.ik = ArmIK(READY_QPOS)
+        self.ik = ArmIK(PANDA.ready)
         self.controller = PickController(self.scene, self.ik, ControllerConfig())
         ready = np.eye(4)
         ready[:3, :3] = np.diag([1.0, -1.0, -1.0])
         ready[:3, 3] = [*config.bin.center_xy, config.bin.floor_z + READY_HEIGHT]
-        self.controller.move(ready, 2.0, GRIPPER_OPEN)
+        self.controller.move(ready, 2.0, PANDA.gripper_open)
         self._target_pose = ready
-        self._gripper = GRIPPER_OPEN
+        self._gripper = PANDA.gripper_open
         self._rest = {
             i.instance_id: float(self.scene.object_pose(i.instance_id)[2, 3]) for i in self.scene.instances
         }
@@ -110,7 +108,7 @@ class BinPickEEFEnv(SceneEnv):
         target[:3, 3] += action[:3] * MAX_STEP_TRANSLATION
         target[:3, :3] = Rotation.from_rotvec(action[3:6] * MAX_STEP_ROTATION).as_matrix() @ target[:3, :3]
         self._target_pose = target
-        self._gripper = GRIPPER_OPEN if action[6] > 0 else GRIPPER_CLOSED
+        self._gripper = PANDA.gripper_open if action[6] > 0 else PANDA.gripper_closed
         self._steps += 1
         unstable = False
         try:

@@ -12,14 +12,63 @@ from functools import lru_cache
 import mujoco
 import numpy as np
 
-from objects.grasps import PANDA_HAND, grasp_slides, hand_boxes
+from objects.grasps import grasp_slides
 from objects.model import ObjectModel
-from sim.builder import PROXY_BODY, READY_QPOS, STATIC_GEOMS
+from sim.builder import STATIC_GEOMS
+from sim.panda import PANDA, hand_boxes
 from sim.scene import BinScene
-from tasks.ik import ArmIK
-from tasks.outcome import Grasp
+from tasks.grasping.ik import ArmIK
+from tasks.grasping.outcome import Reason
 
 FLIP_ABOUT_APPROACH = np.diag([-1.0, -1.0, 1.0, 1.0])  # the same grasp with the fingers swapped
+
+
+@dataclass
+class Grasp:
+    """A parallel-jaw grasp in the world frame, chosen from the estimated pose only."""
+
+    T_world_tcp: np.ndarray  # (4, 4): z = approach, y = closing axis
+    width: float
+    score: float
+    clearance: float
+    index: int  # which annotation of the object (in its grasp set)
+    opening: float = PANDA.full_opening  # finger gap for the approach, metres
+    pregrasp_distance: float = PANDA.pregrasp_distance  # the straight approach starts this far back
+
+    @property
+    def approach(self) -> np.ndarray:
+        return self.T_world_tcp[:3, 2]
+
+    @property
+    def T_world_pregrasp(self) -> np.ndarray:
+        """Where the straight approach starts: `pregrasp_distance` back along the approach."""
+        pose = self.T_world_tcp.copy()
+        pose[:3, 3] -= self.approach * self.pregrasp_distance
+        return pose
+
+    def as_dict(self) -> dict:
+        return {
+            "T_world_tcp": self.T_world_tcp.tolist(),
+            "width": self.width,
+            "score": self.score,
+            "clearance": self.clearance,
+            "index": self.index,
+            "opening": self.opening,
+        }
+
+
+@dataclass
+class GraspCandidates:
+    """Grasp variants of one object in the world frame, one row each."""
+
+    poses: np.ndarray  # (N, 4, 4) T_world_tcp
+    quality: np.ndarray  # (N,) annotation score less the depth penalty
+    widths: np.ndarray  # (N,) contact distance, metres
+    index: np.ndarray  # (N,) annotation index in the object's grasp set
+    turned: np.ndarray  # (N,) bool: turned about the closing axis to come straight down
+
+    def __len__(self) -> int:
+        return len(self.poses)
 
 
 @dataclass(frozen=True)
@@ -29,7 +78,11 @@ class PlannerConfig:
     clearance_cap: float = 0.03  # clearance beyond this earns no extra score
     clearance_weight: float = 0.5
     verticality_weight: float = 0.3
-    pregrasp_distance: float = 0.10
+    # Preference for the hand's x-axis pointing away from the robot base (wrist comfort), per unit cosine.
+    comfort_weight: float = 0.1
+    # Other objects whose centre is farther than their radius plus this from the grasp are not checked.
+    neighbour_reach: float = 0.3
+    pregrasp_distance: float = PANDA.pregrasp_distance
     # The fingers open to the grasp width plus this on each side (capped at the hand's full opening):
     # room for pose error without sweeping fully open fingers into walls and neighbours.
     finger_margin: float = 0.012
@@ -45,11 +98,22 @@ class PlannerConfig:
 
 @dataclass
 class PlanResult:
+    """The chosen grasp, or the reason there is none (always `NO_REACHABLE_GRASP`) with a detail."""
+
     grasp: Grasp | None
-    reason: str  # "ok" or why there is no grasp
+    reason: Reason | None = None  # None when a grasp was found
+    detail: str = ""
     candidates: int = 0
     in_cone: int = 0
     collision_free: int = 0
+
+    @property
+    def ok(self) -> bool:
+        return self.grasp is not None
+
+    def fail(self, detail: str) -> PlanResult:
+        self.grasp, self.reason, self.detail = None, Reason.NO_REACHABLE_GRASP, detail
+        return self
 
 
 class GraspPlanner:
@@ -60,11 +124,17 @@ class GraspPlanner:
         self.ik = ik
         self.config = config or PlannerConfig()
         model = scene.model
-        self._proxy_body = model.body(PROXY_BODY).id
-        self._mocap = int(model.body_mocapid[self._proxy_body])
-        self._proxy_geoms = np.nonzero(model.geom_bodyid == self._proxy_body)[0]
-        self._finger_geoms = self._proxy_geoms[:2]  # the -y finger, the +y finger, then the palm
-        self._palm_geom = int(self._proxy_geoms[2])
+        self._mocap = int(model.body_mocapid[model.body(PANDA.proxy_body).id])
+        self._proxy_geoms = [model.geom(name).id for name in PANDA.proxy_geoms]
+        self._finger_geoms = self._proxy_geoms[:2]  # the -y finger, the +y finger (hand_boxes order)
+        self._palm_geom = self._proxy_geoms[2]
+        # The palm box sweeps this planner's own approach (its pre-grasp distance).
+        lo, hi = hand_boxes(PANDA.hand, sweep=self.config.pregrasp_distance)[2]
+        half = (hi - lo) / 2
+        model.geom_size[self._palm_geom] = half
+        model.geom_pos[self._palm_geom] = (hi + lo) / 2
+        model.geom_rbound[self._palm_geom] = float(np.linalg.norm(half))  # the broad phase's sphere
+        model.geom_aabb[self._palm_geom] = np.concatenate([np.zeros(3), half])
         self._static_geoms = [model.geom(n).id for n in STATIC_GEOMS]
         # What objects rest on: the hand must clear it, but distance from it earns no score (a flat
         # object's best grasp has its fingertips just above the floor).
@@ -86,14 +156,16 @@ class GraspPlanner:
             if instance.instance_id == target_instance or not self.scene.in_play(instance.instance_id):
                 continue
             body = self.scene.body_id(instance.instance_id)
-            reach = self.scene.object_models[instance.instance_id - 1].diameter / 2 + 0.3
+            reach = (
+                self.scene.object_models[instance.instance_id - 1].diameter / 2 + self.config.neighbour_reach
+            )
             if np.linalg.norm(self.scene.data.xpos[body] - near) <= reach:
                 geoms += self._collision_geoms(instance.instance_id)
         return geoms
 
     def opening(self, width: float) -> float:
         """The finger gap to approach a grasp of this width with."""
-        return float(min(PANDA_HAND.max_width, width + 2 * self.config.finger_margin))
+        return float(min(PANDA.hand.max_width, width + 2 * self.config.finger_margin))
 
     def clearance(
         self,
@@ -135,11 +207,11 @@ class GraspPlanner:
         self.scene.data.mocap_pos[self._mocap] = [0.0, 0.0, -10.0]
         mujoco.mj_kinematics(self.scene.model, self.scene.data)
 
-    def candidates(self, T_world_obj: np.ndarray, model: ObjectModel) -> dict[str, np.ndarray]:
+    def candidates(self, T_world_obj: np.ndarray, model: ObjectModel) -> GraspCandidates:
         """Every grasp variant to consider, in the world frame: each annotation with both finger
         assignments, also turned about its closing axis to approach as straight down as it can (same
         contacts: on a flat object only near-vertical grasps keep the fingertips off the floor), each at
-        the depth offsets it allows. Returns poses, quality, widths, annotation index and `turned`."""
+        the depth offsets it allows."""
         grasps = model.grasps
         base = np.einsum("ij,njk->nik", T_world_obj, grasps.poses)
         base = np.concatenate([base, base @ FLIP_ABOUT_APPROACH])
@@ -165,30 +237,34 @@ class GraspPlanner:
             flags.append(turned[keep])
             depths.append(np.full(int(keep.sum()), offset))
         index, depth = np.concatenate(indices), np.concatenate(depths)
-        return {
-            "poses": np.concatenate(variants),
-            "quality": grasps.scores[index] - self.config.depth_penalty * depth,
-            "widths": grasps.widths[index],
-            "index": index,
-            "turned": np.concatenate(flags),
-        }
+        return GraspCandidates(
+            poses=np.concatenate(variants),
+            quality=grasps.scores[index] - self.config.depth_penalty * depth,
+            widths=grasps.widths[index],
+            index=index,
+            turned=np.concatenate(flags),
+        )
 
     def plan(self, T_world_obj: np.ndarray, model: ObjectModel, instance_id: int) -> PlanResult:
         """The best grasp on `instance_id` given its estimated pose, or why there is none. IK is checked
         from the ready pose, where every pick starts."""
         if len(model.grasps) == 0:
-            return PlanResult(None, f"object '{model.name}' has no grasp the hand can make")
+            return PlanResult(None).fail(f"object '{model.name}' has no grasp the hand can make")
         found = self.candidates(T_world_obj, model)
-        poses, quality, widths, index = found["poses"], found["quality"], found["widths"], found["index"]
-        turned = found["turned"]
+        poses, quality, widths, index, turned = (
+            found.poses,
+            found.quality,
+            found.widths,
+            found.index,
+            found.turned,
+        )
         down = -poses[:, 2, 2]  # approach z-axis . (0, 0, -1)
         in_cone = down >= np.cos(np.radians(self.config.approach_cone_deg))
         # Prefer the finger orientation whose hand x-axis points away from the robot base (wrist comfort).
         comfort = poses[:, :3, 0] @ np.array([0.0, -1.0, 0.0])
-        result = PlanResult(None, "", candidates=len(poses), in_cone=int(in_cone.sum()))
+        result = PlanResult(None, candidates=len(poses), in_cone=int(in_cone.sum()))
         if not in_cone.any():
-            result.reason = "no grasp approaches from above within the cone"
-            return result
+            return result.fail("no grasp approaches from above within the cone")
         obstacles = self._obstacles(instance_id, T_world_obj[:3, 3])
         # A turned grasp's palm was never checked against the object itself (the annotation's was): it
         # is, against the object where the estimate puts it.
@@ -210,15 +286,14 @@ class GraspPlanner:
                         quality[k]
                         + self.config.clearance_weight * gap / self.config.clearance_cap
                         + self.config.verticality_weight * down[k]
-                        + 0.1 * comfort[k]
+                        + self.config.comfort_weight * comfort[k]
                     )
                     ranked.append((score, k, gap))
             finally:
                 self._park_proxy()
         result.collision_free = len(ranked)
         if not ranked:
-            result.reason = "every grasp in the cone collides with the bin or other objects"
-            return result
+            return result.fail("every grasp in the cone collides with the bin or other objects")
         ranked.sort(key=lambda item: -item[0])
         failed: list[np.ndarray] = []
         checks = 0
@@ -228,25 +303,21 @@ class GraspPlanner:
             if any(_near(poses[k], pose) for pose in failed):
                 continue  # a depth or turn variant of a pose the arm could not reach
             checks += 1
-            pregrasp = poses[k].copy()
-            pregrasp[:3, 3] -= poses[k][:3, 2] * self.config.pregrasp_distance
-            q_pre, ok_pre = self.ik.solve(pregrasp, READY_QPOS)
-            ok_grasp = ok_pre and self.ik.solve(poses[k], q_pre)[1]
-            if not ok_grasp:
-                failed.append(poses[k])
-            else:
-                result.grasp = Grasp(
-                    poses[k],
-                    float(widths[k]),
-                    float(score),
-                    float(gap),
-                    int(index[k]),
-                    opening=self.opening(widths[k]),
-                )
-                result.reason = "ok"
+            grasp = Grasp(
+                poses[k],
+                float(widths[k]),
+                float(score),
+                float(gap),
+                int(index[k]),
+                opening=self.opening(widths[k]),
+                pregrasp_distance=self.config.pregrasp_distance,
+            )
+            q_pre, ok_pre = self.ik.solve(grasp.T_world_pregrasp, PANDA.ready)
+            if ok_pre and self.ik.solve(poses[k], q_pre)[1]:
+                result.grasp = grasp
                 return result
-        result.reason = f"none of the {checks} best distinct collision-free grasps is reachable"
-        return result
+            failed.append(poses[k])
+        return result.fail(f"none of the {checks} best distinct collision-free grasps is reachable")
 
 
 def _turned_towards_down(poses: np.ndarray) -> np.ndarray:
@@ -272,4 +343,4 @@ def _near(a: np.ndarray, b: np.ndarray, distance: float = 0.015, angle_deg: floa
 @lru_cache(maxsize=256)
 def _finger_centres(opening: float | None) -> tuple[np.ndarray, np.ndarray]:
     """Centres of the two finger boxes of `hand_boxes` (the -y one first) at this finger gap."""
-    return tuple((lo + hi) / 2 for lo, hi in hand_boxes(PANDA_HAND, opening=opening)[:2])
+    return tuple((lo + hi) / 2 for lo, hi in hand_boxes(PANDA.hand, opening=opening)[:2])

@@ -1,0 +1,15 @@
+"""Errors raised by the estimators, their registry and their checkpoints."""
+
+from objects.errors import BinpickError
+
+
+class EstimatorError(BinpickError, ValueError):
+    """An estimator name or import path that does not give a usable estimator."""
+
+
+class CheckpointError(BinpickError, FileNotFoundError):
+    """No usable MatchU checkpoint."""
+
+
+class NoDepthError(BinpickError, ValueError):
+    """The target has no usable depth inside its mask."""

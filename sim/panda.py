@@ -1,0 +1,112 @@
+"""The Franka Panda as this testbed uses it: the one home of the robot's facts.
+
+Every module that needs the robot (scene builder, IK, controller, planner, grasp annotation, outcome
+checks) reads them from `PANDA` here: the TCP, joint and body names, the observe and ready poses, the
+gripper's command scale, the hand geometry that grasps and the planner's collision proxy are built from,
+and the pre-grasp distance. The MJCF itself is MuJoCo Menagerie's (`sim.assets.panda_mjcf()`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class HandGeometry:
+    """Box proxy of the Franka hand in the TCP frame (metres)."""
+
+    max_width: float = 0.08  # full opening of the fingers
+    min_width: float = 0.004
+    finger_width: float = 0.022  # along x
+    finger_thickness: float = 0.012  # along y, outside the opening
+    finger_length: float = 0.046  # along z, from the fingertip back to the palm (37 mm behind the TCP)
+    tip_beyond_tcp: float = 0.009  # fingertips reach this far past the TCP along z (Menagerie pads: 8 mm)
+    palm_size: tuple[float, float, float] = (0.065, 0.21, 0.07)  # x, y, z extents behind the fingers
+    friction: float = 0.4  # Coulomb coefficient used for the friction cone
+
+
+def hand_boxes(
+    hand: HandGeometry, sweep: float = 0.0, opening: float | None = None
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Axis-aligned boxes (lo, hi) of the hand in the TCP frame: the two fingers (the -y one first) with
+    the given finger gap (default: fully open) and the palm. `sweep` extends the palm back along -z to
+    cover the straight approach from a pre-grasp that far back (the fingers' sweep lies inside it)."""
+    half_open = (hand.max_width if opening is None else min(opening, hand.max_width)) / 2
+    z_tip = hand.tip_beyond_tcp
+    z_root = z_tip - hand.finger_length
+    fx = hand.finger_width / 2
+    boxes = []
+    for sign in (-1.0, 1.0):
+        y_in, y_out = sign * half_open, sign * (half_open + hand.finger_thickness)
+        boxes.append((np.array([-fx, min(y_in, y_out), z_root]), np.array([fx, max(y_in, y_out), z_tip])))
+    px, py, pz = hand.palm_size
+    boxes.append((np.array([-px / 2, -py / 2, z_root - pz - sweep]), np.array([px / 2, py / 2, z_root])))
+    return boxes
+
+
+@dataclass(frozen=True)
+class PandaSpec:
+    """Names, poses and dimensions of the Panda with its parallel-jaw hand."""
+
+    tcp_site: str = "tcp"
+    tcp_offset: float = 0.1034  # m from the `hand` body along its z to between the finger pads
+    arm_dof: int = 7
+    arm_bodies: tuple[str, ...] = (
+        "link1",
+        "link2",
+        "link3",
+        "link4",
+        "link5",
+        "link6",
+        "link7",
+        "hand",
+        "left_finger",
+        "right_finger",
+    )
+    # Bodies whose contact with the bin or the table is a collision of the hand.
+    hand_bodies: tuple[str, ...] = ("hand", "left_finger", "right_finger", "link7", "link6")
+    finger_bodies: tuple[str, ...] = ("left_finger", "right_finger")
+    finger_joints: tuple[str, ...] = ("finger_joint1", "finger_joint2")
+    # "observe" pose: the Menagerie home keyframe turned -90 deg about joint 1, fingers open; it keeps
+    # the whole arm out of the overhead camera's view of the bin (arm joints, then the two fingers).
+    home_qpos: tuple[float, ...] = (-1.5708, 0.0, 0.0, -1.57079, 0.0, 1.57079, -0.7853, 0.04, 0.04)
+    # "ready" pose: the Menagerie home keyframe, hand pointing down above the bin. Picks start from it
+    # (joint space from the observe pose), the IK seeds from it and its posture task pulls toward it.
+    ready_qpos: tuple[float, ...] = (0.0, 0.0, 0.0, -1.57079, 0.0, 1.57079, -0.7853)
+    # The hand's actuator: 255 = fully open (hand.max_width between the fingers), 0 = closed, linear.
+    gripper_open: float = 255.0
+    gripper_closed: float = 0.0
+    hand: HandGeometry = field(default_factory=HandGeometry)
+    # How far back along the approach the pre-grasp pose sits: the planner's IK check, the proxy's palm
+    # sweep and the controller's motion all use this unless a PlannerConfig says otherwise.
+    pregrasp_distance: float = 0.10
+    # The planner's collision proxy: a mocap body with one box geom per `hand_boxes` entry, by name.
+    proxy_body: str = "gripper_proxy"
+    proxy_geoms: tuple[str, str, str] = ("proxy_finger_neg", "proxy_finger_pos", "proxy_palm")
+
+    @property
+    def home(self) -> np.ndarray:
+        return np.array(self.home_qpos)
+
+    @property
+    def ready(self) -> np.ndarray:
+        return np.array(self.ready_qpos)
+
+    @property
+    def home_ctrl(self) -> np.ndarray:
+        """Actuator controls that hold the observe pose with the hand open."""
+        return np.array([*self.home_qpos[: self.arm_dof], self.gripper_open])
+
+    @property
+    def full_opening(self) -> float:
+        return self.hand.max_width
+
+    def gripper_command(self, opening: float) -> float:
+        """The hand actuator's control for a finger gap (metres)."""
+        return float(np.clip(opening / self.full_opening, 0.0, 1.0) * self.gripper_open)
+
+
+PANDA = PandaSpec()
+PANDA_HAND = PANDA.hand

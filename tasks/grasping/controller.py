@@ -1,0 +1,271 @@
+"""Executing a pick with the Panda: mink IK streamed to the arm's position actuators at 50 Hz, the
+gripper's actuator, and a phase sequence (approach, close, lift, judge) with time limits and named
+failure reasons."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from sim.builder import STATIC_GEOMS
+from sim.panda import PANDA
+from sim.scene import BinScene
+from tasks.errors import SimulationUnstable
+from tasks.grasping.gripper import Gripper, ParallelJaw
+from tasks.grasping.ik import ARM_DOF, ArmIK
+from tasks.grasping.outcome import Outcome, Reason
+from tasks.grasping.planner import Grasp
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    control_dt: float = 0.02
+    ready_time: float = 1.0  # observe pose -> ready pose, in joint space
+    transit_time: float = 1.5  # ready pose -> above the pre-grasp
+    pregrasp_time: float = 0.8
+    approach_time: float = 1.0
+    close_time_limit: float = 1.5
+    # Closing ends once the finger gap has changed by less than close_still_gap for close_still_ticks
+    # control ticks in a row (the fingers rest on the object or on each other).
+    close_still_ticks: int = 5
+    close_still_gap: float = 1e-4
+    lift_height: float = 0.15
+    lift_time: float = 1.5
+    hold_time: float = 1.0
+    return_time: float = 1.5
+    joint_settle_time: float = 0.3  # after a joint-space move, for the arm to come to rest
+    settle_time_limit: float = 0.6  # extra time for the arm to catch up at the end of a move
+    position_tolerance: float = 0.01
+    rotation_tolerance: float = np.radians(6)
+    success_lift: float = 0.10
+    # A target raised more than this (but less than success_lift), or still held, slipped; else missed.
+    slip_lift: float = 0.01
+    min_finger_gap: float = 0.003  # closing below this means the fingers met nothing
+    safe_height: float = 0.12  # above the pre-grasp for the transit
+
+
+class PickController:
+    """Runs the pick sequence on a BinScene and reports an Outcome."""
+
+    def __init__(
+        self,
+        scene: BinScene,
+        ik: ArmIK,
+        config: ControllerConfig | None = None,
+        gripper: Gripper | None = None,
+    ) -> None:
+        self.scene = scene
+        self.ik = ik
+        self.config = config or ControllerConfig()
+        self.gripper = gripper or ParallelJaw(scene)
+        model = scene.model
+        self._steps_per_tick = max(1, round(self.config.control_dt / model.opt.timestep))
+        self._hand_bodies = {model.body(n).id for n in PANDA.hand_bodies}
+        self._static_geoms = {model.geom(n).id for n in STATIC_GEOMS}
+        self._tcp = model.site(PANDA.tcp_site).id
+
+    # ---- low level --------------------------------------------------------------------------------
+    def tcp_pose(self) -> np.ndarray:
+        pose = np.eye(4)
+        pose[:3, :3] = self.scene.data.site_xmat[self._tcp].reshape(3, 3)
+        pose[:3, 3] = self.scene.data.site_xpos[self._tcp]
+        return pose
+
+    def tick(self, q_arm: np.ndarray | None, gripper: float) -> None:
+        data = self.scene.data
+        if q_arm is not None:
+            data.ctrl[:ARM_DOF] = q_arm
+        data.ctrl[ARM_DOF] = gripper
+        mujoco.mj_step(self.scene.model, data, nstep=self._steps_per_tick)
+        if not np.all(np.isfinite(data.qpos)) or data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
+            raise SimulationUnstable()
+
+    def _hand_touches_scenery(self) -> bool:
+        data, model = self.scene.data, self.scene.model
+        for contact in data.contact[: data.ncon]:
+            g1, g2 = contact.geom1, contact.geom2
+            b1, b2 = model.geom_bodyid[g1], model.geom_bodyid[g2]
+            if (b1 in self._hand_bodies and g2 in self._static_geoms) or (
+                b2 in self._hand_bodies and g1 in self._static_geoms
+            ):
+                return True
+        return False
+
+    def finger_contacts(self) -> dict[int, set[int]]:
+        """Instance ids touched by each finger body."""
+        return self.gripper.contacts()
+
+    def gripper_command(self, opening: float) -> float:
+        """The gripper actuator's control for a finger gap (metres)."""
+        return self.gripper.command(opening)
+
+    def finger_gap(self) -> float:
+        return self.gripper.gap()
+
+    def move(
+        self, goal: np.ndarray, duration: float, gripper: float, check_collision: bool = False
+    ) -> tuple[Reason | None, str]:
+        """Interpolate the TCP from where the IK is to `goal`, then let the arm settle on it: (None, "")
+        when it got there, else (COLLISION or IK_FAILED, what happened)."""
+        start = self.ik.tcp_pose()
+        rotations = Rotation.from_matrix(np.stack([start[:3, :3], goal[:3, :3]]))
+        slerp = Slerp([0.0, 1.0], rotations)
+        ticks = max(1, round(duration / self.config.control_dt))
+        for tick in range(1, ticks + 1):
+            s = tick / ticks
+            s = s * s * (3 - 2 * s)  # smooth start and stop
+            waypoint = np.eye(4)
+            waypoint[:3, :3] = slerp([s]).as_matrix()[0]
+            waypoint[:3, 3] = (1 - s) * start[:3, 3] + s * goal[:3, 3]
+            self.tick(self.ik.step(waypoint), gripper)
+            if check_collision and self._hand_touches_scenery():
+                return Reason.COLLISION, "the hand touched the bin or the table"
+        for _ in range(int(self.config.settle_time_limit / self.config.control_dt)):
+            q = self.ik.step(goal)
+            self.tick(q, gripper)
+            error = self._error(goal)
+            if error[0] < self.config.position_tolerance and error[1] < self.config.rotation_tolerance:
+                return None, ""
+        error = self._error(goal)
+        if error[0] < self.config.position_tolerance * 2 and error[1] < self.config.rotation_tolerance * 2:
+            return None, ""
+        return (
+            Reason.IK_FAILED,
+            f"TCP {error[0] * 1000:.0f} mm / {np.degrees(error[1]):.0f} deg from the target",
+        )
+
+    def _error(self, goal: np.ndarray) -> tuple[float, float]:
+        current = self.tcp_pose()
+        cos = (np.trace(current[:3, :3].T @ goal[:3, :3]) - 1) / 2
+        return float(np.linalg.norm(current[:3, 3] - goal[:3, 3])), float(np.arccos(np.clip(cos, -1, 1)))
+
+    def _wait(self, duration: float, gripper: float, hold: np.ndarray | None = None) -> None:
+        for _ in range(round(duration / self.config.control_dt)):
+            self.tick(self.ik.step(hold) if hold is not None else None, gripper)
+
+    # ---- the pick ---------------------------------------------------------------------------------
+    def _joint_move(self, q_goal: np.ndarray, duration: float, gripper: float) -> None:
+        """Straight line in joint space to `q_goal`, then a short settle; the IK follows."""
+        ticks = max(1, round(duration / self.config.control_dt))
+        start = self.scene.data.qpos[:ARM_DOF].copy()
+        for tick in range(1, ticks + 1):
+            s = tick / ticks
+            s = s * s * (3 - 2 * s)
+            self.tick((1 - s) * start + s * q_goal, gripper)
+        self._wait(self.config.joint_settle_time, gripper)
+        self.ik.reset(q_goal)
+
+    def go_home(self) -> None:
+        """Open the hand and return to the observe pose (out of the camera's view)."""
+        self.ik.reset(self.scene.data.qpos[:ARM_DOF])
+        self._joint_move(PANDA.home[:ARM_DOF], self.config.return_time, self.gripper.open_command)
+
+    def execute(self, grasp: Grasp, instance_id: int) -> Outcome:
+        """Approach (open to the grasp's opening, ready pose, above the pre-grasp, pre-grasp, grasp),
+        close, lift and hold, then judge: an Outcome."""
+        wall = time.perf_counter()
+        timings: dict[str, float] = {}
+        rest_heights = self._rest_heights()
+        try:
+            failure = self._approach(grasp, timings)
+            if failure is None:
+                failure = self._close(grasp, timings)
+            if failure is None:
+                self._lift(grasp, timings)
+        except SimulationUnstable:
+            failure = Outcome(Reason.SIM_UNSTABLE, detail="the simulation diverged")
+        outcome = failure or self._judge(instance_id, rest_heights)
+        outcome.timings, outcome.wall_time = timings, time.perf_counter() - wall
+        return outcome
+
+    def _rest_heights(self) -> dict[int, float]:
+        """Height of every object in the bin before the pick (to tell what was lifted)."""
+        data = self.scene.data
+        return {
+            i.instance_id: float(data.xpos[self.scene.body_id(i.instance_id)][2])
+            for i in self.scene.instances
+            if self.scene.in_play(i.instance_id)
+        }
+
+    def _phase(self, timings: dict[str, float], name: str, started: float) -> None:
+        timings[name] = round(self.scene.data.time - started, 3)
+
+    def _approach(self, grasp: Grasp, timings: dict[str, float]) -> Outcome | None:
+        """Ready pose, above the pre-grasp, the pre-grasp, then straight in along the approach."""
+        data, config = self.scene.data, self.config
+        self.ik.reset(data.qpos[:ARM_DOF])
+        pregrasp = grasp.T_world_pregrasp
+        above = pregrasp.copy()
+        above[2, 3] += config.safe_height
+        opened = self.gripper.command(grasp.opening)
+        t0 = data.time
+        self._joint_move(PANDA.ready, config.ready_time, opened)
+        self._phase(timings, "open", t0)
+        t0 = data.time
+        failed, why = self.move(above, config.transit_time, opened)
+        if failed is None:
+            failed, why = self.move(pregrasp, config.pregrasp_time, opened, check_collision=True)
+        self._phase(timings, "pregrasp", t0)
+        if failed is not None:
+            return Outcome(failed, detail=why)
+        t0 = data.time
+        failed, why = self.move(grasp.T_world_tcp, config.approach_time, opened, check_collision=True)
+        self._phase(timings, "approach", t0)
+        return None if failed is None else Outcome(failed, detail=why)
+
+    def _close(self, grasp: Grasp, timings: dict[str, float]) -> Outcome | None:
+        """Close until the fingers stop moving; MISSED when they met nothing."""
+        config = self.config
+        t0 = self.scene.data.time
+        still = 0
+        for _ in range(int(config.close_time_limit / config.control_dt)):
+            gap_before = self.gripper.gap()
+            self.tick(self.ik.step(grasp.T_world_tcp), self.gripper.closed_command)
+            still = still + 1 if abs(self.gripper.gap() - gap_before) < config.close_still_gap else 0
+            if still >= config.close_still_ticks:
+                break
+        self._phase(timings, "close", t0)
+        if self.gripper.gap() < config.min_finger_gap:
+            return Outcome(Reason.MISSED, detail=f"the fingers closed to {self.gripper.gap() * 1000:.1f} mm")
+        return None
+
+    def _lift(self, grasp: Grasp, timings: dict[str, float]) -> None:
+        """Straight up by lift_height, then hold there."""
+        config, data = self.config, self.scene.data
+        t0 = data.time
+        lifted = grasp.T_world_tcp.copy()
+        lifted[2, 3] += config.lift_height
+        self.move(lifted, config.lift_time, self.gripper.closed_command)
+        self._phase(timings, "lift", t0)
+        t0 = data.time
+        self._wait(config.hold_time, self.gripper.closed_command, hold=lifted)
+        self._phase(timings, "hold", t0)
+
+    def _judge(self, instance_id: int, rest_heights: dict[int, float]) -> Outcome:
+        """SUCCESS when the target is up by success_lift and held; else what was lifted, or how it failed."""
+        data, config = self.scene.data, self.config
+        lift = float(data.xpos[self.scene.body_id(instance_id)][2]) - rest_heights[instance_id]
+        held = self.gripper.holds(instance_id)
+        if lift >= config.success_lift and held:
+            return Outcome(Reason.SUCCESS, lift_height=lift, target_contact=True, lifted_instance=instance_id)
+        for other, z in rest_heights.items():
+            if (
+                other != instance_id
+                and float(data.xpos[self.scene.body_id(other)][2]) - z >= config.success_lift
+            ):
+                return Outcome(
+                    Reason.WRONG_OBJECT,
+                    detail=f"instance {other} was lifted instead",
+                    lift_height=lift,
+                    lifted_instance=other,
+                )
+        return Outcome(
+            Reason.SLIPPED if lift > config.slip_lift or held else Reason.MISSED,
+            detail=f"target lifted {lift * 1000:.0f} mm",
+            lift_height=lift,
+            target_contact=held,
+        )

@@ -1,0 +1,55 @@
+"""What a pick attempt ends with: one vocabulary of reasons for the planner, the controller, the
+environments and the campaigns."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+
+class Reason(StrEnum):
+    """Why an attempt ended. Rows, summaries and `info["reason"]` carry these values."""
+
+    SUCCESS = "success"
+    NO_ESTIMATE = "no_estimate"  # the estimator gave no usable pose
+    NO_REACHABLE_GRASP = "no_reachable_grasp"  # no collision-free grasp the arm can reach
+    IK_FAILED = "ik_failed"  # the arm could not follow the planned motion
+    COLLISION = "collision"  # the hand touched the bin or the table on the way in
+    MISSED = "missed"  # the fingers closed on nothing
+    SLIPPED = "slipped"  # the target was held but not lifted (or dropped)
+    WRONG_OBJECT = "wrong_object"  # another object was lifted
+    SIM_UNSTABLE = "sim_unstable"  # the physics diverged
+    INVALID_ACTION = "invalid_action"  # the agent chose no object that is in the bin
+    EPISODE_ERROR = "episode_error"  # the episode itself failed (setup, a crash): recorded, not raised
+
+    @property
+    def leaves_bin_unchanged(self) -> bool:
+        """The attempt ended before the fingers closed: trying the same object again before another
+        pick changes the bin would only repeat it."""
+        return self in _UNCHANGED_BIN
+
+    @property
+    def is_success(self) -> bool:
+        return self is Reason.SUCCESS
+
+
+_UNCHANGED_BIN = frozenset(
+    {Reason.NO_ESTIMATE, Reason.NO_REACHABLE_GRASP, Reason.IK_FAILED, Reason.COLLISION, Reason.INVALID_ACTION}
+)
+
+
+@dataclass
+class Outcome:
+    """The result of executing one pick attempt."""
+
+    reason: Reason
+    lift_height: float = 0.0  # of the target above its resting height, metres
+    target_contact: bool = False  # both fingers touched the target at the end
+    lifted_instance: int | None = None
+    timings: dict[str, float] = field(default_factory=dict)  # simulated seconds per phase
+    wall_time: float = 0.0
+    detail: str = ""
+
+    @property
+    def success(self) -> bool:
+        return self.reason.is_success

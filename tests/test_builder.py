@@ -1,0 +1,53 @@
+"""The MjSpec-built world has what the Panda spec and the planner name."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from sim.builder import STATIC_GEOMS
+from sim.panda import PANDA, hand_boxes
+from tasks.grasping.ik import ArmIK
+
+
+@pytest.fixture(scope="module")
+def scene():
+    from sim import BinScene, SceneConfig
+
+    built = BinScene(SceneConfig(num_objects=2, split="test", depth_noise=None), seed=1)
+    yield built
+    built.close()
+
+
+def test_the_model_has_the_joints_bodies_sites_and_geoms_the_spec_names(scene):
+    model = scene.model
+    for body in (*PANDA.arm_bodies, *PANDA.hand_bodies, *PANDA.finger_bodies, PANDA.proxy_body):
+        assert model.body(body).id >= 0
+    for joint in PANDA.finger_joints:
+        assert model.joint(joint).type == mujoco.mjtJoint.mjJNT_SLIDE
+    assert [model.joint(j).name for j in range(PANDA.arm_dof)] == [f"joint{k}" for k in range(1, 8)]
+    for geom in (*STATIC_GEOMS, *PANDA.proxy_geoms):
+        assert model.geom(geom).id >= 0
+    site = model.site(PANDA.tcp_site)
+    np.testing.assert_allclose(site.pos, [0, 0, PANDA.tcp_offset])
+
+
+def test_the_proxy_geoms_are_the_hand_boxes_in_order(scene):
+    model = scene.model
+    boxes = hand_boxes(PANDA.hand, sweep=PANDA.pregrasp_distance)
+    for name, (lo, hi) in zip(PANDA.proxy_geoms, boxes, strict=True):
+        geom = model.geom(name)
+        assert geom.contype == 0 and geom.conaffinity == 0  # queries only, never a contact
+        np.testing.assert_allclose(model.geom_size[geom.id], (hi - lo) / 2, atol=1e-12)
+
+
+def test_the_robot_starts_in_the_observe_pose_and_matches_the_ik_model(scene):
+    np.testing.assert_allclose(scene.data.qpos[: len(PANDA.home_qpos)], PANDA.home, atol=0.02)
+    # forward kinematics of the scene's arm and of the IK's robot-only model agree at the ready pose
+    data = mujoco.MjData(scene.model)
+    data.qpos[: PANDA.arm_dof] = PANDA.ready
+    mujoco.mj_kinematics(scene.model, data)
+    ik = ArmIK(PANDA.ready)
+    site = scene.model.site(PANDA.tcp_site).id
+    np.testing.assert_allclose(data.site_xpos[site], ik.tcp_pose()[:3, 3], atol=1e-9)

@@ -1,0 +1,61 @@
+"""The pick controller executes what the planner planned, phase by phase."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sim.panda import PANDA
+from tasks.grasping.controller import PickController
+from tasks.grasping.ik import ArmIK
+from tasks.grasping.outcome import Reason
+from tasks.grasping.planner import GraspPlanner, PlannerConfig
+
+
+class RecordingController(PickController):
+    """Records every Cartesian goal and where the TCP was when the move ended."""
+
+    def move(self, goal, duration, gripper, check_collision=False):
+        result = super().move(goal, duration, gripper, check_collision)
+        self.moves.append((goal.copy(), self.tcp_pose()))
+        return result
+
+
+def _plan(scene, pregrasp_distance: float):
+    ik = ArmIK(PANDA.ready)
+    planner = GraspPlanner(scene, ik, PlannerConfig(pregrasp_distance=pregrasp_distance))
+    for instance in (1, 2, 3):
+        plan = planner.plan(scene.object_pose(instance), scene.object_models[instance - 1], instance)
+        if plan.ok:
+            return ik, plan.grasp, instance
+    pytest.fail("no plannable object in the scene")
+
+
+@pytest.mark.parametrize("pregrasp_distance", [0.06, 0.14])
+def test_the_executed_pregrasp_is_the_planned_one(binpick_scene, pregrasp_distance):
+    scene = binpick_scene(seed=5, objects=3, pickable_only=True, depth_noise=None)
+    ik, grasp, instance = _plan(scene, pregrasp_distance)
+    controller = RecordingController(scene, ik)
+    controller.moves = []
+    outcome = controller.execute(grasp, instance)
+    assert outcome.reason not in (Reason.IK_FAILED, Reason.SIM_UNSTABLE), outcome.detail
+    goals = [goal for goal, _ in controller.moves]
+    # above the pre-grasp, the pre-grasp, the grasp, the lift
+    pregrasp_goal, reached = controller.moves[1]
+    np.testing.assert_allclose(pregrasp_goal, grasp.T_world_pregrasp, atol=1e-12)
+    back = grasp.T_world_tcp[:3, 3] - pregrasp_goal[:3, 3]
+    assert np.linalg.norm(back) == pytest.approx(pregrasp_distance, abs=1e-9)
+    assert np.linalg.norm(reached[:3, 3] - pregrasp_goal[:3, 3]) < 2 * controller.config.position_tolerance
+    np.testing.assert_allclose(goals[2], grasp.T_world_tcp, atol=1e-12)
+
+
+def test_a_pick_runs_its_phases_in_order_and_names_its_outcome(binpick_scene):
+    scene = binpick_scene(seed=5, objects=3, pickable_only=True, depth_noise=None)
+    ik, grasp, instance = _plan(scene, PANDA.pregrasp_distance)
+    outcome = PickController(scene, ik).execute(grasp, instance)
+    assert isinstance(outcome.reason, Reason)
+    assert list(outcome.timings)[:3] == ["open", "pregrasp", "approach"]
+    if outcome.success:
+        assert outcome.lift_height >= 0.10 and outcome.lifted_instance == instance
+        assert list(outcome.timings) == ["open", "pregrasp", "approach", "close", "lift", "hold"]
+    assert outcome.wall_time > 0
