@@ -14,7 +14,7 @@ from tqdm import tqdm
 
 from perception.estimator import PoseEstimator
 from perception.types import PoseEstimate, Target
-from sim.observation import Observation
+from sim.observation import Capture, Observation, sensor_view
 
 MIN_VISIB_FRACT = 0.1  # BOP19: targets are instances with at least 10 % visible
 
@@ -45,9 +45,11 @@ class TargetResult:
 
 
 def estimate_target(
-    estimator: PoseEstimator, obs: Observation, target: Target
+    estimator: PoseEstimator, obs: Observation | Capture, target: Target
 ) -> tuple[PoseEstimate | None, float, str | None]:
-    """Call the estimator safely: (estimate or None, seconds, reason when None)."""
+    """Call the estimator safely: (estimate or None, seconds, reason when None). The estimator gets the
+    sensor observation only (never a Capture's ground truth) and the target."""
+    obs = sensor_view(obs)
     if not target.mask.any():
         return None, 0.0, "empty mask"
     if not np.any(obs.depth[target.mask] > 0):

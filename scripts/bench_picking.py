@@ -2,6 +2,7 @@
 and the noisy oracle at several noise levels (success vs. pose error), and wall time per attempt.
 
 Run: .venv/bin/python scripts/bench_picking.py [--scenes 50] [--objects 5] [--levels 0,5,10,20]
+     [--planner sensed|privileged]
 A level L perturbs the true pose by L degrees about a random axis and L millimetres in a random direction.
 """
 
@@ -32,6 +33,9 @@ def main() -> None:
         default="highest",
         help="pick order: highest visible object first (tasks.grasping.policy.highest_first) or instance id order",
     )
+    parser.add_argument(
+        "--planner", choices=("sensed", "privileged"), default="sensed", help="what grasps are planned around"
+    )
     parser.add_argument("--out", type=Path, default=Path("runs/bench_picking.json"))
     args = parser.parse_args()
 
@@ -60,6 +64,7 @@ def main() -> None:
             estimator_options=options,
             max_attempts=args.objects,
             wall_clock_metrics=True,
+            planner=args.planner,
         )
         reasons: collections.Counter = collections.Counter()
         walls, successes, attempts = [], 0, 0

@@ -14,7 +14,7 @@ from sim.config import (
     SettleConfig,
 )
 from sim.errors import RenderError, SceneError
-from sim.observation import ObjectInstance, Observation
+from sim.observation import Capture, GroundTruth, ObjectInstance, Observation
 from sim.scene import BinScene
 
 __all__ = [
@@ -22,7 +22,9 @@ __all__ = [
     "BinScene",
     "CameraConfig",
     "CameraIntrinsics",
+    "Capture",
     "DepthNoiseConfig",
+    "GroundTruth",
     "ObjectInstance",
     "Observation",
     "RandomizationConfig",

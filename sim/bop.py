@@ -24,7 +24,7 @@ from objects.library import split_names
 from objects.mesh_io import load_mesh_file
 from objects.model import ContinuousSymmetry, ObjectModel
 from sim.config import SceneConfig
-from sim.observation import Observation
+from sim.observation import Capture, GroundTruth, Observation
 from sim.ply import write_textured_ply
 
 DEPTH_SCALE = 0.1  # depth PNG unit: 0.1 mm, up to 6.5 m
@@ -235,7 +235,7 @@ def export_dataset(
 class BopGroundTruth:
     """One annotated object instance of a BOP image."""
 
-    instance_id: int  # gt index + 1, the value of this object in Observation.mask
+    instance_id: int  # gt index + 1, the value of this object in Capture.mask
     obj_id: int
     name: str
     T_cam_obj: np.ndarray  # (4, 4), metres
@@ -315,8 +315,8 @@ class BopDataset:
                 return path
         raise FileNotFoundError(f"no {sub} image {im_id:06d} in {folder}")
 
-    def load(self, scene_id: int, im_id: int) -> tuple[Observation, list[BopGroundTruth]]:
-        """Observation (instance ids = gt index + 1) and the ground truth of one image."""
+    def load(self, scene_id: int, im_id: int) -> tuple[Capture, list[BopGroundTruth]]:
+        """The frame (instance ids = gt index + 1 in its mask) and the ground truth of one image."""
         folder = self.root / self.split / f"{scene_id:06d}"
         cam = self._scene_json(scene_id, "scene_camera.json")[str(im_id)]
         gts = self._scene_json(scene_id, "scene_gt.json").get(str(im_id), [])
@@ -353,14 +353,14 @@ class BopDataset:
             T_cam_world[:3, :3] = np.asarray(cam["cam_R_w2c"], dtype=np.float64).reshape(3, 3)
             T_cam_world[:3, 3] = np.asarray(cam["cam_t_w2c"], dtype=np.float64) / 1000.0
             T_world_cam = np.linalg.inv(T_cam_world)
-        obs = Observation(
+        observation = Observation(
             rgb=rgb,
             depth=depth,
-            mask=mask,
             K=np.asarray(cam["cam_K"], dtype=np.float64).reshape(3, 3),
             T_world_cam=T_world_cam,
-            ids=np.unique(mask[mask > 0]),
-            names={t.instance_id: t.name for t in truths},
             camera=f"bop/{scene_id}/{im_id}",
         )
-        return obs, truths
+        truth = GroundTruth(
+            mask=mask, ids=np.unique(mask[mask > 0]), names={t.instance_id: t.name for t in truths}
+        )
+        return Capture(observation, truth), truths

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
-from sim.observation import Observation
+from sim.observation import Capture
 
 if TYPE_CHECKING:
     from sim.scene import BinScene
@@ -48,7 +48,7 @@ def colorize_mask(mask: np.ndarray) -> np.ndarray:
     return palette[np.mod(mask, len(palette))][..., ::-1].copy()
 
 
-def overview_image(obs: Observation) -> np.ndarray:
+def overview_image(obs: Capture) -> np.ndarray:
     """RGB | depth | instance mask side by side, each object labelled with its id and name (BGR)."""
     panels = [obs.rgb[..., ::-1].copy(), colorize_depth(obs.depth), colorize_mask(obs.mask)]
     for instance_id in obs.ids:
@@ -63,7 +63,7 @@ def overview_image(obs: Observation) -> np.ndarray:
     return np.concatenate(panels, axis=1)
 
 
-def write_scene_files(scene: BinScene, obs: Observation, out: Path) -> dict[str, Path]:
+def write_scene_files(scene: BinScene, obs: Capture, out: Path) -> dict[str, Path]:
     """rgb.png, depth.png (uint16 millimetres), mask.png (uint8 instance ids), overview.png, scene.json."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -1,4 +1,12 @@
-"""What a camera sees: the Observation handed to pose estimators, and per-object ground truth."""
+"""What a camera sees, kept apart from what only the simulator knows.
+
+- `Observation`: the sensor data a robot has, and all that pose estimators (and segmenters) receive:
+  `rgb`, `depth`, `K`, `T_world_cam` and the camera's name.
+- `GroundTruth`: what the renderer knows about the same frame: every instance's visible mask, the
+  visible ids, the names, the unoccluded (amodal) silhouettes. Only scorers, overlays and oracles use it.
+- `Capture`: one rendered frame, both together (`scene.capture()`, `BopDataset.load()`); its
+  `.observation` is what goes past the sensor.
+"""
 
 from __future__ import annotations
 
@@ -7,23 +15,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 
-@dataclass
+@dataclass(frozen=True)
 class Observation:
-    """One RGB-D frame with instance masks, in the OpenCV camera convention.
-
-    `mask` holds 0 for background and the object instance id elsewhere; `ids` lists the instance ids
-    visible in this frame and `names` maps every instance id in the scene to its object name.
-    """
+    """One RGB-D frame in the OpenCV camera convention: sensor data only."""
 
     rgb: np.ndarray  # (H, W, 3) uint8
     depth: np.ndarray  # (H, W) float32 metres, 0 = no reading
-    mask: np.ndarray  # (H, W) int32 instance ids
     K: np.ndarray  # (3, 3)
     T_world_cam: np.ndarray  # (4, 4)
-    ids: np.ndarray  # (M,) visible instance ids
-    names: dict[int, str] = field(default_factory=dict)
     camera: str = "overhead"
-    full_masks: dict[int, np.ndarray] = field(default_factory=dict)  # unoccluded silhouettes, if rendered
 
     @property
     def height(self) -> int:
@@ -33,8 +33,82 @@ class Observation:
     def width(self) -> int:
         return int(self.depth.shape[1])
 
+
+@dataclass
+class GroundTruth:
+    """The renderer's knowledge of one frame. `mask` holds 0 for background and the instance id
+    elsewhere; `ids` lists the visible instance ids, `names` maps every instance id to its object name."""
+
+    mask: np.ndarray  # (H, W) int32 instance ids
+    ids: np.ndarray  # (M,) visible instance ids
+    names: dict[int, str] = field(default_factory=dict)
+    full_masks: dict[int, np.ndarray] = field(default_factory=dict)  # amodal silhouettes, if rendered
+
     def instance_mask(self, instance_id: int) -> np.ndarray:
         return self.mask == instance_id
+
+
+@dataclass
+class Capture:
+    """A rendered frame: the sensor `observation` and the `truth` behind it. The sensor fields and the
+    truth's fields read through (`capture.depth`, `capture.mask`) for the simulator's own code."""
+
+    observation: Observation
+    truth: GroundTruth
+
+    # sensor
+    @property
+    def rgb(self) -> np.ndarray:
+        return self.observation.rgb
+
+    @property
+    def depth(self) -> np.ndarray:
+        return self.observation.depth
+
+    @property
+    def K(self) -> np.ndarray:
+        return self.observation.K
+
+    @property
+    def T_world_cam(self) -> np.ndarray:
+        return self.observation.T_world_cam
+
+    @property
+    def camera(self) -> str:
+        return self.observation.camera
+
+    @property
+    def height(self) -> int:
+        return self.observation.height
+
+    @property
+    def width(self) -> int:
+        return self.observation.width
+
+    # ground truth
+    @property
+    def mask(self) -> np.ndarray:
+        return self.truth.mask
+
+    @property
+    def ids(self) -> np.ndarray:
+        return self.truth.ids
+
+    @property
+    def names(self) -> dict[int, str]:
+        return self.truth.names
+
+    @property
+    def full_masks(self) -> dict[int, np.ndarray]:
+        return self.truth.full_masks
+
+    def instance_mask(self, instance_id: int) -> np.ndarray:
+        return self.truth.instance_mask(instance_id)
+
+
+def sensor_view(frame: Observation | Capture) -> Observation:
+    """The sensor part of a frame: what may go past the sensor to an estimator or a planner."""
+    return frame.observation if isinstance(frame, Capture) else frame
 
 
 @dataclass

@@ -17,7 +17,7 @@ from sim.camera import pose_from_mujoco
 from sim.config import DepthNoiseConfig, SceneConfig
 from sim.errors import SceneError
 from sim.noise import apply_depth_noise
-from sim.observation import ObjectInstance, Observation
+from sim.observation import Capture, GroundTruth, ObjectInstance, Observation
 from sim.panda import PANDA
 from sim.render import Renderer
 
@@ -39,7 +39,7 @@ class BinScene:
     """Objects dropped into a bin and simulated until they rest; same seed, same scene.
 
     Ground truth is in `instances` (instance ids 1..N in drop order); `capture()` renders the overhead
-    RGB-D camera into an Observation.
+    RGB-D camera into a Capture (sensor observation + ground truth).
     """
 
     def __init__(self, config: SceneConfig | None = None, seed: int = 0) -> None:
@@ -255,10 +255,9 @@ class BinScene:
             mujoco.mj_forward(self.model, self.data)
         return masks
 
-    def capture(
-        self, camera: str = OVERHEAD, noise: bool | None = None, visibility: bool = True
-    ) -> Observation:
-        """Render rgb, depth (noisy if `noise`, default: when configured) and the instance mask."""
+    def capture(self, camera: str = OVERHEAD, noise: bool | None = None, visibility: bool = True) -> Capture:
+        """Render rgb, depth (noisy if `noise`, default: when configured) and the instance masks: the
+        sensor observation and the ground truth, apart (`capture.observation`, `capture.truth`)."""
         mujoco.mj_forward(self.model, self.data)
         K = self.config.camera.intrinsics.K
         rgb = self.renderer.rgb(self.data, camera)
@@ -276,16 +275,14 @@ class BinScene:
             total = int(np.count_nonzero(silhouette))
             visible = int(np.count_nonzero(mask == instance_id))
             self.instances[instance_id - 1].visib_fract[camera] = visible / total if total else 0.0
-        return Observation(
-            rgb=rgb,
-            depth=depth,
-            mask=mask,
-            K=K,
-            T_world_cam=self.camera_pose(camera),
-            ids=ids,
-            names={inst.instance_id: inst.name for inst in self.instances},
-            camera=camera,
-            full_masks=silhouettes,
+        return Capture(
+            Observation(rgb=rgb, depth=depth, K=K, T_world_cam=self.camera_pose(camera), camera=camera),
+            GroundTruth(
+                mask=mask,
+                ids=ids,
+                names={inst.instance_id: inst.name for inst in self.instances},
+                full_masks=silhouettes,
+            ),
         )
 
     def close(self) -> None:

@@ -29,6 +29,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "--estimators", default="fpfh,ppf,matchu-fast,matchu,oracle", help="comma-separated specs"
     )
     parser.add_argument("--picks", type=int, default=30, help="pick attempts (oracle in the loop) to time")
+    parser.add_argument(
+        "--planner", choices=("sensed", "privileged"), default="sensed", help="the pick attempts' planner"
+    )
     parser.add_argument("--out", type=Path, default=Path("bench.json"))
     parser.set_defaults(func=run)
 
@@ -114,12 +117,12 @@ def measure_estimator(spec: str, targets: list) -> dict:
     return {"latency": _stats(latencies), "ar": scores.ar, "add_01d": scores.add_01d, "targets": scores.count}
 
 
-def measure_picks(attempts: int, seed: int) -> dict:
+def measure_picks(attempts: int, seed: int, planner: str = "sensed") -> dict:
     """Wall time of pick attempts with the oracle in the loop, episodes as a campaign runs them."""
     from tasks.campaign import CampaignConfig
     from tasks.campaign.episode import close_environments, run_episode
 
-    config = CampaignConfig(estimators=("oracle",), seed=seed, objects=3, overlay_episodes=0)
+    config = CampaignConfig(estimators=("oracle",), seed=seed, objects=3, overlay_episodes=0, planner=planner)
     rows: list[dict] = []
     episode = 0
     while len(rows) < attempts:
@@ -128,6 +131,7 @@ def measure_picks(attempts: int, seed: int) -> dict:
     close_environments()
     walls = [r["wall_time"] for r in rows if "wall_time" in r]
     return {
+        "planner": planner,
         "attempt": _stats(walls),
         "success_rate": sum(bool(r.get("is_success")) for r in rows) / len(rows),
     }
@@ -151,7 +155,7 @@ def run(args: argparse.Namespace) -> int:
         estimators[spec] = measure_estimator(spec, targets)
         steps.update(1)
     steps.set_postfix_str("picks")
-    picks = measure_picks(args.picks, args.seed)
+    picks = measure_picks(args.picks, args.seed, args.planner)
     steps.update(1)
     steps.close()
     result = {

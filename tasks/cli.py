@@ -20,7 +20,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog="binpick",
         description="Simulated bin picking: unseen objects in MuJoCo bins, RGB-D, 6D pose estimation, grasping.",
     )
-    parser.add_argument("-v", "--verbose", action="store_true", help="log more")
+    parser.add_argument(
+        "-v", "--verbose", action="store_true", help="log more, and show the traceback of an error"
+    )
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     objects_cli.add_parser(subparsers)
     sim_cli.add_parsers(subparsers)
@@ -38,7 +40,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(
         level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s"
     )
-    return int(args.func(args) or 0)
+    from objects.errors import BinpickError
+
+    try:
+        return int(args.func(args) or 0)
+    except BinpickError as error:  # a user's error: the message says what and what is expected
+        if args.verbose:
+            raise
+        print(f"error: {error}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -28,6 +28,8 @@ def assert_pick_rate(
     out: Path | str | None = None,
     workers: int = 1,
     max_attempts: int | None = None,
+    planner: str = "sensed",
+    attempt_timeout: float = 120.0,
 ) -> dict:
     """Run a seeded pick campaign with `estimator` (a registry name or 'package.module:Class') and fail
     with the rate reached, its confidence interval, the failure reasons and the run folder when the
@@ -43,6 +45,8 @@ def assert_pick_rate(
         objects=objects,
         split=split,
         max_attempts=max_attempts,
+        planner=planner,
+        attempt_timeout=attempt_timeout,
     )
     result = run_campaign(config, folder, workers=workers, progress=False)
     summary = result.summary["estimators"][spec]
@@ -52,7 +56,7 @@ def assert_pick_rate(
         raise AssertionError(
             f"pick rate of '{spec}' is {summary['success_rate']:.1%} ({summary['successes']}/{summary['attempts']}"
             f" attempts, 95 % CI {low:.0%}-{high:.0%}), below the required {min_rate:.0%} over {episodes} "
-            f"episode(s) of {objects} objects (seed {seed}, split '{split}'); failures: {failures}; "
+            f"episode(s) of {objects} objects (seed {seed}, split '{split}', {planner} planner); failures: {failures}; "
             f"run folder: {folder} (open {result.report})"
         )
     return summary

@@ -42,3 +42,64 @@ class KillsItsProcess:
         import signal
 
         os.kill(os.getpid(), signal.SIGKILL)
+
+
+class Sleeps:
+    """Hangs in Python (a wait on a device that never answers): the attempt time limit interrupts it."""
+
+    name = "sleeps"
+
+    def estimate(self, obs, target):
+        import time
+
+        time.sleep(3600)
+
+
+class HangsIgnoringSignals:
+    """Hangs where no signal reaches it (SIGALRM blocked, as native code may leave it): only the
+    campaign's watchdog can end it, by killing the worker."""
+
+    name = "hangs"
+
+    def estimate(self, obs, target):
+        import signal
+        import time
+
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM})
+        time.sleep(3600)
+
+
+class CrashesTheInterpreter:
+    """A segmentation fault, as a broken native extension gives."""
+
+    name = "segfault"
+
+    def estimate(self, obs, target):
+        import faulthandler
+
+        faulthandler.disable()
+        faulthandler._sigsegv()
+
+
+class AllocatesUntilItFails:
+    """Allocates memory until the allocator refuses (under an address-space limit of its own, so the
+    machine is never at risk)."""
+
+    name = "allocates"
+
+    def estimate(self, obs, target):
+        import resource
+
+        import numpy as np
+
+        soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+        with open("/proc/self/statm") as handle:
+            in_use = int(handle.read().split()[0]) * resource.getpagesize()
+        resource.setrlimit(resource.RLIMIT_AS, (in_use + 512 * 2**20, hard))
+        hoard = []
+        try:
+            while True:
+                hoard.append(np.ones(16 * 2**20, dtype=np.uint8))
+        finally:
+            hoard.clear()
+            resource.setrlimit(resource.RLIMIT_AS, (soft, hard))

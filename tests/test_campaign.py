@@ -112,7 +112,7 @@ def test_broken_estimators_are_recorded_and_the_run_completes(tmp_path):
             "broken_estimators:Raises",
             "broken_estimators:ReturnsNaN",
             "broken_estimators:ReturnsNone",
-            "broken_estimators:cannot_be_built",
+            "broken_estimators:AllocatesUntilItFails",
             "oracle",
         ),
         episodes=1,
@@ -126,8 +126,7 @@ def test_broken_estimators_are_recorded_and_the_run_completes(tmp_path):
     assert "model weights not found" in by["broken_estimators:Raises"][0]["detail"]
     assert "non-finite" in by["broken_estimators:ReturnsNaN"][0]["detail"]
     assert "no pose" in by["broken_estimators:ReturnsNone"][0]["detail"]
-    (crashed,) = by["broken_estimators:cannot_be_built"]
-    assert crashed["reason"] == EPISODE_ERROR and "CUDA" in crashed["detail"]
+    assert "MemoryError" in by["broken_estimators:AllocatesUntilItFails"][0]["detail"]
     assert result.summary["estimators"]["oracle"]["successes"] >= 1  # the others still ran
     assert result.summary["estimators"]["broken_estimators:Raises"]["success_rate"] == 0.0
     report = (tmp_path / "report.html").read_text()
@@ -135,7 +134,14 @@ def test_broken_estimators_are_recorded_and_the_run_completes(tmp_path):
 
 
 def test_parallel_and_serial_runs_give_identical_episodes(tmp_path):
-    config = CampaignConfig(estimators=(NOISY, "matchu-fast"), episodes=2, objects=2, overlay_episodes=0)
+    """Every built-in estimator, matchu with its ICP included (Open3D's ICP differed from run to run)."""
+    config = CampaignConfig(
+        estimators=(NOISY, "matchu", "matchu-fast", "ppf", "fpfh"),
+        episodes=2,
+        objects=2,
+        max_attempts=2,
+        overlay_episodes=0,
+    )
     run_campaign(config, tmp_path / "serial", workers=1, progress=False)
     run_campaign(config, tmp_path / "parallel", workers=2, progress=False)
     serial = _deterministic(read_rows(tmp_path / "serial" / "episodes.jsonl"))

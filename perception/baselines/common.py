@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import open3d as o3d
 
 from perception.errors import NoDepthError
 from perception.pointcloud import Cloud, estimate_normals, lift_masked_depth, voxel_downsample
@@ -44,13 +43,39 @@ def refine_icp(
 
     Registering scene -> model (not model -> scene) makes the fitness meaningful for partial views: the
     fraction of observed points that lie on the posed model. Returns (T_cam_obj, fitness, inlier RMSE).
+
+    Written here rather than Open3D's `registration_icp`, whose parallel correspondence search gives
+    different last digits from run to run (30 runs on one input: 8 distinct results with one OpenMP
+    thread), which a RANSAC downstream can turn into another hypothesis: campaign rows must not depend
+    on the number of workers. Nearest neighbours by scipy's KD-tree, a Gauss-Newton step on the
+    linearised point-to-plane error, Open3D's stopping rule (fitness and RMSE change below 1e-6).
     """
-    result = o3d.pipelines.registration.registration_icp(
-        scene.to_open3d(),
-        model.to_open3d(),
-        max_distance,
-        np.linalg.inv(T_cam_obj),
-        o3d.pipelines.registration.TransformationEstimationPointToPlane(),
-        o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=iterations),
-    )
-    return np.linalg.inv(np.asarray(result.transformation)), float(result.fitness), float(result.inlier_rmse)
+    from scipy.spatial import cKDTree
+    from scipy.spatial.transform import Rotation
+
+    tree = cKDTree(model.points)
+    T_obj_cam = np.linalg.inv(T_cam_obj)
+    points = np.ascontiguousarray(scene.points, dtype=np.float64)
+    fitness, rmse = 0.0, 0.0
+    for _ in range(iterations):
+        moved = points @ T_obj_cam[:3, :3].T + T_obj_cam[:3, 3]
+        distance, index = tree.query(moved, k=1, distance_upper_bound=max_distance)
+        matched = np.isfinite(distance)
+        new_fitness = float(matched.mean()) if len(points) else 0.0
+        new_rmse = float(np.sqrt(np.mean(distance[matched] ** 2))) if matched.any() else 0.0
+        if matched.sum() < 6:
+            fitness, rmse = new_fitness, new_rmse
+            break
+        if abs(new_fitness - fitness) < 1e-6 and abs(new_rmse - rmse) < 1e-6:
+            fitness, rmse = new_fitness, new_rmse
+            break
+        fitness, rmse = new_fitness, new_rmse
+        p, q, n = moved[matched], model.points[index[matched]], model.normals[index[matched]]
+        jacobian = np.hstack([np.cross(p, n), n])  # d/d(rotation vector, translation) of (p - q) . n
+        residual = np.sum((p - q) * n, axis=1)
+        step = np.linalg.lstsq(jacobian.T @ jacobian, -(jacobian.T @ residual), rcond=None)[0]
+        update = np.eye(4)
+        update[:3, :3] = Rotation.from_rotvec(step[:3]).as_matrix()
+        update[:3, 3] = step[3:]
+        T_obj_cam = update @ T_obj_cam
+    return np.linalg.inv(T_obj_cam), fitness, rmse

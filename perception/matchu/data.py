@@ -59,7 +59,8 @@ def render_scene_samples(seed: int, data: DataConfig, inputs: InputConfig) -> li
         for instance, model in zip(scene.instances, scene.object_models, strict=True):
             if instance.visib_fract.get("overhead", 0) < data.min_visib_fract:
                 continue
-            prepared = prepare_inputs(obs, obs.mask == instance.instance_id, model, inputs, scene.rng)
+            mask = obs.mask == instance.instance_id
+            prepared = prepare_inputs(obs.observation, mask, model, inputs, scene.rng)
             if prepared is not None:
                 samples.append(Sample(prepared, T_cam_world @ instance.T_world_obj, model.name))
     return samples

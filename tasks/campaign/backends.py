@@ -22,10 +22,51 @@ BACKENDS = ("process", "ray")
 SINGLE_THREADED = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
-def _init_worker() -> None:
+def _init_worker(parent: int | None = None, heartbeat: str | None = None) -> None:
+    """Every worker: single-threaded torch, dies with its parent (Linux), leaves Ctrl-C to the parent
+    (which stops the campaign cleanly), and reports its phases to the parent's watchdog."""
+    import signal
+
     import torch
 
     torch.set_num_threads(1)
+    try:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:  # not the main thread (some Ray set-ups): the parent still stops it
+        pass
+    if parent is not None:
+        die_with_parent(parent)
+    if heartbeat is not None:
+        global _heartbeat
+        from tasks.campaign.watchdog import Heartbeat
+        from tasks.grasping.limits import set_phase_listener
+
+        _heartbeat = Heartbeat(Path(heartbeat))
+        set_phase_listener(_heartbeat.phase)
+
+
+_heartbeat = None  # this worker's Heartbeat, when the parent watches
+
+
+def die_with_parent(parent: int) -> None:
+    """Ask the kernel to SIGKILL this process when its parent dies (prctl PR_SET_PDEATHSIG), so that
+    a `kill -9` of a campaign leaves no worker behind; exit at once if the parent is already gone."""
+    import ctypes
+    import signal
+    import sys
+
+    if sys.platform.startswith("linux"):
+        libc = ctypes.CDLL(None, use_errno=True)
+        PR_SET_PDEATHSIG = 1
+        libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+    if os.getppid() != parent:
+        os._exit(1)
+
+
+def _worker_episode(config: CampaignConfig, estimator: str, episode: int, out: Path) -> list[dict]:
+    if _heartbeat is not None:
+        _heartbeat.start(estimator, episode)
+    return run_episode(config, estimator, episode, out)
 
 
 @contextmanager
@@ -53,63 +94,127 @@ def run_serial(config: CampaignConfig, tasks: list[Task], out: Path) -> Iterator
         close_environments()
 
 
-def _pool(workers: int) -> ProcessPoolExecutor:
+def _pool(workers: int, out: Path) -> ProcessPoolExecutor:
     import multiprocessing
 
+    from tasks.campaign.watchdog import clear
+
+    clear(out)
     context = multiprocessing.get_context("spawn")
-    return ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_init_worker)
+    return ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=context,
+        initializer=_init_worker,
+        initargs=(os.getpid(), str(out)),
+    )
+
+
+def stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Kill the pool's workers now (a clean stop or a hang) and let the executor go."""
+    processes = list(getattr(pool, "_processes", {}).values())
+    for process in processes:
+        if process.is_alive():
+            process.kill()
+    for process in processes:
+        process.join(timeout=5)
+    pool.shutdown(wait=False, cancel_futures=True)
+
+
+def hang_rows(config: CampaignConfig, task: Task, phase: str) -> list[dict]:
+    limit = config.attempt_timeout
+    return crash_rows(
+        config,
+        task,
+        f"timeout: the worker was stuck in '{phase}' for more than {limit:g} s (the attempt time limit) "
+        "plus a grace period without responding to it, and was killed and replaced; the episode's "
+        "attempts so far are lost with it",
+    )
 
 
 def run_processes(
     config: CampaignConfig, tasks: list[Task], out: Path, workers: int
 ) -> Iterator[tuple[Task, list[dict]]]:
     """Worker processes started with 'spawn' (a forked copy of a process that has used OpenGL or torch
-    threads can deadlock). A worker that dies outright (a crash in native code, a kill) breaks the pool:
-    the unfinished episodes then run one at a time until the one that kills its worker is found; it is
-    recorded as an episode error and the rest go on in parallel again."""
-    from concurrent.futures import as_completed
+    threads can deadlock). A worker stuck in estimation or planning past the attempt time limit is
+    killed by the watchdog: its episode is recorded as an episode error and the others rerun. A worker
+    that dies outright (a crash in native code, a kill) breaks the pool: the unfinished episodes then
+    run one at a time until the one that kills its worker is found; it is recorded as an episode error
+    and the rest go on in parallel again. An interrupt (Ctrl-C, SIGTERM) kills the workers at once."""
     from concurrent.futures.process import BrokenProcessPool
 
     pending = list(tasks)
     while pending:
         done: list[Task] = []
+        hung: dict[Task, str] = {}
+        pool = _pool(min(workers, len(pending)), out)
         try:
-            with _pool(min(workers, len(pending))) as pool:
-                with _environment(SINGLE_THREADED):  # the workers start while the tasks are submitted
-                    futures = {pool.submit(run_episode, config, e, i, out): (e, i) for e, i in pending}
-                try:
-                    for future in as_completed(futures):
-                        rows = future.result()
-                        done.append(futures[future])
-                        yield futures[future], rows
-                finally:
-                    for future in futures:
-                        future.cancel()
+            with _environment(SINGLE_THREADED):  # the workers start while the tasks are submitted
+                futures = {pool.submit(_worker_episode, config, e, i, out): (e, i) for e, i in pending}
+            for future, task in _watch(futures, config, out, hung):
+                rows = future.result()
+                done.append(task)
+                yield task, rows
             pending = []
         except BrokenProcessPool:
             pending = [task for task in pending if task not in done]
-            yield from _isolate_crash(config, pending, out)
+            for task, phase in hung.items():
+                pending.remove(task)
+                yield task, hang_rows(config, task, phase)
+            if not hung:  # a crash: find the culprit; the rest go on in parallel in the next round
+                yield from _isolate_crash(config, pending, out)
+        finally:
+            stop_pool(pool)
+
+
+def _watch(futures: dict, config: CampaignConfig, out: Path, hung: dict[Task, str]):
+    """(future, task) as futures finish; meanwhile kill workers stuck past the attempt time limit,
+    noting their tasks in `hung`."""
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    from tasks.campaign.watchdog import overdue
+
+    waiting = set(futures)
+    while waiting:
+        finished, waiting = wait(waiting, timeout=1.0, return_when=FIRST_COMPLETED)
+        for future in finished:
+            yield future, futures[future]
+        for beat in overdue(out, config.attempt_timeout):
+            task = (beat.estimator, beat.episode)
+            if task in futures.values() and task not in hung:
+                hung[task] = str(beat.phase)
+                try:
+                    os.kill(beat.pid, 9)
+                except ProcessLookupError:
+                    pass
 
 
 def _isolate_crash(
     config: CampaignConfig, pending: list[Task], out: Path
 ) -> Iterator[tuple[Task, list[dict]]]:
-    """Run `pending` one at a time in one worker until one kills it (recorded, removed) or all finish."""
+    """Run `pending` one at a time in one worker until one kills (or hangs) it: that one is recorded and
+    removed from `pending`, whose rest the caller runs in parallel again; or all finish."""
     from concurrent.futures.process import BrokenProcessPool
 
-    with _pool(1) as pool:
-        while pending:
-            task = pending[0]
-            try:
-                with _environment(SINGLE_THREADED):
-                    future = pool.submit(run_episode, config, task[0], task[1], out)
-                rows = future.result()
-            except BrokenProcessPool:
-                pending.pop(0)
-                yield task, crash_rows(config, task, "the worker process died (a crash in native code?)")
-                return
+    while pending:
+        task = pending[0]
+        hung: dict[Task, str] = {}
+        pool = _pool(1, out)
+        try:
+            with _environment(SINGLE_THREADED):
+                future = pool.submit(_worker_episode, config, task[0], task[1], out)
+            for finished, _ in _watch({future: task}, config, out, hung):
+                rows = finished.result()
+        except BrokenProcessPool:
             pending.pop(0)
-            yield task, rows
+            if task in hung:
+                yield task, hang_rows(config, task, hung[task])
+            else:
+                yield task, crash_rows(config, task, "the worker process died (a crash in native code?)")
+            return
+        finally:
+            stop_pool(pool)
+        pending.pop(0)
+        yield task, rows
 
 
 def run_ray(
@@ -127,13 +232,32 @@ def run_ray(
             ray.init(address=address, log_to_driver=False)
         else:
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-    remote = ray.remote(num_cpus=1, runtime_env={"env_vars": SINGLE_THREADED})(_ray_episode)
+    from tasks.campaign.watchdog import clear, overdue
+
+    clear(out)
+    remote = ray.remote(num_cpus=1, max_retries=0, runtime_env={"env_vars": SINGLE_THREADED})(_ray_episode)
     pending = {remote.remote(config, e, i, str(out)): (e, i) for e, i in tasks}
+    hung: dict = {}
     try:
         while pending:
-            done, _ = ray.wait(list(pending), num_returns=1)
+            done, _ = ray.wait(list(pending), num_returns=1, timeout=1.0)
             for ref in done:
-                yield pending.pop(ref), ray.get(ref)
+                task = pending.pop(ref)
+                if ref in hung:
+                    yield task, hang_rows(config, task, hung.pop(ref))
+                    continue
+                try:
+                    rows = ray.get(ref)
+                except ray.exceptions.RayError as error:  # the worker died (a crash in native code)
+                    rows = crash_rows(config, task, f"the Ray worker died: {type(error).__name__}")
+                yield task, rows
+            # a task stuck past the attempt time limit: its worker is killed (the heartbeat files need
+            # the run folder on storage the driver can read, as the rows do)
+            stuck = {(b.estimator, b.episode): b.phase for b in overdue(out, config.attempt_timeout)}
+            for ref, task in pending.items():
+                if task in stuck and ref not in hung:
+                    hung[ref] = str(stuck[task])
+                    ray.cancel(ref, force=True)
     finally:
         for ref in pending:
             ray.cancel(ref, force=True)
@@ -142,5 +266,5 @@ def run_ray(
 
 
 def _ray_episode(config: CampaignConfig, estimator: str, episode: int, out: str) -> list[dict]:
-    _init_worker()
-    return run_episode(config, estimator, episode, Path(out))
+    _init_worker(heartbeat=out)
+    return _worker_episode(config, estimator, episode, Path(out))

@@ -32,6 +32,20 @@ def add_arguments(parser: argparse.ArgumentParser, defaults: dict | None = None)
     )
     parser.add_argument("--no-depth-noise", action="store_true", help="perfect depth instead of sensor noise")
     parser.add_argument(
+        "--attempt-timeout",
+        type=float,
+        default=120.0,
+        help="seconds allowed for estimation and for planning in one attempt (0: no limit); past it the "
+        "attempt is recorded as 'timeout' and a worker that does not respond is replaced",
+    )
+    parser.add_argument(
+        "--planner",
+        choices=("sensed", "privileged"),
+        default="sensed",
+        help="what the hand is checked against: the depth image (sensed) or the other objects' true "
+        "geometry (privileged: ground truth, marked in the report)",
+    )
+    parser.add_argument(
         "--workers",
         type=int,
         default=min(4, os.cpu_count() or 1),
@@ -72,14 +86,20 @@ def config_from_args(args: argparse.Namespace) -> CampaignConfig:
         max_attempts=args.max_attempts,
         depth_noise=not args.no_depth_noise,
         overlay_episodes=args.overlay_episodes,
+        planner=args.planner,
+        attempt_timeout=args.attempt_timeout,
     )
 
 
 def run_and_report(config: CampaignConfig, args: argparse.Namespace, resume: bool = False) -> int:
     """Run the campaign the arguments describe, print the summary table and the report's path; exit
     status 2 with the reason when it cannot run."""
+    import shlex
+    import sys
+
     from tasks.campaign import CampaignError, run_campaign
     from tasks.campaign.summary import table
+    from tasks.errors import CampaignInterrupted
 
     try:
         result = run_campaign(
@@ -91,8 +111,14 @@ def run_and_report(config: CampaignConfig, args: argparse.Namespace, resume: boo
             progress=not args.no_progress,
             ray_address=args.ray_address,
         )
+    except CampaignInterrupted as error:
+        print(f"\n{error}")
+        command = [arg for arg in sys.argv if arg != "--resume"]
+        if command and command[0].endswith(("binpick", "cli.py")) and "eval" in command:
+            print(f"  {shlex.join(['binpick', *command[command.index('eval') :], '--resume'])}")
+        return 128 + error.signal_number
     except CampaignError as error:
-        print(f"error: {error}")
+        print(f"error: {error}", file=sys.stderr)
         return 2
     print()
     print(table(result.summary))
@@ -101,4 +127,4 @@ def run_and_report(config: CampaignConfig, args: argparse.Namespace, resume: boo
 
 
 def run(args: argparse.Namespace) -> int:
-    return run_and_report(config_from_args(args), args, resume=args.resume)
+    return run_and_report(config_from_args(args), args, resume=args.resume)  # bad settings: tasks.cli

@@ -18,7 +18,9 @@ class CampaignConfig:
 
     Estimators are registry names or import paths, optionally with options: 'matchu?hypotheses=5'.
     `max_attempts` defaults to twice the number of objects. `overlay_episodes`: the first this many
-    episodes of each estimator save estimated-vs-true overlay images of their attempts.
+    episodes of each estimator save estimated-vs-true overlay images of their attempts. `planner`:
+    "sensed" plans around what the depth image shows; "privileged" around the other objects' true
+    geometry (ground truth: every report marks it).
     """
 
     estimators: tuple[str, ...]
@@ -29,6 +31,8 @@ class CampaignConfig:
     max_attempts: int | None = None
     depth_noise: bool = True
     overlay_episodes: int = 2
+    planner: str = "sensed"  # "sensed" (the depth image) or "privileged" (ground-truth neighbours)
+    attempt_timeout: float = 120.0  # s for estimation and for planning of one attempt; 0 = no limit
 
     def __post_init__(self) -> None:
         if not self.estimators:
@@ -37,6 +41,12 @@ class CampaignConfig:
             raise CampaignError(f"estimators repeat: {list(self.estimators)}")
         if self.episodes < 1 or self.objects < 1:
             raise CampaignError("episodes and objects must be at least 1")
+        if self.attempt_timeout < 0:
+            raise CampaignError(
+                f"attempt_timeout must be >= 0 seconds (0: no limit), got {self.attempt_timeout}"
+            )
+        if self.planner not in ("sensed", "privileged"):
+            raise CampaignError(f"unknown planner '{self.planner}'; expected 'sensed' or 'privileged'")
 
     @property
     def attempts_per_episode(self) -> int:

@@ -26,7 +26,15 @@ def _environment(config: CampaignConfig, estimator: str) -> Any:
     import tasks  # noqa: F401
     from perception.estimator import parse_spec
 
-    key = (estimator, config.objects, config.split, config.depth_noise, config.attempts_per_episode)
+    key = (
+        estimator,
+        config.objects,
+        config.split,
+        config.depth_noise,
+        config.attempts_per_episode,
+        config.planner,
+        config.attempt_timeout,
+    )
     if key not in _envs:
         name, options = parse_spec(estimator)
         _envs[key] = gym.make(
@@ -38,6 +46,8 @@ def _environment(config: CampaignConfig, estimator: str) -> Any:
             max_attempts=config.attempts_per_episode,
             depth_noise=config.depth_noise,
             wall_clock_metrics=True,
+            planner=config.planner,
+            attempt_timeout=config.attempt_timeout,
         )
     return _envs[key]
 

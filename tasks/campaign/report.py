@@ -7,7 +7,7 @@ import html
 from pathlib import Path
 
 from tasks.campaign.plots import PLOT_FILES
-from tasks.campaign.summary import _num, _pct
+from tasks.campaign.summary import GROUND_TRUTH_MARK, _num, _pct, planner_note
 
 REPORT_FILE = "report.html"
 MAX_OVERLAYS = 24
@@ -34,17 +34,20 @@ def write_report(folder: Path, summary: dict, rows_by_estimator: dict[str, list[
         f"<p>{c['episodes']} episodes per estimator, seed {c['seed']}, {c['objects']} objects per bin from the "
         f"<b>{html.escape(c['split'])}</b> split; every estimator saw the same bins. Rows: "
         "<a href='episodes.jsonl'>episodes.jsonl</a>, figures: <a href='summary.json'>summary.json</a>.</p>",
+        f"<p><b>{html.escape(planner_note(summary))}</b></p>",
         "<table><tr><th>estimator</th><th>grasp success</th><th>95 % CI</th><th>attempts</th><th>AR</th>"
         "<th>ADD(-S)-0.1d</th><th>median rot err</th><th>median trans err</th><th>median latency</th>"
         "<th>p90 latency</th><th>failure reasons</th></tr>",
     ]
     for name, s in summary["estimators"].items():
+        mark = GROUND_TRUTH_MARK if s.get("uses_ground_truth") else ""
         # Escape each reason, then join with non-breaking spaces (escaping the joined text showed "&nbsp;").
         reasons = (
             ", ".join(f"{html.escape(k)}&nbsp;{v}" for k, v in s["reasons"].items() if k != "success") or "-"
         )
         parts.append(
-            f"<tr><td><code>{html.escape(name)}</code></td><td>{_pct(s['success_rate'])}</td>"
+            f"<tr><td><code>{html.escape(name)}</code>{mark}</td>"
+            f"<td>{_pct(s['success_rate'])}</td>"
             f"<td>{_pct(s['success_ci95'][0])} - {_pct(s['success_ci95'][1])}</td><td>{s['attempts']}</td>"
             f"<td>{s['ar']:.3f}</td><td>{_pct(s['add_01d'])}</td><td>{_num(s['median_rotation_deg'])} deg</td>"
             f"<td>{_num(s['median_translation_mm'])} mm</td><td>{_num(s['timing']['median_latency_s'], 2)} s</td>"

@@ -3,18 +3,23 @@ summary.json / summary.md, plots, overlays and report.html. Resumable after any 
 
 from __future__ import annotations
 
+import signal
 from collections import defaultdict
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 from tqdm import tqdm
 
 from tasks.campaign.backends import BACKENDS, run_processes, run_ray, run_serial
+from tasks.campaign.checks import check_campaign
 from tasks.campaign.config import CONFIG_FILE, CampaignConfig, CampaignError
+from tasks.campaign.lock import RunLock
 from tasks.campaign.plots import write_plots
 from tasks.campaign.report import write_report
 from tasks.campaign.store import EpisodeLog, complete_episodes, read_rows
 from tasks.campaign.summary import summarize, write_summary
+from tasks.errors import CampaignInterrupted
 
 
 @dataclass
@@ -61,10 +66,28 @@ def run_campaign(
 ) -> CampaignResult:
     """Run every (estimator, episode) not yet complete in `out`, then write the summary and report.
     Episodes run in `workers` spawned processes with single-threaded maths (1 worker included: the
-    results do not depend on the count); workers=0 runs them in this process."""
+    results do not depend on the count); workers=0 runs them in this process.
+
+    Every setting is checked first (CampaignError, nothing written); one campaign at a time writes a
+    run folder (a second gets CampaignError with the holder's pid); SIGINT or SIGTERM stops it within
+    seconds with the finished episodes kept (CampaignInterrupted: `resume=True` continues it)."""
     if backend not in BACKENDS:
         raise CampaignError(f"unknown backend '{backend}'; use one of {BACKENDS}")
     out = Path(out)
+    check_campaign(config, out)
+    with RunLock(out):
+        return _run_locked(config, out, workers, backend, resume, progress, ray_address)
+
+
+def _run_locked(
+    config: CampaignConfig,
+    out: Path,
+    workers: int,
+    backend: str,
+    resume: bool,
+    progress: bool,
+    ray_address: str | None,
+) -> CampaignResult:
     done = _prepare(config, out, resume)
     tasks = [
         (estimator, episode)
@@ -82,13 +105,26 @@ def run_campaign(
     attempts = sum(len(rows) for rows in done.values())
     successes = sum(bool(r.get("is_success")) for rows in done.values() for r in rows)
     bar = tqdm(total=len(tasks), desc="episodes", unit="ep", disable=not progress, dynamic_ncols=True)
-    for task, rows in stream:
-        log.append(rows)
-        done[task] = rows
-        attempts += len(rows)
-        successes += sum(bool(r.get("is_success")) for r in rows)
-        bar.set_postfix_str(f"success {successes}/{attempts} ({successes / max(attempts, 1):.0%})")
-        bar.update(1)
+    stopped = {}
+    try:
+        with _interruptible(stopped):
+            for task, rows in stream:
+                log.append(rows)
+                done[task] = rows
+                attempts += len(rows)
+                successes += sum(bool(r.get("is_success")) for r in rows)
+                bar.set_postfix_str(f"success {successes}/{attempts} ({successes / max(attempts, 1):.0%})")
+                bar.update(1)
+    except KeyboardInterrupt:
+        stream.close()  # kills the workers
+        bar.close()
+        number = stopped.get("signal", signal.SIGINT)
+        total = len(config.estimators) * config.episodes
+        raise CampaignInterrupted(
+            f"stopped by {signal.Signals(number).name}: {len(done)} of {total} episodes are finished and "
+            f"kept in {out / 'episodes.jsonl'}, the unfinished ones were dropped; continue with --resume",
+            number,
+        ) from None
     bar.close()
     return finish(config, out, done, episodes_run=len(tasks))
 
@@ -106,3 +142,25 @@ def finish(
     write_plots(out, ordered)
     report = write_report(out, summary, ordered)
     return CampaignResult(out, summary, report, episodes_run)
+
+
+@contextmanager
+def _interruptible(stopped: dict):
+    """SIGTERM (a CI job's time-out, `kill`) stops a campaign as Ctrl-C does: a KeyboardInterrupt in the
+    main thread; the signal that stopped it goes in `stopped`."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def stop(number: int, _frame: object) -> None:
+        stopped["signal"] = number
+        raise KeyboardInterrupt
+
+    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)

@@ -49,6 +49,8 @@ def summarize_estimator(rows: list[dict]) -> dict:
     episodes = {r["episode"] for r in rows}
     objects = sum(r.get("objects_in_bin", 0) for r in rows if r.get("attempt") == 1)
     return {
+        # an oracle: the true pose reached the estimator (ground truth; every report marks it)
+        "uses_ground_truth": any(bool(r.get("uses_ground_truth")) for r in rows),
         "episodes": len(episodes),
         "attempts": attempts,
         "successes": successes,
@@ -79,7 +81,25 @@ def summarize(config: CampaignConfig, episodes: dict[tuple[str, int], list[dict]
     for estimator in config.estimators:
         rows = [row for (name, _), group in sorted(episodes.items()) if name == estimator for row in group]
         per_estimator[estimator] = summarize_estimator(rows)
-    return {"config": config.as_dict(), "estimators": per_estimator}
+    return {"config": config.as_dict(), "planner": config.planner, "estimators": per_estimator}
+
+
+GROUND_TRUTH_MARK = " (ground truth)"
+
+
+def planner_note(summary: dict) -> str:
+    """One line that says what the grasps were planned around, so no figure can be misread."""
+    if summary.get("planner", summary["config"].get("planner", "sensed")) == "privileged":
+        return (
+            "Planner: privileged (ground truth: the hand was checked against the other objects' true "
+            "geometry; an upper bound, not what a robot can do)."
+        )
+    return "Planner: sensed (the hand was checked against what the depth image shows)."
+
+
+def display_name(name: str, figures: dict) -> str:
+    """The estimator's name, marked when it was given the true pose."""
+    return f"`{name}`" + (GROUND_TRUTH_MARK if figures.get("uses_ground_truth") else "")
 
 
 def _pct(x: float | None) -> str:
@@ -99,12 +119,13 @@ def table(summary: dict) -> str:
     ]
     for name, s in summary["estimators"].items():
         reasons = ", ".join(f"{k} {v}" for k, v in s["reasons"].items() if k != "success") or "-"
+        low, high = s["success_ci95"]
         lines.append(
-            f"| `{name}` | {_pct(s['success_rate'])} | {_pct(s['success_ci95'][0])} - {_pct(s['success_ci95'][1])} "
+            f"| {display_name(name, s)} | {_pct(s['success_rate'])} | {_pct(low)} - {_pct(high)} "
             f"| {s['attempts']} | {s['ar']:.3f} | {_pct(s['add_01d'])} | {_num(s['median_rotation_deg'])} deg / "
             f"{_num(s['median_translation_mm'])} mm | {_num(s['timing']['median_latency_s'], 2)} s | {reasons} |"
         )
-    return "\n".join(lines)
+    return planner_note(summary) + "\n\n" + "\n".join(lines)
 
 
 def write_summary(folder: Path, summary: dict) -> None:

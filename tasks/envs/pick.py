@@ -16,8 +16,9 @@ from sim.scene import BinScene
 from tasks.grasping.attempt import PickAttempt
 from tasks.grasping.controller import PickController
 from tasks.grasping.ik import ArmIK
+from tasks.grasping.limits import DEFAULT_ATTEMPT_TIMEOUT
 from tasks.grasping.outcome import Reason
-from tasks.grasping.planner import GraspPlanner
+from tasks.grasping.planner import PLANNER_MODES, GraspPlanner, PlannerConfig
 
 MAX_OBJECTS = 10
 
@@ -62,7 +63,24 @@ class BinPickEnv(SceneEnv):
     wall_time), which differ between identical runs (campaigns ask for them; replays and Gymnasium's
     env checker need them off, the default);
     `pickable_only=False` lets the test objects the hand cannot pick into the bins too. `estimator` is a
-    registry name, an import path ('package.module:Class'), or an estimator object.
+    registry name, an import path ('package.module:Class'), or an estimator object. `planner`: "sensed"
+    (default: the hand is checked against what the depth image shows) or "privileged" (against the
+    other objects' true geometry: ground truth, an upper bound); `info["planner"]` says which.
+    `attempt_timeout` limits estimation and planning of each attempt (then `reason` is `timeout`); in one
+    process the limit is a SIGALRM timer, kept only when the environment steps in the main thread.
+
+    | argument | default | reset option |
+    |---|---|---|
+    | split | "test" | yes |
+    | num_objects | 5 | yes |
+    | estimator, estimator_options | "oracle", {} | yes |
+    | max_attempts | 2 x num_objects | yes |
+    | planner | "sensed" | yes |
+    | attempt_timeout | 120 s (0: none) | no |
+    | depth_noise | True | no |
+    | pickable_only | True | no |
+    | wall_clock_metrics | False | no |
+    | render_mode | None | no |
     """
 
     def __init__(
@@ -72,6 +90,8 @@ class BinPickEnv(SceneEnv):
         estimator: str | Any = "oracle",
         estimator_options: dict | None = None,
         max_attempts: int | None = None,
+        planner: str = "sensed",
+        attempt_timeout: float = DEFAULT_ATTEMPT_TIMEOUT,
         depth_noise: bool = True,
         pickable_only: bool = True,
         wall_clock_metrics: bool = False,
@@ -88,8 +108,13 @@ class BinPickEnv(SceneEnv):
             "estimator": estimator,
             "estimator_options": estimator_options or {},
             "max_attempts": max_attempts,
+            "planner": planner,
         }
+        _check_planner(planner)
         self.depth_noise = depth_noise
+        if attempt_timeout < 0:
+            raise ValueError(f"attempt_timeout must be >= 0 seconds (0: no limit), got {attempt_timeout}")
+        self.attempt_timeout = float(attempt_timeout)
         # Test objects the hand cannot pick from a bin (bigger_milk: 81 mm thinnest side; a flat
         # macaroni_and_cheese box) would measure the hand, not the estimator: they stay out of the bins
         # unless asked for (objects/splits.json, test_not_pickable).
@@ -102,6 +127,8 @@ class BinPickEnv(SceneEnv):
         self.scene: BinScene | None = None
         self._estimators: dict[tuple, Any] = {}
         self._attempts = 0
+        _check_settings(self._defaults)
+        self._estimator(estimator, estimator_options or {})  # a bad name fails here, at gym.make
 
     def _estimator(self, name: str | Any, options: dict) -> Any:
         """A registry name or import path is created once per option set; an object with `estimate` is
@@ -122,7 +149,13 @@ class BinPickEnv(SceneEnv):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
         super().reset(seed=seed)
+        unknown = set(options or {}) - set(self._defaults)
+        if unknown:
+            raise ValueError(
+                f"unknown reset options {sorted(unknown)}; expected some of {sorted(self._defaults)}"
+            )
         settings = {**self._defaults, **(options or {})}
+        _check_settings(settings)
         if self.scene is not None:
             self.scene.close()
         scene_seed = int(self.np_random.integers(2**31 - 1))
@@ -139,8 +172,10 @@ class BinPickEnv(SceneEnv):
         self._max_attempts = int(settings["max_attempts"] or 2 * config.num_objects)
         ik = ArmIK(PANDA.ready)
         estimator = self._estimator(settings["estimator"], settings["estimator_options"])
+        self.planner_mode = _check_planner(settings["planner"])
+        planner = GraspPlanner(self.scene, ik, PlannerConfig(mode=self.planner_mode))
         self._attempt = PickAttempt(
-            self.scene, estimator, GraspPlanner(self.scene, ik), PickController(self.scene, ik)
+            self.scene, estimator, planner, PickController(self.scene, ik), timeout=self.attempt_timeout
         )
         self._attempts = 0
         self.last_estimate = None  # T_cam_obj the last attempt's grasp was planned from
@@ -149,6 +184,8 @@ class BinPickEnv(SceneEnv):
             "scene_seed": scene_seed,
             "objects": {i.instance_id: i.name for i in self.scene.instances},
             "estimator": estimator.name,
+            "planner": self.planner_mode,
+            "uses_ground_truth": bool(getattr(estimator, "uses_ground_truth", False)),
         }
         return observation, info
 
@@ -177,8 +214,27 @@ class BinPickEnv(SceneEnv):
         observation = self._observe()
         terminated = not self.remaining()
         truncated = not terminated and self._attempts >= self._max_attempts
-        info = {**report.as_info(), "attempt": self._attempts}
+        info = {**report.as_info(), "attempt": self._attempts, "planner": self.planner_mode}
         if not self.wall_clock_metrics:
             info.pop("estimator_runtime")
             info.pop("wall_time")
         return observation, float(report.is_success), terminated, truncated, info
+
+
+def _check_planner(mode: str) -> str:
+    if mode not in PLANNER_MODES:
+        raise ValueError(f"unknown planner '{mode}'; expected one of {PLANNER_MODES}")
+    return mode
+
+
+def _check_settings(settings: dict) -> None:
+    """Clear errors for settings the scene or the episode cannot use (at gym.make and at reset)."""
+    from objects.library import SPLITS
+
+    if settings["split"] not in SPLITS:
+        raise ValueError(f"unknown split '{settings['split']}'; expected one of {SPLITS}")
+    if not 1 <= int(settings["num_objects"]) <= MAX_OBJECTS:
+        raise ValueError(f"num_objects must be 1 to {MAX_OBJECTS}, got {settings['num_objects']}")
+    if settings["max_attempts"] is not None and int(settings["max_attempts"]) < 1:
+        raise ValueError(f"max_attempts must be at least 1 (or None), got {settings['max_attempts']}")
+    _check_planner(settings["planner"])

@@ -11,9 +11,10 @@ from perception.estimator import PoseEstimator
 from perception.metrics import ErrorContext, pose_errors
 from perception.runner import estimate_target
 from perception.types import Target
-from sim.observation import Observation
+from sim.observation import Capture
 from sim.scene import BinScene
 from tasks.grasping.controller import PickController
+from tasks.grasping.limits import DEFAULT_ATTEMPT_TIMEOUT, AttemptTimeout, phase
 from tasks.grasping.outcome import Outcome, Reason
 from tasks.grasping.planner import GraspPlanner
 
@@ -34,6 +35,7 @@ class AttemptReport:
     lift_height: float = 0.0
     wall_time: float = 0.0
     T_cam_obj_est: np.ndarray | None = None
+    uses_ground_truth: bool = False  # the estimator was given the true pose (an oracle)
 
     @property
     def is_success(self) -> bool:
@@ -47,6 +49,7 @@ class AttemptReport:
             "instance_id": self.instance_id,
             "object": self.object_name,
             "estimator": self.estimator,
+            "uses_ground_truth": self.uses_ground_truth,
             "estimator_runtime": self.estimator_runtime,
             "pose_errors": dict(self.pose_errors),
             "grasp": self.grasp,
@@ -57,11 +60,19 @@ class AttemptReport:
 
 
 class PickAttempt:
-    """Runs attempts on one scene with one estimator; the planner only ever sees the estimate."""
+    """Runs attempts on one scene with one estimator; the planner only ever sees the estimate.
+    Estimation and planning each get `timeout` seconds (0: no limit); past it the attempt ends as
+    `timeout`, naming the phase."""
 
     def __init__(
-        self, scene: BinScene, estimator: PoseEstimator, planner: GraspPlanner, controller: PickController
+        self,
+        scene: BinScene,
+        estimator: PoseEstimator,
+        planner: GraspPlanner,
+        controller: PickController,
+        timeout: float = DEFAULT_ATTEMPT_TIMEOUT,
     ) -> None:
+        self.timeout = float(timeout)
         self.scene = scene
         self.estimator = estimator
         self.planner = planner
@@ -74,7 +85,7 @@ class PickAttempt:
             self._contexts[model.name] = ErrorContext.for_model(model)
         return self._contexts[model.name]
 
-    def run(self, instance_id: int, obs: Observation) -> AttemptReport:
+    def run(self, instance_id: int, obs: Capture) -> AttemptReport:
         start = time.perf_counter()
         model = self.scene.object_models[instance_id - 1]
         T_cam_world = np.linalg.inv(obs.T_world_cam)
@@ -83,7 +94,20 @@ class PickAttempt:
         target = Target(
             instance_id, obs.mask == instance_id, model, T_cam_obj_true=T_cam_obj_true if uses_truth else None
         )
-        estimate, elapsed, why = estimate_target(self.estimator, obs, target)
+        try:
+            with phase("estimate", self.timeout):
+                estimate, elapsed, why = estimate_target(self.estimator, obs, target)
+        except AttemptTimeout as timeout:
+            return AttemptReport(
+                instance_id,
+                model.name,
+                self.estimator.name,
+                Reason.TIMEOUT,
+                str(timeout),
+                estimator_runtime=time.perf_counter() - start,
+                uses_ground_truth=uses_truth,
+                wall_time=time.perf_counter() - start,
+            )
         report = AttemptReport(
             instance_id,
             model.name,
@@ -91,6 +115,7 @@ class PickAttempt:
             Reason.NO_ESTIMATE,
             why or "",
             estimator_runtime=elapsed,
+            uses_ground_truth=uses_truth,
         )
         if estimate is None:
             report.wall_time = time.perf_counter() - start
@@ -100,14 +125,23 @@ class PickAttempt:
         errors = pose_errors(estimate.T_cam_obj, T_cam_obj_true, self._context(instance_id), obs.K, obs.depth)
         report.pose_errors = errors.as_dict()
         T_world_obj_est = obs.T_world_cam @ estimate.T_cam_obj
-        plan = self.planner.plan(T_world_obj_est, model, instance_id)
+        try:
+            with phase("plan", self.timeout):
+                plan = self.planner.plan(
+                    T_world_obj_est, model, instance_id, observation=obs.observation, target_mask=target.mask
+                )
+        except AttemptTimeout as timeout:
+            report.reason, report.detail = Reason.TIMEOUT, str(timeout)
+            report.wall_time = time.perf_counter() - start
+            return report
         if plan.grasp is None:
             report.reason, report.detail = Reason.NO_REACHABLE_GRASP, plan.detail
             report.wall_time = time.perf_counter() - start
             return report
         grasp = plan.grasp
         report.grasp = grasp.as_dict()
-        outcome: Outcome = self.controller.execute(grasp, instance_id)
+        with phase("execute", 0):  # simulated: bounded by the controller's phase time limits
+            outcome: Outcome = self.controller.execute(grasp, instance_id)
         report.reason, report.detail = outcome.reason, outcome.detail
         report.timings, report.lift_height = outcome.timings, outcome.lift_height
         if outcome.success:

@@ -20,6 +20,7 @@ class Reason(StrEnum):
     WRONG_OBJECT = "wrong_object"  # another object was lifted
     SIM_UNSTABLE = "sim_unstable"  # the physics diverged
     INVALID_ACTION = "invalid_action"  # the agent chose no object that is in the bin
+    TIMEOUT = "timeout"  # estimation or planning ran past the attempt time limit (detail: which)
     EPISODE_ERROR = "episode_error"  # the episode itself failed (setup, a crash): recorded, not raised
 
     @property
@@ -34,7 +35,14 @@ class Reason(StrEnum):
 
 
 _UNCHANGED_BIN = frozenset(
-    {Reason.NO_ESTIMATE, Reason.NO_REACHABLE_GRASP, Reason.IK_FAILED, Reason.COLLISION, Reason.INVALID_ACTION}
+    {
+        Reason.NO_ESTIMATE,
+        Reason.NO_REACHABLE_GRASP,
+        Reason.IK_FAILED,
+        Reason.COLLISION,
+        Reason.INVALID_ACTION,
+        Reason.TIMEOUT,
+    }
 )
 
 

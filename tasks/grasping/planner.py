@@ -1,12 +1,17 @@
 """Grasp planning from an estimated object pose: the object's annotated grasps moved by the estimate,
-filtered by an approach cone from above, by MuJoCo distance queries between a proxy of the hand (fingers
-opened to the grasp's width plus a margin, palm with its approach sweep) and the bin, table and other
-objects, and by IK reachability; ranked by grasp quality and clearance. The planner never sees the true
-pose."""
+filtered by an approach cone from above, by the clearance of a proxy of the hand (fingers opened to the
+grasp's width plus a margin, palm with its approach sweep) to the known workcell (MuJoCo distance
+queries against the tray and table) and to the other objects, and by IK reachability; ranked by grasp
+quality and clearance. The planner never sees the target's true pose.
+
+The other objects come from one of two modes: `sensed` (the default) checks the hand against what the
+depth image shows (`tasks.grasping.sensed`), as a robot must; `privileged` against the other objects'
+true collision geometry at their true poses, a ground-truth upper bound that every report marks."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import heapq
+from dataclasses import dataclass, field
 from functools import lru_cache
 
 import mujoco
@@ -15,10 +20,13 @@ import numpy as np
 from objects.grasps import grasp_slides
 from objects.model import ObjectModel
 from sim.builder import STATIC_GEOMS
+from sim.observation import Observation
 from sim.panda import PANDA, hand_boxes
 from sim.scene import BinScene
+from tasks.errors import PlanningInputError
 from tasks.grasping.ik import ArmIK
 from tasks.grasping.outcome import Reason
+from tasks.grasping.sensed import NoSensorData, SensedConfig, SensedObstacles
 
 FLIP_ABOUT_APPROACH = np.diag([-1.0, -1.0, 1.0, 1.0])  # the same grasp with the fingers swapped
 
@@ -71,6 +79,9 @@ class GraspCandidates:
         return len(self.poses)
 
 
+PLANNER_MODES = ("sensed", "privileged")
+
+
 @dataclass(frozen=True)
 class PlannerConfig:
     approach_cone_deg: float = 50.0  # max angle between the approach and straight down
@@ -94,6 +105,16 @@ class PlannerConfig:
     pad_tolerance: float = 0.004
     min_turn_deg: float = 5.0  # grasps closer than this to their most upright turn are not turned
     depth_penalty: float = 10.0  # score lost per metre of shallower grasp
+    # What the hand is checked against besides the known workcell (tray, table): "sensed" = the depth
+    # image (what a robot has), "privileged" = the other objects' true geometry at their true poses
+    # (ground truth: an upper bound, marked as such in every report).
+    mode: str = "sensed"
+    sensed: SensedConfig = field(default_factory=SensedConfig)
+    check_chunk: int = 16  # candidates checked together while ranking
+
+    def __post_init__(self) -> None:
+        if self.mode not in PLANNER_MODES:
+            raise ValueError(f"unknown planner mode '{self.mode}'; expected one of {PLANNER_MODES}")
 
 
 @dataclass
@@ -179,14 +200,13 @@ class GraspPlanner:
         (default: fully open), to the obstacles. The floor and table must be cleared by min_clearance but
         do not count toward the clearance; `palm_obstacles` must not touch the palm and do not count
         either (a penetration returns its negative distance)."""
-        from scipy.spatial.transform import Rotation
-
         model, data = self.scene.model, self.scene.data
         for centre, geom in zip(_finger_centres(opening), self._finger_geoms, strict=True):
             model.geom_pos[geom] = centre
-        x, y, z, w = Rotation.from_matrix(T_world_tcp[:3, :3]).as_quat()
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, np.ascontiguousarray(T_world_tcp[:3, :3]).ravel())
         data.mocap_pos[self._mocap] = T_world_tcp[:3, 3]
-        data.mocap_quat[self._mocap] = [w, x, y, z]
+        data.mocap_quat[self._mocap] = quat
         mujoco.mj_kinematics(model, data)
         fromto = np.zeros(6)
         for geom in palm_obstacles:
@@ -245,19 +265,35 @@ class GraspPlanner:
             turned=np.concatenate(flags),
         )
 
-    def plan(self, T_world_obj: np.ndarray, model: ObjectModel, instance_id: int) -> PlanResult:
+    def plan(
+        self,
+        T_world_obj: np.ndarray,
+        model: ObjectModel,
+        instance_id: int,
+        observation: Observation | None = None,
+        target_mask: np.ndarray | None = None,
+    ) -> PlanResult:
         """The best grasp on `instance_id` given its estimated pose, or why there is none. IK is checked
-        from the ready pose, where every pick starts."""
+        from the ready pose, where every pick starts. The `sensed` mode checks the hand against what the
+        `observation` shows (less the target's `target_mask` and what the estimate explains); the
+        `privileged` mode against the other objects' true geometry."""
         if len(model.grasps) == 0:
             return PlanResult(None).fail(f"object '{model.name}' has no grasp the hand can make")
+        sensed = None
+        if self.config.mode == "sensed":
+            if observation is None or target_mask is None:
+                raise PlanningInputError(
+                    "the sensed planner needs the observation and the target's mask: "
+                    "plan(T_world_obj, model, instance_id, observation=..., target_mask=...)"
+                )
+            try:
+                sensed = SensedObstacles.build(
+                    observation, target_mask, model, T_world_obj, self.scene.config.bin, self.config.sensed
+                )
+            except NoSensorData as why:
+                return PlanResult(None).fail(str(why))
         found = self.candidates(T_world_obj, model)
-        poses, quality, widths, index, turned = (
-            found.poses,
-            found.quality,
-            found.widths,
-            found.index,
-            found.turned,
-        )
+        poses, quality, widths, turned = found.poses, found.quality, found.widths, found.turned
         down = -poses[:, 2, 2]  # approach z-axis . (0, 0, -1)
         in_cone = down >= np.cos(np.radians(self.config.approach_cone_deg))
         # Prefer the finger orientation whose hand x-axis points away from the robot base (wrist comfort).
@@ -265,59 +301,176 @@ class GraspPlanner:
         result = PlanResult(None, candidates=len(poses), in_cone=int(in_cone.sum()))
         if not in_cone.any():
             return result.fail("no grasp approaches from above within the cone")
-        obstacles = self._obstacles(instance_id, T_world_obj[:3, 3])
+        c = self.config
+        # Scores with full clearance bound every candidate's score from above: candidates are checked
+        # in that order and taken in exact score order (the ranking of checking all, for less work).
+        best_gap = np.full(len(poses), c.clearance_cap)
+        cone = np.nonzero(in_cone)[0]
+        if sensed is not None:  # a cheap bound of the sensed clearance of every candidate: tighter ranks
+            best_gap[cone] = self.sensed_bounds(sensed, poses[cone], widths[cone])
+            cone = cone[best_gap[cone] >= c.min_clearance]  # a point of the hand already touches
+        upper = quality + c.clearance_weight * best_gap / c.clearance_cap + c.verticality_weight * down
+        upper = upper + c.comfort_weight * comfort
+        order = sorted(cone, key=lambda k: -upper[k])
+        if sensed is None:
+            obstacles = self._obstacles(instance_id, T_world_obj[:3, 3])
+        else:
+            obstacles = list(self._static_geoms)
         # A turned grasp's palm was never checked against the object itself (the annotation's was): it
         # is, against the object where the estimate puts it.
         target_geoms = self._collision_geoms(instance_id)
-        ranked = []
-        with self.scene.object_moved_to(instance_id, T_world_obj):
-            try:
-                for k in np.nonzero(in_cone)[0]:
-                    gap = self.clearance(
-                        poses[k],
-                        obstacles,
-                        self.config.clearance_cap,
-                        self.opening(widths[k]),
-                        palm_obstacles=target_geoms if turned[k] else (),
-                    )
-                    if gap < self.config.min_clearance:
-                        continue
-                    score = (
-                        quality[k]
-                        + self.config.clearance_weight * gap / self.config.clearance_cap
-                        + self.config.verticality_weight * down[k]
-                        + self.config.comfort_weight * comfort[k]
-                    )
-                    ranked.append((score, k, gap))
-            finally:
-                self._park_proxy()
-        result.collision_free = len(ranked)
-        if not ranked:
-            return result.fail("every grasp in the cone collides with the bin or other objects")
-        ranked.sort(key=lambda item: -item[0])
+
+        def gaps(ks: list[int]) -> list[float]:
+            values = [
+                self.clearance(
+                    poses[k],
+                    obstacles,
+                    c.clearance_cap,
+                    self.opening(widths[k]),
+                    palm_obstacles=target_geoms if turned[k] else (),
+                )
+                for k in ks
+            ]
+            if sensed is not None:
+                for i, k in enumerate(ks):
+                    if values[i] >= c.min_clearance:
+                        values[i] = min(values[i], self.sensed_clearance(sensed, poses[k], widths[k]))
+            return values
+
+        def score(k: int, gap: float) -> float:
+            return (
+                quality[k]
+                + c.clearance_weight * gap / c.clearance_cap
+                + c.verticality_weight * down[k]
+                + c.comfort_weight * comfort[k]
+            )
+
         failed: list[np.ndarray] = []
         checks = 0
-        for score, k, gap in ranked:
-            if checks >= self.config.max_ik_checks:
-                break
-            if any(_near(poses[k], pose) for pose in failed):
-                continue  # a depth or turn variant of a pose the arm could not reach
-            checks += 1
-            grasp = Grasp(
-                poses[k],
-                float(widths[k]),
-                float(score),
-                float(gap),
-                int(index[k]),
-                opening=self.opening(widths[k]),
-                pregrasp_distance=self.config.pregrasp_distance,
-            )
-            q_pre, ok_pre = self.ik.solve(grasp.T_world_pregrasp, PANDA.ready)
-            if ok_pre and self.ik.solve(poses[k], q_pre)[1]:
-                result.grasp = grasp
-                return result
-            failed.append(poses[k])
+        with self.scene.object_moved_to(instance_id, T_world_obj):
+            try:
+                for total, k, gap in _best_first(order, upper, gaps, score, c.min_clearance, c.check_chunk):
+                    result.collision_free += 1
+                    if checks >= c.max_ik_checks:
+                        break
+                    if any(_near(poses[k], pose) for pose in failed):
+                        continue  # a depth or turn variant of a pose the arm could not reach
+                    checks += 1
+                    grasp = Grasp(
+                        poses[k],
+                        float(widths[k]),
+                        float(total),
+                        float(gap),
+                        int(found.index[k]),
+                        opening=self.opening(widths[k]),
+                        pregrasp_distance=c.pregrasp_distance,
+                    )
+                    q_pre, ok_pre = self.ik.solve(grasp.T_world_pregrasp, PANDA.ready)
+                    if ok_pre and self.ik.solve(poses[k], q_pre)[1]:
+                        result.grasp = grasp
+                        return result
+                    failed.append(poses[k])
+            finally:
+                self._park_proxy()
+        if result.collision_free == 0:
+            what = "the objects the camera sees" if sensed is not None else "other objects"
+            return result.fail(f"every grasp in the cone collides with the bin or {what}")
         return result.fail(f"none of the {checks} best distinct collision-free grasps is reachable")
+
+    def _sensed_opening(self, width: float) -> float:
+        """The finger gap the sensed check uses: the grasp's opening rounded up to a millimetre (a
+        wider gap puts the fingers nearer the neighbours: conservative), so proxies can be shared."""
+        return float(np.ceil(self.opening(width) * 1000 - 1e-9) / 1000)
+
+    def sensed_bounds(self, sensed: SensedObstacles, poses: np.ndarray, widths: np.ndarray) -> np.ndarray:
+        """An upper bound of each pose's sensed clearance (capped): the distances at the patch centres
+        of the hand proxy's surface, which are points of it. Cheap: every candidate gets one."""
+        out = np.empty(len(poses))
+        openings = np.array([self._sensed_opening(w) for w in widths])
+        for opening in np.unique(openings):
+            chosen = np.nonzero(openings == opening)[0]
+            proxy = _proxy_patches(float(opening), self.config.pregrasp_distance, sensed.cell)
+            centres = proxy.points[proxy.centres].T.astype(np.float32)  # (3, G)
+            rotations = poses[chosen, :3, :3].astype(np.float32)
+            shifts = poses[chosen, None, :3, 3].astype(np.float32)
+            world = (rotations @ centres).transpose(0, 2, 1) + shifts
+            out[chosen] = sensed.clearance(world).min(axis=1)
+        return np.minimum(out, self.config.clearance_cap)
+
+    def sensed_clearance(self, sensed: SensedObstacles, pose: np.ndarray, width: float) -> float:
+        """The capped clearance of the hand proxy at one pose to the sensed obstacles (below
+        min_clearance: a collision). Patches of the proxy's surface whose centre is farther from every
+        obstacle than the cap plus the patch radius are skipped (the distance field is 1-Lipschitz)."""
+        cap = self.config.clearance_cap
+        proxy = _proxy_patches(self._sensed_opening(width), self.config.pregrasp_distance, sensed.cell)
+        R, t = pose[:3, :3], pose[:3, 3]
+        at_centres = sensed.clearance(proxy.points[proxy.centres] @ R.T + t)
+        near = at_centres - proxy.radii < cap
+        if not near.any():
+            return cap
+        points = proxy.points[near[proxy.patch]]
+        return float(min(cap, sensed.clearance(points @ R.T + t).min()))
+
+
+def _best_first(order, upper, gaps, score, min_clearance: float, chunk: int):
+    """(score, k, gap) of collision-free candidates in descending exact score, checking candidates in
+    `order` (descending upper bound) a chunk at a time, only as far as the ranking needs."""
+    heap: list[tuple[float, int, float]] = []
+    i = 0
+    while i < len(order) or heap:
+        bound = upper[order[i]] if i < len(order) else -np.inf
+        while heap and -heap[0][0] > bound:
+            negative, k, gap = heapq.heappop(heap)
+            yield -negative, k, gap
+        if i >= len(order):
+            continue
+        ks = [int(k) for k in order[i : i + chunk]]
+        i += chunk
+        for k, gap in zip(ks, gaps(ks), strict=True):
+            if gap >= min_clearance:
+                heapq.heappush(heap, (-score(k, gap), k, gap))
+
+
+@dataclass(frozen=True)
+class _ProxyPatches:
+    """Points on the faces of the hand proxy's boxes (TCP frame), grouped into square patches."""
+
+    points: np.ndarray  # (P, 3), at most `spacing` apart on each face
+    patch: np.ndarray  # (P,) patch of each point
+    centres: np.ndarray  # (G,) index of each patch's centre point
+    radii: np.ndarray  # (G,) distance from the centre to the patch's farthest point
+
+
+@lru_cache(maxsize=128)
+def _proxy_patches(opening: float, sweep: float, spacing: float, patch_size: int = 4) -> _ProxyPatches:
+    """The hand proxy's surface for the sensed check, in patches of patch_size x patch_size points."""
+    points, patches = [], []
+    count = 0
+    for lo, hi in hand_boxes(PANDA.hand, sweep=sweep, opening=opening):
+        n = np.maximum(2, np.ceil((hi - lo) / spacing).astype(int) + 1)
+        axes = [np.linspace(lo[d], hi[d], n[d]) for d in range(3)]
+        for d in range(3):
+            u, v = (e for e in range(3) if e != d)
+            iu, iv = np.meshgrid(np.arange(n[u]), np.arange(n[v]), indexing="ij")
+            iu, iv = iu.ravel(), iv.ravel()
+            label = (iu // patch_size) * (n[v] // patch_size + 1) + iv // patch_size
+            _, label = np.unique(label, return_inverse=True)
+            for value in (lo[d], hi[d]):
+                face = np.empty((len(iu), 3))
+                face[:, d], face[:, u], face[:, v] = value, axes[u][iu], axes[v][iv]
+                points.append(face)
+                patches.append(label + count)
+                count += int(label.max()) + 1
+    points_all, patch = np.concatenate(points), np.concatenate(patches)
+    centres, radii = np.empty(count, dtype=np.int64), np.empty(count)
+    order = np.argsort(patch, kind="stable")
+    starts = np.searchsorted(patch[order], np.arange(count))
+    for g, members in enumerate(np.split(order, starts[1:])):
+        mean = points_all[members].mean(axis=0)
+        centre = members[np.argmin(np.linalg.norm(points_all[members] - mean, axis=1))]
+        centres[g] = centre
+        radii[g] = np.linalg.norm(points_all[members] - points_all[centre], axis=1).max()
+    return _ProxyPatches(points_all, patch, centres, radii)
 
 
 def _turned_towards_down(poses: np.ndarray) -> np.ndarray:

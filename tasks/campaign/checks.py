@@ -1,0 +1,49 @@
+"""Every campaign setting checked before the first episode, so that a typo fails at the door (exit 2
+with the message, no run folder written) instead of as rows of episode errors."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from tasks.campaign.config import CampaignConfig
+from tasks.errors import CampaignError
+
+
+def check_campaign(config: CampaignConfig, out: Path) -> None:
+    """Resolve and build each estimator once, check counts and the split, and that `out` can be
+    written; raise CampaignError with what is wrong and what is expected."""
+    from objects.library import SPLITS
+    from perception.errors import EstimatorError
+    from perception.estimator import create, parse_spec
+    from tasks.envs.pick import MAX_OBJECTS
+
+    if config.split not in SPLITS:
+        raise CampaignError(f"unknown split '{config.split}'; expected one of {SPLITS}")
+    if not 1 <= config.objects <= MAX_OBJECTS:
+        raise CampaignError(f"objects per bin must be 1 to {MAX_OBJECTS}, got {config.objects}")
+    if config.max_attempts is not None and config.max_attempts < 1:
+        raise CampaignError(f"max_attempts must be at least 1 (or left out), got {config.max_attempts}")
+    for spec in config.estimators:
+        try:
+            name, options = parse_spec(spec)
+            create(name, **options)
+        except EstimatorError as error:
+            raise CampaignError(str(error)) from None
+        except Exception as error:  # a plug-in that cannot be built: the campaign would only record it
+            raise CampaignError(
+                f"estimator '{spec}' cannot be built: {type(error).__name__}: {error}"
+            ) from None
+    check_writable(out)
+
+
+def check_writable(out: Path) -> None:
+    """`out` is a folder this process can create and write into."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise CampaignError(f"--out {out} exists and is not a folder")
+    existing = out
+    while not existing.exists():
+        existing = existing.parent
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise CampaignError(f"--out {out}: cannot write into {existing}")

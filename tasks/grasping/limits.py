@@ -1,0 +1,62 @@
+"""Time limits for the parts of a pick attempt that run user code or heavy maths (estimation,
+planning), and the phase an attempt is in, for a campaign's watchdog.
+
+The limit is a POSIX interval timer (SIGALRM) in the main thread: it interrupts Python code, sleeps and
+lock waits. Code that blocks SIGALRM or never returns to the interpreter is not interrupted; campaigns
+catch that case from the parent process (the worker is killed and replaced, see tasks.campaign.watchdog).
+Outside the main thread (or off POSIX) no in-process limit can be kept: attempts run unlimited there.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+
+DEFAULT_ATTEMPT_TIMEOUT = 120.0  # seconds per phase of an attempt; 0 = no limit
+
+PhaseListener = Callable[[str | None], None]
+_listener: PhaseListener | None = None
+
+
+class AttemptTimeout(BaseException):
+    """A phase of an attempt ran past its limit. A BaseException, so that the `except Exception` of
+    code that records an estimator's errors does not swallow it."""
+
+    def __init__(self, phase: str, limit: float) -> None:
+        super().__init__(f"{phase} ran past the {limit:g} s attempt time limit")
+        self.phase, self.limit = phase, limit
+
+
+def set_phase_listener(listener: PhaseListener | None) -> None:
+    """Be told the phase each attempt enters (None when it leaves): a campaign worker's heartbeat."""
+    global _listener
+    _listener = listener
+
+
+def can_limit_here() -> bool:
+    return hasattr(signal, "setitimer") and threading.current_thread() is threading.main_thread()
+
+
+@contextmanager
+def phase(name: str, limit: float) -> Iterator[None]:
+    """Run the block as attempt phase `name`, raising AttemptTimeout after `limit` seconds (0: none)."""
+    if _listener is not None:
+        _listener(name)
+    armed = limit > 0 and can_limit_here()
+    if armed:
+
+        def expire(_signum: int, _frame: object) -> None:
+            raise AttemptTimeout(name, limit)
+
+        previous = signal.signal(signal.SIGALRM, expire)
+        signal.setitimer(signal.ITIMER_REAL, limit)
+    try:
+        yield
+    finally:
+        if armed:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, previous)
+        if _listener is not None:
+            _listener(None)

@@ -1,0 +1,209 @@
+"""Obstacles as the camera sees them: a height map over the tray from one depth image, everything below
+an observed surface occupied (a real planner cannot see under objects), and a distance field for the
+hand proxy's clearance.
+
+From the observation an attempt is planned from (depth, K, T_world_cam), with the target's own pixels
+(its mask) and the observed points that the *estimated* target model explains left out. The tray, table
+and robot are the known workcell: the planner checks them exactly with MuJoCo, so points on the floor,
+on the walls and outside the tray are left out here. No simulator state is read.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+from scipy.spatial import cKDTree
+
+from objects.model import ObjectModel
+from sim.config import BinConfig
+from sim.observation import Observation
+from tasks.errors import PlanningInputError
+
+
+@dataclass(frozen=True)
+class SensedConfig:
+    cell: float = 0.004  # m: height-map and voxel size
+    floor_margin: float = 0.006  # observed points this close above the floor are the (known) floor
+    target_margin: float = 0.008  # observed points this close to the estimated target surface are its own
+    target_samples: int = 3000  # points sampled on the estimated target surface for that test
+    pad: float = 0.04  # free margin around the tray interior (beyond the clearance cap)
+    headroom: float = 0.04  # free space above the highest observed point in the voxel grid
+    # Cells with no depth reading at all (shadows beside tall objects) take the highest observed
+    # surface within this many cells: unknown space is treated as occupied, not as free.
+    shadow_fill_cells: int = 2
+    # Every this-many-th pixel row and column is used: at 0.65 m a pixel covers ~1 mm, so a 4 mm cell
+    # still gets ~4 readings.
+    pixel_stride: int = 2
+    # A cell is an obstacle only with this many readings above the floor: depth noise (sigma ~1.6 mm at
+    # 0.65 m) then raises no false bumps on the floor.
+    min_cell_points: int = 2
+
+
+def check_rigid(T: np.ndarray, name: str = "T_world_cam") -> None:
+    """A clear error for a camera pose that is not a rigid transform."""
+    T = np.asarray(T, dtype=np.float64)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise PlanningInputError(f"{name} must be a finite 4x4 matrix, got shape {T.shape}")
+    R = T[:3, :3]
+    if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+        raise PlanningInputError(f"{name} is not a rigid transform: its rotation is not orthonormal")
+    if not np.allclose(T[3], [0, 0, 0, 1]):
+        raise PlanningInputError(
+            f"{name} is not a rigid transform: last row {T[3].tolist()}, expected [0, 0, 0, 1]"
+        )
+
+
+class NoSensorData(Exception):
+    """The observation holds nothing to plan from; the message says what (a NO_REACHABLE_GRASP detail)."""
+
+
+def world_points(observation: Observation, keep: np.ndarray, stride: int = 1) -> np.ndarray:
+    """Depth pixels selected by `keep` (valid ones), every `stride`-th row and column, lifted to the
+    world frame: (N, 3) float32."""
+    depth = observation.depth[::stride, ::stride]
+    keep = keep[::stride, ::stride]
+    rows, cols = np.nonzero(keep)
+    rows, cols = rows * stride, cols * stride
+    z = depth[keep].astype(np.float32)
+    K = observation.K
+    camera = np.empty((len(z), 3), dtype=np.float32)
+    camera[:, 0] = (cols - np.float32(K[0, 2])) * (z / np.float32(K[0, 0]))
+    camera[:, 1] = (rows - np.float32(K[1, 2])) * (z / np.float32(K[1, 1]))
+    camera[:, 2] = z
+    T = observation.T_world_cam.astype(np.float32)
+    return camera @ T[:3, :3].T + T[:3, 3]
+
+
+@dataclass
+class SensedObstacles:
+    """Distances (m) from free space to the nearest occupied voxel, on a grid from `origin`."""
+
+    distance: np.ndarray  # (nx, ny, nz)
+    origin: np.ndarray  # (3,) world position of voxel (0, 0, 0)'s centre
+    cell: float
+    heights: np.ndarray  # (nx, ny) top of the occupied column of each cell (world z; floor = free)
+    points: int  # observed obstacle points the map was built from
+
+    @classmethod
+    def build(
+        cls,
+        observation: Observation,
+        target_mask: np.ndarray,
+        model: ObjectModel,
+        T_world_obj: np.ndarray,
+        bin_config: BinConfig,
+        config: SensedConfig | None = None,
+    ) -> SensedObstacles:
+        """The obstacle model of one observation; raises NoSensorData when there is nothing to plan
+        from and PlanningInputError for malformed input."""
+        config = config or SensedConfig()
+        check_rigid(observation.T_world_cam)
+        depth = np.asarray(observation.depth)
+        if depth.ndim != 2 or np.asarray(target_mask).shape != depth.shape:
+            raise PlanningInputError(
+                f"the target mask {np.asarray(target_mask).shape} and the depth image {depth.shape} must be "
+                "two images of the same shape"
+            )
+        valid = np.isfinite(depth) & (depth > 0)
+        if not valid.any():
+            raise NoSensorData("the depth image holds no valid reading to plan from")
+        target_mask = np.asarray(target_mask, dtype=bool)
+        if not (valid & target_mask).any():
+            raise NoSensorData("the target's mask holds no valid depth reading")
+        stride = config.pixel_stride
+        observed = world_points(observation, valid, stride)  # everything seen, for the shadow test
+        points = observed[~target_mask[::stride, ::stride][valid[::stride, ::stride]]]
+        points = _drop_explained(points, model, T_world_obj, config)
+        floor = bin_config.floor_z
+        half = np.array(bin_config.inner_size[:2]) / 2
+        centre = np.array(bin_config.center_xy)
+        inside = np.all(np.abs(points[:, :2] - centre) < half, axis=1) & (
+            points[:, 2] > floor + config.floor_margin
+        )
+        points = points[inside]
+        lo = centre - half - config.pad
+        shape_xy = np.ceil((2 * half + 2 * config.pad) / config.cell).astype(int)
+        heights = np.full(shape_xy, floor)
+        if len(points):
+            ij = np.clip(((points[:, :2] - lo) / config.cell).astype(int), 0, shape_xy - 1)
+            np.maximum.at(heights, (ij[:, 0], ij[:, 1]), points[:, 2])
+            counts = np.zeros(shape_xy, dtype=np.int64)
+            np.add.at(counts, (ij[:, 0], ij[:, 1]), 1)
+            heights[counts < config.min_cell_points] = floor  # a lone noisy reading is no obstacle
+        heights = _fill_shadows(heights, observed, lo, centre, half, config)
+        top = max(float(heights.max()), floor) + config.headroom
+        nz = max(2, int(np.ceil((top - floor) / config.cell)))
+        z_centres = floor + (np.arange(nz) + 0.5) * config.cell
+        occupied = z_centres[None, None, :] < heights[:, :, None]
+        if occupied.any():
+            free = ndimage.distance_transform_edt(~occupied) * config.cell - config.cell / 2
+        else:
+            free = np.full(occupied.shape, np.inf)
+        # One voxel of "far from everything" around the grid (but not below the floor, which is known):
+        # a clipped index then lands there for any point beyond the grid.
+        distance = np.pad(free, ((1, 1), (1, 1), (0, 1)), constant_values=np.inf).astype(np.float32)
+        origin = np.array([lo[0] - config.cell / 2, lo[1] - config.cell / 2, z_centres[0]])
+        return cls(distance, origin, config.cell, heights, len(points))
+
+    def clearance(self, points: np.ndarray) -> np.ndarray:
+        """Distance (m) of world points (..., 3) to the nearest occupied voxel's surface (<= 0 inside
+        one); points beyond the grid count as far from everything sensed."""
+        shape = self.distance.shape
+        index = np.rint((points - self.origin) * (1.0 / self.cell)).astype(np.int64)
+        np.clip(index, 0, np.array(shape) - 1, out=index)
+        flat = (index[..., 0] * shape[1] + index[..., 1]) * shape[2] + index[..., 2]
+        return self.distance.ravel()[flat]
+
+
+def _drop_explained(
+    points: np.ndarray, model: ObjectModel, T_world_obj: np.ndarray, config: SensedConfig
+) -> np.ndarray:
+    """Observed points near the estimated target surface are the target's (its mask may miss edges)."""
+    if not len(points):
+        return points
+    surface = _surface_samples(model, config.target_samples) @ T_world_obj[:3, :3].T + T_world_obj[:3, 3]
+    reach = model.diameter / 2 + config.target_margin
+    near = np.linalg.norm(points - T_world_obj[:3, 3], axis=1) < reach
+    if near.any():
+        distance, _ = cKDTree(surface).query(points[near], k=1, distance_upper_bound=config.target_margin)
+        explained = np.zeros(len(points), dtype=bool)
+        explained[np.nonzero(near)[0]] = np.isfinite(distance)
+        points = points[~explained]
+    return points
+
+
+_SURFACES: dict[tuple[str, str, int], np.ndarray] = {}
+
+
+def _surface_samples(model: ObjectModel, n: int) -> np.ndarray:
+    """Seeded surface points of a model (object frame), memoised by mesh."""
+    key = (model.mesh_hash, model.name, n)
+    if key not in _SURFACES:
+        _SURFACES[key] = model.sample_surface(n, np.random.default_rng(0)).points
+    return _SURFACES[key]
+
+
+def _fill_shadows(
+    heights: np.ndarray,
+    observed: np.ndarray,
+    lo: np.ndarray,
+    centre: np.ndarray,
+    half: np.ndarray,
+    config: SensedConfig,
+) -> np.ndarray:
+    """Cells inside the tray that no depth reading fell into take the highest surface near them."""
+    seen = np.zeros(heights.shape, dtype=bool)
+    ij = ((observed[:, :2] - lo) / config.cell).astype(int)
+    ok = np.all((ij >= 0) & (ij < np.array(heights.shape)), axis=1)
+    seen[ij[ok, 0], ij[ok, 1]] = True
+    xs = lo[0] + (np.arange(heights.shape[0]) + 0.5) * config.cell
+    ys = lo[1] + (np.arange(heights.shape[1]) + 0.5) * config.cell
+    in_tray = (np.abs(xs - centre[0])[:, None] < half[0]) & (np.abs(ys - centre[1])[None, :] < half[1])
+    unseen = in_tray & ~seen
+    if not unseen.any() or config.shadow_fill_cells <= 0:
+        return heights
+    size = 2 * config.shadow_fill_cells + 1
+    filled = ndimage.maximum_filter(heights, size=size, mode="nearest")
+    return np.where(unseen, filled, heights)

@@ -1,0 +1,140 @@
+"""Planning from what the camera sees: the sensed obstacle model, the planner modes, bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import tasks  # noqa: F401
+from sim.panda import PANDA
+from tasks.errors import PlanningInputError
+from tasks.grasping.ik import ArmIK
+from tasks.grasping.outcome import Reason
+from tasks.grasping.planner import GraspPlanner, PlannerConfig
+from tasks.grasping.sensed import SensedObstacles
+
+
+@pytest.fixture(scope="module")
+def bin_scene():
+    from sim import BinScene, SceneConfig
+
+    scene = BinScene(SceneConfig(num_objects=4, split="test", pickable_only=True), seed=0)
+    yield scene, scene.capture(noise=True, visibility=False)
+    scene.close()
+
+
+def _inside_point(scene, instance: int) -> np.ndarray:
+    """A point just below the top of an object: inside it (so inside the sensed occupied space)."""
+    model = scene.object_models[instance - 1]
+    T = scene.object_pose(instance)
+    vertices = model.vertices @ T[:3, :3].T + T[:3, 3]
+    top = vertices[np.argmax(vertices[:, 2])]
+    centre = T[:3, 3]
+    return centre + 0.6 * (top - centre)
+
+
+def test_the_height_map_sees_the_other_objects_but_not_the_target(bin_scene):
+    scene, capture = bin_scene
+    target = 1
+    sensed = SensedObstacles.build(
+        capture.observation,
+        capture.mask == target,
+        scene.object_models[0],
+        scene.object_pose(target),
+        scene.config.bin,
+    )
+    assert sensed.points > 1000
+    for other in (2, 3, 4):
+        if (capture.mask == other).sum() > 200:  # well visible: its inside is occupied
+            assert sensed.clearance(_inside_point(scene, other)[None])[0] <= 0
+    # the target's own space is free: it is the estimate's business, not an obstacle
+    assert sensed.clearance(_inside_point(scene, target)[None])[0] > 0
+    # far above the bin: free and beyond the grid
+    assert np.isinf(sensed.clearance(np.array([[0.5, 0.0, 1.0]]))[0])
+
+
+def test_the_space_below_an_observed_surface_counts_as_occupied(bin_scene):
+    scene, capture = bin_scene
+    sensed = SensedObstacles.build(
+        capture.observation, capture.mask == 1, scene.object_models[0], scene.object_pose(1), scene.config.bin
+    )
+    i, j = np.unravel_index(np.argmax(sensed.heights), sensed.heights.shape)
+    top = sensed.heights[i, j]
+    xy = sensed.origin[:2] + (np.array([i, j]) + 1) * sensed.cell  # grid is padded by one voxel
+    below = np.array([[xy[0], xy[1], scene.config.bin.floor_z + 0.5 * (top - scene.config.bin.floor_z)]])
+    assert sensed.clearance(below)[0] <= 0
+
+
+def test_both_modes_plan_and_the_sensed_one_uses_no_simulator_state(bin_scene, monkeypatch):
+    scene, capture = bin_scene
+    ik = ArmIK(PANDA.ready)
+    privileged = GraspPlanner(scene, ik, PlannerConfig(mode="privileged"))
+    sensed = GraspPlanner(scene, ik)
+    assert sensed.config.mode == "sensed"
+    planned = {"sensed": 0, "privileged": 0}
+    for i in (1, 2, 3, 4):
+        model, pose = scene.object_models[i - 1], scene.object_pose(i)
+        planned["privileged"] += privileged.plan(pose, model, i).ok
+        # the sensed planner must not ask the simulator which objects remain or where they are
+        monkeypatch.setattr(type(scene), "in_play", lambda *a: pytest.fail("sensed planning read in_play"))
+        planned["sensed"] += sensed.plan(pose, model, i, capture.observation, capture.mask == i).ok
+        monkeypatch.undo()
+    assert planned["sensed"] >= 2 and planned["privileged"] >= 2
+
+
+def test_bad_observations_give_a_named_outcome_or_a_clear_error(bin_scene):
+    scene, capture = bin_scene
+    planner = GraspPlanner(scene, ArmIK(PANDA.ready))
+    model, pose, mask = scene.object_models[0], scene.object_pose(1), capture.mask == 1
+    obs = capture.observation
+    for depth, expected in (
+        (np.zeros_like(obs.depth), "no valid reading"),
+        (np.full_like(obs.depth, np.nan), "no valid reading"),
+        (np.where(mask, 0.0, obs.depth).astype(np.float32), "mask holds no valid depth"),
+    ):
+        result = planner.plan(pose, model, 1, dataclasses.replace(obs, depth=depth), mask)
+        assert result.reason == Reason.NO_REACHABLE_GRASP and expected in result.detail
+    noisy = obs.depth.copy()
+    noisy[::7, ::5] = np.nan  # NaN readings are ignored, not propagated
+    assert planner.plan(pose, model, 1, dataclasses.replace(obs, depth=noisy), mask).reason in (
+        None,
+        Reason.NO_REACHABLE_GRASP,
+    )
+    sheared = obs.T_world_cam.copy()
+    sheared[:3, :3] *= 1.1
+    with pytest.raises(PlanningInputError, match="not a rigid transform"):
+        planner.plan(pose, model, 1, dataclasses.replace(obs, T_world_cam=sheared), mask)
+    with pytest.raises(PlanningInputError, match="needs the observation"):
+        planner.plan(pose, model, 1)
+    with pytest.raises(ValueError, match="unknown planner mode"):
+        PlannerConfig(mode="psychic")
+
+
+def test_the_environment_and_campaigns_record_the_planner(tmp_path):
+    env = gym.make("binpick/BinPick-v0", num_objects=2, estimator="oracle", max_attempts=1)
+    _, info = env.reset(seed=1)
+    assert info["planner"] == "sensed" and info["uses_ground_truth"]
+    _, info = env.reset(seed=1, options={"planner": "privileged"})
+    assert info["planner"] == "privileged"
+    assert env.step(0)[-1]["planner"] == "privileged"
+    env.close()
+    with pytest.raises(ValueError, match="unknown planner"):
+        gym.make("binpick/BinPick-v0", planner="psychic")
+
+    from tasks.campaign import CampaignConfig, CampaignError, run_campaign
+
+    with pytest.raises(CampaignError, match="unknown planner"):
+        CampaignConfig(estimators=("oracle",), planner="psychic")
+    config = CampaignConfig(
+        estimators=("oracle", "ppf"), episodes=1, objects=2, max_attempts=2, planner="privileged"
+    )
+    result = run_campaign(config, tmp_path, workers=1, progress=False)
+    assert result.summary["planner"] == "privileged" and result.summary["config"]["planner"] == "privileged"
+    assert result.summary["estimators"]["oracle"]["uses_ground_truth"]
+    assert not result.summary["estimators"]["ppf"]["uses_ground_truth"]
+    for name in ("summary.md", "report.html"):
+        text = (tmp_path / name).read_text()
+        assert "Planner: privileged (ground truth" in text and "(ground truth)" in text
