@@ -24,8 +24,10 @@ class RecordingController(PickController):
 def _plan(scene, pregrasp_distance: float):
     ik = ArmIK(PANDA.ready)
     planner = GraspPlanner(scene, ik, PlannerConfig(pregrasp_distance=pregrasp_distance))
+    capture = scene.capture(visibility=False)
     for instance in (1, 2, 3):
-        plan = planner.plan(scene.object_pose(instance), scene.object_models[instance - 1], instance)
+        model, pose = scene.object_models[instance - 1], scene.object_pose(instance)
+        plan = planner.plan(pose, model, instance, capture.observation, capture.mask == instance)
         if plan.ok:
             return ik, plan.grasp, instance
     pytest.fail("no plannable object in the scene")

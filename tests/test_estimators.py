@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -144,7 +145,7 @@ def test_empty_mask_and_missing_depth(dataset):
     model = dataset.model(truths[0].obj_id)
     empty = Target(1, np.zeros_like(obs.mask, dtype=bool), model)
     assert estimate_target(create("ppf"), obs, empty)[2] == "empty mask"
-    blind = type(obs)(**{**obs.__dict__, "depth": np.zeros_like(obs.depth)})
+    blind = dataclasses.replace(obs.observation, depth=np.zeros_like(obs.depth))
     target = Target(truths[0].instance_id, obs.mask == truths[0].instance_id, model)
     assert estimate_target(create("ppf"), blind, target)[2] == "no valid depth in the mask"
 

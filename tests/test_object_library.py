@@ -28,6 +28,18 @@ def test_split_file_matches_the_installed_assets():
     stored = split_file()
     assert tuple(recomputed["test"]) == stored.test
     assert tuple(recomputed["train_shipped"]) == stored.train_shipped
+    assert tuple(recomputed["val_shipped"]) == stored.val_shipped
+
+
+def test_validation_objects_are_neither_trained_nor_tested_on():
+    val, test = split_names("val"), split_names("test")
+    train = split_names("train", n_procedural=2000)
+    assert not set(val) & (set(train) | set(test))
+    shipped_val = [n for n in val if not n.startswith("proc-")]
+    val_hashes = {load_object(n).mesh_hash for n in shipped_val}
+    train_hashes = {load_object(n).mesh_hash for n in train if not n.startswith("proc-")}
+    assert not val_hashes & train_hashes  # whole mesh families are held out, texture variants included
+    assert split_of("proc-1000004") == "val" and split_of("proc-4") == "train"
 
 
 def test_train_and_test_share_no_object_by_name_or_mesh():

@@ -14,7 +14,7 @@ from tasks.grasping.planner import GraspCandidates, GraspPlanner, PlannerConfig
 @pytest.fixture
 def planner_scene(binpick_scene):
     scene = binpick_scene(seed=5, objects=3, pickable_only=True)
-    return scene, GraspPlanner(scene, ArmIK(PANDA.ready))
+    return scene, GraspPlanner(scene, ArmIK(PANDA.ready), PlannerConfig(mode="privileged"))
 
 
 def test_plan_opens_the_fingers_to_the_grasp_and_keeps_clear(planner_scene):
@@ -63,7 +63,9 @@ def test_candidates_are_typed_and_aligned(planner_scene):
 
 def test_pregrasp_distance_of_the_config_sets_the_proxy_sweep_and_the_grasp(binpick_scene):
     scene = binpick_scene(seed=5, objects=3, pickable_only=True)
-    planner = GraspPlanner(scene, ArmIK(PANDA.ready), PlannerConfig(pregrasp_distance=0.06))
+    planner = GraspPlanner(
+        scene, ArmIK(PANDA.ready), PlannerConfig(pregrasp_distance=0.06, mode="privileged")
+    )
     palm = scene.model.geom(PANDA.proxy_geoms[2]).id
     default_half_z = 0.5 * (PANDA.hand.palm_size[2] + PANDA.pregrasp_distance)
     assert scene.model.geom_size[palm][2] == pytest.approx(default_half_z - 0.02)

@@ -214,9 +214,10 @@ def shard_paths(out: Path, seeds: range) -> list[Path]:
 def check_no_test_objects(samples: list[Sample]) -> None:
     from objects import split_names
 
-    leaked = {s.name for s in samples} & set(split_names("test"))
+    held_out = set(split_names("test")) | set(split_names("val"))
+    leaked = {s.name for s in samples} & held_out
     if leaked:
-        raise RuntimeError(f"test objects found in the training data: {sorted(leaked)}")
+        raise RuntimeError(f"test or validation objects found in the training data: {sorted(leaked)}")
 
 
 def validation_shards(config: TrainConfig, out: Path) -> list[Path]:
