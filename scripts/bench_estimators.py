@@ -1,6 +1,9 @@
 """Benchmark: pose estimators side by side on the same held-out BOP export (same scenes, same masks).
 
-Run: .venv/bin/python scripts/bench_estimators.py [--estimators fpfh,ppf] [--scenes 20] [--out runs/bench_est]
+Run: .venv/bin/python scripts/bench_estimators.py [--estimators fpfh,ppf] [--scenes 20] [--split val]
+     [--out runs/bench_est]
+`--split val` measures on the validation objects (for choosing models and settings); the default `test`
+export is for final figures only. Compare checkpoints with specs like 'matchu?checkpoint=PATH'.
 Prints AR, AR_VSD/MSSD/MSPD, ADD(-S)-0.1d, median and p90 latency per object, per estimator.
 """
 
@@ -19,6 +22,7 @@ def main() -> None:
     parser.add_argument("--scenes", type=int, default=20)
     parser.add_argument("--objects", type=int, default=5)
     parser.add_argument("--seed", type=int, default=1000, help="first scene seed of the held-out export")
+    parser.add_argument("--split", choices=("test", "val"), default="test", help="objects of the export")
     parser.add_argument("--out", type=Path, default=Path("runs/bench_est"))
     args = parser.parse_args()
 
@@ -29,25 +33,28 @@ def main() -> None:
     from sim import SceneConfig
     from sim.bop import BopDataset, export_dataset
 
-    root = args.out / f"test_s{args.seed}_n{args.scenes}_k{args.objects}"
+    root = args.out / f"{args.split}_s{args.seed}_n{args.scenes}_k{args.objects}"
     if not (root / "models" / "models_info.json").exists():
         export_dataset(
             root,
-            split="test",
+            split=args.split,
             n_scenes=args.scenes,
             seed=args.seed,
-            config=SceneConfig(num_objects=args.objects),
+            config=SceneConfig(num_objects=args.objects, split=args.split),
         )
     dataset = BopDataset(root)
     reports = {}
     for spec in args.estimators.split(","):
         name, options = parse_spec(spec)
         estimator = create(name, **options)
-        csv_path = args.out / f"{spec.replace('?', '_').replace('&', '_').replace('=', '-')}.csv"
+        safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in spec)
+        csv_path = args.out / f"{safe}.csv"
         write_results(run_on_dataset(estimator, dataset), csv_path)
         reports[spec] = score_results(dataset, read_results(csv_path), progress=False)
     names = list(reports)
-    print(f"\nheld-out test export: {args.scenes} scenes x {args.objects} objects (seed {args.seed}), {root}")
+    print(
+        f"\nheld-out {args.split} export: {args.scenes} scenes x {args.objects} objects (seed {args.seed}), {root}"
+    )
     print(f"{'object':24s} " + " ".join(f"{n[:22]:>22s}" for n in names) + "   (AR / ADD-0.1d / median s)")
     obj_ids = sorted({k for r in reports.values() for k in r.per_object})
     for obj_id in obj_ids:

@@ -196,3 +196,23 @@ def test_other_commands_and_the_environments_fail_at_the_door(tmp_path):
         gym.make("binpick/BinPick-v0", num_objects=50)
     with pytest.raises(CampaignError, match="attempt_timeout"):
         CampaignConfig(estimators=("oracle",), attempt_timeout=-1)
+
+
+def test_time_limits_hold_with_the_ray_backend(tmp_path):
+    pytest.importorskip("ray")
+    config = CampaignConfig(
+        estimators=("broken_estimators:Sleeps", "broken_estimators:HangsIgnoringSignals", "oracle"),
+        episodes=1,
+        objects=1,
+        max_attempts=1,
+        attempt_timeout=2,
+        overlay_episodes=0,
+    )
+    result = run_campaign(config, tmp_path, workers=2, backend="ray", progress=False)
+    rows = {r["estimator"]: r for r in read_rows(tmp_path / "episodes.jsonl")}
+    # Ray runs tasks off the main thread, where no in-process timer can be kept: the watchdog ends both
+    slept = rows["broken_estimators:Sleeps"]
+    assert slept["reason"] == "timeout" or "stuck in 'estimate'" in slept["detail"]
+    hung = rows["broken_estimators:HangsIgnoringSignals"]
+    assert hung["reason"] == "episode_error" and "stuck in 'estimate'" in hung["detail"]
+    assert result.summary["estimators"]["oracle"]["attempts"] == 1

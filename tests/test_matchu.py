@@ -152,3 +152,51 @@ def test_texture_variants_of_one_mesh_keep_their_own_colours(binpick_scene):
     again = primed.estimate(obs, blue)
     assert fresh is not None and again is not None
     np.testing.assert_allclose(again.T_cam_obj, fresh.T_cam_obj, atol=1e-9)
+
+
+def test_the_geometry_only_network_has_no_image_branch_and_trains():
+    """The honest RGB ablation is a network without RGB input: no 2D encoder, no superpixels, no
+    bridged loss; its 3D branch never sees colour either."""
+    torch.manual_seed(0)
+    config = NetworkConfig(d_point=32, d_model=64, d_fine=32, heads=4, rgb=False)
+    model = MatchUNet(config)
+    assert not any(name.startswith(("image_encoder", "pixels_from")) for name, _ in model.named_parameters())
+    rng = np.random.default_rng(5)
+    pose = _random_pose(rng)
+    pose[:3, 3] = [0.0, 0.0, 0.6]
+    item, _ = _inputs(seed=1, pose=pose)
+    batch = collate([item], [pose])
+    outputs = model(batch)
+    assert "pixels" not in outputs
+    batch["crop"] = torch.rand_like(batch["crop"])  # the image cannot change anything
+    batch["model"]["colors"] = torch.rand_like(batch["model"]["colors"])
+    again = model(batch)
+    torch.testing.assert_close(outputs["p_coarse"], again["p_coarse"])
+    losses = matchu_loss(
+        outputs, batch, LossConfig(overlap_radius=0.06, fine_pairs=8), SMALL.k_fine, model.dustbin
+    )
+    assert torch.isfinite(losses["loss"]) and float(losses["bridge"]) == 0.0
+    losses["loss"].backward()
+
+
+def test_the_loss_uses_the_papers_weights():
+    from perception.matchu.losses import LossConfig
+
+    config = LossConfig()
+    coarse_share = config.lambda_coarse * config.lambda_bridge  # L_P'Q'
+    bridge_share = config.lambda_coarse * (1 - config.lambda_bridge)  # each of L_K'Q', L_K'P'
+    assert (coarse_share, bridge_share, 1 - config.lambda_coarse) == pytest.approx((0.15, 0.35, 0.5))
+
+
+def test_patch_overlap_is_one_for_a_cloud_against_itself_and_zero_far_away():
+    from perception.matchu.losses import patch_overlap
+
+    item, _ = _inputs(seed=2, pose=np.eye(4))
+    same = collate([item], [np.eye(4)])
+    same["scene"] = same["model"]
+    overlap = patch_overlap(same, radius=1e-3)  # cdist is exact to ~1e-4 only (matrix form)
+    torch.testing.assert_close(torch.diagonal(overlap[0]), torch.ones(overlap.shape[1]))
+    far = np.eye(4)
+    far[:3, 3] = [5.0, 0.0, 0.0]  # 5 diameters away: nothing corresponds
+    same["T"] = collate([item], [far])["T"]
+    assert float(patch_overlap(same, radius=0.04).max()) == 0.0

@@ -235,7 +235,12 @@ def run_ray(
     from tasks.campaign.watchdog import clear, overdue
 
     clear(out)
-    remote = ray.remote(num_cpus=1, max_retries=0, runtime_env={"env_vars": SINGLE_THREADED})(_ray_episode)
+    env_vars = dict(SINGLE_THREADED)
+    if not address:  # a local instance: its workers import what this process can (a user's plug-ins)
+        import sys
+
+        env_vars["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p and os.path.isdir(p))
+    remote = ray.remote(num_cpus=1, max_retries=0, runtime_env={"env_vars": env_vars})(_ray_episode)
     pending = {remote.remote(config, e, i, str(out)): (e, i) for e, i in tasks}
     hung: dict = {}
     try:

@@ -14,7 +14,7 @@ from scipy.spatial.transform import Rotation
 from sim.config import SceneConfig
 from sim.panda import PANDA
 from sim.scene import BinScene
-from tasks.envs.pick import SceneEnv, camera_spaces
+from tasks.envs.pick import SceneEnv, camera_spaces, check_settings
 from tasks.grasping.controller import (
     ControllerConfig,
     PickController,
@@ -59,6 +59,11 @@ class BinPickEEFEnv(SceneEnv):
         )
         self.action_space = spaces.Box(-1.0, 1.0, (7,), np.float32)
         self.scene: BinScene | None = None
+        check_settings(
+            {"split": split, "num_objects": num_objects, "max_attempts": None, "planner": "sensed"}
+        )
+        if max_steps < 1:
+            raise ValueError(f"max_steps must be at least 1, got {max_steps}")
 
     def _observe(self) -> dict[str, np.ndarray]:
         assert self.scene is not None

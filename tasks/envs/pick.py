@@ -127,7 +127,7 @@ class BinPickEnv(SceneEnv):
         self.scene: BinScene | None = None
         self._estimators: dict[tuple, Any] = {}
         self._attempts = 0
-        _check_settings(self._defaults)
+        check_settings(self._defaults)
         self._estimator(estimator, estimator_options or {})  # a bad name fails here, at gym.make
 
     def _estimator(self, name: str | Any, options: dict) -> Any:
@@ -155,7 +155,7 @@ class BinPickEnv(SceneEnv):
                 f"unknown reset options {sorted(unknown)}; expected some of {sorted(self._defaults)}"
             )
         settings = {**self._defaults, **(options or {})}
-        _check_settings(settings)
+        check_settings(settings)
         if self.scene is not None:
             self.scene.close()
         scene_seed = int(self.np_random.integers(2**31 - 1))
@@ -227,7 +227,7 @@ def _check_planner(mode: str) -> str:
     return mode
 
 
-def _check_settings(settings: dict) -> None:
+def check_settings(settings: dict) -> None:
     """Clear errors for settings the scene or the episode cannot use (at gym.make and at reset)."""
     from objects.library import SPLITS
 
