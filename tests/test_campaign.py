@@ -93,6 +93,7 @@ def test_run_folder_has_everything(tmp_path):
     assert oracle["success_ci95"][0] <= oracle["success_rate"] <= oracle["success_ci95"][1]
     report = (tmp_path / "report.html").read_text()
     assert "success_vs_pose_error.png" in report and overlays[0] in report and html.escape(NOISY) in report
+    assert not (tmp_path / ".workers").exists()  # the workers' heartbeats go with them
 
 
 def test_changed_config_and_existing_results_are_refused(tmp_path):

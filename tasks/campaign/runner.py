@@ -3,6 +3,7 @@ summary.json / summary.md, plots, overlays and report.html. Resumable after any 
 
 from __future__ import annotations
 
+import shutil
 import signal
 from collections import defaultdict
 from contextlib import contextmanager
@@ -19,6 +20,7 @@ from tasks.campaign.plots import write_plots
 from tasks.campaign.report import write_report
 from tasks.campaign.store import EpisodeLog, complete_episodes, read_rows
 from tasks.campaign.summary import summarize, write_summary
+from tasks.campaign.watchdog import HEARTBEAT_DIR
 from tasks.errors import CampaignInterrupted
 
 
@@ -126,6 +128,7 @@ def _run_locked(
             number,
         ) from None
     bar.close()
+    shutil.rmtree(out / HEARTBEAT_DIR, ignore_errors=True)  # the workers are gone
     return finish(config, out, done, episodes_run=len(tasks))
 
 
