@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import time
 from collections.abc import Iterable, Iterator
@@ -44,12 +45,20 @@ class TargetResult:
         return ResultRow(self.scene_id, self.im_id, self.obj_id, self.score, self.T_cam_obj, self.time)
 
 
+def uses_ground_truth(estimator: PoseEstimator) -> bool:
+    """Whether the estimator declares that it needs the true pose (the oracles)."""
+    return bool(getattr(estimator, "uses_ground_truth", False))
+
+
 def estimate_target(
     estimator: PoseEstimator, obs: Observation | Capture, target: Target
 ) -> tuple[PoseEstimate | None, float, str | None]:
     """Call the estimator safely: (estimate or None, seconds, reason when None). The estimator gets the
-    sensor observation only (never a Capture's ground truth) and the target."""
+    sensor observation only (never a Capture's ground truth) and the target, whose true pose only an
+    estimator that declares `uses_ground_truth` (an oracle) sees: this is the one door for both."""
     obs = sensor_view(obs)
+    if target.T_cam_obj_true is not None and not uses_ground_truth(estimator):
+        target = dataclasses.replace(target, T_cam_obj_true=None)
     if not target.mask.any():
         return None, 0.0, "empty mask"
     if not np.any(obs.depth[target.mask] > 0):
@@ -82,7 +91,6 @@ def run_on_dataset(
     images = list(dataset.images())
     if limit is not None:
         images = images[:limit]
-    uses_truth = bool(getattr(estimator, "uses_ground_truth", False))
     for scene_id, im_id in tqdm(images, desc=estimator.name, unit="img", disable=not progress):
         obs, truths = dataset.load(scene_id, im_id)
         for truth in truths:
@@ -99,7 +107,7 @@ def run_on_dataset(
                 mask=obs.mask == truth.instance_id,
                 model=model,
                 obj_id=truth.obj_id,
-                T_cam_obj_true=truth.T_cam_obj if uses_truth else None,
+                T_cam_obj_true=truth.T_cam_obj,  # estimate_target passes it to oracles only
             )
             estimate, elapsed, reason = estimate_target(estimator, obs, target)
             if estimate is None:

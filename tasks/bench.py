@@ -99,13 +99,10 @@ def measure_estimator(spec: str, targets: list) -> dict:
 
     name, options = parse_spec(spec)
     estimator = create(name, **options)
-    uses_truth = bool(getattr(estimator, "uses_ground_truth", False))
     contexts: dict[str, ErrorContext] = {}
     latencies, errors = [], []
     for obs, instance_id, model, T_true in targets:
-        target = Target(
-            instance_id, obs.mask == instance_id, model, T_cam_obj_true=T_true if uses_truth else None
-        )
+        target = Target(instance_id, obs.mask == instance_id, model, T_cam_obj_true=T_true)
         estimate, elapsed, _ = estimate_target(estimator, obs, target)
         latencies.append(elapsed)
         if estimate is None:

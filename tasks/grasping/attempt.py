@@ -9,7 +9,7 @@ import numpy as np
 
 from perception.estimator import PoseEstimator
 from perception.metrics import ErrorContext, pose_errors
-from perception.runner import estimate_target
+from perception.runner import estimate_target, uses_ground_truth
 from perception.types import Target
 from sim.observation import Capture
 from sim.scene import BinScene
@@ -90,10 +90,9 @@ class PickAttempt:
         model = self.scene.object_models[instance_id - 1]
         T_cam_world = np.linalg.inv(obs.T_world_cam)
         T_cam_obj_true = T_cam_world @ self.scene.object_pose(instance_id)
-        uses_truth = bool(getattr(self.estimator, "uses_ground_truth", False))
-        target = Target(
-            instance_id, obs.mask == instance_id, model, T_cam_obj_true=T_cam_obj_true if uses_truth else None
-        )
+        uses_truth = uses_ground_truth(self.estimator)
+        # estimate_target hands the true pose to oracles only
+        target = Target(instance_id, obs.mask == instance_id, model, T_cam_obj_true=T_cam_obj_true)
         try:
             with phase("estimate", self.timeout):
                 estimate, elapsed, why = estimate_target(self.estimator, obs, target)
