@@ -12,6 +12,7 @@ def build_parser() -> argparse.ArgumentParser:
     from objects import cli as objects_cli
     from perception import cli as perception_cli
     from perception.matchu import cli as matchu_cli
+    from perception.segmentation import cli as segmentation_cli
     from sim import cli as sim_cli
     from tasks import bench, demo
     from tasks.campaign import cli as campaign_cli
@@ -28,6 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim_cli.add_parsers(subparsers)
     perception_cli.add_parsers(subparsers)
     matchu_cli.add_parser(subparsers)
+    segmentation_cli.add_parser(subparsers)
     campaign_cli.add_parser(subparsers)
     demo.add_parser(subparsers)
     bench.add_parser(subparsers)
