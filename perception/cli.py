@@ -39,6 +39,13 @@ def add_parsers(subparsers: argparse._SubParsersAction) -> None:
         "--option", action="append", default=[], metavar="KEY=VALUE", help="estimator option (repeatable)"
     )
     estimate.add_argument("--limit", type=int, default=None, help="only the first N images")
+    estimate.add_argument(
+        "--segmenter",
+        default="gt",
+        help="where the targets come from: 'gt' (default: BOP's ground-truth masks of every target with "
+        ">= 10 %% visible, perfect localisation as in BOP's pose tasks), 'learned' (the trained segmenter: "
+        "every detection, identified among the image's objects), or 'package.module:Class'",
+    )
     estimate.set_defaults(func=run_estimate)
 
     score = subparsers.add_parser(
@@ -62,7 +69,13 @@ def run_estimate(args: argparse.Namespace) -> int:
     except (EstimatorError, FileNotFoundError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    estimated, failed = write_results(run_on_dataset(estimator, dataset, limit=args.limit), args.out)
+    segmenter = None
+    if args.segmenter != "gt":
+        from perception.segmentation.segmenter import create as create_segmenter
+
+        segmenter = create_segmenter(args.segmenter)
+    results = run_on_dataset(estimator, dataset, limit=args.limit, segmenter=segmenter)
+    estimated, failed = write_results(results, args.out)
     print(f"{estimator.name}: {estimated} estimated, {failed} not estimated -> {args.out}")
     if failed:
         print(f"reasons: {failures_path(args.out)}")

@@ -13,3 +13,7 @@ class CheckpointError(BinpickError, FileNotFoundError):
 
 class NoDepthError(BinpickError, ValueError):
     """The target has no usable depth inside its mask."""
+
+
+class SegmenterError(BinpickError, ValueError):
+    """A segmenter name, checkpoint or catalogue that does not give usable detections."""

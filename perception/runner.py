@@ -85,14 +85,25 @@ def estimate_target(
 
 
 def run_on_dataset(
-    estimator: PoseEstimator, dataset, limit: int | None = None, progress: bool = True
+    estimator: PoseEstimator,
+    dataset,
+    limit: int | None = None,
+    progress: bool = True,
+    segmenter=None,
 ) -> Iterator[TargetResult]:
-    """Estimate every BOP19 target (visib_fract >= 0.1) of every image, yielding results as they come."""
+    """Estimate the objects of every image, yielding results as they come. Without a `segmenter`, every
+    BOP19 target (visib_fract >= 0.1) is estimated in its ground-truth mask (perfect localisation);
+    with one, every detection is estimated with the object it was identified as, among the objects the
+    image lists (BOP's "objects present"), and scored as a BOP result of that object."""
     images = list(dataset.images())
     if limit is not None:
         images = images[:limit]
-    for scene_id, im_id in tqdm(images, desc=estimator.name, unit="img", disable=not progress):
+    label = estimator.name if segmenter is None else f"{estimator.name} on {segmenter.name}"
+    for scene_id, im_id in tqdm(images, desc=label, unit="img", disable=not progress):
         obs, truths = dataset.load(scene_id, im_id)
+        if segmenter is not None:
+            yield from _run_on_detections(estimator, segmenter, dataset, obs, truths, scene_id, im_id)
+            continue
         for truth in truths:
             if truth.visib_fract is not None and truth.visib_fract < MIN_VISIB_FRACT:
                 continue
@@ -109,12 +120,60 @@ def run_on_dataset(
                 obj_id=truth.obj_id,
                 T_cam_obj_true=truth.T_cam_obj,  # estimate_target passes it to oracles only
             )
-            estimate, elapsed, reason = estimate_target(estimator, obs, target)
-            if estimate is None:
-                yield TargetResult(*ids, None, 0.0, elapsed, reason)
-            else:
-                pose = np.asarray(estimate.T_cam_obj, dtype=np.float64)
-                yield TargetResult(*ids, pose, float(estimate.score), float(estimate.runtime), reason)
+            yield _result(ids, *estimate_target(estimator, obs, target))
+
+
+def _result(ids: tuple, estimate: PoseEstimate | None, elapsed: float, reason: str | None) -> TargetResult:
+    if estimate is None:
+        return TargetResult(*ids, None, 0.0, elapsed, reason)
+    pose = np.asarray(estimate.T_cam_obj, dtype=np.float64)
+    return TargetResult(*ids, pose, float(estimate.score), float(estimate.runtime), reason)
+
+
+def _run_on_detections(estimator, segmenter, dataset, obs, truths, scene_id: int, im_id: int):
+    from perception.segmentation.segmenter import segment_frame
+
+    ids_by_name = {name: obj_id for obj_id, name in dataset.names.items()}
+    catalogue = []
+    for truth in truths:
+        try:
+            catalogue.append(dataset.model(truth.obj_id))
+        except Exception as error:
+            yield TargetResult(
+                scene_id,
+                im_id,
+                truth.obj_id,
+                truth.instance_id,
+                truth.name,
+                None,
+                0.0,
+                0.0,
+                f"model could not be loaded: {error}",
+            )
+    if not catalogue:
+        return
+    try:
+        detections = segment_frame(segmenter, obs, catalogue)
+    except Exception as error:  # recorded against the image, never fatal
+        yield TargetResult(
+            scene_id, im_id, 0, 0, "", None, 0.0, 0.0, f"segmenter raised {type(error).__name__}: {error}"
+        )
+        return
+    by_instance = {t.instance_id: t for t in truths}
+    for detection in detections:
+        under = np.bincount(obs.mask[detection.mask], minlength=1)
+        under[0] = 0
+        covered = by_instance.get(int(under.argmax())) if under.max() > 0 else None
+        obj_id = ids_by_name.get(detection.name, 0)
+        target = Target(
+            instance_id=covered.instance_id if covered else 0,
+            mask=detection.mask,
+            model=detection.model,
+            obj_id=obj_id,
+            T_cam_obj_true=covered.T_cam_obj if covered else None,  # oracles only: the covered object's
+        )
+        ids = (scene_id, im_id, obj_id, target.instance_id, detection.name)
+        yield _result(ids, *estimate_target(estimator, obs, target))
 
 
 CSV_FIELDS = ["scene_id", "im_id", "obj_id", "score", "R", "t", "time"]

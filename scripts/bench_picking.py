@@ -2,7 +2,8 @@
 and the noisy oracle at several noise levels (success vs. pose error), and wall time per attempt.
 
 Run: .venv/bin/python scripts/bench_picking.py [--scenes 50] [--objects 5] [--levels 0,5,10,20]
-     [--planner sensed|privileged]
+     [--planner sensed|privileged] [--segmenter gt|learned]
+The default segmenter is `gt` (the renderer's masks: this measures the grasp stack, not the segmenter).
 A level L perturbs the true pose by L degrees about a random axis and L millimetres in a random direction.
 """
 
@@ -31,8 +32,9 @@ def main() -> None:
         "--order",
         choices=("highest", "id"),
         default="highest",
-        help="pick order: highest visible object first (tasks.grasping.policy.highest_first) or instance id order",
+        help="pick order: highest detected object first (tasks.grasping.policy.highest_first) or detection order",
     )
+    parser.add_argument("--segmenter", default="gt", help="what finds the objects (gt: ground truth)")
     parser.add_argument(
         "--planner", choices=("sensed", "privileged"), default="sensed", help="what grasps are planned around"
     )
@@ -42,7 +44,7 @@ def main() -> None:
     import gymnasium as gym
 
     import tasks  # noqa: F401
-    from tasks.grasping.policy import highest_first
+    from tasks.grasping.policy import AttemptMemory, highest_first
 
     runs = []
     if args.estimator:
@@ -65,6 +67,7 @@ def main() -> None:
             max_attempts=args.objects,
             wall_clock_metrics=True,
             planner=args.planner,
+            segmenter=args.segmenter,
         )
         reasons: collections.Counter = collections.Counter()
         walls, successes, attempts = [], 0, 0
@@ -72,17 +75,20 @@ def main() -> None:
         start = time.perf_counter()
         for scene in range(args.scenes):
             observation, _ = env.reset(seed=args.seed + scene)
-            attempted: set[int] = set()
-            while True:  # the first attempt on each object, in the chosen order
-                candidates = [i for i in env.unwrapped.remaining() if i not in attempted]
+            memory = AttemptMemory()
+            while True:  # the first attempt on each detected object, in the chosen order
+                detections = env.unwrapped.detections
+                candidates = [k for k, d in enumerate(detections) if memory.tries(d.mask) == 0]
                 if not candidates:
                     break
                 if args.order == "highest":
-                    instance = highest_first(observation["depth"], observation["segmentation"], candidates)[0]
+                    labels = [k + 1 for k in candidates]
+                    index = highest_first(observation["depth"], observation["segmentation"], labels)[0] - 1
                 else:
-                    instance = candidates[0]
-                attempted.add(instance)
-                observation, reward, terminated, truncated, info = env.step(instance - 1)
+                    index = candidates[0]
+                mask = detections[index].mask
+                observation, reward, terminated, truncated, info = env.step(index)
+                memory.record(mask, info.get("bin_unchanged", False))
                 reasons[info["reason"]] += 1
                 for key, values in errors.items():
                     if key in info.get("pose_errors", {}):

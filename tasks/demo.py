@@ -40,7 +40,13 @@ def run(args: argparse.Namespace) -> int:
     if (args.out / CONFIG_FILE).exists():  # a previous demo: start afresh
         shutil.rmtree(args.out)
     args.out.mkdir(parents=True, exist_ok=True)
-    env = gym.make("binpick/BinPick-v0", split=config.split, num_objects=config.objects, estimator="oracle")
+    env = gym.make(
+        "binpick/BinPick-v0",
+        split=config.split,
+        num_objects=config.objects,
+        estimator="oracle",
+        segmenter="gt",
+    )  # only to draw the bin
     env.reset(seed=config.seed)  # episode 0's bin, as every estimator will see it
     scene = env.unwrapped.scene
     paths = write_scene_files(scene, scene.capture(noise=True), args.out / "episode0_scene")

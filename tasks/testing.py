@@ -30,10 +30,12 @@ def assert_pick_rate(
     max_attempts: int | None = None,
     planner: str = "sensed",
     attempt_timeout: float = 120.0,
+    segmenter: str = "learned",
 ) -> dict:
     """Run a seeded pick campaign with `estimator` (a registry name or 'package.module:Class') and fail
     with the rate reached, its confidence interval, the failure reasons and the run folder when the
-    grasp success rate is below `min_rate`. Returns the estimator's summary."""
+    grasp success rate is below `min_rate`. `segmenter` finds the objects ("learned": from the camera;
+    "gt": the renderer's masks, ground truth). Returns the estimator's summary."""
     from tasks.campaign import CampaignConfig, run_campaign
 
     spec = estimator_spec(estimator, options)
@@ -47,6 +49,7 @@ def assert_pick_rate(
         max_attempts=max_attempts,
         planner=planner,
         attempt_timeout=attempt_timeout,
+        segmenter=segmenter,
     )
     result = run_campaign(config, folder, workers=workers, progress=False)
     summary = result.summary["estimators"][spec]
@@ -56,7 +59,8 @@ def assert_pick_rate(
         raise AssertionError(
             f"pick rate of '{spec}' is {summary['success_rate']:.1%} ({summary['successes']}/{summary['attempts']}"
             f" attempts, 95 % CI {low:.0%}-{high:.0%}), below the required {min_rate:.0%} over {episodes} "
-            f"episode(s) of {objects} objects (seed {seed}, split '{split}', {planner} planner); failures: {failures}; "
+            f"episode(s) of {objects} objects (seed {seed}, split '{split}', {planner} planner, {segmenter} "
+            f"segmenter); failures: {failures}; "
             f"run folder: {folder} (open {result.report})"
         )
     return summary

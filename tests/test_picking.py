@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import collections
-
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -13,15 +11,21 @@ from tasks.grasping.outcome import Reason
 
 
 def _pick_all(env: gym.Env, seed: int) -> tuple[int, list[dict]]:
-    """Try every object in turn (least-tried first) until the episode ends."""
-    env.reset(seed=seed)
-    tried: collections.Counter = collections.Counter()
+    """Try the detected objects in turn (least-tried first, by the campaigns' policy) until the episode
+    ends."""
+    from tasks.grasping.policy import AttemptMemory, choose_detection
+
+    observation, _ = env.reset(seed=seed)
+    memory = AttemptMemory()
     infos, picked, done = [], 0, False
     while not done:
-        remaining = env.unwrapped.remaining()
-        instance = min(remaining, key=lambda i: tried[i])
-        tried[instance] += 1
-        _, reward, terminated, truncated, info = env.step(instance - 1)
+        detections = env.unwrapped.detections
+        index = choose_detection(
+            observation["depth"], observation["segmentation"], list(range(len(detections))), memory
+        )
+        mask = detections[index].mask
+        observation, reward, terminated, truncated, info = env.step(index)
+        memory.record(mask, info["bin_unchanged"])
         infos.append(info)
         picked += int(reward)
         done = terminated or truncated
@@ -30,7 +34,9 @@ def _pick_all(env: gym.Env, seed: int) -> tuple[int, list[dict]]:
 
 @pytest.mark.e2e
 def test_oracle_picks_two_of_three_through_gymnasium():
-    env = gym.make("binpick/BinPick-v0", split="test", num_objects=3, estimator="oracle", max_attempts=9)
+    env = gym.make(
+        "binpick/BinPick-v0", split="test", num_objects=3, estimator="oracle", segmenter="gt", max_attempts=9
+    )
     picked, infos = _pick_all(env, seed=0)
     assert picked >= 2, [(i["object"], i["reason"], i["detail"]) for i in infos]
     for info in infos:
@@ -72,7 +78,7 @@ def test_invalid_action_is_reported_not_raised():
     env.reset(seed=4)
     observation, reward, terminated, _, info = env.step(7)
     assert reward == 0.0 and not terminated
-    assert info["reason"] == "invalid_action" and "no object with index 7" in info["detail"]
+    assert info["reason"] == "invalid_action" and "no detection with index 7" in info["detail"]
     assert env.observation_space.contains(observation)
     env.close()
 
@@ -154,15 +160,18 @@ def test_matchu_in_the_loop_logs_metrics_that_match_a_recomputation():
     env.reset(seed=0)
     unwrapped = env.unwrapped
     scene = unwrapped.scene
-    for instance in list(unwrapped.remaining()):
-        if instance not in unwrapped.remaining():
-            continue
+    for _ in range(3):
+        if not unwrapped.detections:
+            break
         obs = unwrapped.last_observation
-        truth = np.linalg.inv(obs.T_world_cam) @ scene.object_pose(instance)
-        _, _, terminated, truncated, info = env.step(instance - 1)
-        assert info["estimator"] == "matchu-fast" and info["estimator_runtime"] > 0
-        if info["reason"] == "no_estimate":
+        poses = {i: np.linalg.inv(obs.T_world_cam) @ scene.object_pose(i) for i in unwrapped.remaining()}
+        _, _, terminated, truncated, info = env.step(0)
+        assert info["estimator"] == "matchu-fast" and info["segmenter"] == "learned"
+        assert info["estimator_runtime"] > 0 and info["segmenter_runtime"] > 0
+        if info["reason"] in ("no_estimate", "wrong_identity") or not info["instance_id"]:
             continue
+        instance = info["instance_id"]
+        truth = poses[instance]
         estimate = info["pose_errors"]
         model = scene.object_models[instance - 1]
         assert estimate["rotation_deg"] >= 0 and np.isfinite(estimate["add_mm"])

@@ -29,6 +29,19 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     )
     train.set_defaults(func=run_train)
 
+    score = commands.add_parser(
+        "score",
+        help="AP50, mean IoU, identification accuracy and time per frame of segmenters on seeded bins",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    score.add_argument("--segmenters", default="learned,gt", help="comma-separated names or import paths")
+    score.add_argument("--split", default="test", help="objects of this split (tune on 'val', report 'test')")
+    score.add_argument("--scenes", type=int, default=20, help="seeded bins")
+    score.add_argument("--objects", type=int, default=5, help="objects per bin")
+    score.add_argument("--seed", type=int, default=4000, help="seed of the first bin")
+    score.add_argument("--json", type=Path, default=None, help="also write the figures here")
+    score.set_defaults(func=run_score)
+
 
 def run_train(args: argparse.Namespace) -> int:
     from perception.segmentation.train import SegTrainConfig, render_only, train
@@ -42,4 +55,30 @@ def run_train(args: argparse.Namespace) -> int:
         render_only(config, args.out)
         return 0
     print(f"best weights: {train(config, args.out)}")
+    return 0
+
+
+def run_score(args: argparse.Namespace) -> int:
+    import json
+
+    from perception.segmentation.evaluate import BinSet, score_segmenter
+    from perception.segmentation.segmenter import create
+
+    bins = BinSet(args.split, args.scenes, args.objects, args.seed)
+    results = {}
+    print("| segmenter | AP50 | mean IoU | recall | identification | median s/frame |")
+    print("|---|---|---|---|---|---|")
+    for spec in filter(None, (s.strip() for s in args.segmenters.split(","))):
+        segmenter = create(spec)
+        r = score_segmenter(segmenter, bins)
+        results[spec] = r
+        mark = " (ground truth)" if r["uses_ground_truth"] else ""
+        print(
+            f"| {spec}{mark} | {r['ap50']:.3f} | {r['mean_iou']:.3f} | {r['recall']:.3f} | "
+            f"{r['identification']:.3f} | {r['median_frame_s']:.3f} |",
+            flush=True,
+        )
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(results, indent=1))
     return 0

@@ -1,8 +1,9 @@
 """A small encoder-decoder for class-agnostic instance segmentation of unseen objects from RGB-D.
 
-Three heads, predicted at half the input resolution and upsampled to it (bilinear), as in Panoptic-DeepLab's bottom-up instance branch: a foreground
-logit (object or not), an instance-centre heatmap (a Gaussian at each visible instance's centre) and,
-for every foreground pixel, the offset to its instance's centre. Instances are the heatmap's peaks;
+Three heads, predicted at half the input resolution and upsampled to it (bilinear), as in
+Panoptic-DeepLab's bottom-up instance branch: a foreground logit (object or not), an instance-centre
+heatmap (a Gaussian at each visible instance's centre) and, for every foreground pixel, the offset to
+its instance's centre. Instances are the heatmap's peaks;
 each foreground pixel joins the peak its offset points to (`perception.segmentation.grouping`).
 Nothing in it knows any object: it is trained on training-split objects and segments any shape.
 """

@@ -83,7 +83,7 @@ def targets(mask: np.ndarray) -> dict[str, np.ndarray]:
         if member.sum() < MIN_INSTANCE_PIXELS:
             continue
         cy, cx = ys[member].mean(), xs[member].mean()
-        ry, rx = int(round(cy)), int(round(cx))
+        ry, rx = round(float(cy)), round(float(cx))
         y0, y1 = max(0, ry - 12), min(h, ry + 13)
         x0, x1 = max(0, rx - 12), min(w, rx + 13)
         patch = np.exp(-((ys[y0:y1, x0:x1] - ry) ** 2 + (xs[y0:y1, x0:x1] - rx) ** 2) / (2 * CENTRE_SIGMA**2))

@@ -46,6 +46,13 @@ def add_arguments(parser: argparse.ArgumentParser, defaults: dict | None = None)
         "geometry (privileged: ground truth, marked in the report)",
     )
     parser.add_argument(
+        "--segmenter",
+        default="learned",
+        help="what finds and identifies the objects: 'learned' (the trained segmenter and template "
+        "identification: the camera only), 'gt' (the renderer's masks and identities: ground truth, "
+        "marked in the report), or 'package.module:Class'",
+    )
+    parser.add_argument(
         "--workers",
         type=int,
         default=min(4, os.cpu_count() or 1),
@@ -88,6 +95,7 @@ def config_from_args(args: argparse.Namespace) -> CampaignConfig:
         overlay_episodes=args.overlay_episodes,
         planner=args.planner,
         attempt_timeout=args.attempt_timeout,
+        segmenter=args.segmenter,
     )
 
 

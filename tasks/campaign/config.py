@@ -20,7 +20,9 @@ class CampaignConfig:
     `max_attempts` defaults to twice the number of objects. `overlay_episodes`: the first this many
     episodes of each estimator save estimated-vs-true overlay images of their attempts. `planner`:
     "sensed" plans around what the depth image shows; "privileged" around the other objects' true
-    geometry (ground truth: every report marks it).
+    geometry (ground truth: every report marks it). `segmenter`: "learned" finds and identifies the
+    objects from the camera; "gt" hands over the renderer's masks and identities (ground truth: every
+    report marks it).
     """
 
     estimators: tuple[str, ...]
@@ -32,6 +34,7 @@ class CampaignConfig:
     depth_noise: bool = True
     overlay_episodes: int = 2
     planner: str = "sensed"  # "sensed" (the depth image) or "privileged" (ground-truth neighbours)
+    segmenter: str = "learned"  # "learned" (the camera) or "gt" (the renderer's masks: ground truth)
     attempt_timeout: float = 120.0  # s for estimation and for planning of one attempt; 0 = no limit
 
     def __post_init__(self) -> None:

@@ -34,6 +34,7 @@ def _environment(config: CampaignConfig, estimator: str) -> Any:
         config.attempts_per_episode,
         config.planner,
         config.attempt_timeout,
+        config.segmenter,
     )
     if key not in _envs:
         name, options = parse_spec(estimator)
@@ -48,6 +49,7 @@ def _environment(config: CampaignConfig, estimator: str) -> Any:
             wall_clock_metrics=True,
             planner=config.planner,
             attempt_timeout=config.attempt_timeout,
+            segmenter=config.segmenter,
         )
     return _envs[key]
 
@@ -59,15 +61,6 @@ def close_environments() -> None:
 
 def safe_name(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "-", text).strip("-")
-
-
-def _choose(observation: dict, remaining: list[int], tries: dict[int, int]) -> int:
-    """The least-tried object, highest first among equals (from the observation only)."""
-    from tasks.grasping.policy import highest_first
-
-    fewest = min(tries.get(i, 0) for i in remaining)
-    least_tried = [i for i in remaining if tries.get(i, 0) == fewest]
-    return highest_first(observation["depth"], observation["segmentation"], least_tried)[0]
 
 
 def _row(config: CampaignConfig, estimator: str, episode: int, attempt: int, **fields: Any) -> dict:
@@ -117,43 +110,52 @@ def crash_rows(config: CampaignConfig, task: tuple[str, int], detail: str) -> li
 
 
 def _run(config: CampaignConfig, estimator: str, episode: int, out: Path | None, rows: list[dict]) -> None:
+    from tasks.grasping.policy import AttemptMemory, choose_detection
+
     env = _environment(config, estimator)
     observation, reset_info = env.reset(seed=config.seed + episode)
     unwrapped = env.unwrapped
-    tries: dict[int, int] = {}
-    declined: set[int] = set()  # objects whose last attempt left the bin unchanged, since it last changed
+    memory = AttemptMemory()
     while True:
-        remaining = unwrapped.remaining()
-        candidates = [i for i in remaining if i not in declined]
-        if not candidates:  # empty, or nothing left worth another try
+        detections = unwrapped.detections
+        candidates = [k for k, d in enumerate(detections) if not memory.declined(d.mask)]
+        remaining = unwrapped.remaining()  # ground truth: only to know the bin is empty, and for the row
+        if not remaining:
             break
-        instance = _choose(observation, candidates, tries)
-        tries[instance] = tries.get(instance, 0) + 1
+        if not detections:  # objects are there and the camera finds none: recorded, and the episode ends
+            index = 0
+        elif not candidates:  # nothing left worth another try
+            break
+        else:
+            index = choose_detection(observation["depth"], observation["segmentation"], candidates, memory)
+        mask = detections[index].mask if detections else None
+        first_try = mask is None or memory.tries(mask) == 0
         seen = unwrapped.last_observation
-        T_cam_obj_true = np.linalg.inv(seen.T_world_cam) @ unwrapped.scene.object_pose(instance)
-        observation, _, terminated, truncated, info = env.step(instance - 1)
+        poses_before = {i: unwrapped.scene.object_pose(i) for i in remaining}
+        observation, _, terminated, truncated, info = env.step(index)
         row = _row(
             config,
             estimator,
             episode,
             len(rows) + 1,
             scene_seed=reset_info["scene_seed"],
-            first_try=tries[instance] == 1,
+            first_try=first_try,
             objects_in_bin=len(remaining),
             estimator_name=info.get("estimator"),
             **{k: v for k, v in info.items() if k not in ("grasp", "attempt", "estimator")},
         )
         if info.get("grasp"):
             row["grasp"] = {k: info["grasp"][k] for k in ("width", "opening", "score", "clearance", "index")}
-        if out is not None and episode < config.overlay_episodes:
+        instance = int(info.get("instance_id") or 0)
+        if out is not None and episode < config.overlay_episodes and instance in poses_before:
+            T_cam_obj_true = np.linalg.inv(seen.T_world_cam) @ poses_before[instance]
             row["overlay"] = _save_overlay(
                 out, estimator, episode, len(rows) + 1, seen, instance, T_cam_obj_true, unwrapped
             )
         rows.append(row)
-        if Reason(info["reason"]).leaves_bin_unchanged:
-            declined.add(instance)
-        else:
-            declined.clear()
+        if mask is None:
+            break
+        memory.record(mask, bool(info.get("bin_unchanged", Reason(info["reason"]).leaves_bin_unchanged)))
         if terminated or truncated:
             break
 

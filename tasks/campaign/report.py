@@ -7,7 +7,7 @@ import html
 from pathlib import Path
 
 from tasks.campaign.plots import PLOT_FILES
-from tasks.campaign.summary import GROUND_TRUTH_MARK, _num, _pct, planner_note
+from tasks.campaign.summary import GROUND_TRUTH_MARK, _num, _pct, planner_note, segmenter_note
 
 REPORT_FILE = "report.html"
 MAX_OVERLAYS = 24
@@ -35,6 +35,7 @@ def write_report(folder: Path, summary: dict, rows_by_estimator: dict[str, list[
         f"<b>{html.escape(c['split'])}</b> split; every estimator saw the same bins. Rows: "
         "<a href='episodes.jsonl'>episodes.jsonl</a>, figures: <a href='summary.json'>summary.json</a>.</p>",
         f"<p><b>{html.escape(planner_note(summary))}</b></p>",
+        f"<p><b>{html.escape(segmenter_note(summary))}</b></p>",
         "<table><tr><th>estimator</th><th>grasp success</th><th>95 % CI</th><th>attempts</th><th>AR</th>"
         "<th>ADD(-S)-0.1d</th><th>median rot err</th><th>median trans err</th><th>median latency</th>"
         "<th>p90 latency</th><th>failure reasons</th></tr>",

@@ -48,6 +48,7 @@ def summarize_estimator(rows: list[dict]) -> dict:
     estimated = [r for r in rows if r.get("pose_errors")]
     episodes = {r["episode"] for r in rows}
     objects = sum(r.get("objects_in_bin", 0) for r in rows if r.get("attempt") == 1)
+    identified = [r for r in rows if r.get("identified") and r.get("instance_id")]
     return {
         # an oracle: the true pose reached the estimator (ground truth; every report marks it)
         "uses_ground_truth": any(bool(r.get("uses_ground_truth")) for r in rows),
@@ -65,6 +66,10 @@ def summarize_estimator(rows: list[dict]) -> dict:
         "add_01d": sum(bool(r["pose_errors"]["add_01d"]) for r in estimated) / attempts if attempts else 0.0,
         "median_rotation_deg": median([r["pose_errors"]["rotation_deg"] for r in estimated]),
         "median_translation_mm": median([r["pose_errors"]["translation_mm"] for r in estimated]),
+        # attempts on a real object whose segment was identified as that object
+        "identification_rate": sum(bool(r.get("identity_correct")) for r in identified) / len(identified)
+        if identified
+        else None,
         "reasons": dict(sorted(Counter(r["reason"] for r in rows).items(), key=lambda kv: (-kv[1], kv[0]))),
         "timing": {  # wall-clock: differs between identical runs
             "median_latency_s": median([r["estimator_runtime"] for r in rows if "estimator_runtime" in r]),
@@ -72,6 +77,7 @@ def summarize_estimator(rows: list[dict]) -> dict:
                 [r["estimator_runtime"] for r in rows if "estimator_runtime" in r], 0.9
             ),
             "median_attempt_s": median([r["wall_time"] for r in rows if "wall_time" in r]),
+            "median_segmenter_s": median([r["segmenter_runtime"] for r in rows if "segmenter_runtime" in r]),
         },
     }
 
@@ -81,7 +87,12 @@ def summarize(config: CampaignConfig, episodes: dict[tuple[str, int], list[dict]
     for estimator in config.estimators:
         rows = [row for (name, _), group in sorted(episodes.items()) if name == estimator for row in group]
         per_estimator[estimator] = summarize_estimator(rows)
-    return {"config": config.as_dict(), "planner": config.planner, "estimators": per_estimator}
+    return {
+        "config": config.as_dict(),
+        "planner": config.planner,
+        "segmenter": config.segmenter,
+        "estimators": per_estimator,
+    }
 
 
 GROUND_TRUTH_MARK = " (ground truth)"
@@ -95,6 +106,17 @@ def planner_note(summary: dict) -> str:
             "geometry; an upper bound, not what a robot can do)."
         )
     return "Planner: sensed (the hand was checked against what the depth image shows)."
+
+
+def segmenter_note(summary: dict) -> str:
+    """One line that says how the objects were found and identified."""
+    name = summary.get("segmenter", summary["config"].get("segmenter", "gt"))
+    if name == "gt":
+        return (
+            "Segmenter: gt (ground truth: the renderer's instance masks and identities; an upper bound, "
+            "not what a robot can do)."
+        )
+    return f"Segmenter: {name} (objects found and identified from the camera image)."
 
 
 def display_name(name: str, figures: dict) -> str:
@@ -125,7 +147,7 @@ def table(summary: dict) -> str:
             f"| {s['attempts']} | {s['ar']:.3f} | {_pct(s['add_01d'])} | {_num(s['median_rotation_deg'])} deg / "
             f"{_num(s['median_translation_mm'])} mm | {_num(s['timing']['median_latency_s'], 2)} s | {reasons} |"
         )
-    return planner_note(summary) + "\n\n" + "\n".join(lines)
+    return planner_note(summary) + "\n" + segmenter_note(summary) + "\n\n" + "\n".join(lines)
 
 
 def write_summary(folder: Path, summary: dict) -> None:

@@ -9,6 +9,8 @@ import numpy as np
 from gymnasium import spaces
 
 from perception.estimator import create
+from perception.segmentation import segmenter as segmenters
+from perception.segmentation.types import Detection, label_image
 from sim.builder import VIEWER
 from sim.config import SceneConfig
 from sim.panda import PANDA
@@ -55,8 +57,14 @@ class SceneEnv(gym.Env):
 class BinPickEnv(SceneEnv):
     """Pick objects out of a seeded bin with a pose estimator in the loop.
 
-    Action: index of the object instance to pick (instance id - 1). Observation: the overhead camera's
-    `rgb`, `depth` (metres, 0 = no reading) and `segmentation` (instance ids). Reward 1 for a successful
+    Action: index of the detected object to pick: k picks the segment labelled k + 1 in this step's
+    `segmentation` (the segmenter's detections, best first; they are found anew after every attempt).
+    Observation: the overhead camera's `rgb`, `depth` (metres, 0 = no reading) and `segmentation` (the
+    segmenter's labels, 0 = nothing found). `segmenter`: "learned" (default, the trained network and
+    template identification: the camera only) or "gt" (the renderer's masks and identities: ground
+    truth, an upper bound; `info["segmenter_uses_ground_truth"]` says so). The segmenter identifies
+    each segment among the bin's manifest, the CAD models of the objects dropped in (as BOP lists the
+    objects present), less those the robot believes it has picked. Reward 1 for a successful
     pick. Terminated when the bin is empty; truncated after `max_attempts` attempts. `info` carries the
     attempt's metrics: is_success, reason, estimator and runtime, pose errors, grasp, timings (simulated
     seconds per phase). `wall_clock_metrics=True` adds the wall-clock figures (estimator_runtime,
@@ -74,6 +82,7 @@ class BinPickEnv(SceneEnv):
     | split | "test" | yes |
     | num_objects | 5 | yes |
     | estimator, estimator_options | "oracle", {} | yes |
+    | segmenter | "learned" | yes |
     | max_attempts | 2 x num_objects | yes |
     | planner | "sensed" | yes |
     | attempt_timeout | 120 s (0: none) | no |
@@ -89,6 +98,7 @@ class BinPickEnv(SceneEnv):
         num_objects: int = 5,
         estimator: str | Any = "oracle",
         estimator_options: dict | None = None,
+        segmenter: str | Any = segmenters.DEFAULT_SEGMENTER,
         max_attempts: int | None = None,
         planner: str = "sensed",
         attempt_timeout: float = DEFAULT_ATTEMPT_TIMEOUT,
@@ -107,6 +117,7 @@ class BinPickEnv(SceneEnv):
             "num_objects": num_objects,
             "estimator": estimator,
             "estimator_options": estimator_options or {},
+            "segmenter": segmenter,
             "max_attempts": max_attempts,
             "planner": planner,
         }
@@ -126,9 +137,12 @@ class BinPickEnv(SceneEnv):
         self.action_space = spaces.Discrete(MAX_OBJECTS)
         self.scene: BinScene | None = None
         self._estimators: dict[tuple, Any] = {}
+        self._segmenters: dict[str, Any] = {}
+        self.detections: list[Detection] = []
         self._attempts = 0
         check_settings(self._defaults)
         self._estimator(estimator, estimator_options or {})  # a bad name fails here, at gym.make
+        self._segmenter(segmenter)
 
     def _estimator(self, name: str | Any, options: dict) -> Any:
         """A registry name or import path is created once per option set; an object with `estimate` is
@@ -140,12 +154,33 @@ class BinPickEnv(SceneEnv):
             self._estimators[key] = create(name, **options)
         return self._estimators[key]
 
+    def _segmenter(self, spec: str | Any) -> Any:
+        if not isinstance(spec, str):
+            return segmenters.create(spec)
+        if spec not in self._segmenters:
+            self._segmenters[spec] = segmenters.create(spec)
+        return self._segmenters[spec]
+
+    def _catalogue(self) -> list:
+        """The manifest less what the robot believes it has picked (all of it if that runs out)."""
+        return self._believed or list(self._manifest)
+
     def _observe(self) -> dict[str, np.ndarray]:
+        import time
+
         assert self.scene is not None
         # The full observation (intrinsics, camera pose) the next attempt will estimate from.
         self.last_observation = self.scene.capture(noise=self.depth_noise, visibility=False)
         obs = self.last_observation
-        return {"rgb": obs.rgb, "depth": obs.depth, "segmentation": obs.mask}
+        start = time.perf_counter()
+        found = segmenters.segment_frame(self._active_segmenter, obs, self._catalogue())
+        self.segmenter_runtime = time.perf_counter() - start
+        self.detections = found[:MAX_OBJECTS]
+        return {
+            "rgb": obs.rgb,
+            "depth": obs.depth,
+            "segmentation": label_image(self.detections, obs.mask.shape),
+        }
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
         super().reset(seed=seed)
@@ -172,6 +207,9 @@ class BinPickEnv(SceneEnv):
         self._max_attempts = int(settings["max_attempts"] or 2 * config.num_objects)
         ik = ArmIK(PANDA.ready)
         estimator = self._estimator(settings["estimator"], settings["estimator_options"])
+        self._active_segmenter = self._segmenter(settings["segmenter"])
+        self._manifest = list(self.scene.object_models)
+        self._believed = list(self._manifest)
         self.planner_mode = _check_planner(settings["planner"])
         planner = GraspPlanner(self.scene, ik, PlannerConfig(mode=self.planner_mode))
         self._attempt = PickAttempt(
@@ -184,6 +222,8 @@ class BinPickEnv(SceneEnv):
             "scene_seed": scene_seed,
             "objects": {i.instance_id: i.name for i in self.scene.instances},
             "estimator": estimator.name,
+            "segmenter": self._active_segmenter.name,
+            "segmenter_uses_ground_truth": segmenters.uses_ground_truth(self._active_segmenter),
             "planner": self.planner_mode,
             "uses_ground_truth": bool(getattr(estimator, "uses_ground_truth", False)),
         }
@@ -197,25 +237,38 @@ class BinPickEnv(SceneEnv):
     def step(self, action: int) -> tuple[dict, float, bool, bool, dict]:
         if self.scene is None:
             raise RuntimeError("call reset() before step()")
-        instance_id = int(action) + 1
+        index = int(action)
         self._attempts += 1
-        if instance_id not in self.remaining():
-            info = {
-                "is_success": False,
-                "reason": str(Reason.INVALID_ACTION),
-                "detail": f"no object with index {int(action)} in the bin; remaining indices: "
-                f"{[i - 1 for i in self.remaining()]}",
-                "attempt": self._attempts,
-            }
+        segmenter_info = {
+            "segmenter": self._active_segmenter.name,
+            "segmenter_uses_ground_truth": segmenters.uses_ground_truth(self._active_segmenter),
+            "detections": len(self.detections),
+        }
+        if not 0 <= index < len(self.detections):
+            if not self.detections:
+                reason = Reason.NO_DETECTION
+                detail = f"the segmenter found nothing; {len(self.remaining())} objects are in the bin"
+            else:
+                reason = Reason.INVALID_ACTION
+                detail = f"no detection with index {index}; detected indices: 0..{len(self.detections) - 1}"
+            info = {"is_success": False, "reason": str(reason), "detail": detail, "attempt": self._attempts}
             truncated = self._attempts >= self._max_attempts
-            return self._observe(), 0.0, False, truncated, info
-        report = self._attempt.run(instance_id, self.last_observation)
+            return self._observe(), 0.0, False, truncated, {**info, **segmenter_info}
+        detection = self.detections[index]
+        segmenter_runtime = self.segmenter_runtime
+        report = self._attempt.run(detection, self.last_observation)
+        if report.grasp_outcome == str(Reason.SUCCESS):  # the robot believes it took what it identified
+            names = [m.name for m in self._believed]
+            if detection.name in names:
+                self._believed.pop(names.index(detection.name))
         self.last_estimate = report.T_cam_obj_est
         observation = self._observe()
         terminated = not self.remaining()
         truncated = not terminated and self._attempts >= self._max_attempts
-        info = {**report.as_info(), "attempt": self._attempts, "planner": self.planner_mode}
-        if not self.wall_clock_metrics:
+        info = {**report.as_info(), **segmenter_info, "attempt": self._attempts, "planner": self.planner_mode}
+        if self.wall_clock_metrics:
+            info["segmenter_runtime"] = segmenter_runtime
+        else:
             info.pop("estimator_runtime")
             info.pop("wall_time")
         return observation, float(report.is_success), terminated, truncated, info
@@ -235,6 +288,12 @@ def check_settings(settings: dict) -> None:
         raise ValueError(f"unknown split '{settings['split']}'; expected one of {SPLITS}")
     if not 1 <= int(settings["num_objects"]) <= MAX_OBJECTS:
         raise ValueError(f"num_objects must be 1 to {MAX_OBJECTS}, got {settings['num_objects']}")
+    if isinstance(settings.get("segmenter"), str):
+        name = settings["segmenter"].partition("?")[0]
+        if name not in segmenters.available() and ":" not in name:
+            raise ValueError(
+                f"unknown segmenter '{name}'; expected one of {segmenters.available()} or 'package.module:Class'"
+            )
     if settings["max_attempts"] is not None and int(settings["max_attempts"]) < 1:
         raise ValueError(f"max_attempts must be at least 1 (or None), got {settings['max_attempts']}")
     _check_planner(settings["planner"])

@@ -1,4 +1,5 @@
-"""One pick attempt end to end: capture, estimate, measure the pose error, plan, execute."""
+"""One pick attempt end to end: a detected segment, its pose estimate, the pose error measured against
+the object the segment covers, the plan, the motion."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import numpy as np
 from perception.estimator import PoseEstimator
 from perception.metrics import ErrorContext, pose_errors
 from perception.runner import estimate_target, uses_ground_truth
+from perception.segmentation.types import Detection
 from perception.types import Target
 from sim.observation import Capture
 from sim.scene import BinScene
@@ -21,16 +23,26 @@ from tasks.grasping.planner import GraspPlanner
 
 @dataclass
 class AttemptReport:
-    """Everything measured about one attempt (the Gymnasium `info` and campaign rows come from here)."""
+    """Everything measured about one attempt (the Gymnasium `info` and campaign rows come from here).
+
+    `instance_id` / `object_name` are the true object the segment covers most (evaluation only: 0 and
+    "" for a segment on no object); `identified` is what the segmenter said it is."""
 
     instance_id: int
     object_name: str
     estimator: str
     reason: Reason
     detail: str = ""
+    identified: str = ""
+    identity_correct: bool = True
+    detection_score: float = 1.0
+    identity_score: float = 1.0
+    mask_iou: float = 0.0  # of the segment with the true object's visible mask
     estimator_runtime: float = 0.0
     pose_errors: dict[str, float | bool] = field(default_factory=dict)
     grasp: dict | None = None
+    grasp_outcome: str = ""  # what the motion did (success = lifted and held), even under wrong_identity
+    bin_unchanged: bool = False  # the attempt ended before the fingers closed (whatever the reason says)
     timings: dict[str, float] = field(default_factory=dict)
     lift_height: float = 0.0
     wall_time: float = 0.0
@@ -48,21 +60,47 @@ class AttemptReport:
             "detail": self.detail,
             "instance_id": self.instance_id,
             "object": self.object_name,
+            "identified": self.identified,
+            "identity_correct": self.identity_correct,
+            "detection_score": self.detection_score,
+            "identity_score": self.identity_score,
+            "mask_iou": self.mask_iou,
             "estimator": self.estimator,
             "uses_ground_truth": self.uses_ground_truth,
             "estimator_runtime": self.estimator_runtime,
             "pose_errors": dict(self.pose_errors),
             "grasp": self.grasp,
+            "grasp_outcome": self.grasp_outcome,
+            "bin_unchanged": self.bin_unchanged,
             "timings": dict(self.timings),
             "lift_height": self.lift_height,
             "wall_time": self.wall_time,
         }
 
 
+def covered_instance(detection: Detection, capture: Capture, in_play: set[int]) -> tuple[int | None, float]:
+    """The object a segment covers most and the IoU with its visible mask (evaluation only)."""
+    if detection.instance_id is not None:
+        truth = capture.truth.mask == detection.instance_id
+        union = np.count_nonzero(truth | detection.mask)
+        return detection.instance_id, np.count_nonzero(truth & detection.mask) / max(union, 1)
+    under = capture.truth.mask[detection.mask]
+    counts = np.bincount(under, minlength=1)
+    counts[0] = 0
+    for instance_id in range(1, len(counts)):
+        if instance_id not in in_play:
+            counts[instance_id] = 0
+    if counts.max() == 0:
+        return None, 0.0
+    instance_id = int(counts.argmax())
+    truth = capture.truth.mask == instance_id
+    return instance_id, float(counts[instance_id] / np.count_nonzero(truth | detection.mask))
+
+
 class PickAttempt:
-    """Runs attempts on one scene with one estimator; the planner only ever sees the estimate.
-    Estimation and planning each get `timeout` seconds (0: no limit); past it the attempt ends as
-    `timeout`, naming the phase."""
+    """Runs attempts on one scene with one estimator; the planner only ever sees the estimate and the
+    observation. Estimation and planning each get `timeout` seconds (0: no limit); past it the attempt
+    ends as `timeout`, naming the phase."""
 
     def __init__(
         self,
@@ -85,66 +123,81 @@ class PickAttempt:
             self._contexts[model.name] = ErrorContext.for_model(model)
         return self._contexts[model.name]
 
-    def run(self, instance_id: int, obs: Capture) -> AttemptReport:
+    def run(self, detection: Detection, obs: Capture) -> AttemptReport:
         start = time.perf_counter()
-        model = self.scene.object_models[instance_id - 1]
-        T_cam_world = np.linalg.inv(obs.T_world_cam)
-        T_cam_obj_true = T_cam_world @ self.scene.object_pose(instance_id)
-        uses_truth = uses_ground_truth(self.estimator)
+        in_play = {i.instance_id for i in self.scene.instances if self.scene.in_play(i.instance_id)}
+        instance_id, iou = covered_instance(detection, obs, in_play)
+        true_name = self.scene.object_models[instance_id - 1].name if instance_id else ""
+        T_cam_obj_true = None
+        if instance_id is not None:
+            T_cam_obj_true = np.linalg.inv(obs.T_world_cam) @ self.scene.object_pose(instance_id)
+        model = detection.model
+        report = AttemptReport(
+            instance_id or 0,
+            true_name,
+            self.estimator.name,
+            Reason.NO_ESTIMATE,
+            identified=model.name,
+            identity_correct=bool(instance_id) and true_name == model.name,
+            detection_score=float(detection.score),
+            identity_score=float(detection.identity_score),
+            mask_iou=float(iou),
+            uses_ground_truth=uses_ground_truth(self.estimator),
+        )
+
+        def finish(reason: Reason, detail: str) -> AttemptReport:
+            """The attempt's reason; a wrong identity is named first, whatever happened after it."""
+            report.bin_unchanged = reason.leaves_bin_unchanged
+            if instance_id is not None and not report.identity_correct:
+                what = (
+                    "lifted it" if reason.is_success else f"then {reason}" + (f": {detail}" if detail else "")
+                )
+                reason, detail = (
+                    Reason.WRONG_IDENTITY,
+                    f"identified as {model.name}, it is {true_name}; {what}",
+                )
+            report.reason, report.detail = reason, detail
+            report.wall_time = time.perf_counter() - start
+            return report
+
         # estimate_target hands the true pose to oracles only
-        target = Target(instance_id, obs.mask == instance_id, model, T_cam_obj_true=T_cam_obj_true)
+        target = Target(instance_id or 0, detection.mask, model, T_cam_obj_true=T_cam_obj_true)
         try:
             with phase("estimate", self.timeout):
                 estimate, elapsed, why = estimate_target(self.estimator, obs, target)
         except AttemptTimeout as timeout:
-            return AttemptReport(
-                instance_id,
-                model.name,
-                self.estimator.name,
-                Reason.TIMEOUT,
-                str(timeout),
-                estimator_runtime=time.perf_counter() - start,
-                uses_ground_truth=uses_truth,
-                wall_time=time.perf_counter() - start,
-            )
-        report = AttemptReport(
-            instance_id,
-            model.name,
-            self.estimator.name,
-            Reason.NO_ESTIMATE,
-            why or "",
-            estimator_runtime=elapsed,
-            uses_ground_truth=uses_truth,
-        )
+            report.estimator_runtime = time.perf_counter() - start
+            return finish(Reason.TIMEOUT, str(timeout))
+        report.estimator_runtime = elapsed
         if estimate is None:
-            report.wall_time = time.perf_counter() - start
-            return report
+            return finish(Reason.NO_ESTIMATE, why or "")
         report.estimator_runtime = float(estimate.runtime)
         report.T_cam_obj_est = estimate.T_cam_obj
-        errors = pose_errors(estimate.T_cam_obj, T_cam_obj_true, self._context(instance_id), obs.K, obs.depth)
-        report.pose_errors = errors.as_dict()
+        if instance_id is not None and report.identity_correct:
+            errors = pose_errors(
+                estimate.T_cam_obj, T_cam_obj_true, self._context(instance_id), obs.K, obs.depth
+            )
+            report.pose_errors = errors.as_dict()
         T_world_obj_est = obs.T_world_cam @ estimate.T_cam_obj
         try:
             with phase("plan", self.timeout):
                 plan = self.planner.plan(
-                    T_world_obj_est, model, instance_id, observation=obs.observation, target_mask=target.mask
+                    T_world_obj_est,
+                    model,
+                    instance_id,
+                    observation=obs.observation,
+                    target_mask=detection.mask,
                 )
         except AttemptTimeout as timeout:
-            report.reason, report.detail = Reason.TIMEOUT, str(timeout)
-            report.wall_time = time.perf_counter() - start
-            return report
+            return finish(Reason.TIMEOUT, str(timeout))
         if plan.grasp is None:
-            report.reason, report.detail = Reason.NO_REACHABLE_GRASP, plan.detail
-            report.wall_time = time.perf_counter() - start
-            return report
-        grasp = plan.grasp
-        report.grasp = grasp.as_dict()
+            return finish(Reason.NO_REACHABLE_GRASP, plan.detail)
+        report.grasp = plan.grasp.as_dict()
         with phase("execute", 0):  # simulated: bounded by the controller's phase time limits
-            outcome: Outcome = self.controller.execute(grasp, instance_id)
-        report.reason, report.detail = outcome.reason, outcome.detail
+            outcome: Outcome = self.controller.execute(plan.grasp, instance_id)
+        report.grasp_outcome = str(outcome.reason)
         report.timings, report.lift_height = outcome.timings, outcome.lift_height
-        if outcome.success:
+        if outcome.success and instance_id is not None:
             self.scene.remove_object(instance_id)
         self.controller.go_home()
-        report.wall_time = time.perf_counter() - start
-        return report
+        return finish(outcome.reason, outcome.detail)

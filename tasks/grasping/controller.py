@@ -164,9 +164,10 @@ class PickController:
         self.ik.reset(self.scene.data.qpos[:ARM_DOF])
         self._joint_move(PANDA.home[:ARM_DOF], self.config.return_time, self.gripper.open_command)
 
-    def execute(self, grasp: Grasp, instance_id: int) -> Outcome:
+    def execute(self, grasp: Grasp, instance_id: int | None) -> Outcome:
         """Approach (open to the grasp's opening, ready pose, above the pre-grasp, pre-grasp, grasp),
-        close, lift and hold, then judge: an Outcome."""
+        close, lift and hold, then judge: an Outcome. `instance_id` is the object the grasp was planned
+        for (None when the segment covered no object: then whatever is lifted is the wrong object)."""
         wall = time.perf_counter()
         timings: dict[str, float] = {}
         rest_heights = self._rest_heights()
@@ -245,12 +246,15 @@ class PickController:
         self._wait(config.hold_time, self.gripper.closed_command, hold=lifted)
         self._phase(timings, "hold", t0)
 
-    def _judge(self, instance_id: int, rest_heights: dict[int, float]) -> Outcome:
+    def _judge(self, instance_id: int | None, rest_heights: dict[int, float]) -> Outcome:
         """SUCCESS when the target is up by success_lift and held; else what was lifted, or how it failed."""
         data, config = self.scene.data, self.config
-        lift = float(data.xpos[self.scene.body_id(instance_id)][2]) - rest_heights[instance_id]
-        held = self.gripper.holds(instance_id)
-        if lift >= config.success_lift and held:
+        if instance_id is None:
+            lift, held = 0.0, False
+        else:
+            lift = float(data.xpos[self.scene.body_id(instance_id)][2]) - rest_heights[instance_id]
+            held = self.gripper.holds(instance_id)
+        if instance_id is not None and lift >= config.success_lift and held:
             return Outcome(Reason.SUCCESS, lift_height=lift, target_contact=True, lifted_instance=instance_id)
         for other, z in rest_heights.items():
             if (

@@ -11,6 +11,8 @@ class Reason(StrEnum):
     """Why an attempt ended. Rows, summaries and `info["reason"]` carry these values."""
 
     SUCCESS = "success"
+    NO_DETECTION = "no_detection"  # the segmenter found nothing while objects are in the bin
+    WRONG_IDENTITY = "wrong_identity"  # the segment was identified as another catalogue object
     NO_ESTIMATE = "no_estimate"  # the estimator gave no usable pose
     NO_REACHABLE_GRASP = "no_reachable_grasp"  # no collision-free grasp the arm can reach
     IK_FAILED = "ik_failed"  # the arm could not follow the planned motion
@@ -36,6 +38,7 @@ class Reason(StrEnum):
 
 _UNCHANGED_BIN = frozenset(
     {
+        Reason.NO_DETECTION,
         Reason.NO_ESTIMATE,
         Reason.NO_REACHABLE_GRASP,
         Reason.IK_FAILED,

@@ -10,6 +10,7 @@ true collision geometry at their true poses, a ground-truth upper bound that eve
 
 from __future__ import annotations
 
+import contextlib
 import heapq
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -269,14 +270,15 @@ class GraspPlanner:
         self,
         T_world_obj: np.ndarray,
         model: ObjectModel,
-        instance_id: int,
+        instance_id: int | None,
         observation: Observation | None = None,
         target_mask: np.ndarray | None = None,
     ) -> PlanResult:
         """The best grasp on `instance_id` given its estimated pose, or why there is none. IK is checked
         from the ready pose, where every pick starts. The `sensed` mode checks the hand against what the
         `observation` shows (less the target's `target_mask` and what the estimate explains); the
-        `privileged` mode against the other objects' true geometry."""
+        `privileged` mode against the other objects' true geometry. `instance_id` is None for a segment
+        that covers no object (a segmenter's false detection): then no object is moved to the estimate."""
         if len(model.grasps) == 0:
             return PlanResult(None).fail(f"object '{model.name}' has no grasp the hand can make")
         sensed = None
@@ -318,7 +320,7 @@ class GraspPlanner:
             obstacles = list(self._static_geoms)
         # A turned grasp's palm was never checked against the object itself (the annotation's was): it
         # is, against the object where the estimate puts it.
-        target_geoms = self._collision_geoms(instance_id)
+        target_geoms = self._collision_geoms(instance_id) if instance_id is not None else []
 
         def gaps(ks: list[int]) -> list[float]:
             values = [
@@ -347,7 +349,12 @@ class GraspPlanner:
 
         failed: list[np.ndarray] = []
         checks = 0
-        with self.scene.object_moved_to(instance_id, T_world_obj):
+        moved = (
+            self.scene.object_moved_to(instance_id, T_world_obj)
+            if instance_id is not None
+            else contextlib.nullcontext()
+        )
+        with moved:
             try:
                 for total, k, gap in _best_first(order, upper, gaps, score, c.min_clearance, c.check_chunk):
                     result.collision_free += 1

@@ -22,3 +22,46 @@ def highest_first(depth: np.ndarray, segmentation: np.ndarray, candidates: Itera
         else:
             ranked.append((float(np.percentile(values, 5)), instance))
     return [instance for _, instance in sorted(ranked)] + sorted(hidden)
+
+
+SAME_OBJECT_IOU = 0.5  # a segment this close to an earlier one is taken for the same object
+
+
+def _iou(a: np.ndarray, b: np.ndarray) -> float:
+    union = np.count_nonzero(a | b)
+    return np.count_nonzero(a & b) / union if union else 0.0
+
+
+class AttemptMemory:
+    """What a robot remembers between attempts, from its own segments only: how often it tried the
+    object at a segment, and which segments' attempts left the bin unchanged since it last changed (so
+    trying them again would only repeat the attempt). Segments are matched across frames by IoU."""
+
+    def __init__(self) -> None:
+        self._tried: list[tuple[np.ndarray, int]] = []
+        self._declined: list[np.ndarray] = []
+
+    def tries(self, mask: np.ndarray) -> int:
+        return max((n for m, n in self._tried if _iou(m, mask) >= SAME_OBJECT_IOU), default=0)
+
+    def declined(self, mask: np.ndarray) -> bool:
+        return any(_iou(m, mask) >= SAME_OBJECT_IOU for m in self._declined)
+
+    def record(self, mask: np.ndarray, left_bin_unchanged: bool) -> None:
+        self._tried = [(m, n) for m, n in self._tried if _iou(m, mask) < SAME_OBJECT_IOU] + [
+            (mask, self.tries(mask) + 1)
+        ]
+        if left_bin_unchanged:
+            self._declined.append(mask)
+        else:
+            self._declined.clear()
+
+
+def choose_detection(
+    depth: np.ndarray, labels: np.ndarray, candidates: list[int], memory: AttemptMemory
+) -> int:
+    """The least-tried detection (index into the frame's detections), highest first among equals."""
+    tries = {k: memory.tries(labels == k + 1) for k in candidates}
+    fewest = min(tries.values())
+    least = [k + 1 for k in candidates if tries[k] == fewest]
+    return highest_first(depth, labels, least)[0] - 1

@@ -1,0 +1,63 @@
+"""Which catalogue object is each segment? Its descriptor against every object's templates (best view),
+then one-to-one assignment when the catalogue says how many copies of each object are in the bin."""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from objects.model import ObjectModel
+from perception.segmentation.descriptor import SegmentDescriptor
+from perception.segmentation.templates import Templates, templates_for
+
+
+@dataclass(frozen=True)
+class IdentifyConfig:
+    size_slack: float = 1.15  # a segment may be this much larger than its object's largest silhouette
+    size_weight: float = 2.0  # score lost per unit of relative excess size
+    assign: bool = True  # one segment per catalogue copy while copies last
+
+
+def similarity(segment: SegmentDescriptor, templates: Templates, config: IdentifyConfig) -> float:
+    """Best Bhattacharyya coefficient of colour over the views, less a penalty for a segment larger
+    than the object can look."""
+    colour = float(np.max(np.sqrt(templates.colour * segment.colour[None]).sum(axis=1)))
+    limit = templates.max_extents * config.size_slack
+    excess = np.maximum(segment.extents / np.maximum(limit, 1e-6) - 1.0, 0.0)
+    return colour - config.size_weight * float(excess.sum())
+
+
+def identify(
+    segments: Sequence[SegmentDescriptor],
+    catalogue: Sequence[ObjectModel],
+    config: IdentifyConfig | None = None,
+) -> list[tuple[ObjectModel, float, tuple[tuple[str, float], ...]]]:
+    """(object, score, runner-ups) per segment. With `assign`, segments are matched one-to-one to the
+    catalogue's copies (Hungarian, best total similarity); segments beyond the copies take their best."""
+    config = config or IdentifyConfig()
+    distinct: dict[str, ObjectModel] = {}
+    for model in catalogue:
+        distinct.setdefault(model.name, model)
+    models = list(distinct.values())
+    templates = [templates_for(m) for m in models]
+    scores = np.array([[similarity(s, t, config) for t in templates] for s in segments]).reshape(
+        len(segments), len(models)
+    )
+    best = scores.argmax(axis=1) if len(models) else np.zeros(len(segments), int)
+    choice = best.copy()
+    if config.assign and len(segments):
+        counts = Counter(m.name for m in catalogue)
+        columns = [j for j, m in enumerate(models) for _ in range(counts[m.name])]
+        rows, cols = linear_sum_assignment(-scores[:, columns])
+        for r, c in zip(rows, cols, strict=True):
+            choice[r] = columns[c]
+    results = []
+    for i in range(len(segments)):
+        order = np.argsort(-scores[i])
+        runner_up = tuple((models[j].name, float(scores[i, j])) for j in order if j != choice[i])[:3]
+        results.append((models[choice[i]], float(scores[i, choice[i]]), runner_up))
+    return results

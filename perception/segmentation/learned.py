@@ -1,0 +1,111 @@
+"""`learned`: the project's trained segmenter. Class-agnostic instance masks from the network trained on
+training-split bins (`binpick segmenter train`), each identified against the catalogue's templates."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import asdict
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from objects.model import ObjectModel
+from perception.errors import SegmenterError
+from perception.segmentation.descriptor import describe
+from perception.segmentation.grouping import GroupingConfig, group
+from perception.segmentation.identify import IdentifyConfig, identify
+from perception.segmentation.inputs import downsample, network_input
+from perception.segmentation.network import SegNet, SegNetConfig
+from perception.segmentation.types import Detection
+from sim.observation import Observation
+
+DEFAULT_CHECKPOINT = Path(__file__).with_name("checkpoints") / "segmenter.pt"
+MIN_DEPTH_PIXELS = 20  # a segment with fewer valid depth readings cannot be estimated: dropped
+
+
+def load_network(path: Path) -> tuple[SegNet, GroupingConfig, int]:
+    path = Path(path)
+    if not path.exists():
+        raise SegmenterError(
+            f"no segmenter checkpoint at {path}; train one with `binpick segmenter train --out RUN` and "
+            "pass checkpoint=RUN/best.pt"
+        )
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=False)
+        network = dict(payload["network"])
+        network["widths"] = tuple(network["widths"])
+        net = SegNet(SegNetConfig(**network))
+        net.load_state_dict(payload["state_dict"])
+    except (KeyError, RuntimeError, TypeError, ValueError) as error:
+        raise SegmenterError(f"{path} is not a segmenter checkpoint: {error}") from error
+    net.eval()
+    return net, GroupingConfig(**payload.get("grouping", {})), int(payload.get("stride", 2))
+
+
+class LearnedSegmenter:
+    """Instance masks from the trained network, identified among the catalogue's objects.
+
+    | option | default | meaning |
+    |---|---|---|
+    | checkpoint | the shipped `segmenter.pt` | weights from `binpick segmenter train` |
+    | min_score | 0.2 | segments below this confidence are dropped |
+    | assign | True | one segment per catalogue copy while copies last |
+    | threads | None | torch threads (None: torch's default) |
+    """
+
+    name = "learned"
+
+    def __init__(
+        self,
+        checkpoint: str | Path | None = None,
+        min_score: float = 0.2,
+        assign: bool = True,
+        threads: int | None = None,
+    ) -> None:
+        self.checkpoint = Path(checkpoint) if checkpoint else DEFAULT_CHECKPOINT
+        self.net, self.grouping, self.stride = load_network(self.checkpoint)
+        self.min_score = float(min_score)
+        self.identify_config = IdentifyConfig(assign=bool(assign))
+        if threads:
+            torch.set_num_threads(int(threads))
+
+    def config(self) -> dict:
+        return {
+            "checkpoint": str(self.checkpoint),
+            "grouping": asdict(self.grouping),
+            "min_score": self.min_score,
+        }
+
+    @torch.no_grad()
+    def masks(self, obs: Observation) -> tuple[list[np.ndarray], np.ndarray]:
+        """Class-agnostic instance masks at camera resolution and their scores, best first."""
+        rgb, depth, K = downsample(obs, self.stride)
+        h, w = depth.shape
+        ph, pw = (-h) % 32, (-w) % 32  # the network needs multiples of 32: pad, then crop back
+        x = network_input(rgb, depth, K)
+        x = np.pad(x, ((0, 0), (0, ph), (0, pw)))
+        out = self.net(torch.from_numpy(x)[None])
+        heads = {k: v[0][..., :h, :w] for k, v in out.items()}
+        instances = group(heads["foreground"], heads["centre"], heads["offset"], self.grouping)
+        full = cv2.resize(instances.labels, (obs.width, obs.height), interpolation=cv2.INTER_NEAREST)
+        masks, scores = [], []
+        for k, score in enumerate(instances.scores):
+            mask = full == k + 1
+            if score < self.min_score or np.count_nonzero(mask & (obs.depth > 0)) < MIN_DEPTH_PIXELS:
+                continue
+            masks.append(mask)
+            scores.append(float(score))
+        order = np.argsort(-np.asarray(scores), kind="stable")
+        return [masks[i] for i in order], np.asarray(scores)[order]
+
+    def segment(self, obs: Observation, catalogue: Sequence[ObjectModel]) -> list[Detection]:
+        masks, scores = self.masks(obs)
+        descriptors = [describe(obs.rgb, obs.depth, obs.K, m) for m in masks]
+        kept = [i for i, d in enumerate(descriptors) if d is not None]
+        identities = identify([descriptors[i] for i in kept], catalogue, self.identify_config)
+        return [
+            Detection(masks[i], model, float(scores[i]), score, runner_up)
+            for i, (model, score, runner_up) in zip(kept, identities, strict=True)
+        ]

@@ -1,0 +1,183 @@
+"""Segmenters: the registry, ground truth, the trained one on unseen objects, identification, scores."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from objects.library import load_object
+from perception.errors import SegmenterError
+from perception.segmentation import segmenter as segmenters
+from perception.segmentation.metrics import average_precision, match_image, summarise
+from perception.segmentation.types import Detection, label_image
+
+
+class NothingSegmenter:
+    name = "nothing"
+
+    def segment(self, obs, catalogue):
+        return []
+
+
+class LyingSegmenter:
+    """True masks, every one named as the catalogue's first object (tests wrong_identity)."""
+
+    name = "lying"
+    uses_ground_truth = True
+
+    def segment(self, obs, catalogue, truth=None):
+        first = catalogue[0]
+        others = [m for m in catalogue if m.name != first.name] or [first]
+        return [
+            Detection(truth.mask == i, others[0] if truth.names[int(i)] == first.name else first, 1.0, 0.5)
+            for i in truth.ids
+        ]
+
+
+def test_registry_names_what_it_expects():
+    with pytest.raises(SegmenterError, match=r"unknown segmenter 'nope'.*gt.*learned"):
+        segmenters.create("nope")
+    with pytest.raises(SegmenterError, match="segmenter protocol"):
+        segmenters.create(object())
+    assert segmenters.create("gt").uses_ground_truth
+
+
+def test_gt_needs_the_truth_and_returns_every_visible_instance(clean_scene):
+    capture = clean_scene.capture(visibility=False)
+    gt = segmenters.create("gt")
+    with pytest.raises(SegmenterError, match="ground truth"):
+        segmenters.segment_frame(gt, capture.observation, clean_scene.object_models)
+    with pytest.raises(SegmenterError, match="catalogue is empty"):
+        segmenters.segment_frame(gt, capture, [])
+    detections = segmenters.segment_frame(gt, capture, clean_scene.object_models)
+    assert sorted(d.instance_id for d in detections) == sorted(int(i) for i in capture.ids)
+    for d in detections:
+        assert d.name == capture.names[d.instance_id] and np.array_equal(
+            d.mask, capture.mask == d.instance_id
+        )
+
+
+def test_average_precision_and_iou_on_known_cases():
+    gt = np.zeros((10, 10), np.int32)
+    gt[:5, :5], gt[5:, 5:] = 1, 2
+    perfect = [gt == 1, gt == 2]
+    m = match_image(perfect, np.array([0.9, 0.8]), gt, {1, 2})
+    assert average_precision([m]) == pytest.approx(1.0) and summarise([m]).mean_iou == pytest.approx(1.0)
+    # a false positive scored above both true ones halves precision at every recall level
+    false = np.zeros((10, 10), bool)
+    false[0, 9] = True
+    m = match_image([false, *perfect], np.array([0.95, 0.9, 0.8]), gt, {1, 2})
+    assert 0.5 < average_precision([m]) < 0.7
+    # one instance found of two, the other one below the visibility floor: not required, not penalised
+    m = match_image([gt == 1, gt == 2], np.array([0.9, 0.8]), gt, {1})
+    assert average_precision([m]) == pytest.approx(1.0) and m.ignored.tolist() == [False, True]
+    # a half-covering mask is no match at IoU 0.5
+    half = gt == 1
+    half[:, 2:] = False  # IoU 0.4
+    assert not match_image([half], np.array([1.0]), gt, {1, 2}).true_positive.any()
+
+
+def test_label_image_keeps_the_first_detection_on_overlap():
+    a, b = np.zeros((4, 4), bool), np.zeros((4, 4), bool)
+    a[:2], b[1:3] = True, True
+    model = load_object("ketchup")
+    labels = label_image([Detection(a, model), Detection(b, model)], (4, 4))
+    assert labels[1].tolist() == [1] * 4 and labels[2].tolist() == [2] * 4 and labels[3].tolist() == [0] * 4
+
+
+def test_identification_tells_texture_variants_apart(tmp_path, monkeypatch):
+    """ketchup, green_ketchup and blue_ketchup share one mesh: only appearance tells them apart."""
+    from perception.segmentation.descriptor import describe
+    from perception.segmentation.identify import IdentifyConfig, identify
+    from sim import BinScene, SceneConfig
+
+    names = ("ketchup", "green_ketchup", "blue_ketchup")
+    scene = BinScene(SceneConfig(object_names=names, depth_noise=None), seed=5)
+    with scene:
+        capture = scene.capture()
+        segments, truth = [], []
+        for instance in scene.instances:
+            if instance.visib_fract["overhead"] >= 0.3:
+                segments.append(
+                    describe(capture.rgb, capture.depth, capture.K, capture.mask == instance.instance_id)
+                )
+                truth.append(instance.name)
+        assert len(segments) >= 2
+        found = identify(segments, scene.object_models, IdentifyConfig(assign=False))
+    assert [model.name for model, _, _ in found] == truth
+    for (_, score, runner_up), name in zip(found, truth, strict=True):
+        assert runner_up and all(score > other for _, other in runner_up), (name, score, runner_up)
+
+
+def test_templates_are_cached_by_content(tmp_path, monkeypatch):
+    from perception.segmentation import templates
+
+    monkeypatch.setenv("BINPICK_CACHE_DIR", str(tmp_path))
+    model = load_object("ketchup")
+    first = templates.templates_for(model)
+    assert len(list((tmp_path / templates.CACHE_KIND).glob("*.npz"))) == 1
+    calls = []
+    monkeypatch.setattr(templates, "render_views", lambda m, n=0: calls.append(m) or [])
+    again = templates.templates_for(model)
+    assert not calls and np.array_equal(first.colour, again.colour)
+    assert first.colour.shape == (templates.N_VIEWS, first.colour.shape[1])
+
+
+def test_learned_segmenter_finds_unseen_test_objects():
+    """The shipped network, trained on training-split objects only, on a bin of test objects."""
+    from perception.segmentation.evaluate import BinSet, score_segmenter
+
+    scores = score_segmenter(
+        segmenters.create("learned"), BinSet("test", scenes=2, objects=4, seed=77), progress=False
+    )
+    assert scores["ap50"] >= 0.6 and scores["mean_iou"] >= 0.7, scores
+    assert scores["identification"] >= 0.75, scores
+
+
+def test_learned_segmenter_gives_an_empty_bin_nothing_and_survives_no_depth(clean_scene):
+    from dataclasses import replace
+
+    learned = segmenters.create("learned")
+    capture = clean_scene.capture(visibility=False)
+    blank = replace(capture.observation, depth=np.zeros_like(capture.depth))
+    assert segmenters.segment_frame(learned, blank, clean_scene.object_models) == []
+
+
+def test_an_empty_bin_gives_no_detections():
+    from sim import BinScene, SceneConfig
+
+    with BinScene(SceneConfig(num_objects=2, split="val"), seed=11) as scene:
+        for instance in scene.instances:
+            scene.remove_object(instance.instance_id)
+        capture = scene.capture(visibility=False)
+        assert segmenters.segment_frame(segmenters.create("learned"), capture, scene.object_models) == []
+
+
+@pytest.mark.e2e
+def test_nothing_detected_is_a_named_outcome_not_a_crash():
+    import gymnasium as gym
+
+    import tasks  # noqa: F401
+
+    env = gym.make("binpick/BinPick-v0", num_objects=2, estimator="oracle", segmenter=NothingSegmenter())
+    observation, info = env.reset(seed=1)
+    assert info["segmenter"] == "nothing" and not info["segmenter_uses_ground_truth"]
+    assert not observation["segmentation"].any()
+    _, reward, terminated, _, info = env.step(0)
+    assert info["reason"] == "no_detection" and reward == 0.0 and not terminated
+    env.close()
+
+
+@pytest.mark.e2e
+def test_a_wrong_identity_is_named_and_the_pose_error_not_scored_against_the_wrong_model():
+    import gymnasium as gym
+
+    import tasks  # noqa: F401
+
+    env = gym.make("binpick/BinPick-v0", num_objects=3, estimator="ppf", segmenter=LyingSegmenter())
+    env.reset(seed=2)
+    _, reward, _, _, info = env.step(0)
+    assert info["reason"] == "wrong_identity" and reward == 0.0, info
+    assert not info["identity_correct"] and info["identified"] != info["object"]
+    assert info["pose_errors"] == {} and f"it is {info['object']}" in info["detail"]
+    env.close()
