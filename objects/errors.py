@@ -22,3 +22,7 @@ class UnknownObjectError(BinpickError, KeyError):
 
     def __str__(self) -> str:  # KeyError quotes its message; keep it readable.
         return str(self.args[0]) if self.args else "unknown object"
+
+
+class CatalogueError(BinpickError, ValueError):
+    """A catalogue file, folder or entry that cannot be used; the message names the entry and why."""

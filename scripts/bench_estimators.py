@@ -1,9 +1,11 @@
 """Benchmark: pose estimators side by side on the same held-out BOP export (same scenes, same masks).
 
 Run: .venv/bin/python scripts/bench_estimators.py [--estimators fpfh,ppf] [--scenes 20] [--split val]
-     [--out runs/bench_est]
+     [--segmenter gt|learned] [--out runs/bench_est]
 `--split val` measures on the validation objects (for choosing models and settings); the default `test`
 export is for final figures only. Compare checkpoints with specs like 'matchu?checkpoint=PATH'.
+`--segmenter gt` (default) estimates every target in its ground-truth mask (BOP's perfect localisation);
+`--segmenter learned` estimates every detection of the trained segmenter as the object it identified.
 Prints AR, AR_VSD/MSSD/MSPD, ADD(-S)-0.1d, median and p90 latency per object, per estimator.
 """
 
@@ -23,6 +25,7 @@ def main() -> None:
     parser.add_argument("--objects", type=int, default=5)
     parser.add_argument("--seed", type=int, default=1000, help="first scene seed of the held-out export")
     parser.add_argument("--split", choices=("test", "val"), default="test", help="objects of the export")
+    parser.add_argument("--segmenter", default="gt", help="where targets come from (gt: ground-truth masks)")
     parser.add_argument("--out", type=Path, default=Path("runs/bench_est"))
     args = parser.parse_args()
 
@@ -43,17 +46,23 @@ def main() -> None:
             config=SceneConfig(num_objects=args.objects, split=args.split),
         )
     dataset = BopDataset(root)
+    segmenter = None
+    if args.segmenter != "gt":
+        from perception.segmentation.segmenter import create as create_segmenter
+
+        segmenter = create_segmenter(args.segmenter)
     reports = {}
     for spec in args.estimators.split(","):
         name, options = parse_spec(spec)
         estimator = create(name, **options)
         safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in spec)
-        csv_path = args.out / f"{safe}.csv"
-        write_results(run_on_dataset(estimator, dataset), csv_path)
+        csv_path = args.out / f"{safe}_on_{args.segmenter.replace(':', '_')}.csv"
+        write_results(run_on_dataset(estimator, dataset, segmenter=segmenter), csv_path)
         reports[spec] = score_results(dataset, read_results(csv_path), progress=False)
     names = list(reports)
     print(
-        f"\nheld-out {args.split} export: {args.scenes} scenes x {args.objects} objects (seed {args.seed}), {root}"
+        f"\nheld-out {args.split} export: {args.scenes} scenes x {args.objects} objects (seed {args.seed}), {root}; "
+        f"targets from the {args.segmenter} segmenter"
     )
     print(f"{'object':24s} " + " ".join(f"{n[:22]:>22s}" for n in names) + "   (AR / ADD-0.1d / median s)")
     obj_ids = sorted({k for r in reports.values() for k in r.per_object})
@@ -87,7 +96,7 @@ def main() -> None:
             f"{n[:24]:24s} {o.ar:6.3f} {o.ar_vsd:7.3f} {o.ar_mssd:7.3f} {o.ar_mspd:7.3f} {o.add_01d:6.3f} "
             f"{o.median_time or 0:6.3f} {o.p90_time or 0:6.3f} {o.targets:4d}"
         )
-    (args.out / "summary.json").write_text(json.dumps(summary, indent=1))
+    (args.out / f"summary_{args.segmenter.replace(':', '_')}.json").write_text(json.dumps(summary, indent=1))
 
 
 if __name__ == "__main__":

@@ -22,7 +22,7 @@ from tqdm import tqdm
 
 from objects.library import split_names
 from objects.mesh_io import load_mesh_file
-from objects.model import ContinuousSymmetry, ObjectModel
+from objects.model import ObjectModel
 from sim.config import SceneConfig
 from sim.observation import Capture, GroundTruth, Observation
 from sim.ply import write_textured_ply
@@ -210,7 +210,12 @@ def export_dataset(
 
     root = Path(root)
     config = replace(config or SceneConfig(), split=split)
-    ids = object_ids(split, config.n_procedural)
+    if config.catalogue is not None:  # a user's catalogue: ids by its order
+        from objects.catalogue import load_catalogue
+
+        ids = {name: i + 1 for i, name in enumerate(load_catalogue(config.catalogue).names)}
+    else:
+        ids = object_ids(split, config.n_procedural)
     used: dict[int, ObjectModel] = {}
     failed: list[tuple[int, str]] = []
     _write_camera(root, config)
@@ -279,16 +284,10 @@ class BopDataset:
         model = load_mesh_file(
             self.model_path(obj_id), units="mm", name=self.names.get(obj_id), recentre=False
         )
-        info = self.models_info.get(obj_id, {})
-        discrete = []
-        for flat in info.get("symmetries_discrete", []):
-            transform = np.asarray(flat, dtype=np.float64).reshape(4, 4)
-            transform[:3, 3] /= 1000
-            discrete.append(transform)
-        model.symmetries_discrete = np.array(discrete).reshape(-1, 4, 4)
-        model.symmetries_continuous = tuple(
-            ContinuousSymmetry(tuple(s["axis"]), tuple(o / 1000 for o in s.get("offset", [0, 0, 0])))
-            for s in info.get("symmetries_continuous", [])
+        from objects.catalogue import bop_symmetries
+
+        model.symmetries_discrete, model.symmetries_continuous = bop_symmetries(
+            self.models_info.get(obj_id, {})
         )
         model.source = "bop"
         return model

@@ -16,8 +16,11 @@ def add_parsers(subparsers: argparse._SubParsersAction) -> None:
         "scene", help="render one seeded bin scene: rgb.png, depth.png, mask.png, scene.json, overview.png"
     )
     scene.add_argument("--seed", type=int, default=0)
-    scene.add_argument("--objects", type=int, default=5, help="number of objects, 1..10 (default 5)")
+    scene.add_argument("--objects", type=int, default=5, help="number of objects, 1..30 (default 5)")
     scene.add_argument("--split", choices=["train", "val", "test"], default="test")
+    scene.add_argument(
+        "--catalogue", default=None, help="your parts instead of --split (mesh folder, .toml/.json, bop:DIR)"
+    )
     scene.add_argument(
         "--out", type=Path, default=Path("runs/scene"), help="output folder (default runs/scene)"
     )
@@ -31,6 +34,9 @@ def add_parsers(subparsers: argparse._SubParsersAction) -> None:
     dataset.add_argument(
         "--split", choices=["train", "val", "test"], default="test", help="object split (default test)"
     )
+    dataset.add_argument(
+        "--catalogue", default=None, help="your parts instead of --split (mesh folder, .toml/.json, bop:DIR)"
+    )
     dataset.add_argument("--scenes", type=int, default=10)
     dataset.add_argument("--seed", type=int, default=0, help="scene i uses seed + i")
     dataset.add_argument("--objects", type=int, default=5)
@@ -43,7 +49,7 @@ def add_parsers(subparsers: argparse._SubParsersAction) -> None:
 def _config(args: argparse.Namespace) -> SceneConfig:
     from sim.config import RandomizationConfig
 
-    config = SceneConfig(num_objects=args.objects, split=args.split)
+    config = SceneConfig(num_objects=args.objects, split=args.split, catalogue=args.catalogue)
     if args.no_noise:
         config = replace(config, depth_noise=None)
     if args.randomize:

@@ -6,6 +6,8 @@ from dataclasses import dataclass, field
 
 from sim.camera import CameraIntrinsics
 
+MAX_OBJECTS = 30  # per bin: dense bins of small parts; the pick environments' action space has this size
+
 
 @dataclass(frozen=True)
 class BinConfig:
@@ -82,6 +84,8 @@ class SceneConfig:
     num_objects: int = 5
     split: str = "test"
     object_names: tuple[str, ...] | None = None  # fixed objects instead of a draw from `split`
+    # a user's catalogue (objects.catalogue: a mesh folder, a .toml/.json file or bop:DIR) instead of `split`
+    catalogue: str | None = None
     pickable_only: bool = False  # leave out test objects the Panda hand cannot pick (objects.library)
     bin: BinConfig = field(default_factory=BinConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
@@ -94,9 +98,11 @@ class SceneConfig:
     n_procedural: int = 500  # procedural objects available to the train split
 
     def __post_init__(self) -> None:
-        if self.object_names is None and not 1 <= self.num_objects <= 10:
-            raise ValueError(f"num_objects must be between 1 and 10, got {self.num_objects}")
-        if self.object_names is not None and not 1 <= len(self.object_names) <= 10:
-            raise ValueError(f"object_names must name 1 to 10 objects, got {len(self.object_names)}")
+        if self.object_names is None and not 1 <= self.num_objects <= MAX_OBJECTS:
+            raise ValueError(f"num_objects must be between 1 and {MAX_OBJECTS}, got {self.num_objects}")
+        if self.object_names is not None and not 1 <= len(self.object_names) <= MAX_OBJECTS:
+            raise ValueError(
+                f"object_names must name 1 to {MAX_OBJECTS} objects, got {len(self.object_names)}"
+            )
         if any(s <= 0 for s in self.bin.inner_size):
             raise ValueError(f"bin inner_size must be positive, got {self.bin.inner_size}")

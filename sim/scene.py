@@ -26,13 +26,27 @@ PARK_Z = -5.0  # where objects wait while others are rendered alone
 
 
 def choose_objects(config: SceneConfig, rng: np.random.Generator) -> list[str]:
-    """Object names for a scene: the configured ones, or a draw from the split (distinct when possible)."""
+    """Object names for a scene: the configured ones, a draw from the catalogue (its fixed copies and
+    weights), or a draw from the split (distinct when possible)."""
     if config.object_names is not None:
         return list(config.object_names)
+    if config.catalogue is not None:
+        from objects.catalogue import load_catalogue
+
+        return load_catalogue(config.catalogue).draw(config.num_objects, rng)
     pool = split_names(config.split, n_procedural=config.n_procedural, pickable_only=config.pickable_only)
     replace_draw = len(pool) < config.num_objects
     picks = rng.choice(len(pool), size=config.num_objects, replace=replace_draw)
     return [pool[int(i)] for i in picks]
+
+
+def object_model(config: SceneConfig, name: str) -> ObjectModel:
+    """The object of that name: from the configured catalogue, else the shipped library."""
+    if config.catalogue is not None:
+        from objects.catalogue import load_catalogue
+
+        return load_catalogue(config.catalogue).model(name)
+    return load_object(name)
 
 
 class BinScene:
@@ -47,7 +61,7 @@ class BinScene:
         self.seed = seed
         self.rng = np.random.default_rng(seed)
         names = choose_objects(self.config, self.rng)
-        self.object_models: list[ObjectModel] = [load_object(name) for name in names]
+        self.object_models: list[ObjectModel] = [object_model(self.config, name) for name in names]
         built = build_spec(self.config, self.object_models, self.rng)
         try:
             self.model = built.spec.compile()

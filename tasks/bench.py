@@ -32,6 +32,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--planner", choices=("sensed", "privileged"), default="sensed", help="the pick attempts' planner"
     )
+    parser.add_argument(
+        "--segmenter",
+        default="learned",
+        help="what finds the objects in the pick attempts (gt: ground truth)",
+    )
     parser.add_argument("--out", type=Path, default=Path("bench.json"))
     parser.set_defaults(func=run)
 
@@ -114,12 +119,15 @@ def measure_estimator(spec: str, targets: list) -> dict:
     return {"latency": _stats(latencies), "ar": scores.ar, "add_01d": scores.add_01d, "targets": scores.count}
 
 
-def measure_picks(attempts: int, seed: int, planner: str = "sensed") -> dict:
-    """Wall time of pick attempts with the oracle in the loop, episodes as a campaign runs them."""
+def measure_picks(attempts: int, seed: int, planner: str = "sensed", segmenter: str = "learned") -> dict:
+    """Wall time of pick attempts with the oracle in the loop, episodes as a campaign runs them, and the
+    segmenter's time per frame."""
     from tasks.campaign import CampaignConfig
     from tasks.campaign.episode import close_environments, run_episode
 
-    config = CampaignConfig(estimators=("oracle",), seed=seed, objects=3, overlay_episodes=0, planner=planner)
+    config = CampaignConfig(
+        estimators=("oracle",), seed=seed, objects=3, overlay_episodes=0, planner=planner, segmenter=segmenter
+    )
     rows: list[dict] = []
     episode = 0
     while len(rows) < attempts:
@@ -129,7 +137,9 @@ def measure_picks(attempts: int, seed: int, planner: str = "sensed") -> dict:
     walls = [r["wall_time"] for r in rows if "wall_time" in r]
     return {
         "planner": planner,
+        "segmenter": segmenter,
         "attempt": _stats(walls),
+        "segmenter_frame": _stats([r["segmenter_runtime"] for r in rows if "segmenter_runtime" in r]),
         "success_rate": sum(bool(r.get("is_success")) for r in rows) / len(rows),
     }
 
@@ -152,7 +162,7 @@ def run(args: argparse.Namespace) -> int:
         estimators[spec] = measure_estimator(spec, targets)
         steps.update(1)
     steps.set_postfix_str("picks")
-    picks = measure_picks(args.picks, args.seed, args.planner)
+    picks = measure_picks(args.picks, args.seed, args.planner, args.segmenter)
     steps.update(1)
     steps.close()
     result = {
@@ -207,4 +217,10 @@ def table(result: dict) -> str:
         f"| pick attempt, oracle in the loop ({pick['attempt']['n']} attempts, {pick['success_rate']:.0%} success) | "
         f"{_fmt(pick['attempt']['median_s'])} | {_fmt(pick['attempt']['p90_s'])} | | | | |"
     )
+    frame = pick.get("segmenter_frame")
+    if frame and frame["n"]:
+        lines.append(
+            f"| segment + identify one frame (`{pick['segmenter']}`) | {_fmt(frame['median_s'])} | "
+            f"{_fmt(frame['p90_s'])} | | | | |"
+        )
     return "\n".join(lines)

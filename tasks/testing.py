@@ -31,11 +31,13 @@ def assert_pick_rate(
     planner: str = "sensed",
     attempt_timeout: float = 120.0,
     segmenter: str = "learned",
+    catalogue: str | None = None,
 ) -> dict:
     """Run a seeded pick campaign with `estimator` (a registry name or 'package.module:Class') and fail
     with the rate reached, its confidence interval, the failure reasons and the run folder when the
     grasp success rate is below `min_rate`. `segmenter` finds the objects ("learned": from the camera;
-    "gt": the renderer's masks, ground truth). Returns the estimator's summary."""
+    "gt": the renderer's masks, ground truth); `catalogue` bins your own parts instead of `split`'s.
+    Returns the estimator's summary."""
     from tasks.campaign import CampaignConfig, run_campaign
 
     spec = estimator_spec(estimator, options)
@@ -50,16 +52,18 @@ def assert_pick_rate(
         planner=planner,
         attempt_timeout=attempt_timeout,
         segmenter=segmenter,
+        catalogue=catalogue,
     )
     result = run_campaign(config, folder, workers=workers, progress=False)
     summary = result.summary["estimators"][spec]
     if summary["success_rate"] < min_rate:
+        where = f"catalogue '{catalogue}'" if catalogue else f"split '{split}'"
         failures = ", ".join(f"{k} {v}" for k, v in summary["reasons"].items() if k != "success") or "none"
         low, high = summary["success_ci95"]
         raise AssertionError(
             f"pick rate of '{spec}' is {summary['success_rate']:.1%} ({summary['successes']}/{summary['attempts']}"
             f" attempts, 95 % CI {low:.0%}-{high:.0%}), below the required {min_rate:.0%} over {episodes} "
-            f"episode(s) of {objects} objects (seed {seed}, split '{split}', {planner} planner, {segmenter} "
+            f"episode(s) of {objects} objects (seed {seed}, {where}, {planner} planner, {segmenter} "
             f"segmenter); failures: {failures}; "
             f"run folder: {folder} (open {result.report})"
         )

@@ -122,3 +122,23 @@ def test_scene_cli(tmp_path):
         assert (tmp_path / name).exists(), out.stdout
     description = json.loads((tmp_path / "scene.json").read_text())
     assert len(description["objects"]) == 3 and np.array(description["K"]).shape == (3, 3)
+
+
+def test_estimates_on_the_learned_segmenter_are_scored_as_bop_results(exported, tmp_path):
+    """`binpick estimate --segmenter learned`: each detection is estimated as the object it was identified
+    as, and scored by BOP's matching; the oracle's pose of what it covers bounds what masks cost."""
+    from perception.estimator import create
+    from perception.runner import run_on_dataset
+    from perception.scoring import score_results
+    from perception.segmentation.segmenter import create as create_segmenter
+
+    root, _, _ = exported
+    dataset = BopDataset(root)
+    oracle = create("oracle")
+    on_gt = [r.as_row() for r in run_on_dataset(oracle, dataset, progress=False)]
+    results = list(run_on_dataset(oracle, dataset, progress=False, segmenter=create_segmenter("learned")))
+    assert results and all(r.obj_id in dataset.names for r in results if r.estimated)
+    on_learned = [r.as_row() for r in results if r.estimated]
+    ar_gt = score_results(dataset, [r for r in on_gt if r], progress=False).overall.ar
+    ar_learned = score_results(dataset, on_learned, progress=False).overall.ar
+    assert ar_gt == pytest.approx(1.0, abs=0.02) and 0.5 <= ar_learned <= ar_gt + 1e-9, (ar_gt, ar_learned)

@@ -212,3 +212,34 @@ def test_an_episode_that_kills_its_worker_is_recorded_and_the_run_goes_on(tmp_pa
         r["reason"] == EPISODE_ERROR and "worker process died" in r["detail"] for r in killed
     )
     assert result.summary["estimators"]["oracle"]["episodes"] == 2  # the others all ran
+
+
+def test_bin_picking_figures_of_known_rows():
+    from tasks.campaign.summary import bin_picking_figures
+
+    def row(episode, attempt, reason, outcome="", objects=3, seconds=0.0):
+        return {
+            "episode": episode,
+            "attempt": attempt,
+            "is_success": reason == "success",
+            "reason": reason,
+            "grasp_outcome": outcome,
+            "objects_in_bin": objects,
+            "timings": {"motion": seconds},
+        }
+
+    rows = [
+        row(0, 1, "success", "success", seconds=6.0),
+        row(0, 2, "no_reachable_grasp"),
+        row(0, 3, "missed", "missed", seconds=4.0),
+        row(0, 4, "success", "success", seconds=6.0),
+        row(1, 1, "wrong_identity", "success", objects=2, seconds=6.0),  # removed, but not a success
+        row(1, 2, "slipped", "slipped", seconds=6.0),
+        row(1, 3, "missed", "missed", seconds=2.0),
+    ]
+    figures = bin_picking_figures(rows)
+    assert figures["clearance_rate"] == pytest.approx(3 / 5)  # 3 objects left the bins of 5
+    assert figures["attempts_per_removed_object"] == pytest.approx(7 / 3)
+    assert figures["executed_grasps"] == 6 and figures["success_per_executed_grasp"] == pytest.approx(2 / 6)
+    assert figures["longest_failure_run"] == 3  # episode 1: every attempt failed
+    assert figures["picks_per_hour_simulated"] == pytest.approx(3600 * 2 / 30.0)

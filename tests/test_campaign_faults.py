@@ -170,7 +170,7 @@ def test_a_signal_stops_the_campaign_cleanly_and_resume_finishes_it(tmp_path, st
     ("extra", "message"),
     [
         (["--estimators", "matchuu"], "unknown estimator 'matchuu'"),
-        (["--estimators", "oracle", "--objects", "50"], "objects per bin must be 1 to 10"),
+        (["--estimators", "oracle", "--objects", "50"], "objects per bin must be 1 to 30"),
         (["--estimators", "oracle", "--objects", "0"], "episodes and objects must be at least 1"),
         (["--estimators", "broken_estimators:cannot_be_built"], "cannot be built: ImportError"),
         (["--estimators", "oracle?rotation_deg"], "must look like key=value"),
@@ -192,7 +192,7 @@ def test_other_commands_and_the_environments_fail_at_the_door(tmp_path):
     assert process.returncode == 2 and "unknown estimator 'matchuu'" in error and "Traceback" not in error
     with pytest.raises(ValueError, match="unknown estimator 'matchuu'"):
         gym.make("binpick/BinPick-v0", estimator="matchuu")
-    with pytest.raises(ValueError, match="num_objects must be 1 to 10"):
+    with pytest.raises(ValueError, match="num_objects must be 1 to 30"):
         gym.make("binpick/BinPick-v0", num_objects=50)
     with pytest.raises(CampaignError, match="attempt_timeout"):
         CampaignConfig(estimators=("oracle",), attempt_timeout=-1)

@@ -68,9 +68,9 @@ def test_observation_contents(clean_obs, clean_scene):
 
 
 def test_object_count_is_validated():
-    with pytest.raises(ValueError, match="between 1 and 10"):
-        SceneConfig(num_objects=11)
-    with pytest.raises(ValueError, match="between 1 and 10"):
+    with pytest.raises(ValueError, match="between 1 and 30"):
+        SceneConfig(num_objects=31)
+    with pytest.raises(ValueError, match="between 1 and 30"):
         SceneConfig(num_objects=0)
 
 

@@ -181,3 +181,36 @@ def test_a_wrong_identity_is_named_and_the_pose_error_not_scored_against_the_wro
     assert not info["identity_correct"] and info["identified"] != info["object"]
     assert info["pose_errors"] == {} and f"it is {info['object']}" in info["detail"]
     env.close()
+
+
+def test_broken_segmenter_plugins_are_named_recorded_and_the_campaign_goes_on(tmp_path):
+    from tasks.campaign import CampaignConfig, run_campaign
+    from tasks.campaign.store import read_rows
+
+    for spec, expected in (
+        ("broken_segmenters:Raises", "segmenter 'raises' raised RuntimeError: weights not found"),
+        (
+            "broken_segmenters:WrongShape",
+            "segmenter 'wrong-shape' returned Detection; expected Detection with a mask of shape (480, 640)",
+        ),
+    ):
+        out = tmp_path / spec.partition(":")[2]
+        config = CampaignConfig(
+            estimators=("oracle",), episodes=2, objects=1, segmenter=spec, overlay_episodes=0
+        )
+        result = run_campaign(config, out, progress=False)
+        rows = read_rows(out / "episodes.jsonl")
+        assert [r["episode"] for r in rows] == [0, 1], rows
+        assert all(r["reason"] == "episode_error" and expected in r["detail"] for r in rows), rows[0][
+            "detail"
+        ]
+        assert result.summary["segmenter"] == spec
+
+
+def test_an_unknown_segmenter_fails_at_the_door(tmp_path):
+    from tasks.campaign import CampaignConfig, CampaignError, run_campaign
+
+    config = CampaignConfig(estimators=("oracle",), episodes=1, objects=1, segmenter="nope")
+    with pytest.raises(CampaignError, match="unknown segmenter 'nope'"):
+        run_campaign(config, tmp_path / "run", progress=False)
+    assert not (tmp_path / "run").exists()

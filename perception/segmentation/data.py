@@ -17,6 +17,7 @@ import numpy as np
 from tqdm import tqdm
 
 from perception.segmentation.inputs import downsample
+from sim.config import MAX_OBJECTS
 
 
 @dataclass(frozen=True)
@@ -39,7 +40,7 @@ class Frame:
     visib: np.ndarray | None = None  # (MAX_ID + 1,) visible fraction by instance id, when rendered
 
 
-MAX_ID = 10
+MAX_ID = MAX_OBJECTS
 
 
 def _frame(capture, stride: int, visibility: bool) -> Frame:

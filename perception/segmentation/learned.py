@@ -52,7 +52,7 @@ class LearnedSegmenter:
     | checkpoint | the shipped `segmenter.pt` | weights from `binpick segmenter train` |
     | min_score | 0.2 | segments below this confidence are dropped |
     | assign | True | one segment per catalogue copy while copies last |
-    | threads | None | torch threads (None: torch's default) |
+    | threads | 1 | torch threads of the network (1: the same masks in any process, to the last bit) |
     """
 
     name = "learned"
@@ -62,14 +62,13 @@ class LearnedSegmenter:
         checkpoint: str | Path | None = None,
         min_score: float = 0.2,
         assign: bool = True,
-        threads: int | None = None,
+        threads: int = 1,
     ) -> None:
         self.checkpoint = Path(checkpoint) if checkpoint else DEFAULT_CHECKPOINT
         self.net, self.grouping, self.stride = load_network(self.checkpoint)
         self.min_score = float(min_score)
         self.identify_config = IdentifyConfig(assign=bool(assign))
-        if threads:
-            torch.set_num_threads(int(threads))
+        self.threads = int(threads)
 
     def config(self) -> dict:
         return {
@@ -86,7 +85,12 @@ class LearnedSegmenter:
         ph, pw = (-h) % 32, (-w) % 32  # the network needs multiples of 32: pad, then crop back
         x = network_input(rgb, depth, K)
         x = np.pad(x, ((0, 0), (0, ph), (0, pw)))
-        out = self.net(torch.from_numpy(x)[None])
+        before = torch.get_num_threads()
+        torch.set_num_threads(self.threads)  # results must not depend on the process's thread count
+        try:
+            out = self.net(torch.from_numpy(x)[None])
+        finally:
+            torch.set_num_threads(before)
         heads = {k: v[0][..., :h, :w] for k, v in out.items()}
         instances = group(heads["foreground"], heads["centre"], heads["offset"], self.grouping)
         full = cv2.resize(instances.labels, (obs.width, obs.height), interpolation=cv2.INTER_NEAREST)

@@ -99,15 +99,26 @@ def segment_frame(
     if not catalogue:
         raise SegmenterError("the catalogue is empty: name at least one object that may be in the bin")
     obs = sensor_view(frame)
-    if uses_ground_truth(segmenter):
-        truth: GroundTruth | None = frame.truth if isinstance(frame, Capture) else None
-        if truth is None:
-            raise SegmenterError(
-                f"segmenter '{segmenter.name}' needs the renderer's ground truth (a Capture)"
-            )
-        detections = segmenter.segment(obs, catalogue, truth=truth)
-    else:
-        detections = segmenter.segment(obs, catalogue)
+    try:
+        if uses_ground_truth(segmenter):
+            truth: GroundTruth | None = frame.truth if isinstance(frame, Capture) else None
+            if truth is None:
+                raise SegmenterError(
+                    f"segmenter '{segmenter.name}' needs the renderer's ground truth (a Capture)"
+                )
+            detections = segmenter.segment(obs, catalogue, truth=truth)
+        else:
+            detections = segmenter.segment(obs, catalogue)
+    except SegmenterError:
+        raise
+    except Exception as error:
+        raise SegmenterError(
+            f"segmenter '{segmenter.name}' raised {type(error).__name__}: {error}"
+        ) from error
+    if not isinstance(detections, list):
+        raise SegmenterError(
+            f"segmenter '{segmenter.name}' returned a {type(detections).__name__}; expected a list of Detection"
+        )
     for detection in detections:
         if not isinstance(detection, Detection) or detection.mask.shape != obs.depth.shape:
             raise SegmenterError(

@@ -11,15 +11,25 @@ from tasks.errors import CampaignError
 
 
 def check_campaign(config: CampaignConfig, out: Path) -> None:
-    """Resolve and build each estimator once, check counts and the split, and that `out` can be
+    """Resolve and build each estimator and the segmenter once, check counts and the split, and that `out` can be
     written; raise CampaignError with what is wrong and what is expected."""
     from objects.library import SPLITS
     from perception.errors import EstimatorError
     from perception.estimator import create, parse_spec
-    from tasks.envs.pick import MAX_OBJECTS
+    from sim.config import MAX_OBJECTS
 
     if config.split not in SPLITS:
         raise CampaignError(f"unknown split '{config.split}'; expected one of {SPLITS}")
+    if config.catalogue is not None:
+        from objects.catalogue import load_catalogue
+        from objects.errors import CatalogueError
+
+        try:
+            catalogue = load_catalogue(config.catalogue)
+            for name in catalogue.names:  # every part builds (mesh, units, collision): or fail here
+                _ = catalogue.model(name).collision_parts
+        except CatalogueError as error:
+            raise CampaignError(str(error)) from None
     if not 1 <= config.objects <= MAX_OBJECTS:
         raise CampaignError(f"objects per bin must be 1 to {MAX_OBJECTS}, got {config.objects}")
     if config.max_attempts is not None and config.max_attempts < 1:
@@ -34,6 +44,13 @@ def check_campaign(config: CampaignConfig, out: Path) -> None:
             raise CampaignError(
                 f"estimator '{spec}' cannot be built: {type(error).__name__}: {error}"
             ) from None
+    from perception.errors import SegmenterError
+    from perception.segmentation.segmenter import create as create_segmenter
+
+    try:
+        create_segmenter(config.segmenter)
+    except SegmenterError as error:
+        raise CampaignError(str(error)) from None
     check_writable(out)
 
 

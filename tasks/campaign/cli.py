@@ -46,6 +46,12 @@ def add_arguments(parser: argparse.ArgumentParser, defaults: dict | None = None)
         "geometry (privileged: ground truth, marked in the report)",
     )
     parser.add_argument(
+        "--catalogue",
+        default=None,
+        help="bins of your own parts instead of --split: a folder of meshes, a .toml/.json catalogue "
+        "(objects/examples/parts/catalogue.toml) or bop:DIR (a BOP dataset's models/)",
+    )
+    parser.add_argument(
         "--segmenter",
         default="learned",
         help="what finds and identifies the objects: 'learned' (the trained segmenter and template "
@@ -96,6 +102,7 @@ def config_from_args(args: argparse.Namespace) -> CampaignConfig:
         planner=args.planner,
         attempt_timeout=args.attempt_timeout,
         segmenter=args.segmenter,
+        catalogue=args.catalogue,
     )
 
 

@@ -22,7 +22,8 @@ class CampaignConfig:
     "sensed" plans around what the depth image shows; "privileged" around the other objects' true
     geometry (ground truth: every report marks it). `segmenter`: "learned" finds and identifies the
     objects from the camera; "gt" hands over the renderer's masks and identities (ground truth: every
-    report marks it).
+    report marks it). `catalogue`: bins of the user's parts (a mesh folder, a .toml/.json catalogue or
+    bop:DIR) instead of the split's objects.
     """
 
     estimators: tuple[str, ...]
@@ -35,6 +36,7 @@ class CampaignConfig:
     overlay_episodes: int = 2
     planner: str = "sensed"  # "sensed" (the depth image) or "privileged" (ground-truth neighbours)
     segmenter: str = "learned"  # "learned" (the camera) or "gt" (the renderer's masks: ground truth)
+    catalogue: str | None = None  # the user's parts (objects.catalogue) instead of `split`
     attempt_timeout: float = 120.0  # s for estimation and for planning of one attempt; 0 = no limit
 
     def __post_init__(self) -> None:

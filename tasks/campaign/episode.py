@@ -15,7 +15,7 @@ from tasks.campaign.config import CampaignConfig
 from tasks.grasping.outcome import Reason
 
 # Row fields that depend on the machine's speed, not on the seed: left out when comparing runs.
-WALL_CLOCK_FIELDS = ("estimator_runtime", "wall_time")
+WALL_CLOCK_FIELDS = ("estimator_runtime", "wall_time", "segmenter_runtime")
 
 _envs: dict[tuple, Any] = {}  # per worker process: one environment (and renderer) per estimator
 
@@ -35,6 +35,7 @@ def _environment(config: CampaignConfig, estimator: str) -> Any:
         config.planner,
         config.attempt_timeout,
         config.segmenter,
+        config.catalogue,
     )
     if key not in _envs:
         name, options = parse_spec(estimator)
@@ -50,6 +51,7 @@ def _environment(config: CampaignConfig, estimator: str) -> Any:
             planner=config.planner,
             attempt_timeout=config.attempt_timeout,
             segmenter=config.segmenter,
+            catalogue=config.catalogue,
         )
     return _envs[key]
 

@@ -7,7 +7,14 @@ import html
 from pathlib import Path
 
 from tasks.campaign.plots import PLOT_FILES
-from tasks.campaign.summary import GROUND_TRUTH_MARK, _num, _pct, planner_note, segmenter_note
+from tasks.campaign.summary import (
+    GROUND_TRUTH_MARK,
+    _num,
+    _pct,
+    objects_source,
+    planner_note,
+    segmenter_note,
+)
 
 REPORT_FILE = "report.html"
 MAX_OVERLAYS = 24
@@ -32,7 +39,7 @@ def write_report(folder: Path, summary: dict, rows_by_estimator: dict[str, list[
         "</head><body>",
         "<h1>binpick campaign</h1>",
         f"<p>{c['episodes']} episodes per estimator, seed {c['seed']}, {c['objects']} objects per bin from the "
-        f"<b>{html.escape(c['split'])}</b> split; every estimator saw the same bins. Rows: "
+        f"<b>{html.escape(objects_source(c))}</b>; every estimator saw the same bins. Rows: "
         "<a href='episodes.jsonl'>episodes.jsonl</a>, figures: <a href='summary.json'>summary.json</a>.</p>",
         f"<p><b>{html.escape(planner_note(summary))}</b></p>",
         f"<p><b>{html.escape(segmenter_note(summary))}</b></p>",
@@ -53,6 +60,22 @@ def write_report(folder: Path, summary: dict, rows_by_estimator: dict[str, list[
             f"<td>{s['ar']:.3f}</td><td>{_pct(s['add_01d'])}</td><td>{_num(s['median_rotation_deg'])} deg</td>"
             f"<td>{_num(s['median_translation_mm'])} mm</td><td>{_num(s['timing']['median_latency_s'], 2)} s</td>"
             f"<td>{_num(s['timing']['p90_latency_s'], 2)} s</td><td>{reasons}</td></tr>"
+        )
+    parts.append("</table>")
+    parts.append(
+        "<table><tr><th>estimator</th><th>clearance</th><th>attempts / removed object</th>"
+        "<th>success per executed grasp</th><th>longest failure run</th><th>picks / h (simulated motion)</th>"
+        "<th>picks / h (wall, perception included)</th><th>identification</th></tr>"
+    )
+    for name, s in summary["estimators"].items():
+        f = s.get("bin_picking", {})
+        mark = GROUND_TRUTH_MARK if s.get("uses_ground_truth") else ""
+        parts.append(
+            f"<tr><td><code>{html.escape(name)}</code>{mark}</td><td>{_pct(f.get('clearance_rate'))}</td>"
+            f"<td>{_num(f.get('attempts_per_removed_object'), 2)}</td>"
+            f"<td>{_pct(f.get('success_per_executed_grasp'))} ({f.get('executed_grasps', 0)})</td>"
+            f"<td>{f.get('longest_failure_run', '-')}</td><td>{_num(f.get('picks_per_hour_simulated'), 0)}</td>"
+            f"<td>{_num(s['timing'].get('picks_per_hour_wall'), 0)}</td><td>{_pct(s.get('identification_rate'))}</td></tr>"
         )
     parts.append("</table>")
     for plot in PLOT_FILES:

@@ -39,6 +39,44 @@ def percentile(values: list[float], q: float) -> float | None:
     return float(ordered[min(len(ordered) - 1, round(q * (len(ordered) - 1)))])
 
 
+def bin_picking_figures(rows: list[dict]) -> dict:
+    """The field's figures: clearance (objects removed / objects in the bins), attempts per removed
+    object, reliability per executed grasp (Dex-Net's), the longest run of consecutive failed attempts
+    in an episode, and picks per hour on simulated motion time (this machine's wall-time figure is in
+    the summary's `timing`, with the other figures that differ between identical runs)."""
+    objects = sum(r.get("objects_in_bin", 0) for r in rows if r.get("attempt") == 1)
+    removed = sum(r.get("grasp_outcome") == "success" or bool(r.get("is_success")) for r in rows)
+    successes = sum(bool(r.get("is_success")) for r in rows)
+    executed = [r for r in rows if r.get("grasp_outcome")]
+    longest = 0
+    by_episode: dict[int, list[dict]] = {}
+    for row in rows:
+        by_episode.setdefault(row["episode"], []).append(row)
+    for group in by_episode.values():
+        run = 0
+        for row in sorted(group, key=lambda r: r["attempt"]):
+            run = 0 if row.get("is_success") else run + 1
+            longest = max(longest, run)
+    simulated = sum(sum((r.get("timings") or {}).values()) for r in rows)
+    return {
+        "clearance_rate": removed / objects if objects else None,
+        "attempts_per_removed_object": len(rows) / removed if removed else None,
+        "executed_grasps": len(executed),
+        "success_per_executed_grasp": sum(r.get("is_success", False) for r in executed) / len(executed)
+        if executed
+        else None,
+        "longest_failure_run": longest,
+        "picks_per_hour_simulated": 3600 * successes / simulated if simulated else None,
+    }
+
+
+def picks_per_hour_wall(rows: list[dict]) -> float | None:
+    """Successful picks per hour of this machine's wall time: segmentation, estimation, planning and the
+    simulated motion, as the campaign ran them."""
+    wall = sum(r.get("wall_time", 0.0) + r.get("segmenter_runtime", 0.0) for r in rows)
+    return 3600 * sum(bool(r.get("is_success")) for r in rows) / wall if wall else None
+
+
 def summarize_estimator(rows: list[dict]) -> dict:
     """Figures of one estimator's attempt rows (episode errors count as failed attempts)."""
     attempts = len(rows)
@@ -67,6 +105,7 @@ def summarize_estimator(rows: list[dict]) -> dict:
         "median_rotation_deg": median([r["pose_errors"]["rotation_deg"] for r in estimated]),
         "median_translation_mm": median([r["pose_errors"]["translation_mm"] for r in estimated]),
         # attempts on a real object whose segment was identified as that object
+        "bin_picking": bin_picking_figures(rows),
         "identification_rate": sum(bool(r.get("identity_correct")) for r in identified) / len(identified)
         if identified
         else None,
@@ -77,6 +116,7 @@ def summarize_estimator(rows: list[dict]) -> dict:
                 [r["estimator_runtime"] for r in rows if "estimator_runtime" in r], 0.9
             ),
             "median_attempt_s": median([r["wall_time"] for r in rows if "wall_time" in r]),
+            "picks_per_hour_wall": picks_per_hour_wall(rows),
             "median_segmenter_s": median([r["segmenter_runtime"] for r in rows if "segmenter_runtime" in r]),
         },
     }
@@ -150,13 +190,41 @@ def table(summary: dict) -> str:
     return planner_note(summary) + "\n" + segmenter_note(summary) + "\n\n" + "\n".join(lines)
 
 
+def field_table(summary: dict) -> str:
+    """The bin-picking figures as a Markdown table (summary.md and report.html)."""
+    lines = [
+        "| estimator | clearance | attempts / removed object | success per executed grasp | longest failure run "
+        "| picks / h (simulated motion) | picks / h (wall, perception included) | identification |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, s in summary["estimators"].items():
+        f = s.get("bin_picking", {})
+        lines.append(
+            f"| {display_name(name, s)} | {_pct(f.get('clearance_rate'))} | {_num(f.get('attempts_per_removed_object'), 2)} "
+            f"| {_pct(f.get('success_per_executed_grasp'))} ({f.get('executed_grasps', 0)}) "
+            f"| {f.get('longest_failure_run', '-')} "
+            f"| {_num(f.get('picks_per_hour_simulated'), 0)} | {_num(s['timing'].get('picks_per_hour_wall'), 0)} "
+            f"| {_pct(s.get('identification_rate'))} |"
+        )
+    return "\n".join(lines)
+
+
+def objects_source(config: dict) -> str:
+    """Where the bins' objects came from, in words."""
+    if config.get("catalogue"):
+        return f"the catalogue '{config['catalogue']}'"
+    return f"the '{config['split']}' split"
+
+
 def write_summary(folder: Path, summary: dict) -> None:
     (folder / SUMMARY_JSON).write_text(json.dumps(summary, indent=1) + "\n")
     c = summary["config"]
     header = (
         f"# Campaign summary\n\n{c['episodes']} episodes per estimator, seed {c['seed']}, {c['objects']} objects "
-        f"per bin from the '{c['split']}' split, at most {c['max_attempts'] or 2 * c['objects']} attempts per "
+        f"per bin from {objects_source(c)}, at most {c['max_attempts'] or 2 * c['objects']} attempts per "
         "episode. Success rates count every attempt; AR and ADD(-S)-0.1d are over the same attempts (no "
         "estimate scores 0).\n\n"
     )
-    (folder / SUMMARY_MD).write_text(header + table(summary) + "\n")
+    (folder / SUMMARY_MD).write_text(
+        header + table(summary) + "\n\nBin picking:\n\n" + field_table(summary) + "\n"
+    )

@@ -12,7 +12,7 @@ from perception.estimator import create
 from perception.segmentation import segmenter as segmenters
 from perception.segmentation.types import Detection, label_image
 from sim.builder import VIEWER
-from sim.config import SceneConfig
+from sim.config import MAX_OBJECTS, SceneConfig
 from sim.panda import PANDA
 from sim.scene import BinScene
 from tasks.grasping.attempt import PickAttempt
@@ -21,8 +21,6 @@ from tasks.grasping.ik import ArmIK
 from tasks.grasping.limits import DEFAULT_ATTEMPT_TIMEOUT
 from tasks.grasping.outcome import Reason
 from tasks.grasping.planner import PLANNER_MODES, GraspPlanner, PlannerConfig
-
-MAX_OBJECTS = 10
 
 
 def camera_spaces() -> dict[str, spaces.Box]:
@@ -80,6 +78,7 @@ class BinPickEnv(SceneEnv):
     | argument | default | reset option |
     |---|---|---|
     | split | "test" | yes |
+    | catalogue | None (the split) | yes |
     | num_objects | 5 | yes |
     | estimator, estimator_options | "oracle", {} | yes |
     | segmenter | "learned" | yes |
@@ -96,6 +95,7 @@ class BinPickEnv(SceneEnv):
         self,
         split: str = "test",
         num_objects: int = 5,
+        catalogue: str | None = None,
         estimator: str | Any = "oracle",
         estimator_options: dict | None = None,
         segmenter: str | Any = segmenters.DEFAULT_SEGMENTER,
@@ -114,6 +114,7 @@ class BinPickEnv(SceneEnv):
         self.render_mode = render_mode
         self._defaults = {
             "split": split,
+            "catalogue": catalogue,
             "num_objects": num_objects,
             "estimator": estimator,
             "estimator_options": estimator_options or {},
@@ -197,6 +198,7 @@ class BinPickEnv(SceneEnv):
         config = SceneConfig(
             num_objects=int(settings["num_objects"]),
             split=settings["split"],
+            catalogue=settings["catalogue"],
             pickable_only=self.pickable_only,
         )
         if not self.depth_noise:
@@ -286,6 +288,10 @@ def check_settings(settings: dict) -> None:
 
     if settings["split"] not in SPLITS:
         raise ValueError(f"unknown split '{settings['split']}'; expected one of {SPLITS}")
+    if settings.get("catalogue") is not None:
+        from objects.catalogue import load_catalogue
+
+        load_catalogue(str(settings["catalogue"]))  # a CatalogueError (a ValueError) names what is wrong
     if not 1 <= int(settings["num_objects"]) <= MAX_OBJECTS:
         raise ValueError(f"num_objects must be 1 to {MAX_OBJECTS}, got {settings['num_objects']}")
     if isinstance(settings.get("segmenter"), str):

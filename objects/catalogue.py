@@ -1,0 +1,273 @@
+"""A user's catalogue of parts: a folder of meshes, a TOML or JSON file that describes each part, or the
+models of a BOP dataset (`bop:DIR`). Catalogues are used wherever a split is: scenes draw their objects
+from one, and every other part of the testbed takes the `ObjectModel`s it gives.
+
+A catalogue file lists one table per part (TOML `[[object]]`, or a JSON list under "objects"):
+
+    [[object]]
+    name = "bracket"          # unique; defaults to the mesh file's stem
+    mesh = "bracket.stl"      # relative to the catalogue file
+    units = "mm"              # "m", "cm" or "mm"; detected from the size when left out
+    color = [180, 185, 190]   # RGB 0-255 for a mesh without texture (default: its own colour, or grey)
+    symmetries = "auto"       # "auto" (from the shape), "none" (default), or BOP-style tables:
+                              # {discrete = [[16 numbers, mm], ...], continuous = [{axis = [0,0,1], offset = [0,0,0]}]}
+    density = 2700            # kg/m^3 over the convex hull (or mass = 0.12 in kg)
+    copies = 4                # exactly this many in every bin (optional) ...
+    weight = 1.0              # ... or the relative weight of random draws (default 1)
+"""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+
+from objects.errors import CatalogueError, ObjectLoadError
+from objects.model import ContinuousSymmetry, ObjectModel
+
+BOP_PREFIX = "bop:"
+CATALOGUE_SUFFIXES = (".toml", ".json")
+_KNOWN_KEYS = {"name", "mesh", "units", "color", "symmetries", "density", "mass", "copies", "weight"}
+
+
+@dataclass(frozen=True)
+class CatalogueEntry:
+    """One part: where its mesh is and how to make an ObjectModel of it."""
+
+    name: str
+    mesh: Path
+    units: str | None = None
+    color: tuple[int, int, int] | None = None
+    symmetries: str | dict = "none"  # "none", "auto", or BOP-style {"discrete": [...], "continuous": [...]}
+    density: float | None = None
+    mass: float | None = None
+    copies: int | None = None
+    weight: float = 1.0
+    bop_info: dict | None = None  # the models_info.json entry of a BOP model (millimetres)
+
+
+@dataclass
+class Catalogue:
+    """Parts by name, in the order given; `model(name)` loads (and memoises) one."""
+
+    source: str
+    entries: dict[str, CatalogueEntry]
+    _models: dict[str, ObjectModel] = field(default_factory=dict, repr=False)
+
+    @property
+    def names(self) -> list[str]:
+        return list(self.entries)
+
+    def model(self, name: str) -> ObjectModel:
+        if name not in self.entries:
+            raise CatalogueError(f"catalogue {self.source} has no part '{name}'; it has {self.names}")
+        if name not in self._models:
+            self._models[name] = build_model(self.entries[name], self.source)
+        return self._models[name]
+
+    def draw(self, n: int, rng: np.random.Generator) -> list[str]:
+        """The names of one bin of `n` objects: every entry's fixed `copies`, then weighted draws (with
+        repetition: many copies of one part is the usual bin) for the rest."""
+        fixed = [name for name, e in self.entries.items() for _ in range(e.copies or 0)]
+        if len(fixed) > n:
+            raise CatalogueError(
+                f"catalogue {self.source} asks for {len(fixed)} fixed copies per bin, more than the {n} objects"
+            )
+        free = [name for name, e in self.entries.items() if e.copies is None and e.weight > 0]
+        rest = n - len(fixed)
+        if rest and not free:
+            raise CatalogueError(
+                f"catalogue {self.source}: {rest} more objects per bin, but every part has fixed copies"
+            )
+        drawn: list[str] = []
+        if rest:
+            weights = np.array([self.entries[name].weight for name in free], dtype=np.float64)
+            drawn = [free[int(i)] for i in rng.choice(len(free), size=rest, p=weights / weights.sum())]
+        return fixed + drawn
+
+
+# ---- reading --------------------------------------------------------------------------------------
+def is_catalogue_spec(spec: str) -> bool:
+    return (
+        spec.startswith(BOP_PREFIX) or Path(spec).suffix.lower() in CATALOGUE_SUFFIXES or Path(spec).is_dir()
+    )
+
+
+@cache
+def load_catalogue(spec: str) -> Catalogue:
+    """The catalogue a path names: `bop:DIR` (a BOP dataset's models/), a folder of mesh files, or a
+    `.toml` / `.json` catalogue file. Memoised per process (campaign workers each read it once)."""
+    from objects.mesh_io import SUPPORTED_SUFFIXES
+
+    if spec.startswith(BOP_PREFIX):
+        return _bop_catalogue(Path(spec[len(BOP_PREFIX) :]))
+    path = Path(spec)
+    if not path.exists():
+        raise CatalogueError(
+            f"catalogue '{spec}' does not exist (a folder of meshes, a .toml or .json file, or bop:DIR)"
+        )
+    if path.is_dir():
+        meshes = sorted(p for p in path.iterdir() if p.suffix.lower() in SUPPORTED_SUFFIXES)
+        if not meshes:
+            raise CatalogueError(
+                f"catalogue folder '{spec}' holds no mesh files ({', '.join(SUPPORTED_SUFFIXES)})"
+            )
+        return _checked(spec, [CatalogueEntry(p.stem, p) for p in meshes])
+    try:
+        raw = (
+            tomllib.loads(path.read_text())
+            if path.suffix.lower() == ".toml"
+            else json.loads(path.read_text())
+        )
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise CatalogueError(f"catalogue '{spec}' is not valid {path.suffix[1:].upper()}: {error}") from error
+    items = raw.get("object", raw.get("objects")) if isinstance(raw, dict) else raw
+    if not isinstance(items, list) or not items:
+        raise CatalogueError(
+            f"catalogue '{spec}' lists no parts: expected [[object]] tables (TOML) or a list under \"objects\" (JSON)"
+        )
+    return _checked(spec, [_entry(item, k, path.parent, spec) for k, item in enumerate(items)])
+
+
+def _entry(item: object, index: int, folder: Path, spec: str) -> CatalogueEntry:
+    where = f"catalogue '{spec}', entry {index + 1}"
+    if not isinstance(item, dict) or "mesh" not in item:
+        raise CatalogueError(f'{where}: expected a table with at least `mesh = "file.stl"`, got {item!r}')
+    unknown = set(item) - _KNOWN_KEYS
+    name = str(item.get("name") or Path(item["mesh"]).stem)
+    where = f"catalogue '{spec}', part '{name}'"
+    if unknown:
+        raise CatalogueError(
+            f"{where}: unknown keys {sorted(unknown)}; expected some of {sorted(_KNOWN_KEYS)}"
+        )
+    color = item.get("color")
+    if color is not None and (
+        not isinstance(color, list)
+        or len(color) != 3
+        or not all(isinstance(c, int) and 0 <= c <= 255 for c in color)
+    ):
+        raise CatalogueError(f"{where}: color must be three integers 0-255, got {color!r}")
+    symmetries = item.get("symmetries", "none")
+    if not (symmetries in ("none", "auto") or isinstance(symmetries, dict)):
+        raise CatalogueError(
+            f'{where}: symmetries must be "none", "auto" or a BOP-style table, got {symmetries!r}'
+        )
+    copies = item.get("copies")
+    if copies is not None and (not isinstance(copies, int) or copies < 0):
+        raise CatalogueError(f"{where}: copies must be a whole number >= 0, got {copies!r}")
+    weight = item.get("weight", 1.0)
+    if not isinstance(weight, int | float) or weight < 0:
+        raise CatalogueError(f"{where}: weight must be a number >= 0, got {weight!r}")
+    for key in ("density", "mass"):
+        value = item.get(key)
+        if value is not None and (not isinstance(value, int | float) or value <= 0):
+            raise CatalogueError(f"{where}: {key} must be a positive number, got {value!r}")
+    mesh = Path(item["mesh"])
+    return CatalogueEntry(
+        name=name,
+        mesh=mesh if mesh.is_absolute() else folder / mesh,
+        units=item.get("units"),
+        color=tuple(color) if color else None,
+        symmetries=symmetries,
+        density=item.get("density"),
+        mass=item.get("mass"),
+        copies=copies,
+        weight=float(weight),
+    )
+
+
+def _checked(spec: str, entries: Sequence[CatalogueEntry]) -> Catalogue:
+    by_name: dict[str, CatalogueEntry] = {}
+    for entry in entries:
+        if entry.name in by_name:
+            raise CatalogueError(
+                f"catalogue '{spec}': the name '{entry.name}' is used twice; names must be unique"
+            )
+        if not entry.mesh.exists():
+            raise CatalogueError(
+                f"catalogue '{spec}', part '{entry.name}': mesh file '{entry.mesh}' does not exist"
+            )
+        by_name[entry.name] = entry
+    return Catalogue(spec, by_name)
+
+
+def _bop_catalogue(root: Path) -> Catalogue:
+    """Parts from a BOP dataset's `models/`: obj_XXXXXX.ply in millimetres with models_info.json."""
+    models = root / "models"
+    info_path = models / "models_info.json"
+    if not info_path.exists():
+        raise CatalogueError(f"bop:{root} has no models/models_info.json: not a BOP dataset root")
+    info = {int(k): v for k, v in json.loads(info_path.read_text()).items()}
+    names_path = models / "models_names.json"
+    names = {int(k): v for k, v in json.loads(names_path.read_text()).items()} if names_path.exists() else {}
+    entries = [
+        CatalogueEntry(
+            names.get(obj_id, f"obj_{obj_id:06d}"),
+            models / f"obj_{obj_id:06d}.ply",
+            units="mm",
+            symmetries="bop",
+            bop_info=entry,
+        )
+        for obj_id, entry in sorted(info.items())
+    ]
+    return _checked(f"bop:{root}", entries)
+
+
+# ---- building -------------------------------------------------------------------------------------
+def bop_symmetries(info: dict) -> tuple[np.ndarray, tuple[ContinuousSymmetry, ...]]:
+    """Symmetries of a models_info.json entry (millimetres) in metres."""
+    discrete = []
+    for flat in info.get("symmetries_discrete", []):
+        transform = np.asarray(flat, dtype=np.float64).reshape(4, 4)
+        transform[:3, 3] /= 1000
+        discrete.append(transform)
+    continuous = tuple(
+        ContinuousSymmetry(tuple(s["axis"]), tuple(o / 1000 for o in s.get("offset", [0, 0, 0])))
+        for s in info.get("symmetries_continuous", [])
+    )
+    return np.array(discrete).reshape(-1, 4, 4), continuous
+
+
+def build_model(entry: CatalogueEntry, source: str) -> ObjectModel:
+    """The part as an ObjectModel: the mesh in metres (BOP models keep their own frame, so that their
+    symmetries stay valid; others are centred on their bounding box), colour, symmetries and mass."""
+    from objects import texture as tex
+    from objects.mesh_io import DEFAULT_DENSITY, hull_mass, load_mesh_file
+    from objects.symmetry import detect_symmetries
+
+    try:
+        model = load_mesh_file(
+            entry.mesh, units=entry.units, name=entry.name, recentre=entry.bop_info is None
+        )
+    except ObjectLoadError as error:
+        raise CatalogueError(f"catalogue '{source}', part '{entry.name}': {error}") from error
+    model.source = "bop" if entry.bop_info is not None else "catalogue"
+    model.metadata.update({"catalogue": source})
+    if entry.color is not None:
+        model.texture = tex.solid_texture(np.array(entry.color, dtype=np.float64) / 255.0)
+        model.face_uvs = tex.uniform_uvs(len(model.faces))
+    if entry.bop_info is not None:
+        model.symmetries_discrete, model.symmetries_continuous = bop_symmetries(entry.bop_info)
+    elif entry.symmetries == "auto":
+        model.symmetries_discrete, model.symmetries_continuous = detect_symmetries(
+            model.vertices, model.faces
+        )
+    elif isinstance(entry.symmetries, dict):
+        model.symmetries_discrete, model.symmetries_continuous = bop_symmetries(
+            {
+                "symmetries_discrete": entry.symmetries.get("discrete", []),
+                "symmetries_continuous": entry.symmetries.get("continuous", []),
+            }
+        )
+    if entry.mass is not None:
+        model.mass = float(entry.mass)
+    elif entry.density is not None:
+        model.mass = hull_mass(model.vertices, float(entry.density))
+    else:
+        model.mass = hull_mass(model.vertices, DEFAULT_DENSITY)
+    return model

@@ -1,0 +1,162 @@
+"""Catalogues of a user's parts: files, folders and BOP models; symmetries from the shape; scenes,
+environments and campaigns drawing from them; bad entries named."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from objects.catalogue import load_catalogue
+from objects.errors import CatalogueError
+from objects.symmetry import detect_symmetries
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = str(ROOT / "objects" / "examples" / "parts" / "catalogue.toml")
+
+
+def _write(folder: Path, text: str, name: str = "catalogue.toml") -> str:
+    path = folder / name
+    path.write_text(text)
+    return str(path)
+
+
+def _box(folder: Path, name: str, extents=(40.0, 30.0, 20.0)) -> None:
+    trimesh.creation.box(extents=extents).export(folder / f"{name}.stl")
+
+
+def test_the_example_catalogue_loads_with_colours_masses_and_symmetries():
+    catalogue = load_catalogue(EXAMPLE)
+    assert catalogue.names == ["bracket", "flange", "pin", "hex_spacer", "t_block"]
+    pin, hex_spacer = catalogue.model("pin"), catalogue.model("hex_spacer")
+    assert pin.source == "catalogue" and 0.05 < pin.diameter < 0.07  # 60 mm long, read in mm
+    assert len(pin.symmetries_continuous) == 1 and abs(pin.symmetries_continuous[0].axis[2]) > 0.99
+    assert len(hex_spacer.symmetries_discrete) == 11  # D6: 5 turns about the axis, 6 flips
+    assert tuple(pin.texture[0, 0]) == (60, 60, 65)  # the catalogue's colour, untextured STL
+    assert all(catalogue.model(n).graspable for n in catalogue.names)
+
+
+@pytest.mark.parametrize(
+    ("mesh", "expected"),
+    [
+        (trimesh.creation.box(extents=(0.04, 0.06, 0.08)), (3, 0)),  # three flips
+        (trimesh.creation.box(extents=(0.05, 0.05, 0.08)), (7, 0)),  # a square prism: D4
+        (trimesh.creation.cylinder(0.03, 0.1, sections=64), (1, 1)),  # axis + one flip
+        (trimesh.creation.cone(0.03, 0.08, sections=64), (0, 1)),
+    ],
+)
+def test_symmetries_are_detected_from_the_shape(mesh, expected):
+    discrete, continuous = detect_symmetries(np.asarray(mesh.vertices), np.asarray(mesh.faces))
+    assert (len(discrete), len(continuous)) == expected
+    for transform in discrete:  # each maps the surface onto itself
+        rotated = trimesh.Trimesh(mesh.vertices @ transform[:3, :3].T + transform[:3, 3], mesh.faces)
+        assert np.abs(np.sort(rotated.bounds, axis=0) - np.sort(mesh.bounds, axis=0)).max() < 2e-3
+
+
+def test_draws_follow_copies_and_weights(tmp_path):
+    _box(tmp_path, "a")
+    _box(tmp_path, "b", (30.0, 30.0, 50.0))
+    spec = _write(
+        tmp_path,
+        '[[object]]\nmesh = "a.stl"\nunits = "mm"\ncopies = 3\n\n'
+        '[[object]]\nmesh = "b.stl"\nunits = "mm"\nweight = 2\n',
+    )
+    catalogue = load_catalogue(spec)
+    bins = [catalogue.draw(8, np.random.default_rng(k)) for k in range(3)]
+    assert all(b.count("a") == 3 and b.count("b") == 5 for b in bins)
+    assert catalogue.draw(8, np.random.default_rng(1)) == bins[1]  # seeded
+    with pytest.raises(CatalogueError, match="3 fixed copies per bin, more than the 2 objects"):
+        catalogue.draw(2, np.random.default_rng(0))
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ('[[object]]\nmesh = "missing.stl"\n', "part 'missing': mesh file .* does not exist"),
+        ('[[object]]\nmesh = "a.stl"\n\n[[object]]\nmesh = "a.stl"\n', "the name 'a' is used twice"),
+        ('[[object]]\nmesh = "a.stl"\ncolour = [1, 2, 3]\n', r"part 'a': unknown keys \['colour'\]"),
+        ('[[object]]\nmesh = "a.stl"\ncolor = [300, 0, 0]\n', "part 'a': color must be three integers"),
+        ('[[object]]\nmesh = "a.stl"\ncopies = -1\n', "part 'a': copies must be"),
+        ("[[objects]]\n", "lists no parts"),
+        ("this is = not toml [", "is not valid TOML"),
+    ],
+)
+def test_bad_catalogues_name_the_entry_and_the_reason(tmp_path, text, message):
+    _box(tmp_path, "a")
+    with pytest.raises(CatalogueError, match=message):
+        load_catalogue(_write(tmp_path, text))
+
+
+def test_wrong_units_are_refused_when_the_part_is_built(tmp_path):
+    _box(tmp_path, "tiny", (0.05, 0.04, 0.03))  # 0.05 mm across when read as mm
+    _box(tmp_path, "huge", (50.0, 40.0, 30.0))  # 50 m across when read as m
+    catalogue = load_catalogue(
+        _write(
+            tmp_path,
+            '[[object]]\nmesh = "tiny.stl"\nunits = "mm"\n\n[[object]]\nmesh = "huge.stl"\nunits = "m"\n',
+        )
+    )
+    for name in ("tiny", "huge"):
+        with pytest.raises(CatalogueError, match=f"part '{name}'"):
+            catalogue.model(name)
+
+
+def test_a_folder_of_meshes_is_a_catalogue(tmp_path):
+    _box(tmp_path, "one")
+    _box(tmp_path, "two", (25.0, 25.0, 60.0))
+    (tmp_path / "notes.txt").write_text("not a mesh")
+    catalogue = load_catalogue(str(tmp_path))
+    assert catalogue.names == ["one", "two"] and catalogue.model("two").metadata["units"] == "mm"
+
+
+def test_bop_models_are_a_catalogue(tmp_path):
+    from sim import SceneConfig
+    from sim.bop import export_dataset
+
+    export_dataset(
+        tmp_path, split="test", n_scenes=1, seed=3, config=SceneConfig(num_objects=2), progress=False
+    )
+    catalogue = load_catalogue(f"bop:{tmp_path}")
+    info = json.loads((tmp_path / "models" / "models_info.json").read_text())
+    assert len(catalogue.names) == len(info)
+    model = catalogue.model(catalogue.names[0])
+    assert model.source == "bop" and 0.03 < model.diameter < 0.3
+
+
+def test_scene_and_campaign_from_the_example_catalogue(tmp_path):
+    from sim import BinScene, SceneConfig
+    from tasks.campaign import CampaignConfig, run_campaign
+
+    with BinScene(SceneConfig(num_objects=6, catalogue=EXAMPLE), seed=4) as scene:
+        assert {i.name for i in scene.instances} <= set(load_catalogue(EXAMPLE).names)
+        capture = scene.capture()
+        assert len(capture.ids) >= 4  # most of the six parts are seen
+    config = CampaignConfig(
+        estimators=("oracle",), episodes=1, objects=3, catalogue=EXAMPLE, segmenter="gt", overlay_episodes=0
+    )
+    result = run_campaign(config, tmp_path / "run", progress=False)
+    assert result.summary["estimators"]["oracle"]["attempts"] >= 3
+    assert "catalogue" in (tmp_path / "run" / "summary.md").read_text()
+
+
+def test_objects_check_and_list_a_catalogue(tmp_path):
+    def binpick(*args: str) -> subprocess.CompletedProcess:
+        return subprocess.run(
+            [sys.executable, "-m", "tasks.cli", "objects", *args], capture_output=True, text=True, timeout=600
+        )
+
+    listed = binpick("list", "--catalogue", EXAMPLE, "--json")
+    assert listed.returncode == 0 and json.loads(listed.stdout)[0]["name"] == "bracket"
+    _box(tmp_path, "ok")
+    _box(tmp_path, "tiny", (0.05, 0.04, 0.03))
+    spec = _write(
+        tmp_path, '[[object]]\nmesh = "ok.stl"\nunits = "mm"\n\n[[object]]\nmesh = "tiny.stl"\nunits = "mm"\n'
+    )
+    checked = binpick("check", "--catalogue", spec, "--no-grasps")
+    assert checked.returncode == 2 and "1 of 2 parts failed: tiny" in checked.stderr
+    assert json.loads(checked.stdout)["ok"]["extent_mm"] == [40.0, 30.0, 20.0]
