@@ -41,10 +41,10 @@ def add_parsers(subparsers: argparse._SubParsersAction) -> None:
     estimate.add_argument("--limit", type=int, default=None, help="only the first N images")
     estimate.add_argument(
         "--segmenter",
-        default="gt",
-        help="where the targets come from: 'gt' (default: BOP's ground-truth masks of every target with "
-        ">= 10 %% visible, perfect localisation as in BOP's pose tasks), 'learned' (the trained segmenter: "
-        "every detection, identified among the image's objects), or 'package.module:Class'",
+        default="learned",
+        help="where the targets come from: 'learned' (default: the trained segmenter; every detection is "
+        "estimated as the object it was identified as among the image's objects), 'gt' (BOP's ground-truth "
+        "mask of every target with >= 10 %% visible: perfect localisation), or 'package.module:Class'",
     )
     estimate.set_defaults(func=run_estimate)
 

@@ -14,7 +14,7 @@ def build_parser() -> argparse.ArgumentParser:
     from perception.matchu import cli as matchu_cli
     from perception.segmentation import cli as segmentation_cli
     from sim import cli as sim_cli
-    from tasks import bench, demo
+    from tasks import bench, demo, tolerance
     from tasks.campaign import cli as campaign_cli
 
     parser = argparse.ArgumentParser(
@@ -33,6 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
     campaign_cli.add_parser(subparsers)
     demo.add_parser(subparsers)
     bench.add_parser(subparsers)
+    tolerance.add_parser(subparsers)
     return parser
 
 

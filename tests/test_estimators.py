@@ -153,14 +153,20 @@ def test_empty_mask_and_missing_depth(dataset):
 def test_missing_model_is_recorded(dataset, tmp_path):
     import shutil
 
+    from perception.segmentation.segmenter import create as create_segmenter
+
     copy = tmp_path / "copy"
     shutil.copytree(dataset.root, copy)
     _, truths = dataset.load(0, 0)
     (copy / "models" / f"obj_{truths[0].obj_id:06d}.ply").unlink()
-    results = list(run_on_dataset(create("oracle"), BopDataset(copy), progress=False))
-    missing = [r for r in results if not r.estimated]
-    assert missing and all("model could not be loaded" in r.reason for r in missing)
-    assert any(r.estimated for r in results)
+    for segmenter in (None, create_segmenter("learned")):
+        results = list(
+            run_on_dataset(create("oracle"), BopDataset(copy), progress=False, segmenter=segmenter)
+        )
+        missing = [r for r in results if r.reason and "model could not be loaded" in r.reason]
+        assert missing and any(r.estimated for r in results), segmenter
+        if segmenter is None:  # on gt masks nothing else fails
+            assert all(r.estimated for r in results if r not in missing)
 
 
 def test_estimate_and_score_cli(dataset, tmp_path):
@@ -175,6 +181,8 @@ def test_estimate_and_score_cli(dataset, tmp_path):
             "oracle",
             "--dataset",
             str(dataset.root),
+            "--segmenter",
+            "gt",
             "--out",
             str(results),
         ],

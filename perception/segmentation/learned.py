@@ -104,6 +104,13 @@ class LearnedSegmenter:
         order = np.argsort(-np.asarray(scores), kind="stable")
         return [masks[i] for i in order], np.asarray(scores)[order]
 
+    def prepare(self, catalogue: Sequence[ObjectModel]) -> None:
+        """Build (or read from the cache) every catalogue object's templates ahead of the first frame."""
+        from perception.segmentation.templates import templates_for
+
+        for model in {m.name: m for m in catalogue}.values():
+            templates_for(model)
+
     def segment(self, obs: Observation, catalogue: Sequence[ObjectModel]) -> list[Detection]:
         masks, scores = self.masks(obs)
         descriptors = [describe(obs.rgb, obs.depth, obs.K, m) for m in masks]

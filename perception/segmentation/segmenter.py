@@ -33,7 +33,8 @@ class Segmenter(Protocol):
     """Anything with a `name` and `segment(obs, catalogue) -> list[Detection]` (best first).
 
     Set the class attribute `uses_ground_truth = True` only for segmenters that read the renderer's
-    masks: they are called as `segment(obs, catalogue, truth=...)`.
+    masks: they are called as `segment(obs, catalogue, truth=...)`. An optional `prepare(catalogue)`
+    is called once per bin before its first frame (to build per-object data such as templates).
     """
 
     name: str

@@ -288,4 +288,34 @@ def train(config: SegTrainConfig, out: Path) -> Path:
             break
     progress.close()
     log.close()
+    plot_curve(out / "train_log.jsonl", out / "curve.png")
     return out / "best.pt"
+
+
+def plot_curve(log_path: Path, out_png: Path) -> Path:
+    """Training loss and validation AP50 / mean IoU against frames seen."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [json.loads(line) for line in Path(log_path).read_text().splitlines() if line.strip()]
+    train = [r for r in rows if "loss" in r]
+    val = [r for r in rows if "val_ap50" in r]
+    figure, (left, right) = plt.subplots(1, 2, figsize=(10, 3.6))
+    left.plot([r["frames_seen"] for r in train], [r["loss"] for r in train], linewidth=0.8)
+    left.set_xlabel("frames seen")
+    left.set_ylabel("training loss")
+    left.set_yscale("log")
+    right.plot([r["frames_seen"] for r in val], [r["val_ap50"] for r in val], marker="o", label="AP50")
+    right.plot(
+        [r["frames_seen"] for r in val], [r["val_mean_iou"] for r in val], marker="s", label="mean IoU"
+    )
+    right.set_xlabel("frames seen")
+    right.set_ylabel("validation (val-split bins)")
+    right.set_ylim(0, 1)
+    right.legend()
+    figure.tight_layout()
+    figure.savefig(out_png, dpi=110)
+    plt.close(figure)
+    return out_png

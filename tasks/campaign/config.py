@@ -37,6 +37,7 @@ class CampaignConfig:
     planner: str = "sensed"  # "sensed" (the depth image) or "privileged" (ground-truth neighbours)
     segmenter: str = "learned"  # "learned" (the camera) or "gt" (the renderer's masks: ground truth)
     catalogue: str | None = None  # the user's parts (objects.catalogue) instead of `split`
+    object_names: tuple[str, ...] | None = None  # these objects in every bin instead of a draw
     attempt_timeout: float = 120.0  # s for estimation and for planning of one attempt; 0 = no limit
 
     def __post_init__(self) -> None:
@@ -50,6 +51,10 @@ class CampaignConfig:
             raise CampaignError(
                 f"attempt_timeout must be >= 0 seconds (0: no limit), got {self.attempt_timeout}"
             )
+        if self.object_names is not None and len(self.object_names) != self.objects:
+            raise CampaignError(
+                f"object_names lists {len(self.object_names)} objects but objects is {self.objects}"
+            )
         if self.planner not in ("sensed", "privileged"):
             raise CampaignError(f"unknown planner '{self.planner}'; expected 'sensed' or 'privileged'")
 
@@ -60,6 +65,7 @@ class CampaignConfig:
     def as_dict(self) -> dict:
         data = asdict(self)
         data["estimators"] = list(self.estimators)
+        data["object_names"] = list(self.object_names) if self.object_names else None
         return data
 
     @classmethod
@@ -68,7 +74,14 @@ class CampaignConfig:
         unknown = set(data) - known
         if unknown:
             raise CampaignError(f"unknown campaign settings {sorted(unknown)}")
-        return cls(**{**data, "estimators": tuple(data["estimators"])})
+        names = data.get("object_names")
+        return cls(
+            **{
+                **data,
+                "estimators": tuple(data["estimators"]),
+                "object_names": tuple(names) if names else None,
+            }
+        )
 
     def write(self, folder: Path) -> None:
         (folder / CONFIG_FILE).write_text(json.dumps(self.as_dict(), indent=1) + "\n")

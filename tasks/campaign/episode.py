@@ -36,6 +36,7 @@ def _environment(config: CampaignConfig, estimator: str) -> Any:
         config.attempt_timeout,
         config.segmenter,
         config.catalogue,
+        config.object_names,
     )
     if key not in _envs:
         name, options = parse_spec(estimator)
@@ -52,6 +53,7 @@ def _environment(config: CampaignConfig, estimator: str) -> Any:
             attempt_timeout=config.attempt_timeout,
             segmenter=config.segmenter,
             catalogue=config.catalogue,
+            object_names=config.object_names,
         )
     return _envs[key]
 

@@ -79,6 +79,7 @@ class BinPickEnv(SceneEnv):
     |---|---|---|
     | split | "test" | yes |
     | catalogue | None (the split) | yes |
+    | object_names | None (a seeded draw) | yes |
     | num_objects | 5 | yes |
     | estimator, estimator_options | "oracle", {} | yes |
     | segmenter | "learned" | yes |
@@ -96,6 +97,7 @@ class BinPickEnv(SceneEnv):
         split: str = "test",
         num_objects: int = 5,
         catalogue: str | None = None,
+        object_names: tuple[str, ...] | None = None,
         estimator: str | Any = "oracle",
         estimator_options: dict | None = None,
         segmenter: str | Any = segmenters.DEFAULT_SEGMENTER,
@@ -115,6 +117,7 @@ class BinPickEnv(SceneEnv):
         self._defaults = {
             "split": split,
             "catalogue": catalogue,
+            "object_names": tuple(object_names) if object_names else None,
             "num_objects": num_objects,
             "estimator": estimator,
             "estimator_options": estimator_options or {},
@@ -195,10 +198,12 @@ class BinPickEnv(SceneEnv):
         if self.scene is not None:
             self.scene.close()
         scene_seed = int(self.np_random.integers(2**31 - 1))
+        names = tuple(settings["object_names"]) if settings["object_names"] else None
         config = SceneConfig(
-            num_objects=int(settings["num_objects"]),
+            num_objects=len(names) if names else int(settings["num_objects"]),
             split=settings["split"],
             catalogue=settings["catalogue"],
+            object_names=names,
             pickable_only=self.pickable_only,
         )
         if not self.depth_noise:
@@ -212,6 +217,9 @@ class BinPickEnv(SceneEnv):
         self._active_segmenter = self._segmenter(settings["segmenter"])
         self._manifest = list(self.scene.object_models)
         self._believed = list(self._manifest)
+        prepare = getattr(self._active_segmenter, "prepare", None)
+        if prepare is not None:  # e.g. the templates of the bin's objects: once per object, cached
+            prepare(self._manifest)
         self.planner_mode = _check_planner(settings["planner"])
         planner = GraspPlanner(self.scene, ik, PlannerConfig(mode=self.planner_mode))
         self._attempt = PickAttempt(
