@@ -82,7 +82,7 @@ def test_draws_follow_copies_and_weights(tmp_path):
         ('[[object]]\nmesh = "a.stl"\ncolour = [1, 2, 3]\n', r"part 'a': unknown keys \['colour'\]"),
         ('[[object]]\nmesh = "a.stl"\ncolor = [300, 0, 0]\n', "part 'a': color must be three integers"),
         ('[[object]]\nmesh = "a.stl"\ncopies = -1\n', "part 'a': copies must be"),
-        ("[[objects]]\n", "lists no parts"),
+        ('title = "my parts"\n', "lists no parts"),
         ("this is = not toml [", "is not valid TOML"),
     ],
 )

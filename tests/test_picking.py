@@ -20,12 +20,14 @@ def _pick_all(env: gym.Env, seed: int) -> tuple[int, list[dict]]:
     infos, picked, done = [], 0, False
     while not done:
         detections = env.unwrapped.detections
-        index = choose_detection(
-            observation["depth"], observation["segmentation"], list(range(len(detections))), memory
-        )
-        mask = detections[index].mask
-        observation, reward, terminated, truncated, info = env.step(index)
-        memory.record(mask, info["bin_unchanged"])
+        if not detections:  # recorded as no_detection; the attempt budget ends the episode
+            observation, reward, terminated, truncated, info = env.step(0)
+        else:
+            candidates = list(range(len(detections)))
+            index = choose_detection(observation["depth"], observation["segmentation"], candidates, memory)
+            mask = detections[index].mask
+            observation, reward, terminated, truncated, info = env.step(index)
+            memory.record(mask, info["bin_unchanged"])
         infos.append(info)
         picked += int(reward)
         done = terminated or truncated
@@ -33,15 +35,25 @@ def _pick_all(env: gym.Env, seed: int) -> tuple[int, list[dict]]:
 
 
 @pytest.mark.e2e
-def test_oracle_picks_two_of_three_through_gymnasium():
+@pytest.mark.parametrize("segmenter", ["learned", "gt"])
+def test_oracle_picks_two_of_three_through_gymnasium(segmenter):
+    """From the camera (the trained segmenter, the default) and from the renderer's masks."""
     env = gym.make(
-        "binpick/BinPick-v0", split="test", num_objects=3, estimator="oracle", segmenter="gt", max_attempts=9
+        "binpick/BinPick-v0",
+        split="test",
+        num_objects=3,
+        estimator="oracle",
+        segmenter=segmenter,
+        max_attempts=9,
     )
     picked, infos = _pick_all(env, seed=0)
     assert picked >= 2, [(i["object"], i["reason"], i["detail"]) for i in infos]
     for info in infos:
         assert info["estimator"] == "oracle" and info["reason"] in {r.value for r in Reason}
         assert info["is_success"] == (info["reason"] == "success")
+        assert info["segmenter"] == segmenter and info["segmenter_uses_ground_truth"] == (segmenter == "gt")
+        if not (info.get("instance_id") and info.get("identity_correct")):
+            continue  # a segment on no object, or the wrong CAD model: no pose error is scored
         errors = info["pose_errors"]
         # the oracle's estimate is the truth: every error is zero
         assert errors["add_mm"] == pytest.approx(0, abs=1e-6) and errors["mssd_mm"] == pytest.approx(

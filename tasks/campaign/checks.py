@@ -44,6 +44,17 @@ def check_campaign(config: CampaignConfig, out: Path) -> None:
             raise CampaignError(
                 f"estimator '{spec}' cannot be built: {type(error).__name__}: {error}"
             ) from None
+    if config.object_names:
+        from objects.errors import BinpickError
+        from sim.config import SceneConfig
+        from sim.scene import object_model
+
+        scene_config = SceneConfig(object_names=config.object_names, catalogue=config.catalogue)
+        for name in sorted(set(config.object_names)):
+            try:
+                object_model(scene_config, name)
+            except BinpickError as error:
+                raise CampaignError(f"object_names: {error}") from None
     from perception.errors import SegmenterError
     from perception.segmentation.segmenter import create as create_segmenter
 

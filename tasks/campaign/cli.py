@@ -52,6 +52,12 @@ def add_arguments(parser: argparse.ArgumentParser, defaults: dict | None = None)
         "(objects/examples/parts/catalogue.toml) or bop:DIR (a BOP dataset's models/)",
     )
     parser.add_argument(
+        "--object-names",
+        default=None,
+        help="the same objects in every bin instead of a draw: comma-separated names, 'name*N' for N copies "
+        "(e.g. 'cream_cheese*20'; from --catalogue when given); sets --objects",
+    )
+    parser.add_argument(
         "--segmenter",
         default="learned",
         help="what finds and identifies the objects: 'learned' (the trained segmenter and template "
@@ -87,14 +93,26 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
+def parse_object_names(text: str | None) -> tuple[str, ...] | None:
+    """'a*2,b' -> ('a', 'a', 'b')."""
+    if not text:
+        return None
+    names: list[str] = []
+    for item in filter(None, (t.strip() for t in text.split(","))):
+        name, _, count = item.partition("*")
+        names += [name.strip()] * (int(count) if count else 1)
+    return tuple(names)
+
+
 def config_from_args(args: argparse.Namespace) -> CampaignConfig:
     from tasks.campaign.config import CampaignConfig
 
+    object_names = parse_object_names(getattr(args, "object_names", None))
     return CampaignConfig(
         estimators=tuple(s.strip() for s in args.estimators.split(",") if s.strip()),
         episodes=args.episodes,
         seed=args.seed,
-        objects=args.objects,
+        objects=len(object_names) if object_names else args.objects,
         split=args.split,
         max_attempts=args.max_attempts,
         depth_noise=not args.no_depth_noise,
@@ -103,6 +121,7 @@ def config_from_args(args: argparse.Namespace) -> CampaignConfig:
         attempt_timeout=args.attempt_timeout,
         segmenter=args.segmenter,
         catalogue=args.catalogue,
+        object_names=object_names,
     )
 
 
