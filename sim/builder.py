@@ -31,6 +31,8 @@ HAND_CAMERA_QUAT = (0.0, 1.0, 0.0, 0.0)
 TABLE_SIZE = (0.9, 0.8, 0.02)  # half extents
 STATIC_GEOMS = ("table", "bin_floor", "bin_wall_xpos", "bin_wall_xneg", "bin_wall_ypos", "bin_wall_yneg")
 TABLE_CENTER_X = 0.35
+DEFAULT_ARENA_OBJECTS = 10  # up to this many objects MuJoCo's default arena holds their contacts
+ARENA_BYTES_PER_OBJECT = 4 * 1024 * 1024
 
 
 @dataclass
@@ -239,6 +241,8 @@ def build_spec(config: SceneConfig, models: list[ObjectModel], rng: np.random.Ge
     spec.option.impratio = 10.0
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.noslip_iterations = 2
+    if len(models) > DEFAULT_ARENA_OBJECTS:  # dense bins: room for their contacts (MuJoCo warns and drops them)
+        spec.memory = ARENA_BYTES_PER_OBJECT * len(models)
     intr = config.camera.intrinsics
     spec.visual.global_.offwidth = max(intr.width, 640)
     spec.visual.global_.offheight = max(intr.height, 480)
