@@ -241,7 +241,9 @@ def build_spec(config: SceneConfig, models: list[ObjectModel], rng: np.random.Ge
     spec.option.impratio = 10.0
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.noslip_iterations = 2
-    if len(models) > DEFAULT_ARENA_OBJECTS:  # dense bins: room for their contacts (MuJoCo warns and drops them)
+    if (
+        len(models) > DEFAULT_ARENA_OBJECTS
+    ):  # dense bins: room for their contacts (MuJoCo warns and drops them)
         spec.memory = ARENA_BYTES_PER_OBJECT * len(models)
     intr = config.camera.intrinsics
     spec.visual.global_.offwidth = max(intr.width, 640)
