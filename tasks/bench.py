@@ -33,6 +33,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "--planner", choices=("sensed", "privileged"), default="sensed", help="the pick attempts' planner"
     )
     parser.add_argument(
+        "--catalogue",
+        default=None,
+        help="scenes of your parts for the estimators instead of the test split (mesh folder, .toml, bop:DIR)",
+    )
+    parser.add_argument(
         "--segmenter",
         default="learned",
         help="what finds the objects in the pick attempts (gt: ground truth)",
@@ -70,14 +75,16 @@ def machine() -> dict:
     }
 
 
-def measure_sim(scenes: int, objects: int, seed: int) -> tuple[dict, list]:
+def measure_sim(scenes: int, objects: int, seed: int, catalogue: str | None = None) -> tuple[dict, list]:
     """Build + settle and capture times; returns the captured scenes' targets for the estimators."""
     from sim import BinScene, SceneConfig
 
     builds, captures, targets = [], [], []
     for index in range(scenes):
         start = time.perf_counter()
-        scene = BinScene(SceneConfig(num_objects=objects, split="test"), seed=seed + index)
+        scene = BinScene(
+            SceneConfig(num_objects=objects, split="test", catalogue=catalogue), seed=seed + index
+        )
         builds.append(time.perf_counter() - start)
         scene.capture(visibility=False)  # the first frame uploads textures
         for _ in range(3):
@@ -154,7 +161,7 @@ def run(args: argparse.Namespace) -> int:
     specs = [s.strip() for s in args.estimators.split(",") if s.strip()]
     steps = tqdm(total=2 + len(specs), desc="bench", unit="step")
     steps.set_postfix_str("scenes")
-    sim, targets = measure_sim(args.scenes, args.objects, args.seed)
+    sim, targets = measure_sim(args.scenes, args.objects, args.seed, args.catalogue)
     steps.update(1)
     estimators = {}
     for spec in specs:

@@ -30,8 +30,10 @@ READY_HEIGHT = 0.30  # TCP height above the bin floor at reset, pointing down
 
 class BinPickEEFEnv(SceneEnv):
     """Action: [dx, dy, dz, droll, dpitch, dyaw, gripper] in [-1, 1] (world-frame deltas; gripper > 0
-    opens). Observation: the overhead camera's rgb, depth and segmentation, plus the TCP pose and the
-    finger gap. Reward 1 when an object is lifted and held; the episode then terminates."""
+    opens). Observation: the overhead camera's rgb and depth, the renderer's instance `segmentation`
+    (ground truth: a privileged observation for learning, unlike `BinPick-v0`'s segmenter labels), the
+    TCP pose and the finger gap. Reward 1 when an object is lifted and held; the episode then
+    terminates. `split` or `catalogue` (a user's parts; also reset options) choose the objects."""
 
     metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 10}
 
@@ -40,10 +42,12 @@ class BinPickEEFEnv(SceneEnv):
         split: str = "test",
         num_objects: int = 5,
         max_steps: int = 200,
+        catalogue: str | None = None,
         depth_noise: bool = True,
         render_mode: str | None = None,
     ) -> None:
         self.render_mode = render_mode
+        self.catalogue = catalogue
         self.split, self.num_objects, self.max_steps, self.depth_noise = (
             split,
             num_objects,
@@ -60,7 +64,13 @@ class BinPickEEFEnv(SceneEnv):
         self.action_space = spaces.Box(-1.0, 1.0, (7,), np.float32)
         self.scene: BinScene | None = None
         check_settings(
-            {"split": split, "num_objects": num_objects, "max_attempts": None, "planner": "sensed"}
+            {
+                "split": split,
+                "catalogue": catalogue,
+                "num_objects": num_objects,
+                "max_attempts": None,
+                "planner": "sensed",
+            }
         )
         if max_steps < 1:
             raise ValueError(f"max_steps must be at least 1, got {max_steps}")
@@ -87,6 +97,7 @@ class BinPickEEFEnv(SceneEnv):
         config = SceneConfig(
             num_objects=int(options.get("num_objects", self.num_objects)),
             split=options.get("split", self.split),
+            catalogue=options.get("catalogue", self.catalogue),
         )
         if not self.depth_noise:
             config = replace(config, depth_noise=None)
