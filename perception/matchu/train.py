@@ -51,18 +51,13 @@ class TrainConfig:
 
     @classmethod
     def from_json(cls, path: Path) -> TrainConfig:
-        raw = json.loads(Path(path).read_text())
-        sub = {"network": NetworkConfig, "inputs": InputConfig, "loss": LossConfig, "data": DataConfig}
-        kwargs = {}
-        for key, value in raw.items():
-            if key.startswith("_"):
-                continue
-            if key in sub:
-                fields = {k: tuple(v) if isinstance(v, list) else v for k, v in value.items()}
-                kwargs[key] = sub[key](**fields)
-            else:
-                kwargs[key] = value
-        return cls(**kwargs)
+        from perception.config_json import config_from_json
+
+        return config_from_json(
+            cls,
+            path,
+            {"network": NetworkConfig, "inputs": InputConfig, "loss": LossConfig, "data": DataConfig},
+        )
 
     def as_dict(self) -> dict:
         return asdict(self)

@@ -37,10 +37,7 @@ class Frame:
     depth: np.ndarray  # (H, W) float32 metres
     mask: np.ndarray  # (H, W) uint8
     K: np.ndarray  # (3, 3)
-    visib: np.ndarray | None = None  # (MAX_ID + 1,) visible fraction by instance id, when rendered
-
-
-MAX_ID = MAX_OBJECTS
+    visib: np.ndarray | None = None  # (MAX_OBJECTS + 1,) visible fraction by instance id, when rendered
 
 
 def _frame(capture, stride: int, visibility: bool) -> Frame:
@@ -49,7 +46,7 @@ def _frame(capture, stride: int, visibility: bool) -> Frame:
     mask = capture.mask[: h * stride : stride, : w * stride : stride].astype(np.uint8)
     visib = None
     if visibility:
-        visib = np.zeros(MAX_ID + 1, np.float32)
+        visib = np.zeros(MAX_OBJECTS + 1, np.float32)
         for instance_id, full in capture.full_masks.items():
             total = int(full.sum())
             visib[instance_id] = float((capture.mask == instance_id).sum()) / total if total else 0.0

@@ -95,9 +95,10 @@ class LearnedSegmenter:
         instances = group(heads["foreground"], heads["centre"], heads["offset"], self.grouping)
         full = cv2.resize(instances.labels, (obs.width, obs.height), interpolation=cv2.INTER_NEAREST)
         masks, scores = [], []
+        valid = obs.depth > 0
         for k, score in enumerate(instances.scores):
             mask = full == k + 1
-            if score < self.min_score or np.count_nonzero(mask & (obs.depth > 0)) < MIN_DEPTH_PIXELS:
+            if score < self.min_score or np.count_nonzero(mask & valid) < MIN_DEPTH_PIXELS:
                 continue
             masks.append(mask)
             scores.append(float(score))

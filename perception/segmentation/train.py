@@ -51,19 +51,11 @@ class SegTrainConfig:
 
     @classmethod
     def from_json(cls, path: Path) -> SegTrainConfig:
-        raw = json.loads(Path(path).read_text())
-        sub = {"network": SegNetConfig, "data": SegDataConfig, "grouping": GroupingConfig}
-        kwargs = {}
-        for key, value in raw.items():
-            if key.startswith("_"):
-                continue
-            if key in sub:
-                if key == "network" and "widths" in value:
-                    value = {**value, "widths": tuple(value["widths"])}
-                kwargs[key] = sub[key](**value)
-            else:
-                kwargs[key] = value
-        return cls(**kwargs)
+        from perception.config_json import config_from_json
+
+        return config_from_json(
+            cls, path, {"network": SegNetConfig, "data": SegDataConfig, "grouping": GroupingConfig}
+        )
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -170,8 +171,6 @@ class BinPickEnv(SceneEnv):
         return self._believed or list(self._manifest)
 
     def _observe(self) -> dict[str, np.ndarray]:
-        import time
-
         assert self.scene is not None
         # The full observation (intrinsics, camera pose) the next attempt will estimate from.
         self.last_observation = self.scene.capture(noise=self.depth_noise, visibility=False)
@@ -302,12 +301,6 @@ def check_settings(settings: dict) -> None:
         load_catalogue(str(settings["catalogue"]))  # a CatalogueError (a ValueError) names what is wrong
     if not 1 <= int(settings["num_objects"]) <= MAX_OBJECTS:
         raise ValueError(f"num_objects must be 1 to {MAX_OBJECTS}, got {settings['num_objects']}")
-    if isinstance(settings.get("segmenter"), str):
-        name = settings["segmenter"].partition("?")[0]
-        if name not in segmenters.available() and ":" not in name:
-            raise ValueError(
-                f"unknown segmenter '{name}'; expected one of {segmenters.available()} or 'package.module:Class'"
-            )
     if settings["max_attempts"] is not None and int(settings["max_attempts"]) < 1:
         raise ValueError(f"max_attempts must be at least 1 (or None), got {settings['max_attempts']}")
     _check_planner(settings["planner"])
