@@ -56,3 +56,16 @@ def test_training_on_the_test_split_is_refused(tmp_path):
     config = TrainConfig.from_json(path)
     with pytest.raises(ValueError, match="train split only"):
         train(config, tmp_path / "run")
+
+
+def test_auto_precision_is_bf16_only_where_it_pays(monkeypatch):
+    import perception.matchu.train as training
+
+    assert training.resolve_precision("fp32", torch.device("cuda")) == "fp32"
+    assert training.resolve_precision("auto", torch.device("cuda")) == "bf16"
+    monkeypatch.setattr(training, "cpu_has_amx", lambda: False)
+    assert training.resolve_precision("auto", torch.device("cpu")) == "fp32"
+    monkeypatch.setattr(training, "cpu_has_amx", lambda: True)
+    assert training.resolve_precision("auto", torch.device("cpu")) == "bf16"
+    with pytest.raises(ValueError, match="expected one of"):
+        training.check_config(TrainConfig(precision="fp16"))

@@ -21,7 +21,7 @@ from perception.matchu.losses import LossConfig, matchu_loss
 from perception.matchu.network import MatchUNet, NetworkConfig
 
 VALIDATION_SEED_BASE = 900_000  # validation scenes: validation-split objects, seeds never used for training
-PRECISIONS = ("fp32", "bf16")
+PRECISIONS = ("auto", "fp32", "bf16")
 
 
 @dataclass
@@ -34,7 +34,9 @@ class TrainConfig:
     weight_decay: float = 1e-4
     steps: int = 20000
     max_hours: float | None = None  # stop (after a checkpoint) when this much wall time has passed
-    precision: str = "bf16"  # autocast of the forward pass on the CPU (AMX / avx512_bf16); "fp32" to turn off
+    precision: str = (
+        "auto"  # bf16 autocast of the forward pass, "fp32", or "auto": bf16 on CUDA or an AMX CPU
+    )
     val_split: str = "val"  # objects used for validation and model selection (never "test")
     log_every: int = 25
     validate_every: int = 500
@@ -244,6 +246,22 @@ def pick_device(name: str | None = None) -> torch.device:
     return torch.device("cuda" if torch.cuda.is_available() else "cpu")
 
 
+def cpu_has_amx() -> bool:
+    """Whether this CPU has AMX-BF16 tiles (where bf16 autocast pays; without them it is slower)."""
+    try:
+        return "amx_bf16" in Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return False
+
+
+def resolve_precision(precision: str, device: torch.device) -> str:
+    """`auto` -> bf16 on CUDA or an AMX CPU, else fp32 (bf16 measured 0.56x the speed of fp32 on an
+    AVX-512 CPU without AMX: scripts/bench_matchu_precision.py)."""
+    if precision != "auto":
+        return precision
+    return "bf16" if device.type == "cuda" or cpu_has_amx() else "fp32"
+
+
 def check_config(config: TrainConfig) -> None:
     """Refuse settings that would train on test objects or cannot run."""
     if config.data.split != "train":
@@ -348,6 +366,7 @@ def train(
     e.g. the shipped checkpoint on a fresh machine); returns the exported weights path. The weights with
     the best validation AR of `matchu` so far are kept in `best.pt` beside the export."""
     check_config(config)
+    config.precision = resolve_precision(config.precision, pick_device(device))
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(config.as_dict(), indent=1))
     if config.threads:
