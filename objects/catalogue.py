@@ -9,6 +9,8 @@ A catalogue file lists one table per part (TOML `[[object]]`, or a JSON list und
     mesh = "bracket.stl"      # relative to the catalogue file
     units = "mm"              # "m", "cm" or "mm"; detected from the size when left out
     color = [180, 185, 190]   # RGB 0-255 for a mesh without texture (default: its own colour, or grey)
+    texture = "label.png"     # or an image file, projected onto each side of the part's bounding box
+                              # (a mesh file with its own textured UVs, OBJ+MTL or glTF, keeps them)
     symmetries = "auto"       # "auto" (from the shape), "none" (default), or BOP-style tables:
                               # {discrete = [[16 numbers, mm], ...], continuous = [{axis = [0,0,1], offset = [0,0,0]}]}
     density = 2700            # kg/m^3 over the convex hull (or mass = 0.12 in kg)
@@ -32,7 +34,18 @@ from objects.model import ContinuousSymmetry, ObjectModel
 
 BOP_PREFIX = "bop:"
 CATALOGUE_SUFFIXES = (".toml", ".json")
-_KNOWN_KEYS = {"name", "mesh", "units", "color", "symmetries", "density", "mass", "copies", "weight"}
+_KNOWN_KEYS = {
+    "name",
+    "mesh",
+    "units",
+    "color",
+    "texture",
+    "symmetries",
+    "density",
+    "mass",
+    "copies",
+    "weight",
+}
 
 
 @dataclass(frozen=True)
@@ -43,6 +56,7 @@ class CatalogueEntry:
     mesh: Path
     units: str | None = None
     color: tuple[int, int, int] | None = None
+    texture: Path | None = None  # an image file projected onto the part (box projection)
     symmetries: str | dict = "none"  # "none", "auto", or BOP-style {"discrete": [...], "continuous": [...]}
     density: float | None = None
     mass: float | None = None
@@ -152,6 +166,13 @@ def _entry(item: object, index: int, folder: Path, spec: str) -> CatalogueEntry:
         or not all(isinstance(c, int) and 0 <= c <= 255 for c in color)
     ):
         raise CatalogueError(f"{where}: color must be three integers 0-255, got {color!r}")
+    texture = item.get("texture")
+    if texture is not None and color is not None:
+        raise CatalogueError(f"{where}: give a color or a texture, not both")
+    if texture is not None:
+        texture = Path(texture) if Path(texture).is_absolute() else folder / texture
+        if not texture.is_file():
+            raise CatalogueError(f"{where}: texture file '{texture}' does not exist")
     symmetries = item.get("symmetries", "none")
     if not (symmetries in ("none", "auto") or isinstance(symmetries, dict)):
         raise CatalogueError(
@@ -173,6 +194,7 @@ def _entry(item: object, index: int, folder: Path, spec: str) -> CatalogueEntry:
         mesh=mesh if mesh.is_absolute() else folder / mesh,
         units=item.get("units"),
         color=tuple(color) if color else None,
+        texture=texture,
         symmetries=symmetries,
         density=item.get("density"),
         mass=item.get("mass"),
@@ -251,6 +273,12 @@ def build_model(entry: CatalogueEntry, source: str) -> ObjectModel:
     if entry.color is not None:
         model.texture = tex.solid_texture(np.array(entry.color, dtype=np.float64) / 255.0)
         model.face_uvs = tex.uniform_uvs(len(model.faces))
+    if entry.texture is not None:
+        try:
+            model.texture = tex.read_texture_image(entry.texture)
+        except ValueError as error:
+            raise CatalogueError(f"catalogue '{source}', part '{entry.name}': texture {error}") from error
+        model.face_uvs = tex.box_projection_uvs(model.vertices, model.faces)
     if entry.bop_info is not None:
         model.symmetries_discrete, model.symmetries_continuous = bop_symmetries(entry.bop_info)
     elif entry.symmetries == "auto":
@@ -271,3 +299,31 @@ def build_model(entry: CatalogueEntry, source: str) -> ObjectModel:
     else:
         model.mass = hull_mass(model.vertices, DEFAULT_DENSITY)
     return model
+
+
+# ---- training guard -------------------------------------------------------------------------------
+def refuse_held_out_parts(spec: str, purpose: str) -> None:
+    """Refuse a catalogue for training (`purpose`, e.g. "MatchU training") when one of its parts is a
+    test- or validation-split scan of the shipped library, by name or by shape (the same mesh under
+    another name, file format or unit): a network must never train on what it is evaluated on."""
+    from objects.geometry import same_shape
+    from objects.library import load_object, split_names
+
+    catalogue = load_catalogue(spec)
+    held_out = {
+        n: split for split in ("test", "val") for n in split_names(split) if not n.startswith("proc-")
+    }
+    advice = "train on parts outside the test and validation splits"
+    for name in catalogue.names:
+        if name in held_out:
+            raise CatalogueError(
+                f"catalogue '{spec}', part '{name}': {purpose} refuses it, it is a {held_out[name]}-split "
+                f"object of the shipped library; {advice}"
+            )
+        vertices = catalogue.model(name).vertices
+        for other, split in held_out.items():
+            if same_shape(vertices, load_object(other).vertices):
+                raise CatalogueError(
+                    f"catalogue '{spec}', part '{name}': {purpose} refuses it, its mesh is the {split}-split "
+                    f"object '{other}' of the shipped library; {advice}"
+                )

@@ -17,6 +17,19 @@ def mesh_hash(vertices: np.ndarray, faces: np.ndarray) -> str:
     return digest.hexdigest()
 
 
+def same_shape(a: np.ndarray, b: np.ndarray, tolerance: float = 5e-4) -> bool:
+    """Whether two vertex sets (metres) are the same shape up to a translation and vertex order, within
+    `tolerance`: what survives re-export of a mesh to another file format or unit (hashes do not)."""
+    from scipy.spatial import cKDTree
+
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    if np.abs(np.ptp(a, axis=0) - np.ptp(b, axis=0)).max() > tolerance:
+        return False
+    a = a - (a.min(axis=0) + a.max(axis=0)) / 2
+    b = b - (b.min(axis=0) + b.max(axis=0)) / 2
+    return bool(cKDTree(b).query(a)[0].max() <= tolerance and cKDTree(a).query(b)[0].max() <= tolerance)
+
+
 def hull_vertices(vertices: np.ndarray) -> np.ndarray:
     """Vertices of the convex hull (all vertices if the hull is degenerate)."""
     try:

@@ -43,6 +43,28 @@ def uniform_uvs(n_faces: int) -> np.ndarray:
     return np.full((n_faces, 3, 2), 0.5, dtype=np.float32)
 
 
+def box_projection_uvs(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Face UVs that project an image onto each face along its dominant normal axis, the bounding box's
+    side mapped to the whole image: a decal on every side, for meshes (STL) that carry no UVs."""
+    corners = vertices[faces]  # (F, 3, 3)
+    normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    axis = np.argmax(np.abs(normals), axis=1)
+    low, span = vertices.min(axis=0), np.maximum(np.ptp(vertices, axis=0), 1e-9)
+    unit = (corners - low) / span  # (F, 3, 3) in [0, 1]
+    other = np.array([[1, 2], [0, 2], [0, 1]])[axis]  # the two axes of each face's projection plane
+    uvs = np.take_along_axis(unit, np.broadcast_to(other[:, None, :], (len(faces), 3, 2)), axis=2)
+    uvs[..., 1] = 1.0 - uvs[..., 1]  # the image upright (row 0 at the top) on the upward axis
+    return uvs.astype(np.float32)
+
+
+def read_texture_image(path) -> np.ndarray:
+    """An image file as an RGB uint8 texture (at most MAX_TEXTURE_SIZE a side); ValueError if unreadable."""
+    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if image is None:
+        raise ValueError(f"'{path}' is not an image OpenCV can read (PNG, JPEG, BMP, TIFF, ...)")
+    return limit_size(np.ascontiguousarray(image[..., ::-1]))
+
+
 def bake_face_colors(face_colors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """A texture with one flat cell per face and UVs pointing into each face's cell.
 

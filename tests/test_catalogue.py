@@ -84,6 +84,11 @@ def test_draws_follow_copies_and_weights(tmp_path):
         ('[[object]]\nmesh = "a.stl"\ncopies = -1\n', "part 'a': copies must be"),
         ('title = "my parts"\n', "lists no parts"),
         ("this is = not toml [", "is not valid TOML"),
+        ('[[object]]\nmesh = "a.stl"\ntexture = "nope.png"\n', "part 'a': texture file .* does not exist"),
+        (
+            '[[object]]\nmesh = "a.stl"\ntexture = "a.stl"\ncolor = [1, 2, 3]\n',
+            "a color or a texture, not both",
+        ),
     ],
 )
 def test_bad_catalogues_name_the_entry_and_the_reason(tmp_path, text, message):
@@ -160,3 +165,59 @@ def test_objects_check_and_list_a_catalogue(tmp_path):
     checked = binpick("check", "--catalogue", spec, "--no-grasps")
     assert checked.returncode == 2 and "1 of 2 parts failed: tiny" in checked.stderr
     assert json.loads(checked.stdout)["ok"]["extent_mm"] == [40.0, 30.0, 20.0]
+
+
+def test_a_texture_file_is_projected_onto_an_stl_part(tmp_path):
+    import cv2
+
+    _box(tmp_path, "crate", (40.0, 40.0, 40.0))
+    image = np.zeros((64, 64, 3), np.uint8)
+    image[:, :32] = (0, 0, 255)  # left half red (OpenCV writes BGR)
+    image[:, 32:] = (255, 0, 0)  # right half blue
+    cv2.imwrite(str(tmp_path / "label.png"), image)
+    (tmp_path / "broken.png").write_text("not an image")
+    catalogue = load_catalogue(
+        _write(
+            tmp_path,
+            '[[object]]\nmesh = "crate.stl"\ntexture = "label.png"\n\n'
+            '[[object]]\nname = "broken"\nmesh = "crate.stl"\ntexture = "broken.png"\n',
+        )
+    )
+    model = catalogue.model("crate")
+    assert model.texture.shape == (64, 64, 3) and model.face_uvs.min() >= 0 and model.face_uvs.max() <= 1
+    colours = model.sample_surface(2000, np.random.default_rng(0)).colors
+    red = np.all(np.abs(colours - [1, 0, 0]) < 0.1, axis=1).mean()
+    blue = np.all(np.abs(colours - [0, 0, 1]) < 0.1, axis=1).mean()
+    assert 0.35 < red < 0.65 and 0.35 < blue < 0.65  # both halves of the label on every side
+    with pytest.raises(CatalogueError, match=r"part 'broken': texture .* not an image"):
+        catalogue.model("broken")
+
+
+def test_training_refuses_a_catalogue_holding_a_held_out_scan(tmp_path):
+    """A test-split scan re-exported as a user's STL in mm, under another name, is still refused."""
+    from objects.catalogue import refuse_held_out_parts
+    from objects.library import load_object, split_names
+
+    held_out = load_object(split_names("test")[0])
+    trimesh.Trimesh(held_out.vertices * 1000, held_out.faces, process=False).export(tmp_path / "my_part.stl")
+    with pytest.raises(CatalogueError, match=f"its mesh is the test-split object '{held_out.name}'"):
+        refuse_held_out_parts(str(tmp_path), "MatchU training")
+    trained = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "tasks.cli",
+            "segmenter",
+            "train",
+            "--out",
+            str(tmp_path / "run"),
+            "--catalogue",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert trained.returncode != 0 and "segmenter training refuses it" in trained.stderr
+    assert not (tmp_path / "run" / "cache").exists()  # nothing rendered
+    refuse_held_out_parts(EXAMPLE, "MatchU training")  # the example parts are the user's own

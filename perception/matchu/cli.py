@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 from pathlib import Path
 
 DEFAULT_CONFIG = Path(__file__).with_name("configs") / "cpu.json"
@@ -34,6 +35,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--render-only", action="store_true", help="only render the training data (e.g. in parallel)"
     )
+    parser.add_argument(
+        "--catalogue",
+        default=None,
+        help="train on bins of your own parts (a mesh folder, .toml/.json or bop:DIR) instead of the train "
+        "split; parts of the test or validation split are refused",
+    )
     parser.add_argument("--device", default=None, help="torch device (default: cuda if available, else cpu)")
     parser.set_defaults(func=run)
 
@@ -46,6 +53,8 @@ def run(args: argparse.Namespace) -> int:
         config.steps = args.steps
     if args.max_hours is not None:
         config.max_hours = args.max_hours
+    if args.catalogue is not None:
+        config.data = replace(config.data, catalogue=args.catalogue)
     if args.render_only:
         render_only(config, args.out)
         return 0

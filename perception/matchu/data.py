@@ -26,6 +26,9 @@ class DataConfig:
     max_objects: int = 8
     min_visib_fract: float = 0.3
     n_procedural: int = 500
+    catalogue: str | None = (
+        None  # draw the bins from a user's catalogue (objects.catalogue) instead of `split`
+    )
 
 
 @dataclass
@@ -43,6 +46,7 @@ def render_scene_samples(seed: int, data: DataConfig, inputs: InputConfig) -> li
     config = SceneConfig(
         num_objects=int(rng.integers(data.min_objects, data.max_objects + 1)),
         split=data.split,
+        catalogue=data.catalogue,
         randomization=RandomizationConfig(),
         n_procedural=data.n_procedural,
     )

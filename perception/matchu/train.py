@@ -232,6 +232,7 @@ def validation_shards(config: TrainConfig, out: Path) -> list[Path]:
 
 def render_only(config: TrainConfig, out: Path) -> None:
     """Render the configured training and validation scenes (for a parallel renderer or a cache)."""
+    check_config(config)
     validation_shards(config, out)
     # Last seed first: a training run started beside this renders the first seeds itself, and the two
     # meet in the middle instead of rendering the same scenes twice.
@@ -270,6 +271,10 @@ def check_config(config: TrainConfig) -> None:
         raise ValueError(f"validation uses the 'val' split (or 'train'), not '{config.val_split}'")
     if config.precision not in PRECISIONS:
         raise ValueError(f"unknown precision '{config.precision}'; expected one of {PRECISIONS}")
+    if config.data.catalogue is not None:
+        from objects.catalogue import refuse_held_out_parts
+
+        refuse_held_out_parts(config.data.catalogue, "MatchU training")
 
 
 @dataclass

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 from pathlib import Path
 
 DEFAULT_CONFIG = Path(__file__).with_name("configs") / "cpu.json"
@@ -26,6 +27,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument("--max-hours", type=float, default=None, help="stop after this much wall time")
     train.add_argument(
         "--render-only", action="store_true", help="only render the training frames (e.g. in parallel)"
+    )
+    train.add_argument(
+        "--catalogue",
+        default=None,
+        help="train on bins of your own parts (a mesh folder, .toml/.json or bop:DIR) instead of the train "
+        "split; parts of the test or validation split are refused",
     )
     train.set_defaults(func=run_train)
 
@@ -51,6 +58,8 @@ def run_train(args: argparse.Namespace) -> int:
         config.steps = args.steps
     if args.max_hours is not None:
         config.max_hours = args.max_hours
+    if args.catalogue is not None:
+        config.data = replace(config.data, catalogue=args.catalogue)
     if args.render_only:
         render_only(config, args.out)
         return 0

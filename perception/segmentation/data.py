@@ -27,6 +27,9 @@ class SegDataConfig:
     max_objects: int = 10
     n_procedural: int = 2000
     stride: int = 2  # network resolution = camera resolution / stride
+    catalogue: str | None = (
+        None  # draw the bins from a user's catalogue (objects.catalogue) instead of `split`
+    )
 
 
 @dataclass
@@ -64,6 +67,7 @@ def render_scene_frames(seed: int, config: SegDataConfig, visibility: bool = Fal
     scene_config = SceneConfig(
         num_objects=int(rng.integers(config.min_objects, config.max_objects + 1)),
         split=config.split,
+        catalogue=config.catalogue,
         randomization=RandomizationConfig(),
         n_procedural=config.n_procedural,
     )

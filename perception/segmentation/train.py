@@ -160,6 +160,7 @@ def _train_paths(out: Path, config: SegTrainConfig) -> list[Path]:
 
 def render_only(config: SegTrainConfig, out: Path) -> None:
     """Render the training frames, last seed first (a training run beside this renders from the first)."""
+    check_config(config)
     seeds = [config.seed * 1_000_000 + k for k in range(config.train_scenes)]
     render_shards(out / "cache" / "train", seeds[::-1], config.data, desc="segmenter training scenes")
 
@@ -187,10 +188,19 @@ def save_segmenter(path: Path, net: SegNet, config: SegTrainConfig, extra: dict 
     tmp.replace(path)
 
 
-def train(config: SegTrainConfig, out: Path) -> Path:
-    """Train (resuming from `out/checkpoint.pt` if there); returns the path of the best weights."""
+def check_config(config: SegTrainConfig) -> None:
+    """Refuse settings that would train or select models on test (or held-out) objects."""
     if config.data.split == "test" or config.val_split == "test":
         raise ValueError("the segmenter never trains or selects models on the test split")
+    if config.data.catalogue is not None:
+        from objects.catalogue import refuse_held_out_parts
+
+        refuse_held_out_parts(config.data.catalogue, "segmenter training")
+
+
+def train(config: SegTrainConfig, out: Path) -> Path:
+    """Train (resuming from `out/checkpoint.pt` if there); returns the path of the best weights."""
+    check_config(config)
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(config.to_dict(), indent=2))
     if config.threads:
