@@ -8,7 +8,7 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from sim.config import SceneConfig
+from sim.config import BIN_PRESETS, BinConfig, SceneConfig
 
 
 def add_parsers(subparsers: argparse._SubParsersAction) -> None:
@@ -20,6 +20,9 @@ def add_parsers(subparsers: argparse._SubParsersAction) -> None:
     scene.add_argument("--split", choices=["train", "val", "test"], default="test")
     scene.add_argument(
         "--catalogue", default=None, help="your parts instead of --split (mesh folder, .toml/.json, bop:DIR)"
+    )
+    scene.add_argument(
+        "--bin", choices=sorted(BIN_PRESETS), default="tray", help="the bin preset (default tray)"
     )
     scene.add_argument(
         "--out", type=Path, default=Path("runs/scene"), help="output folder (default runs/scene)"
@@ -37,6 +40,9 @@ def add_parsers(subparsers: argparse._SubParsersAction) -> None:
     dataset.add_argument(
         "--catalogue", default=None, help="your parts instead of --split (mesh folder, .toml/.json, bop:DIR)"
     )
+    dataset.add_argument(
+        "--bin", choices=sorted(BIN_PRESETS), default="tray", help="the bin preset (default tray)"
+    )
     dataset.add_argument("--scenes", type=int, default=10)
     dataset.add_argument("--seed", type=int, default=0, help="scene i uses seed + i")
     dataset.add_argument("--objects", type=int, default=5)
@@ -49,7 +55,9 @@ def add_parsers(subparsers: argparse._SubParsersAction) -> None:
 def _config(args: argparse.Namespace) -> SceneConfig:
     from sim.config import RandomizationConfig
 
-    config = SceneConfig(num_objects=args.objects, split=args.split, catalogue=args.catalogue)
+    config = SceneConfig(
+        num_objects=args.objects, split=args.split, catalogue=args.catalogue, bin=BinConfig.preset(args.bin)
+    )
     if args.no_noise:
         config = replace(config, depth_noise=None)
     if args.randomize:

@@ -11,11 +11,13 @@ MAX_OBJECTS = 30  # per bin: dense bins of small parts; the pick environments' a
 
 @dataclass(frozen=True)
 class BinConfig:
-    """An open tray on the table; inner dimensions in metres, centred at `center_xy` in front of the robot.
+    """An open bin on the table; inner dimensions in metres, centred at `center_xy` in front of the robot.
 
-    Low walls on purpose: the Panda hand's palm is 0.21 m wide and sits 4 cm above the fingertips' grasp
-    centre, so in a deep box it cannot reach objects near the walls (with 0.12 m walls only ~40 % of the
-    objects had a collision-free grasp; with 0.06 m walls ~90 %, scripts/bench_picking.py)."""
+    Two presets (`BinConfig.preset(name)`, `--bin` on the command line): `tray`, the default, with low
+    walls because the Panda hand's palm is 0.21 m wide and sits 4 cm above the fingertips' grasp centre
+    (with 0.12 m walls only ~40 % of the objects had a collision-free parallel-jaw grasp; with 0.06 m
+    walls ~90 %, scripts/bench_picking.py); and `tote`, a deep industrial tote 0.40 x 0.30 x 0.20 m
+    inside, the bin suction cells pick from."""
 
     inner_size: tuple[float, float, float] = (0.44, 0.34, 0.05)
     wall_thickness: float = 0.01
@@ -24,10 +26,30 @@ class BinConfig:
     # Objects are dropped over this central fraction of the floor (each axis): from there they tumble
     # and pile up, and fewer come to rest against a wall, where no parallel-jaw grasp fits.
     drop_fraction: float = 0.6
+    name: str = "tray"  # the preset it came from (recorded in configs and reports)
 
     @property
     def floor_z(self) -> float:
         return self.floor_thickness
+
+    @property
+    def rim_z(self) -> float:
+        return self.floor_thickness + self.inner_size[2]
+
+    @classmethod
+    def preset(cls, name: str) -> BinConfig:
+        """The named bin: one of BIN_PRESETS."""
+        if name not in BIN_PRESETS:
+            raise ValueError(f"unknown bin '{name}'; expected one of {sorted(BIN_PRESETS)}")
+        return BIN_PRESETS[name]
+
+
+BIN_PRESETS: dict[str, BinConfig] = {
+    "tray": BinConfig(),
+    # A deep tote: 0.40 x 0.30 x 0.20 m inside, 12 mm walls. The overhead camera, 0.65 m above the floor,
+    # sees its whole floor (a 0.68 x 0.51 m footprint there) past the rim.
+    "tote": BinConfig(inner_size=(0.40, 0.30, 0.20), wall_thickness=0.012, name="tote"),
+}
 
 
 @dataclass(frozen=True)

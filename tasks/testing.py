@@ -32,11 +32,13 @@ def assert_pick_rate(
     attempt_timeout: float = 120.0,
     segmenter: str = "learned",
     catalogue: str | None = None,
+    bin: str = "tray",
 ) -> dict:
     """Run a seeded pick campaign with `estimator` (a registry name or 'package.module:Class') and fail
     with the rate reached, its confidence interval, the failure reasons and the run folder when the
     grasp success rate is below `min_rate`. `segmenter` finds the objects ("learned": from the camera;
-    "gt": the renderer's masks, ground truth); `catalogue` bins your own parts instead of `split`'s.
+    "gt": the renderer's masks, ground truth); `catalogue` bins your own parts instead of `split`'s;
+    `bin` is "tray" or "tote".
     Returns the estimator's summary."""
     from tasks.campaign import CampaignConfig, run_campaign
 
@@ -53,6 +55,7 @@ def assert_pick_rate(
         attempt_timeout=attempt_timeout,
         segmenter=segmenter,
         catalogue=catalogue,
+        bin=bin,
     )
     result = run_campaign(config, folder, workers=workers, progress=False)
     summary = result.summary["estimators"][spec]
@@ -63,7 +66,7 @@ def assert_pick_rate(
         raise AssertionError(
             f"pick rate of '{spec}' is {summary['success_rate']:.1%} ({summary['successes']}/{summary['attempts']}"
             f" attempts, 95 % CI {low:.0%}-{high:.0%}), below the required {min_rate:.0%} over {episodes} "
-            f"episode(s) of {objects} objects (seed {seed}, {where}, {planner} planner, {segmenter} "
+            f"episode(s) of {objects} objects (seed {seed}, {where}, {bin}, {planner} planner, {segmenter} "
             f"segmenter); failures: {failures}; "
             f"run folder: {folder} (open {result.report})"
         )

@@ -87,6 +87,7 @@ def sweep_part(part: str, args: argparse.Namespace, sweep: list[Level]) -> dict:
         split=args.split,
         catalogue=args.catalogue,
         object_names=(part,) * args.objects,
+        bin=args.bin,
         segmenter="gt",
         overlay_episodes=0,
     )
@@ -204,6 +205,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--catalogue", default=None, help="your parts (mesh folder, .toml/.json, bop:DIR)")
     parser.add_argument("--split", default="test", help="or the parts of a split (when no --catalogue)")
+    parser.add_argument("--bin", default="tray", help="the bin preset: tray or tote")
     parser.add_argument("--parts", default=None, help="comma-separated part names (default: all of them)")
     parser.add_argument("--objects", type=int, default=3, help="copies of the part per bin")
     parser.add_argument("--episodes", type=int, default=4, help="seeded bins per level")

@@ -137,3 +137,39 @@ def test_object_moved_to_puts_the_object_back_exactly(clean_scene):
     np.testing.assert_array_equal(scene.data.qpos, qpos)
     np.testing.assert_array_equal(scene.data.qvel, qvel)
     np.testing.assert_allclose(scene.object_pose(1)[:3, 3], scene.instances[0].T_world_obj[:3, 3], atol=1e-6)
+
+
+def test_the_tote_preset_is_deep_and_its_whole_floor_is_in_view():
+    """`tote`: 0.40 x 0.30 x 0.20 m inside; objects rest on its floor below the rim and the overhead
+    camera sees every floor corner (no pixel of the floor is hidden by a wall)."""
+    from sim.camera import project
+
+    tote = BinConfig.preset("tote")
+    assert tote.inner_size == (0.40, 0.30, 0.20) and tote.name == "tote"
+    with pytest.raises(ValueError, match=r"unknown bin 'crate'; expected one of \['tote', 'tray'\]"):
+        BinConfig.preset("crate")
+    scene = BinScene(SceneConfig(num_objects=3, split="test", bin=tote), seed=5)
+    with scene:
+        model = scene.model
+        wall = model.geom("bin_wall_xpos")
+        assert wall.size[2] * 2 == pytest.approx(0.20)
+        for instance in scene.instances:
+            assert instance.T_world_obj[2, 3] < tote.rim_z
+        obs = scene.capture(noise=False).observation
+        cx, cy = tote.center_xy
+        half = np.array(tote.inner_size[:2]) / 2
+        corners = np.array(
+            [[cx + sx * half[0], cy + sy * half[1], tote.floor_z] for sx in (-1, 1) for sy in (-1, 1)]
+        )
+        T_cam_world = np.linalg.inv(obs.T_world_cam)
+        pixels = project(corners @ T_cam_world[:3, :3].T + T_cam_world[:3, 3], obs.K)
+        h, w = obs.depth.shape
+        assert np.all((pixels >= 0) & (pixels < [w, h]))
+        # the depth at each corner (4 mm inside) reads the floor, not a wall top
+        inner = corners.copy()
+        inner[:, :2] -= np.sign(inner[:, :2] - [cx, cy]) * 0.004
+        for point in inner:
+            u, v = np.round(
+                project((T_cam_world[:3, :3] @ point + T_cam_world[:3, 3])[None], obs.K)[0]
+            ).astype(int)
+            assert obs.depth[v, u] == pytest.approx(obs.T_world_cam[2, 3] - tote.floor_z, abs=0.01)

@@ -41,6 +41,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         help="train on bins of your own parts (a mesh folder, .toml/.json or bop:DIR) instead of the train "
         "split; parts of the test or validation split are refused",
     )
+    parser.add_argument("--bin", default=None, help="render the training bins in this preset (tray, tote)")
     parser.add_argument("--device", default=None, help="torch device (default: cuda if available, else cpu)")
     parser.set_defaults(func=run)
 
@@ -55,6 +56,8 @@ def run(args: argparse.Namespace) -> int:
         config.max_hours = args.max_hours
     if args.catalogue is not None:
         config.data = replace(config.data, catalogue=args.catalogue)
+    if args.bin is not None:
+        config.data = replace(config.data, bin=args.bin)
     if args.render_only:
         render_only(config, args.out)
         return 0

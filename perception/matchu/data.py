@@ -26,9 +26,9 @@ class DataConfig:
     max_objects: int = 8
     min_visib_fract: float = 0.3
     n_procedural: int = 500
-    catalogue: str | None = (
-        None  # draw the bins from a user's catalogue (objects.catalogue) instead of `split`
-    )
+    # draw the bins from a user's catalogue (objects.catalogue) instead of `split`
+    catalogue: str | None = None
+    bin: str = "tray"  # the bin preset (sim.config.BIN_PRESETS)
 
 
 @dataclass
@@ -40,13 +40,14 @@ class Sample:
 
 def render_scene_samples(seed: int, data: DataConfig, inputs: InputConfig) -> list[Sample]:
     """Targets of one randomised training scene, prepared exactly as at inference."""
-    from sim import BinScene, RandomizationConfig, SceneConfig, SceneError
+    from sim import BinConfig, BinScene, RandomizationConfig, SceneConfig, SceneError
 
     rng = np.random.default_rng([seed, 17])
     config = SceneConfig(
         num_objects=int(rng.integers(data.min_objects, data.max_objects + 1)),
         split=data.split,
         catalogue=data.catalogue,
+        bin=BinConfig.preset(data.bin),
         randomization=RandomizationConfig(),
         n_procedural=data.n_procedural,
     )

@@ -271,6 +271,9 @@ def check_config(config: TrainConfig) -> None:
         raise ValueError(f"validation uses the 'val' split (or 'train'), not '{config.val_split}'")
     if config.precision not in PRECISIONS:
         raise ValueError(f"unknown precision '{config.precision}'; expected one of {PRECISIONS}")
+    from sim.config import BinConfig
+
+    BinConfig.preset(config.data.bin)  # a ValueError names the presets
     if config.data.catalogue is not None:
         from objects.catalogue import refuse_held_out_parts
 

@@ -34,6 +34,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         help="train on bins of your own parts (a mesh folder, .toml/.json or bop:DIR) instead of the train "
         "split; parts of the test or validation split are refused",
     )
+    train.add_argument("--bin", default=None, help="render the training bins in this preset (tray, tote)")
     train.set_defaults(func=run_train)
 
     score = commands.add_parser(
@@ -60,6 +61,8 @@ def run_train(args: argparse.Namespace) -> int:
         config.max_hours = args.max_hours
     if args.catalogue is not None:
         config.data = replace(config.data, catalogue=args.catalogue)
+    if args.bin is not None:
+        config.data = replace(config.data, bin=args.bin)
     if args.render_only:
         render_only(config, args.out)
         return 0

@@ -27,9 +27,9 @@ class SegDataConfig:
     max_objects: int = 10
     n_procedural: int = 2000
     stride: int = 2  # network resolution = camera resolution / stride
-    catalogue: str | None = (
-        None  # draw the bins from a user's catalogue (objects.catalogue) instead of `split`
-    )
+    # draw the bins from a user's catalogue (objects.catalogue) instead of `split`
+    catalogue: str | None = None
+    bin: str = "tray"  # the bin preset (sim.config.BIN_PRESETS)
 
 
 @dataclass
@@ -59,7 +59,7 @@ def _frame(capture, stride: int, visibility: bool) -> Frame:
 def render_scene_frames(seed: int, config: SegDataConfig, visibility: bool = False) -> list[Frame]:
     """The frames of one randomised scene (none if the scene could not be built); with `visibility`,
     each instance's visible fraction too (validation: BOP's 10 % floor)."""
-    from sim import BinScene, RandomizationConfig, SceneConfig, SceneError
+    from sim import BinConfig, BinScene, RandomizationConfig, SceneConfig, SceneError
 
     if config.split == "test":
         raise ValueError("the segmenter never trains on the test split")
@@ -68,6 +68,7 @@ def render_scene_frames(seed: int, config: SegDataConfig, visibility: bool = Fal
         num_objects=int(rng.integers(config.min_objects, config.max_objects + 1)),
         split=config.split,
         catalogue=config.catalogue,
+        bin=BinConfig.preset(config.bin),
         randomization=RandomizationConfig(),
         n_procedural=config.n_procedural,
     )

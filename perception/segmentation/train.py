@@ -192,6 +192,9 @@ def check_config(config: SegTrainConfig) -> None:
     """Refuse settings that would train or select models on test (or held-out) objects."""
     if config.data.split == "test" or config.val_split == "test":
         raise ValueError("the segmenter never trains or selects models on the test split")
+    from sim.config import BinConfig
+
+    BinConfig.preset(config.data.bin)  # a ValueError names the presets
     if config.data.catalogue is not None:
         from objects.catalogue import refuse_held_out_parts
 

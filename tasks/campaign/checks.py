@@ -30,6 +30,10 @@ def check_campaign(config: CampaignConfig, out: Path) -> None:
                 _ = catalogue.model(name).collision_parts
         except CatalogueError as error:
             raise CampaignError(str(error)) from None
+    from sim.config import BIN_PRESETS
+
+    if config.bin not in BIN_PRESETS:
+        raise CampaignError(f"unknown bin '{config.bin}'; expected one of {sorted(BIN_PRESETS)}")
     if not 1 <= config.objects <= MAX_OBJECTS:
         raise CampaignError(f"objects per bin must be 1 to {MAX_OBJECTS}, got {config.objects}")
     if config.max_attempts is not None and config.max_attempts < 1:

@@ -52,6 +52,11 @@ def add_arguments(parser: argparse.ArgumentParser, defaults: dict | None = None)
         "(objects/examples/parts/catalogue.toml) or bop:DIR (a BOP dataset's models/)",
     )
     parser.add_argument(
+        "--bin",
+        default="tray",
+        help="the bin: 'tray' (0.44 x 0.34 x 0.05 m inside) or 'tote' (0.40 x 0.30 x 0.20 m inside)",
+    )
+    parser.add_argument(
         "--object-names",
         default=None,
         help="the same objects in every bin instead of a draw: comma-separated names, 'name*N' for N copies "
@@ -122,6 +127,7 @@ def config_from_args(args: argparse.Namespace) -> CampaignConfig:
         segmenter=args.segmenter,
         catalogue=args.catalogue,
         object_names=object_names,
+        bin=args.bin,
     )
 
 

@@ -23,7 +23,7 @@ class CampaignConfig:
     geometry (ground truth: every report marks it). `segmenter`: "learned" finds and identifies the
     objects from the camera; "gt" hands over the renderer's masks and identities (ground truth: every
     report marks it). `catalogue`: bins of the user's parts (a mesh folder, a .toml/.json catalogue or
-    bop:DIR) instead of the split's objects.
+    bop:DIR) instead of the split's objects. `bin`: "tray" (default) or "tote" (sim.config.BIN_PRESETS).
     """
 
     estimators: tuple[str, ...]
@@ -38,6 +38,7 @@ class CampaignConfig:
     segmenter: str = "learned"  # "learned" (the camera) or "gt" (the renderer's masks: ground truth)
     catalogue: str | None = None  # the user's parts (objects.catalogue) instead of `split`
     object_names: tuple[str, ...] | None = None  # these objects in every bin instead of a draw
+    bin: str = "tray"  # the bin preset: "tray" or "tote"
     attempt_timeout: float = 120.0  # s for estimation and for planning of one attempt; 0 = no limit
 
     def __post_init__(self) -> None:

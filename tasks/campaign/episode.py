@@ -37,6 +37,7 @@ def _environment(config: CampaignConfig, estimator: str) -> Any:
         config.segmenter,
         config.catalogue,
         config.object_names,
+        config.bin,
     )
     if key not in _envs:
         name, options = parse_spec(estimator)
@@ -54,6 +55,7 @@ def _environment(config: CampaignConfig, estimator: str) -> Any:
             segmenter=config.segmenter,
             catalogue=config.catalogue,
             object_names=config.object_names,
+            bin=config.bin,
         )
     return _envs[key]
 

@@ -11,6 +11,7 @@ from tasks.campaign.summary import (
     GROUND_TRUTH_MARK,
     _num,
     _pct,
+    bin_words,
     objects_source,
     planner_note,
     segmenter_note,
@@ -38,8 +39,9 @@ def write_report(folder: Path, summary: dict, rows_by_estimator: dict[str, list[
         f"<!doctype html><html><head><meta charset='utf-8'><title>binpick campaign</title><style>{_STYLE}</style>"
         "</head><body>",
         "<h1>binpick campaign</h1>",
-        f"<p>{c['episodes']} episodes per estimator, seed {c['seed']}, {c['objects']} objects per bin from the "
-        f"<b>{html.escape(objects_source(c))}</b>; every estimator saw the same bins. Rows: "
+        f"<p>{c['episodes']} episodes per estimator, seed {c['seed']}, {c['objects']} objects per "
+        f"<b>{html.escape(bin_words(c))}</b> from <b>{html.escape(objects_source(c))}</b>; every estimator "
+        "saw the same bins. Rows: "
         "<a href='episodes.jsonl'>episodes.jsonl</a>, figures: <a href='summary.json'>summary.json</a>.</p>",
         f"<p><b>{html.escape(planner_note(summary))}</b></p>",
         f"<p><b>{html.escape(segmenter_note(summary))}</b></p>",

@@ -216,12 +216,21 @@ def objects_source(config: dict) -> str:
     return f"the '{config['split']}' split"
 
 
+def bin_words(config: dict) -> str:
+    """The bin, in words: its preset and inner size."""
+    from sim.config import BinConfig
+
+    name = config.get("bin", "tray")
+    x, y, z = BinConfig.preset(name).inner_size
+    return f"{name} ({x:.2f} x {y:.2f} x {z:.2f} m inside)"
+
+
 def write_summary(folder: Path, summary: dict) -> None:
     (folder / SUMMARY_JSON).write_text(json.dumps(summary, indent=1) + "\n")
     c = summary["config"]
     header = (
         f"# Campaign summary\n\n{c['episodes']} episodes per estimator, seed {c['seed']}, {c['objects']} objects "
-        f"per bin from {objects_source(c)}, at most {c['max_attempts'] or 2 * c['objects']} attempts per "
+        f"per {bin_words(c)} from {objects_source(c)}, at most {c['max_attempts'] or 2 * c['objects']} attempts per "
         "episode. Success rates count every attempt; AR and ADD(-S)-0.1d are over the same attempts (no "
         "estimate scores 0).\n\n"
     )

@@ -11,7 +11,7 @@ import numpy as np
 from gymnasium import spaces
 from scipy.spatial.transform import Rotation
 
-from sim.config import SceneConfig
+from sim.config import BinConfig, SceneConfig
 from sim.panda import PANDA
 from sim.scene import BinScene
 from tasks.envs.pick import SceneEnv, camera_spaces, check_settings
@@ -33,7 +33,8 @@ class BinPickEEFEnv(SceneEnv):
     opens). Observation: the overhead camera's rgb and depth, the renderer's instance `segmentation`
     (ground truth: a privileged observation for learning, unlike `BinPick-v0`'s segmenter labels), the
     TCP pose and the finger gap. Reward 1 when an object is lifted and held; the episode then
-    terminates. `split` or `catalogue` (a user's parts; also reset options) choose the objects."""
+    terminates. `split` or `catalogue` (a user's parts; also reset options) choose the objects, `bin`
+    ("tray" or "tote"; also a reset option) the bin."""
 
     metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 10}
 
@@ -43,11 +44,13 @@ class BinPickEEFEnv(SceneEnv):
         num_objects: int = 5,
         max_steps: int = 200,
         catalogue: str | None = None,
+        bin: str = "tray",
         depth_noise: bool = True,
         render_mode: str | None = None,
     ) -> None:
         self.render_mode = render_mode
         self.catalogue = catalogue
+        self.bin = bin
         self.split, self.num_objects, self.max_steps, self.depth_noise = (
             split,
             num_objects,
@@ -67,6 +70,7 @@ class BinPickEEFEnv(SceneEnv):
             {
                 "split": split,
                 "catalogue": catalogue,
+                "bin": bin,
                 "num_objects": num_objects,
                 "max_attempts": None,
                 "planner": "sensed",
@@ -98,6 +102,7 @@ class BinPickEEFEnv(SceneEnv):
             num_objects=int(options.get("num_objects", self.num_objects)),
             split=options.get("split", self.split),
             catalogue=options.get("catalogue", self.catalogue),
+            bin=BinConfig.preset(options.get("bin", self.bin)),
         )
         if not self.depth_noise:
             config = replace(config, depth_noise=None)

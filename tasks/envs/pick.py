@@ -13,7 +13,7 @@ from perception.estimator import create
 from perception.segmentation import segmenter as segmenters
 from perception.segmentation.types import Detection, label_image
 from sim.builder import VIEWER
-from sim.config import MAX_OBJECTS, SceneConfig
+from sim.config import MAX_OBJECTS, BinConfig, SceneConfig
 from sim.panda import PANDA
 from sim.scene import BinScene
 from tasks.grasping.attempt import PickAttempt
@@ -80,6 +80,7 @@ class BinPickEnv(SceneEnv):
     |---|---|---|
     | split | "test" | yes |
     | catalogue | None (the split) | yes |
+    | bin | "tray" (or "tote": 0.40 x 0.30 x 0.20 m inside) | yes |
     | object_names | None (a seeded draw) | yes |
     | num_objects | 5 | yes |
     | estimator, estimator_options | "oracle", {} | yes |
@@ -99,6 +100,7 @@ class BinPickEnv(SceneEnv):
         num_objects: int = 5,
         catalogue: str | None = None,
         object_names: tuple[str, ...] | None = None,
+        bin: str = "tray",
         estimator: str | Any = "oracle",
         estimator_options: dict | None = None,
         segmenter: str | Any = segmenters.DEFAULT_SEGMENTER,
@@ -119,6 +121,7 @@ class BinPickEnv(SceneEnv):
             "split": split,
             "catalogue": catalogue,
             "object_names": tuple(object_names) if object_names else None,
+            "bin": bin,
             "num_objects": num_objects,
             "estimator": estimator,
             "estimator_options": estimator_options or {},
@@ -203,6 +206,7 @@ class BinPickEnv(SceneEnv):
             split=settings["split"],
             catalogue=settings["catalogue"],
             object_names=names,
+            bin=BinConfig.preset(settings["bin"]),
             pickable_only=self.pickable_only,
         )
         if not self.depth_noise:
@@ -274,7 +278,13 @@ class BinPickEnv(SceneEnv):
         observation = self._observe()
         terminated = not self.remaining()
         truncated = not terminated and self._attempts >= self._max_attempts
-        info = {**report.as_info(), **segmenter_info, "attempt": self._attempts, "planner": self.planner_mode}
+        info = {
+            **report.as_info(),
+            **segmenter_info,
+            "attempt": self._attempts,
+            "planner": self.planner_mode,
+            "bin": self.scene.config.bin.name,
+        }
         if self.wall_clock_metrics:
             info["segmenter_runtime"] = segmenter_runtime
         else:
@@ -299,6 +309,7 @@ def check_settings(settings: dict) -> None:
         from objects.catalogue import load_catalogue
 
         load_catalogue(str(settings["catalogue"]))  # a CatalogueError (a ValueError) names what is wrong
+    BinConfig.preset(settings.get("bin", "tray"))  # a ValueError names the presets
     if not 1 <= int(settings["num_objects"]) <= MAX_OBJECTS:
         raise ValueError(f"num_objects must be 1 to {MAX_OBJECTS}, got {settings['num_objects']}")
     if settings["max_attempts"] is not None and int(settings["max_attempts"]) < 1:
