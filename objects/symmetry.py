@@ -149,3 +149,27 @@ def _closed(transforms: list[np.ndarray]) -> np.ndarray:
         if len(found) > 24:  # no rigid part has more: near-fits that do not close, keep what was seen
             return np.array(direct).reshape(-1, 4, 4)
     return np.array(found).reshape(-1, 4, 4)
+
+
+GEOMETRIC_SYMMETRY_VERSION = 1  # bump when detect_symmetries changes what it finds
+
+
+def geometric_symmetry_transforms(vertices: np.ndarray, faces: np.ndarray, mesh_hash: str) -> np.ndarray:
+    """The shape's own symmetries (`detect_symmetries`) as (K, 4, 4) transforms, identity first, continuous
+    axes discretised; cached on disk by mesh content (detection takes 0.7-2.5 s an object)."""
+    from objects import cache
+    from objects.model import ContinuousSymmetry
+
+    def compute() -> dict[str, np.ndarray]:
+        discrete, continuous = detect_symmetries(vertices, faces)
+        return {
+            "discrete": np.asarray(discrete, dtype=np.float64).reshape(-1, 4, 4),
+            "axes": np.array([c.axis for c in continuous], dtype=np.float64).reshape(-1, 3),
+            "offsets": np.array([c.offset for c in continuous], dtype=np.float64).reshape(-1, 3),
+        }
+
+    data = cache.cached("symmetries", f"{mesh_hash}-{GEOMETRIC_SYMMETRY_VERSION}", compute)
+    continuous = [
+        ContinuousSymmetry(tuple(a), tuple(o)) for a, o in zip(data["axes"], data["offsets"], strict=True)
+    ]
+    return symmetry_transforms(data["discrete"], continuous)

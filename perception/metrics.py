@@ -170,6 +170,9 @@ class PoseErrors:
     translation_m: float
     diameter: float
     symmetric: bool
+    # smallest over the shape's own symmetries too (a box upside down, a can about its axis): what a grasp
+    # cares about; None when the context has no geometric symmetries
+    rotation_geometric_deg: float | None = None
 
     @property
     def add_or_adds(self) -> float:
@@ -200,6 +203,11 @@ class PoseErrors:
             "mspd_px": self.mspd,
             "vsd_mean": float(np.mean(self.vsd)),
             "rotation_deg": self.rotation_deg,
+            **(
+                {}
+                if self.rotation_geometric_deg is None
+                else {"rotation_geometric_deg": self.rotation_geometric_deg}
+            ),
             "translation_mm": self.translation_m * 1000,
             "add_01d": self.add_01d,
         }
@@ -213,14 +221,27 @@ class ErrorContext:
     points: np.ndarray
     symmetries: np.ndarray
     renderer: DepthRenderer = field(repr=False)
+    geometric_symmetries: np.ndarray | None = None  # the shape's own (objects.symmetry), when asked for
 
     @classmethod
-    def for_model(cls, model: ObjectModel, max_points: int = 1000) -> ErrorContext:
+    def for_model(cls, model: ObjectModel, max_points: int = 1000, geometric: bool = False) -> ErrorContext:
+        """The context of one object; `geometric` also detects the shape's own symmetries (cached on disk)
+        for a second rotation error."""
+        from objects.symmetry import geometric_symmetry_transforms
+
         vertices = model.vertices
         if len(vertices) > max_points:
             index = np.random.default_rng(0).choice(len(vertices), max_points, replace=False)
             vertices = vertices[index]
-        return cls(model, vertices, model.symmetry_transforms(), DepthRenderer(model))
+        shape = None
+        if geometric:
+            shape = np.concatenate(
+                [
+                    model.symmetry_transforms(),
+                    geometric_symmetry_transforms(model.vertices, model.faces, model.mesh_hash),
+                ]
+            )
+        return cls(model, vertices, model.symmetry_transforms(), DepthRenderer(model), shape)
 
 
 def pose_errors(
@@ -251,6 +272,11 @@ def pose_errors(
         translation_m=translation_error(T_est[:3, 3], T_gt[:3, 3]),
         diameter=diameter,
         symmetric=len(symmetries) > 1,
+        rotation_geometric_deg=None
+        if context.geometric_symmetries is None
+        else min(
+            rotation_error_deg(T_est[:3, :3], T_gt[:3, :3] @ S[:3, :3]) for S in context.geometric_symmetries
+        ),
     )
 
 

@@ -135,3 +135,44 @@ def test_distance_image():
     distance = depth_to_distance(depth, K)
     assert distance[240, 320] == pytest.approx(1.0)
     assert distance[240, 920 - 320] == pytest.approx(np.sqrt(1 + (280 / 600) ** 2))
+
+
+@pytest.mark.parametrize(
+    ("mesh", "axis", "angle_deg"),
+    [
+        ("box", (0, 0, 1), 180.0),  # a box turned end for end
+        ("box", (1, 0, 0), 180.0),  # a box upside down
+        ("cylinder", (0, 0, 1), 73.0),  # a can turned about its axis
+    ],
+)
+def test_rotation_error_is_reported_against_the_shapes_own_symmetries_too(mesh, axis, angle_deg):
+    """An untextured box flipped end for end is a 180 deg error against its declared (none) symmetries,
+    and no error against its geometric ones; a rotation no symmetry explains stays an error in both."""
+    import trimesh
+
+    from objects.mesh_io import model_from_part
+    from objects.texture import TexturedPart, solid_texture, uniform_uvs
+    from perception.metrics import ErrorContext, pose_errors
+
+    shape = (
+        trimesh.creation.box(extents=(0.12, 0.08, 0.04))
+        if mesh == "box"
+        else trimesh.creation.cylinder(0.03, 0.1)
+    )
+    faces = np.asarray(shape.faces)
+    model = model_from_part(
+        TexturedPart(
+            np.asarray(shape.vertices), faces, uniform_uvs(len(faces)), solid_texture([0.5, 0.5, 0.5])
+        ),
+        name=f"test_{mesh}",
+        source="test",
+    )
+    context = ErrorContext.for_model(model, geometric=True)
+    T_est = T_GT @ rotation_about(axis, np.radians(angle_deg))
+    errors = pose_errors(T_est, T_GT, context, K)
+    assert errors.rotation_deg == pytest.approx(angle_deg, abs=0.5)
+    assert errors.rotation_geometric_deg < 5.5  # continuous axes are discretised in 10 deg steps
+    assert "rotation_geometric_deg" in errors.as_dict()
+    skew = T_GT @ rotation_about((1, 1, 0), np.radians(30))
+    assert pose_errors(skew, T_GT, context, K).rotation_geometric_deg == pytest.approx(30, abs=5.5)
+    assert pose_errors(T_est, T_GT, ErrorContext.for_model(model), K).rotation_geometric_deg is None

@@ -46,7 +46,8 @@ def write_report(folder: Path, summary: dict, rows_by_estimator: dict[str, list[
         f"<p><b>{html.escape(planner_note(summary))}</b></p>",
         f"<p><b>{html.escape(segmenter_note(summary))}</b></p>",
         "<table><tr><th>estimator</th><th>grasp success</th><th>95 % CI</th><th>attempts</th><th>AR</th>"
-        "<th>ADD(-S)-0.1d</th><th>median rot err</th><th>median trans err</th><th>median latency</th>"
+        "<th>ADD(-S)-0.1d</th><th>median rot err (declared / shape symmetries)</th><th>median trans err</th>"
+        "<th>median latency</th>"
         "<th>p90 latency</th><th>failure reasons</th></tr>",
     ]
     for name, s in summary["estimators"].items():
@@ -59,7 +60,8 @@ def write_report(folder: Path, summary: dict, rows_by_estimator: dict[str, list[
             f"<tr><td><code>{html.escape(name)}</code>{mark}</td>"
             f"<td>{_pct(s['success_rate'])}</td>"
             f"<td>{_pct(s['success_ci95'][0])} - {_pct(s['success_ci95'][1])}</td><td>{s['attempts']}</td>"
-            f"<td>{s['ar']:.3f}</td><td>{_pct(s['add_01d'])}</td><td>{_num(s['median_rotation_deg'])} deg</td>"
+            f"<td>{s['ar']:.3f}</td><td>{_pct(s['add_01d'])}</td>"
+            f"<td>{_num(s['median_rotation_deg'])} / {_num(s.get('median_rotation_geometric_deg'))} deg</td>"
             f"<td>{_num(s['median_translation_mm'])} mm</td><td>{_num(s['timing']['median_latency_s'], 2)} s</td>"
             f"<td>{_num(s['timing']['p90_latency_s'], 2)} s</td><td>{reasons}</td></tr>"
         )

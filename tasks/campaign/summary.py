@@ -103,6 +103,14 @@ def summarize_estimator(rows: list[dict]) -> dict:
         "ar": sum(r["pose_errors"]["ar"] for r in estimated) / attempts if attempts else 0.0,
         "add_01d": sum(bool(r["pose_errors"]["add_01d"]) for r in estimated) / attempts if attempts else 0.0,
         "median_rotation_deg": median([r["pose_errors"]["rotation_deg"] for r in estimated]),
+        # the same against the shape's own symmetries too (a flipped box the gripper picks anyway is no error)
+        "median_rotation_geometric_deg": median(
+            [
+                r["pose_errors"]["rotation_geometric_deg"]
+                for r in estimated
+                if "rotation_geometric_deg" in r["pose_errors"]
+            ]
+        ),
         "median_translation_mm": median([r["pose_errors"]["translation_mm"] for r in estimated]),
         # attempts on a real object whose segment was identified as that object
         "bin_picking": bin_picking_figures(rows),
@@ -175,7 +183,8 @@ def _num(x: float | None, digits: int = 1) -> str:
 def table(summary: dict) -> str:
     """The summary as a Markdown table (also what `binpick eval` prints)."""
     lines = [
-        "| estimator | grasp success | 95 % CI | attempts | AR | ADD(-S)-0.1d | median rot / trans err | "
+        "| estimator | grasp success | 95 % CI | attempts | AR | ADD(-S)-0.1d | median rot err (declared / shape "
+        "symmetries) / trans err | "
         "median latency | failure reasons |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
@@ -184,8 +193,9 @@ def table(summary: dict) -> str:
         low, high = s["success_ci95"]
         lines.append(
             f"| {display_name(name, s)} | {_pct(s['success_rate'])} | {_pct(low)} - {_pct(high)} "
-            f"| {s['attempts']} | {s['ar']:.3f} | {_pct(s['add_01d'])} | {_num(s['median_rotation_deg'])} deg / "
-            f"{_num(s['median_translation_mm'])} mm | {_num(s['timing']['median_latency_s'], 2)} s | {reasons} |"
+            f"| {s['attempts']} | {s['ar']:.3f} | {_pct(s['add_01d'])} | {_num(s['median_rotation_deg'])} / "
+            f"{_num(s.get('median_rotation_geometric_deg'))} deg / {_num(s['median_translation_mm'])} mm "
+            f"| {_num(s['timing']['median_latency_s'], 2)} s | {reasons} |"
         )
     return planner_note(summary) + "\n" + segmenter_note(summary) + "\n\n" + "\n".join(lines)
 

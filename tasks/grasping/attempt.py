@@ -120,7 +120,7 @@ class PickAttempt:
     def _context(self, instance_id: int) -> ErrorContext:
         model = self.scene.object_models[instance_id - 1]
         if model.name not in self._contexts:
-            self._contexts[model.name] = ErrorContext.for_model(model)
+            self._contexts[model.name] = ErrorContext.for_model(model, geometric=True)
         return self._contexts[model.name]
 
     def run(self, detection: Detection, obs: Capture) -> AttemptReport:
