@@ -16,7 +16,7 @@ from objects.model import ObjectModel
 from sim import assets
 from sim.camera import look_at, mujoco_quat
 from sim.config import RandomizationConfig, SceneConfig
-from sim.panda import PANDA, hand_boxes
+from sim.panda import PANDA, SUCTION, hand_boxes
 
 SCENERY_GROUP = 0
 OBJECT_VISUAL_GROUP = 2
@@ -33,6 +33,10 @@ STATIC_GEOMS = ("table", "bin_floor", "bin_wall_xpos", "bin_wall_xneg", "bin_wal
 TABLE_CENTER_X = 0.35
 DEFAULT_ARENA_OBJECTS = 10  # up to this many objects MuJoCo's default arena holds their contacts
 ARENA_BYTES_PER_OBJECT = 4 * 1024 * 1024
+GRIPPERS = ("parallel", "suction")
+SUCTION_CUP_BODY = "suction_cup"
+SUCTION_SHAFT_GEOM = "suction_shaft"
+SUCTION_WELD_PREFIX = "suction_weld_"  # + the object's body name: the vacuum, engaged when a seal forms
 
 
 @dataclass
@@ -143,17 +147,65 @@ def _add_scenery(spec: mujoco.MjSpec, config: SceneConfig, rng: np.random.Genera
 GRIPPER_STIFFNESS = 1500.0  # N/m; the Menagerie's 100 N/m squeezes with ~2 N, the real hand with up to 70 N
 
 
-def _add_robot(spec: mujoco.MjSpec) -> None:
+def _add_suction_tool(spec: mujoco.MjSpec) -> float:
+    """The suction tool in place of the fingers: the finger bodies keep their joints and inertia (the
+    joint layout is the same for both grippers) but lose their geometry; a shaft leaves the hand's flange
+    and a cup body carries the lip at `SUCTION.tcp_offset`. The lip's contact is soft (its compliance).
+    Returns the TCP's offset along the hand's z."""
+    for finger in PANDA.finger_bodies:
+        for geom in list(spec.body(finger).geoms):
+            spec.delete(geom)
+    hand = spec.body("hand")
+    shaft_end = SUCTION.tcp_offset - SUCTION.cup_height
+    hand.add_geom(
+        name=SUCTION_SHAFT_GEOM,
+        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+        size=[SUCTION.shaft_radius, (shaft_end - SUCTION.shaft_start) / 2, 0],
+        pos=[0, 0, (shaft_end + SUCTION.shaft_start) / 2],
+        rgba=[0.75, 0.75, 0.78, 1],
+        mass=0.1,
+    )
+    cup = hand.add_body(name=SUCTION_CUP_BODY, pos=[0, 0, SUCTION.tcp_offset - SUCTION.cup_height / 2])
+    cup.add_geom(
+        name="suction_lip",
+        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+        size=[SUCTION.cup_radius, SUCTION.cup_height / 2, 0],
+        rgba=[0.15, 0.15, 0.18, 1],
+        mass=0.02,
+        friction=[SUCTION.friction, 0.01, 0.0002],
+        condim=4,
+        solref=[0.02, 1.0],  # a soft lip: the bellows give
+    )
+    cup.gravcomp = 1.0
+    return SUCTION.tcp_offset
+
+
+def _add_suction_welds(spec: mujoco.MjSpec, bodies: list[str]) -> None:
+    """One inactive weld from the cup to each object: the controller engages it when the seal model says
+    the lip seals, sets its relative pose to the one at that moment, and releases it when the vacuum's
+    force or moment limit is exceeded."""
+    for body in bodies:
+        weld = spec.add_equality(
+            name=SUCTION_WELD_PREFIX + body,
+            type=mujoco.mjtEq.mjEQ_WELD,
+            objtype=mujoco.mjtObj.mjOBJ_BODY,
+            name1=SUCTION_CUP_BODY,
+            name2=body,
+        )
+        weld.active = False
+        weld.solref = [0.01, 1.0]
+
+
+def _add_robot(spec: mujoco.MjSpec, gripper: str = "parallel") -> None:
     for name in PANDA.arm_bodies:
         spec.body(name).gravcomp = 1.0
+    tcp = _add_suction_tool(spec) if gripper == "suction" else PANDA.tcp_offset
     # Stiffer finger servo (same 0..255 command range, same 100 N force limit).
     gripper = spec.actuator("actuator8")
     gripper.gainprm[0] = GRIPPER_STIFFNESS * 0.04 / 255
     gripper.biasprm[1] = -GRIPPER_STIFFNESS
     gripper.biasprm[2] = -0.05 * GRIPPER_STIFFNESS
-    spec.body("hand").add_site(
-        name=PANDA.tcp_site, pos=[0, 0, PANDA.tcp_offset], size=[0.005, 0.005, 0.005], group=4
-    )
+    spec.body("hand").add_site(name=PANDA.tcp_site, pos=[0, 0, tcp], size=[0.005, 0.005, 0.005], group=4)
     for light in list(spec.lights):
         if light.name == "top":
             spec.delete(light)
@@ -252,7 +304,9 @@ def build_spec(config: SceneConfig, models: list[ObjectModel], rng: np.random.Ge
     # No multisampling: it would blend segmentation id colours at object edges (and costs 30 % here).
     spec.visual.quality.offsamples = 0
     if config.with_robot:
-        _add_robot(spec)
+        if config.gripper not in GRIPPERS:
+            raise ValueError(f"unknown gripper '{config.gripper}'; expected one of {GRIPPERS}")
+        _add_robot(spec, config.gripper)
         if config.hand_camera:
             spec.body("hand").add_camera(
                 name=HAND_CAMERA, pos=list(HAND_CAMERA_POS), quat=list(HAND_CAMERA_QUAT), fovy=intr.fovy_deg
@@ -284,4 +338,6 @@ def build_spec(config: SceneConfig, models: list[ObjectModel], rng: np.random.Ge
             mesh_keys[model.name] = (key, *_add_object_assets(spec, model, key))
         key, parts, masses = mesh_keys[model.name]
         bodies.append(_add_object(spec, i, model, key, parts, masses))
+    if config.with_robot and config.gripper == "suction":
+        _add_suction_welds(spec, bodies)
     return BuiltSpec(spec=spec, object_bodies=bodies, T_world_cam=T_world_cam)

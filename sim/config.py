@@ -115,6 +115,7 @@ class SceneConfig:
     depth_noise: DepthNoiseConfig | None = field(default_factory=DepthNoiseConfig)
     randomization: RandomizationConfig | None = None
     with_robot: bool = True
+    gripper: str = "parallel"  # the Panda's end effector: "parallel" (the Franka hand) or "suction"
     hand_camera: bool = False  # an extra RGB-D camera "hand" on the Panda hand, looking along the approach
     timestep: float = 0.002
     n_procedural: int = 500  # procedural objects available to the train split

@@ -108,5 +108,40 @@ class PandaSpec:
         return float(np.clip(opening / self.full_opening, 0.0, 1.0) * self.gripper_open)
 
 
+@dataclass(frozen=True)
+class SuctionCupSpec:
+    """The suction tool that replaces the Franka hand's fingers (`gripper="suction"`): a straight shaft on
+    the hand's flange with one compliant cup at its tip. The seal model (`objects.suction`) and the
+    vacuum's holding limits read these."""
+
+    tcp_offset: float = 0.20  # m from the `hand` body along its z to the cup's lip (the suction TCP)
+    shaft_radius: float = 0.012
+    shaft_start: float = 0.058  # m along the hand's z where the shaft leaves the hand (the fingers' base)
+    cup_radius: float = 0.011  # radius of the lip (a 22 mm bellows cup, a common size for small parts)
+    cup_height: float = 0.012
+    # The lip deforms this far along the approach: rim points of the surface under it may deviate from
+    # the plane through the centre point by at most this (planarity), as Dex-Net 3.0's cone model.
+    compliance: float = 0.006  # a 1.5-fold bellows: a plane tilted up to atan(6 / 22) = 15 deg still seals
+    rim_points: int = 16  # points on the lip that must all land on the object
+    vacuum_pressure: float = 60_000.0  # Pa below ambient (a vacuum ejector's working point)
+    # A moment about the lip tears the seal at this fraction of (vacuum force x cup radius).
+    moment_factor: float = 0.5
+    friction: float = 0.8  # rubber lip on a part: the shear it resists is this x the vacuum force
+    safety_factor: float = 1.5  # the planner wants this margin over the static load
+
+    @property
+    def vacuum_force(self) -> float:
+        """N: the pull the sealed cup holds before it lets go."""
+        return float(self.vacuum_pressure * np.pi * self.cup_radius**2)
+
+
 PANDA = PandaSpec()
+SUCTION = SuctionCupSpec()
+
+
+def tcp_offset(gripper: str = "parallel") -> float:
+    """m from the `hand` body along its z to the TCP of this gripper (between the pads, or at the lip)."""
+    return SUCTION.tcp_offset if gripper == "suction" else PANDA.tcp_offset
+
+
 PANDA_HAND = PANDA.hand

@@ -33,12 +33,13 @@ def assert_pick_rate(
     segmenter: str = "learned",
     catalogue: str | None = None,
     bin: str = "tray",
+    gripper: str = "parallel",
 ) -> dict:
     """Run a seeded pick campaign with `estimator` (a registry name or 'package.module:Class') and fail
     with the rate reached, its confidence interval, the failure reasons and the run folder when the
     grasp success rate is below `min_rate`. `segmenter` finds the objects ("learned": from the camera;
     "gt": the renderer's masks, ground truth); `catalogue` bins your own parts instead of `split`'s;
-    `bin` is "tray" or "tote".
+    `bin` is "tray" or "tote", `gripper` "parallel" or "suction".
     Returns the estimator's summary."""
     from tasks.campaign import CampaignConfig, run_campaign
 
@@ -56,6 +57,7 @@ def assert_pick_rate(
         segmenter=segmenter,
         catalogue=catalogue,
         bin=bin,
+        gripper=gripper,
     )
     result = run_campaign(config, folder, workers=workers, progress=False)
     summary = result.summary["estimators"][spec]
@@ -66,7 +68,7 @@ def assert_pick_rate(
         raise AssertionError(
             f"pick rate of '{spec}' is {summary['success_rate']:.1%} ({summary['successes']}/{summary['attempts']}"
             f" attempts, 95 % CI {low:.0%}-{high:.0%}), below the required {min_rate:.0%} over {episodes} "
-            f"episode(s) of {objects} objects (seed {seed}, {where}, {bin}, {planner} planner, {segmenter} "
+            f"episode(s) of {objects} objects (seed {seed}, {where}, {bin}, {gripper} gripper, {planner} planner, {segmenter} "
             f"segmenter); failures: {failures}; "
             f"run folder: {folder} (open {result.report})"
         )

@@ -57,6 +57,12 @@ def add_arguments(parser: argparse.ArgumentParser, defaults: dict | None = None)
         help="the bin: 'tray' (0.44 x 0.34 x 0.05 m inside) or 'tote' (0.40 x 0.30 x 0.20 m inside)",
     )
     parser.add_argument(
+        "--gripper",
+        default="parallel",
+        help="the end effector: 'parallel' (the Franka hand) or 'suction' (a 22 mm cup on a 0.2 m tool, "
+        "with a seal model and the vacuum's force limits)",
+    )
+    parser.add_argument(
         "--object-names",
         default=None,
         help="the same objects in every bin instead of a draw: comma-separated names, 'name*N' for N copies "
@@ -128,6 +134,7 @@ def config_from_args(args: argparse.Namespace) -> CampaignConfig:
         catalogue=args.catalogue,
         object_names=object_names,
         bin=args.bin,
+        gripper=args.gripper,
     )
 
 

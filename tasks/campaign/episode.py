@@ -38,6 +38,7 @@ def _environment(config: CampaignConfig, estimator: str) -> Any:
         config.catalogue,
         config.object_names,
         config.bin,
+        config.gripper,
     )
     if key not in _envs:
         name, options = parse_spec(estimator)
@@ -56,6 +57,7 @@ def _environment(config: CampaignConfig, estimator: str) -> Any:
             catalogue=config.catalogue,
             object_names=config.object_names,
             bin=config.bin,
+            gripper=config.gripper,
         )
     return _envs[key]
 

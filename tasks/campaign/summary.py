@@ -232,7 +232,7 @@ def bin_words(config: dict) -> str:
 
     name = config.get("bin", "tray")
     x, y, z = BinConfig.preset(name).inner_size
-    return f"{name} ({x:.2f} x {y:.2f} x {z:.2f} m inside)"
+    return f"{name} ({x:.2f} x {y:.2f} x {z:.2f} m inside), {config.get('gripper', 'parallel')} gripper"
 
 
 def write_summary(folder: Path, summary: dict) -> None:

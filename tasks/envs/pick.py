@@ -21,7 +21,8 @@ from tasks.grasping.controller import PickController
 from tasks.grasping.ik import ArmIK
 from tasks.grasping.limits import DEFAULT_ATTEMPT_TIMEOUT
 from tasks.grasping.outcome import Reason
-from tasks.grasping.planner import PLANNER_MODES, GraspPlanner, PlannerConfig
+from tasks.grasping.planner import PLANNER_MODES, PlannerConfig
+from tasks.grasping.suction_planner import make_planner
 
 
 def camera_spaces() -> dict[str, spaces.Box]:
@@ -81,6 +82,7 @@ class BinPickEnv(SceneEnv):
     | split | "test" | yes |
     | catalogue | None (the split) | yes |
     | bin | "tray" (or "tote": 0.40 x 0.30 x 0.20 m inside) | yes |
+    | gripper | "parallel" (the Franka hand) or "suction" (a 22 mm cup) | yes |
     | object_names | None (a seeded draw) | yes |
     | num_objects | 5 | yes |
     | estimator, estimator_options | "oracle", {} | yes |
@@ -101,6 +103,7 @@ class BinPickEnv(SceneEnv):
         catalogue: str | None = None,
         object_names: tuple[str, ...] | None = None,
         bin: str = "tray",
+        gripper: str = "parallel",
         estimator: str | Any = "oracle",
         estimator_options: dict | None = None,
         segmenter: str | Any = segmenters.DEFAULT_SEGMENTER,
@@ -122,6 +125,7 @@ class BinPickEnv(SceneEnv):
             "catalogue": catalogue,
             "object_names": tuple(object_names) if object_names else None,
             "bin": bin,
+            "gripper": gripper,
             "num_objects": num_objects,
             "estimator": estimator,
             "estimator_options": estimator_options or {},
@@ -207,6 +211,7 @@ class BinPickEnv(SceneEnv):
             catalogue=settings["catalogue"],
             object_names=names,
             bin=BinConfig.preset(settings["bin"]),
+            gripper=settings["gripper"],
             pickable_only=self.pickable_only,
         )
         if not self.depth_noise:
@@ -215,7 +220,7 @@ class BinPickEnv(SceneEnv):
             config = replace(config, depth_noise=None)
         self.scene = BinScene(config, seed=scene_seed)
         self._max_attempts = int(settings["max_attempts"] or 2 * config.num_objects)
-        ik = ArmIK(PANDA.ready)
+        ik = ArmIK(PANDA.ready, gripper=config.gripper)
         estimator = self._estimator(settings["estimator"], settings["estimator_options"])
         self._active_segmenter = self._segmenter(settings["segmenter"])
         self._manifest = list(self.scene.object_models)
@@ -224,7 +229,7 @@ class BinPickEnv(SceneEnv):
         if prepare is not None:  # e.g. the templates of the bin's objects: once per object, cached
             prepare(self._manifest)
         self.planner_mode = _check_planner(settings["planner"])
-        planner = GraspPlanner(self.scene, ik, PlannerConfig(mode=self.planner_mode))
+        planner = make_planner(self.scene, ik, PlannerConfig(mode=self.planner_mode))
         self._attempt = PickAttempt(
             self.scene, estimator, planner, PickController(self.scene, ik), timeout=self.attempt_timeout
         )
@@ -284,6 +289,7 @@ class BinPickEnv(SceneEnv):
             "attempt": self._attempts,
             "planner": self.planner_mode,
             "bin": self.scene.config.bin.name,
+            "gripper": self.scene.config.gripper,
         }
         if self.wall_clock_metrics:
             info["segmenter_runtime"] = segmenter_runtime
@@ -310,6 +316,10 @@ def check_settings(settings: dict) -> None:
 
         load_catalogue(str(settings["catalogue"]))  # a CatalogueError (a ValueError) names what is wrong
     BinConfig.preset(settings.get("bin", "tray"))  # a ValueError names the presets
+    from sim.builder import GRIPPERS
+
+    if settings.get("gripper", "parallel") not in GRIPPERS:
+        raise ValueError(f"unknown gripper '{settings['gripper']}'; expected one of {GRIPPERS}")
     if not 1 <= int(settings["num_objects"]) <= MAX_OBJECTS:
         raise ValueError(f"num_objects must be 1 to {MAX_OBJECTS}, got {settings['num_objects']}")
     if settings["max_attempts"] is not None and int(settings["max_attempts"]) < 1:

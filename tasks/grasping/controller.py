@@ -1,6 +1,7 @@
 """Executing a pick with the Panda: mink IK streamed to the arm's position actuators at 50 Hz, the
-gripper's actuator, and a phase sequence (approach, close, lift, judge) with time limits and named
-failure reasons."""
+gripper's actuator, and a phase sequence (approach, close or seal, lift, judge) with time limits and
+named failure reasons. With the suction cup the close phase is a press along the approach until the lip
+touches, the seal model on the surface it touches, and the vacuum."""
 
 from __future__ import annotations
 
@@ -12,10 +13,10 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from sim.builder import STATIC_GEOMS
-from sim.panda import PANDA
+from sim.panda import PANDA, SUCTION
 from sim.scene import BinScene
 from tasks.errors import SimulationUnstable
-from tasks.grasping.gripper import Gripper, ParallelJaw
+from tasks.grasping.gripper import Gripper, SuctionCup, make_gripper
 from tasks.grasping.ik import ARM_DOF, ArmIK
 from tasks.grasping.outcome import Outcome, Reason
 from tasks.grasping.planner import Grasp
@@ -46,6 +47,8 @@ class ControllerConfig:
     slip_lift: float = 0.01
     min_finger_gap: float = 0.003  # closing below this means the fingers met nothing
     safe_height: float = 0.12  # above the pre-grasp for the transit
+    press_time: float = 0.6  # suction: the press along the approach, past the planned contact by ...
+    press_depth: float = SUCTION.compliance  # ... this much, ending early when the lip touches
 
 
 class PickController:
@@ -61,10 +64,10 @@ class PickController:
         self.scene = scene
         self.ik = ik
         self.config = config or ControllerConfig()
-        self.gripper = gripper or ParallelJaw(scene)
+        self.gripper = gripper or make_gripper(scene)
         model = scene.model
         self._steps_per_tick = max(1, round(self.config.control_dt / model.opt.timestep))
-        self._hand_bodies = {model.body(n).id for n in PANDA.hand_bodies}
+        self._hand_bodies = {model.body(n).id for n in PANDA.hand_bodies} | set(self.gripper.contacts())
         self._static_geoms = {model.geom(n).id for n in STATIC_GEOMS}
         self._tcp = model.site(PANDA.tcp_site).id
 
@@ -83,6 +86,7 @@ class PickController:
         mujoco.mj_step(self.scene.model, data, nstep=self._steps_per_tick)
         if not np.all(np.isfinite(data.qpos)) or data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
             raise SimulationUnstable()
+        self.gripper.update()
 
     def _hand_touches_scenery(self) -> bool:
         data, model = self.scene.data, self.scene.model
@@ -171,15 +175,18 @@ class PickController:
         wall = time.perf_counter()
         timings: dict[str, float] = {}
         rest_heights = self._rest_heights()
+        suction = isinstance(self.gripper, SuctionCup)
         try:
             failure = self._approach(grasp, timings)
             if failure is None:
-                failure = self._close(grasp, timings)
+                failure = self._seal(grasp, instance_id, timings) if suction else self._close(grasp, timings)
             if failure is None:
                 self._lift(grasp, timings)
         except SimulationUnstable:
             failure = Outcome(Reason.SIM_UNSTABLE, detail="the simulation diverged")
         outcome = failure or self._judge(instance_id, rest_heights)
+        if suction:
+            self.gripper.release()
         outcome.timings, outcome.wall_time = timings, time.perf_counter() - wall
         return outcome
 
@@ -234,6 +241,41 @@ class PickController:
             return Outcome(Reason.MISSED, detail=f"the fingers closed to {self.gripper.gap() * 1000:.1f} mm")
         return None
 
+    def _seal(self, grasp: Grasp, instance_id: int | None, timings: dict[str, float]) -> Outcome | None:
+        """Press along the approach until the lip touches something, then the seal model on the true
+        surface under the lip of what it touches (the target first): the vacuum engages on the first
+        part it seals on (which may be a neighbour: then `wrong_object`), else NO_SEAL with why."""
+        config, data = self.config, self.scene.data
+        gripper = self.gripper
+        assert isinstance(gripper, SuctionCup)
+        t0 = data.time
+        start = grasp.T_world_tcp
+        ticks = max(1, round(config.press_time / config.control_dt))
+        touched: set[int] = set()
+        for tick in range(1, ticks + 1):
+            waypoint = start.copy()
+            waypoint[:3, 3] += grasp.approach * config.press_depth * tick / ticks
+            self.tick(self.ik.step(waypoint), gripper.closed_command)
+            touched = next(iter(gripper.contacts().values()))
+            if touched:
+                break
+        self._wait(0.1, gripper.closed_command, hold=self.ik.tcp_pose())
+        touched |= next(iter(gripper.contacts().values()))
+        self._phase(timings, "seal", t0)
+        if not touched:
+            return Outcome(Reason.NO_SEAL, detail="the cup touched nothing where the part was expected")
+        order = sorted(touched, key=lambda i: i != instance_id)
+        reasons = []
+        for candidate in order:
+            seal = gripper.seal(candidate)
+            if seal.ok:
+                gripper.engage(candidate)
+                return None
+            reasons.append(
+                seal.reason if candidate == instance_id else f"instance {candidate}: {seal.reason}"
+            )
+        return Outcome(Reason.NO_SEAL, detail="; ".join(reasons), target_contact=instance_id in touched)
+
     def _lift(self, grasp: Grasp, timings: dict[str, float]) -> None:
         """Straight up by lift_height, then hold there."""
         config, data = self.config, self.scene.data
@@ -267,6 +309,8 @@ class PickController:
                     lift_height=lift,
                     lifted_instance=other,
                 )
+        if isinstance(self.gripper, SuctionCup) and self.gripper.dropped:
+            return Outcome(Reason.DROPPED, detail=self.gripper.dropped, lift_height=lift)
         return Outcome(
             Reason.SLIPPED if lift > config.slip_lift or held else Reason.MISSED,
             detail=f"target lifted {lift * 1000:.0f} mm",

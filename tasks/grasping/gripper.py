@@ -1,14 +1,18 @@
 """The gripper interface the controller drives, and the Panda's parallel jaw that implements it.
 
-A gripper turns an opening into an actuator command, says how far it is open, and which objects it
-touches. A suction tool can implement the same three things next to the parallel jaw.
+A gripper turns an opening into an actuator command, says how far it is open, which objects it
+touches and whether it holds one; `update` runs after every control tick (the suction cup checks its
+vacuum's limits there). `SuctionCup` is the suction tool of `SceneConfig(gripper="suction")`.
 """
 
 from __future__ import annotations
 
 from typing import Protocol
 
-from sim.panda import PANDA
+import mujoco
+import numpy as np
+
+from sim.panda import PANDA, SUCTION
 from sim.scene import BinScene
 
 
@@ -33,6 +37,10 @@ class Gripper(Protocol):
 
     def holds(self, instance_id: int) -> bool:
         """Whether the gripper holds this instance (every gripping body touches it)."""
+        ...
+
+    def update(self) -> None:
+        """After each control tick (a no-op for the parallel jaw)."""
         ...
 
 
@@ -70,3 +78,129 @@ class ParallelJaw:
     def holds(self, instance_id: int) -> bool:
         """Both fingers touch the instance."""
         return all(instance_id in touched for touched in self.contacts().values())
+
+    def update(self) -> None:
+        pass
+
+
+class SuctionCup:
+    """The suction tool: a cup whose vacuum is a weld to the part, engaged only when the seal model
+    (`objects.suction.seals`, on the part's true surface where the lip actually is) says the lip seals,
+    and released when the force or moment the weld carries exceeds what the vacuum holds
+    (`SUCTION.vacuum_force`, its friction and moment limits): the part is then `dropped`."""
+
+    name = "suction"
+    open_command = PANDA.gripper_closed  # the finger joints stay closed; they carry no geometry
+    closed_command = PANDA.gripper_closed
+
+    def __init__(self, scene: BinScene) -> None:
+        from sim.builder import SUCTION_CUP_BODY, SUCTION_WELD_PREFIX
+
+        model = scene.model
+        self.scene = scene
+        self._cup = model.body(SUCTION_CUP_BODY).id
+        self._tcp = model.site(PANDA.tcp_site).id
+        self._welds = {
+            i.instance_id: model.equality(
+                SUCTION_WELD_PREFIX + model.body(scene.body_id(i.instance_id)).name
+            ).id
+            for i in scene.instances
+        }
+        self._raycasters: dict[str, object] = {}
+        self.engaged: int | None = None  # the instance the vacuum holds
+        self.dropped: str = ""  # why the vacuum let go, when it did
+
+    def command(self, opening: float) -> float:
+        return self.closed_command
+
+    def gap(self) -> float:
+        return 0.0
+
+    def contacts(self) -> dict[int, set[int]]:
+        data, model = self.scene.data, self.scene.model
+        touched: set[int] = set()
+        for contact in data.contact[: data.ncon]:
+            b1, b2 = model.geom_bodyid[contact.geom1], model.geom_bodyid[contact.geom2]
+            if self._cup in (b1, b2):
+                instance = int(self.scene.geom_instance[contact.geom2 if b1 == self._cup else contact.geom1])
+                if instance:
+                    touched.add(instance)
+        return {self._cup: touched}
+
+    def holds(self, instance_id: int) -> bool:
+        return self.engaged == instance_id
+
+    def seal(self, instance_id: int):
+        """The seal the lip makes on this instance where the TCP is now (the part's true surface)."""
+        from objects.suction import raycaster, seals
+
+        model = self.scene.object_models[instance_id - 1]
+        if model.name not in self._raycasters:
+            self._raycasters[model.name] = raycaster(model.vertices, model.faces)
+        T_obj_world = np.linalg.inv(self.scene.object_pose(instance_id))
+        data = self.scene.data
+        tcp, approach = data.site_xpos[self._tcp], data.site_xmat[self._tcp].reshape(3, 3)[:, 2]
+        point = T_obj_world[:3, :3] @ tcp + T_obj_world[:3, 3]
+        return seals(self._raycasters[model.name], point[None], (T_obj_world[:3, :3] @ approach)[None])[0]
+
+    def engage(self, instance_id: int) -> None:
+        """Switch the vacuum on: weld the part to the cup in their relative pose of this instant."""
+        model, data = self.scene.model, self.scene.data
+        weld = self._welds[instance_id]
+        T_world_cup = np.eye(4)
+        T_world_cup[:3, :3] = data.xmat[self._cup].reshape(3, 3)
+        T_world_cup[:3, 3] = data.xpos[self._cup]
+        T_cup_obj = np.linalg.inv(T_world_cup) @ self.scene.object_pose(instance_id)
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, np.ascontiguousarray(T_cup_obj[:3, :3]).ravel())
+        model.eq_data[weld, :3] = 0.0
+        model.eq_data[weld, 3:6] = T_cup_obj[:3, 3]
+        model.eq_data[weld, 6:10] = quat
+        model.eq_data[weld, 10] = 1.0
+        data.eq_active[weld] = 1
+        self.engaged, self.dropped = instance_id, ""
+
+    def release(self) -> None:
+        for weld in self._welds.values():
+            self.scene.data.eq_active[weld] = 0
+        self.engaged = None
+
+    def load(self) -> tuple[float, float, float]:
+        """(pull along the cup's axis, shear, moment) the weld carries now: N, N, N m."""
+        data = self.scene.data
+        weld = self._welds[self.engaged]
+        rows = np.nonzero(
+            (data.efc_type[: data.nefc] == mujoco.mjtConstraint.mjCNSTR_EQUALITY)
+            & (data.efc_id[: data.nefc] == weld)
+        )[0]
+        if len(rows) < 6:
+            return 0.0, 0.0, 0.0
+        force, moment = data.efc_force[rows[:3]], data.efc_force[rows[3:6]]
+        axis = data.xmat[self._cup].reshape(3, 3)[:, 2]
+        pull = float(abs(force @ axis))
+        shear = float(np.linalg.norm(force - (force @ axis) * axis))
+        return pull, shear, float(np.linalg.norm(moment))
+
+    def update(self) -> None:
+        """Let go when the vacuum's limits are exceeded (pull, shear by the lip's friction, moment)."""
+        if self.engaged is None:
+            return
+        pull, shear, moment = self.load()
+        force = SUCTION.vacuum_force
+        limits = (
+            (pull, force, "pull"),
+            (shear, SUCTION.friction * force, "shear"),
+            (moment, SUCTION.moment_factor * force * SUCTION.cup_radius, "moment"),
+        )
+        for value, limit, what in limits:
+            if value > limit:
+                self.dropped = (
+                    f"the {what} on the cup ({value:.2f}) exceeded what the vacuum holds ({limit:.2f})"
+                )
+                self.release()
+                return
+
+
+def make_gripper(scene: BinScene) -> Gripper:
+    """The gripper the scene was built with."""
+    return SuctionCup(scene) if scene.config.gripper == "suction" else ParallelJaw(scene)

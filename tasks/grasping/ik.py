@@ -10,25 +10,28 @@ import mujoco
 import numpy as np
 
 from sim import assets
-from sim.panda import PANDA
+from sim.panda import PANDA, tcp_offset
 
 ARM_DOF = PANDA.arm_dof  # the first ARM_DOF joints of the model are the arm's
 TCP_SITE = PANDA.tcp_site
 
 
 @cache
-def robot_model() -> mujoco.MjModel:
-    """The Menagerie Panda with the testbed's TCP site, as in the scene (base at the world origin)."""
+def robot_model(tcp: float = PANDA.tcp_offset) -> mujoco.MjModel:
+    """The Menagerie Panda with the testbed's TCP site `tcp` along the hand's z, as in the scene (base at
+    the world origin)."""
     spec = mujoco.MjSpec.from_file(str(assets.panda_mjcf()))
-    spec.body("hand").add_site(name=TCP_SITE, pos=[0, 0, PANDA.tcp_offset])
+    spec.body("hand").add_site(name=TCP_SITE, pos=[0, 0, tcp])
     return spec.compile()
 
 
 class ArmIK:
     """A frame task on the TCP, a posture task, configuration and velocity limits, solved with daqp."""
 
-    def __init__(self, posture: np.ndarray, dt: float = 0.02, max_joint_speed: float = 1.5) -> None:
-        self.model = robot_model()
+    def __init__(
+        self, posture: np.ndarray, dt: float = 0.02, max_joint_speed: float = 1.5, gripper: str = "parallel"
+    ) -> None:
+        self.model = robot_model(tcp_offset(gripper))
         self.configuration = mink.Configuration(self.model)
         self.dt = dt
         self.tcp_task = mink.FrameTask(

@@ -18,6 +18,8 @@ class Reason(StrEnum):
     IK_FAILED = "ik_failed"  # the arm could not follow the planned motion
     COLLISION = "collision"  # the hand touched the bin or the table on the way in
     MISSED = "missed"  # the fingers closed on nothing
+    NO_SEAL = "no_seal"  # suction: the lip found no seal on the surface it touched (detail: why)
+    DROPPED = "dropped"  # suction: the vacuum let go under the load (pull, shear or moment)
     SLIPPED = "slipped"  # the target was held but not lifted (or dropped)
     WRONG_OBJECT = "wrong_object"  # another object was lifted
     SIM_UNSTABLE = "sim_unstable"  # the physics diverged

@@ -1,0 +1,249 @@
+"""Suction grasp planning from an estimated object pose: the object's annotated suction grasps
+(`objects.suction`: points where the 22 mm cup seals and the vacuum holds the part) moved by the
+estimate, kept within an approach cone from above, each turned to a few angles about its approach, and
+checked like the parallel jaw's: a proxy of the tool (lip, shaft, hand, each swept along the straight
+approach) against the tray and table with MuJoCo distance queries and against what the depth image shows
+(`sensed`) or the other objects' true geometry (`privileged`), then IK from the ready pose. Ranked by seal
+quality, hold margin, clearance and verticality. The planner never sees the target's true pose."""
+
+from __future__ import annotations
+
+import contextlib
+from dataclasses import dataclass
+from functools import lru_cache
+
+import mujoco
+import numpy as np
+
+from objects.model import ObjectModel
+from objects.suction import object_suction_grasps
+from sim.observation import Observation
+from sim.panda import PANDA, SUCTION
+from sim.scene import BinScene
+from tasks.errors import PlanningInputError
+from tasks.grasping.ik import ArmIK
+from tasks.grasping.planner import Grasp, GraspPlanner, PlannerConfig, PlanResult, _near
+from tasks.grasping.sensed import NoSensorData, SensedObstacles
+
+HAND_DEPTH = 0.066  # m: the hand's body from its flange to the fingers' base, along its z
+LIP_MARGIN = 0.004  # m around the lip in the proxy (room for pose error)
+
+
+@dataclass(frozen=True)
+class SuctionPlannerConfig:
+    approach_cone_deg: float = 45.0  # max angle between the approach and straight down
+    turns: int = 4  # angles about the approach tried per grasp (the hand is not round)
+    max_grasps: int = 80  # best annotated grasps considered per attempt
+    quality_weight: float = 1.0
+    margin_weight: float = 0.05  # per unit of hold margin, up to margin_cap
+    margin_cap: float = 5.0
+    clearance_weight: float = 0.5
+    verticality_weight: float = 0.5
+    max_ik_checks: int = 12
+
+
+def tool_boxes(sweep: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Axis-aligned boxes (lo, hi) of the suction tool in the TCP frame (z = approach, TCP at the lip):
+    the lip, the shaft and the hand, each swept `sweep` back along -z (the straight approach)."""
+    r = SUCTION.cup_radius + LIP_MARGIN
+    s = SUCTION.shaft_radius
+    px, py, _ = PANDA.hand.palm_size
+    hand_front = -(SUCTION.tcp_offset - HAND_DEPTH)
+    return [
+        (np.array([-r, -r, -SUCTION.cup_height - sweep]), np.array([r, r, 0.0])),
+        (np.array([-s, -s, hand_front - sweep]), np.array([s, s, -SUCTION.cup_height])),
+        (np.array([-px / 2, -py / 2, -SUCTION.tcp_offset - sweep]), np.array([px / 2, py / 2, hand_front])),
+    ]
+
+
+@lru_cache(maxsize=8)
+def _surface_points(sweep: float, spacing: float) -> np.ndarray:
+    """Points on the faces of the tool proxy's boxes, at most `spacing` apart (TCP frame)."""
+    points = []
+    for lo, hi in tool_boxes(sweep):
+        n = np.maximum(2, np.ceil((hi - lo) / spacing).astype(int) + 1)
+        axes = [np.linspace(lo[d], hi[d], n[d]) for d in range(3)]
+        for d in range(3):
+            u, v = (e for e in range(3) if e != d)
+            gu, gv = np.meshgrid(axes[u], axes[v], indexing="ij")
+            for value in (lo[d], hi[d]):
+                face = np.empty((gu.size, 3))
+                face[:, d], face[:, u], face[:, v] = value, gu.ravel(), gv.ravel()
+                points.append(face)
+    return np.concatenate(points)
+
+
+def _frames(points: np.ndarray, approaches: np.ndarray, turns: int, x_ready: np.ndarray) -> np.ndarray:
+    """(N * turns, 4, 4) TCP poses at each point with z along its approach, x as near the ready pose's
+    hand x as the approach allows (the wrist's comfortable turn), then turned about the approach by
+    +-45 deg steps (the tool is symmetric under a half turn but the hand, a box, is not round)."""
+    out = []
+    offsets = [0.0, *[sign * np.pi * k / turns for k in range(1, turns) for sign in (1, -1)][: turns - 1]]
+    for point, z in zip(points, approaches, strict=True):
+        helper = x_ready if abs(x_ready @ z) < 0.9 else np.array([0.0, 1.0, 0.0])
+        x = helper - (helper @ z) * z
+        x /= np.linalg.norm(x)
+        y = np.cross(z, x)
+        for a in offsets:
+            pose = np.eye(4)
+            pose[:3, 0] = np.cos(a) * x + np.sin(a) * y
+            pose[:3, 1] = np.cross(z, pose[:3, 0])
+            pose[:3, 2] = z
+            pose[:3, 3] = point
+            out.append(pose)
+    return np.array(out).reshape(-1, 4, 4)
+
+
+class SuctionPlanner:
+    """Chooses a suction grasp for one target of a BinScene (built with `gripper="suction"`) from an
+    estimated T_world_obj; the same `plan` contract as `GraspPlanner`."""
+
+    def __init__(
+        self,
+        scene: BinScene,
+        ik: ArmIK,
+        config: PlannerConfig | None = None,
+        suction: SuctionPlannerConfig | None = None,
+    ) -> None:
+        self.scene, self.ik = scene, ik
+        self.config = config or PlannerConfig()
+        self.suction = suction or SuctionPlannerConfig()
+        self._jaw = GraspPlanner(scene, ik, self.config)  # its MuJoCo proxy and obstacle lists
+        ik.reset(PANDA.ready)
+        self._x_ready = ik.tcp_pose()[:3, 0]
+        model = scene.model
+        for geom, (lo, hi) in zip(
+            self._jaw._proxy_geoms, tool_boxes(self.config.pregrasp_distance), strict=True
+        ):
+            half = (hi - lo) / 2
+            model.geom_size[geom] = half
+            model.geom_pos[geom] = (hi + lo) / 2
+            model.geom_rbound[geom] = float(np.linalg.norm(half))
+            model.geom_aabb[geom] = np.concatenate([np.zeros(3), half])
+
+    def clearance(self, T_world_tcp: np.ndarray, obstacles: list[int], cap: float) -> float:
+        """Smallest distance (capped) from the tool proxy at this pose to the obstacles (MuJoCo)."""
+        model, data = self.scene.model, self.scene.data
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, np.ascontiguousarray(T_world_tcp[:3, :3]).ravel())
+        data.mocap_pos[self._jaw._mocap] = T_world_tcp[:3, 3]
+        data.mocap_quat[self._jaw._mocap] = quat
+        mujoco.mj_kinematics(model, data)
+        fromto = np.zeros(6)
+        best = cap
+        for proxy in self._jaw._proxy_geoms:
+            for geom in obstacles:
+                distance = mujoco.mj_geomDistance(model, data, int(proxy), int(geom), cap, fromto)
+                if distance < self.config.min_clearance:
+                    return distance
+                if geom not in self._jaw._support_geoms:
+                    best = min(best, distance)
+        return best
+
+    def sensed_clearance(self, sensed: SensedObstacles, pose: np.ndarray) -> float:
+        points = _surface_points(self.config.pregrasp_distance, sensed.cell)
+        return float(
+            min(self.config.clearance_cap, sensed.clearance(points @ pose[:3, :3].T + pose[:3, 3]).min())
+        )
+
+    def plan(
+        self,
+        T_world_obj: np.ndarray,
+        model: ObjectModel,
+        instance_id: int | None,
+        observation: Observation | None = None,
+        target_mask: np.ndarray | None = None,
+    ) -> PlanResult:
+        """The best suction grasp given the estimated pose, or why there is none."""
+        c, s = self.config, self.suction
+        grasps = object_suction_grasps(model)
+        if len(grasps) == 0:
+            return PlanResult(None).fail(
+                f"object '{model.name}' has no flat patch the {SUCTION.cup_radius * 2000:.0f} mm cup seals on "
+                "(or none where the vacuum holds its weight)"
+            )
+        sensed = None
+        if c.mode == "sensed":
+            if observation is None or target_mask is None:
+                raise PlanningInputError(
+                    "the sensed planner needs the observation and the target's mask: "
+                    "plan(T_world_obj, model, instance_id, observation=..., target_mask=...)"
+                )
+            try:
+                sensed = SensedObstacles.build(
+                    observation, target_mask, model, T_world_obj, self.scene.config.bin, c.sensed
+                )
+            except NoSensorData as why:
+                return PlanResult(None).fail(str(why))
+        R, t = T_world_obj[:3, :3], T_world_obj[:3, 3]
+        points = grasps.points @ R.T + t
+        approaches = grasps.approaches @ R.T
+        down = -approaches[:, 2]
+        in_cone = np.nonzero(down >= np.cos(np.radians(s.approach_cone_deg)))[0]
+        result = PlanResult(None, candidates=len(points), in_cone=len(in_cone))
+        if len(in_cone) == 0:
+            return result.fail("no sealing patch faces up within the approach cone")
+        base = s.quality_weight * grasps.quality + s.margin_weight * np.minimum(grasps.margins, s.margin_cap)
+        base = base + s.verticality_weight * down
+        chosen = in_cone[np.argsort(-base[in_cone], kind="stable")[: s.max_grasps]]
+        poses = _frames(points[chosen], approaches[chosen], s.turns, self._x_ready)
+        owner = np.repeat(chosen, s.turns)
+        obstacles = (
+            list(self._jaw._static_geoms)
+            if sensed is not None
+            else self._jaw._obstacles(instance_id, t)
+            if instance_id is not None
+            else list(self._jaw._static_geoms)
+        )
+        scored = []
+        moved = (
+            self.scene.object_moved_to(instance_id, T_world_obj)
+            if instance_id is not None
+            else contextlib.nullcontext()
+        )
+        failed: list[np.ndarray] = []
+        checks = 0
+        with moved:
+            try:
+                for k, pose in enumerate(poses):
+                    gap = self.clearance(pose, obstacles, c.clearance_cap)
+                    if gap >= c.min_clearance and sensed is not None:
+                        gap = min(gap, self.sensed_clearance(sensed, pose))
+                    if gap >= c.min_clearance:
+                        scored.append((base[owner[k]] + c.clearance_weight * gap / c.clearance_cap, k, gap))
+                result.collision_free = len(scored)
+                for total, k, gap in sorted(scored, key=lambda x: (-x[0], x[1])):
+                    if checks >= s.max_ik_checks:
+                        break
+                    if any(_near(poses[k], pose) for pose in failed):
+                        continue
+                    checks += 1
+                    grasp = Grasp(
+                        poses[k],
+                        0.0,
+                        float(total),
+                        float(gap),
+                        int(owner[k]),
+                        opening=0.0,
+                        pregrasp_distance=c.pregrasp_distance,
+                    )
+                    q_pre, ok_pre = self.ik.solve(grasp.T_world_pregrasp, PANDA.ready)
+                    if ok_pre and self.ik.solve(poses[k], q_pre)[1]:
+                        result.grasp = grasp
+                        return result
+                    failed.append(poses[k])
+            finally:
+                self._jaw._park_proxy()
+        if result.collision_free == 0:
+            what = "the objects the camera sees" if sensed is not None else "other objects"
+            return result.fail(f"every sealing patch in the cone puts the tool into the bin or {what}")
+        return result.fail(f"none of the {checks} best distinct collision-free suction grasps is reachable")
+
+
+def make_planner(scene: BinScene, ik: ArmIK, config: PlannerConfig) -> GraspPlanner | SuctionPlanner:
+    """The planner for the gripper the scene was built with."""
+    return (
+        SuctionPlanner(scene, ik, config)
+        if scene.config.gripper == "suction"
+        else GraspPlanner(scene, ik, config)
+    )

@@ -1,0 +1,124 @@
+"""The suction cup: the seal model on hand-made surfaces, the hold limits, the tool in the scene, and a
+pick in the tote from the estimated pose."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from objects.suction import hold_margin, raycaster, seals
+from sim.panda import SUCTION
+
+DOWN = np.array([0.0, 0.0, -1.0])
+
+
+def _seal(mesh: trimesh.Trimesh, point, approach=DOWN):
+    return seals(raycaster(mesh.vertices, mesh.faces), np.array([point]), np.array([approach]))[0]
+
+
+def test_a_plane_seals_and_a_tilt_within_the_bellows_travel_too():
+    slab = trimesh.creation.box(extents=(0.2, 0.2, 0.05))
+    flat = _seal(slab, [0.0, 0.0, 0.025])
+    assert flat.ok and flat.quality == pytest.approx(1.0)
+    limit = np.degrees(np.arctan(SUCTION.compliance / (2 * SUCTION.cup_radius)))
+    for angle, ok in ((limit - 3, True), (limit + 3, False)):
+        tilted = np.array([np.sin(np.radians(angle)), 0.0, -np.cos(np.radians(angle))])
+        assert _seal(slab, [0.0, 0.0, 0.025], tilted).ok is ok, angle
+
+
+def test_a_sphere_smaller_than_the_cup_does_not_seal_a_large_one_does():
+    small = trimesh.creation.icosphere(3, radius=SUCTION.cup_radius * 0.7)
+    result = _seal(small, [0.0, 0.0, small.bounds[1, 2]])
+    assert not result.ok and "lip points fall off the part" in result.reason
+    large = trimesh.creation.icosphere(4, radius=0.25)
+    assert _seal(large, [0.0, 0.0, large.bounds[1, 2]]).ok
+
+
+def test_an_edge_and_a_narrow_rib_do_not_seal():
+    slab = trimesh.creation.box(extents=(0.2, 0.2, 0.05))
+    on_edge = _seal(slab, [0.1 - SUCTION.cup_radius / 3, 0.0, 0.025])
+    assert not on_edge.ok and "fall off the part" in on_edge.reason
+    step = trimesh.util.concatenate(
+        [
+            trimesh.creation.box(extents=(0.2, 0.2, 0.05)),
+            trimesh.creation.box(
+                extents=(0.1, 0.2, 0.02),
+                transform=trimesh.transformations.translation_matrix([0.05, 0, 0.035]),
+            ),
+        ]
+    )
+    at_step = _seal(step, [0.0, 0.0, 0.045])  # half the lip on the raised block, half 20 mm lower
+    assert not at_step.ok and "not flat enough" in at_step.reason
+    rib = trimesh.creation.box(extents=(SUCTION.cup_radius, 0.2, 0.05))  # narrower than the cup
+    assert not _seal(rib, [0.0, 0.0, 0.025]).ok
+
+
+def test_the_vacuum_holds_light_parts_near_their_centre_not_heavy_or_far_ones():
+    assert hold_margin(0.1, 0.0) > 10
+    assert hold_margin(5.0, 0.0) < 1  # 5 kg is more than the 30 mm cup pulls
+    assert hold_margin(0.5, 0.0) > hold_margin(0.5, 0.08)  # the weight's moment about the lip
+    assert hold_margin(0.5, 0.08) < 1
+
+
+def test_the_suction_scene_has_the_tool_and_inactive_welds(binpick_scene):
+    import mujoco
+
+    from sim.builder import SUCTION_CUP_BODY, SUCTION_WELD_PREFIX
+    from sim.config import BinConfig
+    from sim.panda import PANDA
+
+    scene = binpick_scene(seed=2, objects=2, bin=BinConfig.preset("tote"), gripper="suction")
+    model, data = scene.model, scene.data
+    cup = model.body(SUCTION_CUP_BODY).id
+    hand = model.body("hand").id
+    tcp = data.site_xpos[model.site(PANDA.tcp_site).id]
+    along = data.xmat[hand].reshape(3, 3)[:, 2] @ (tcp - data.xpos[hand])
+    assert along == pytest.approx(SUCTION.tcp_offset, abs=1e-6)
+    assert model.body_parentid[cup] == hand
+    for finger in PANDA.finger_bodies:  # the fingers keep their joints but lose their geometry
+        assert not np.any(model.geom_bodyid == model.body(finger).id)
+    welds = [e for e in range(model.neq) if model.equality(e).name.startswith(SUCTION_WELD_PREFIX)]
+    assert len(welds) == 2 and not any(data.eq_active[w] for w in welds)
+    assert all(model.eq_type[w] == mujoco.mjtEq.mjEQ_WELD for w in welds)
+
+
+def test_a_flat_top_part_without_flat_patch_gives_no_reachable_grasp_with_the_reason(binpick_scene):
+    """A part with no patch the cup seals on is refused by the planner, with a detail that says so."""
+    from objects.mesh_io import model_from_part
+    from objects.texture import TexturedPart, solid_texture, uniform_uvs
+    from sim.config import BinConfig
+    from sim.panda import PANDA
+    from tasks.grasping.ik import ArmIK
+    from tasks.grasping.planner import PlannerConfig
+    from tasks.grasping.suction_planner import SuctionPlanner
+
+    ball = trimesh.creation.icosphere(3, radius=0.012)
+    faces = np.asarray(ball.faces)
+    model = model_from_part(
+        TexturedPart(
+            np.asarray(ball.vertices), faces, uniform_uvs(len(faces)), solid_texture([0.8, 0.2, 0.2])
+        ),
+        name="test_marble",
+        source="test",
+    )
+    scene = binpick_scene(seed=2, objects=1, bin=BinConfig.preset("tote"), gripper="suction")
+    planner = SuctionPlanner(scene, ArmIK(PANDA.ready, gripper="suction"), PlannerConfig(mode="privileged"))
+    pose = np.eye(4)
+    pose[:3, 3] = [0.5, 0.0, 0.03]
+    result = planner.plan(pose, model, None)
+    assert not result.ok and str(result.reason) == "no_reachable_grasp"
+    assert "no flat patch the 22 mm cup seals on" in result.detail
+
+
+@pytest.mark.slow
+def test_suction_picks_from_the_tote_with_the_estimated_pose(tmp_path):
+    """End to end: the learned segmenter, PPF's estimate, the suction planner and the vacuum in the tote."""
+    from tasks.testing import assert_pick_rate
+
+    summary = assert_pick_rate(
+        "ppf", min_rate=0.5, episodes=1, objects=4, seed=72000, bin="tote", gripper="suction", out=tmp_path
+    )
+    assert summary["attempts"] >= 1
+    rows = (tmp_path / "episodes.jsonl").read_text()
+    assert '"gripper": "suction"' in (tmp_path / "config.json").read_text() and "success" in rows
