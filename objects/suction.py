@@ -189,7 +189,10 @@ def object_suction_grasps(model: ObjectModel) -> SuctionSet:
     """Cached suction grasps of `model`, seeded by its mesh hash (every machine computes the same set)."""
     from objects import cache
 
-    key = f"{model.mesh_hash}-{SUCTION_VERSION}-{model.mass:.4f}"
+    import hashlib
+
+    cup = hashlib.sha256(repr(SUCTION).encode()).hexdigest()[:12]  # another cup, another annotation
+    key = f"{model.mesh_hash}-{SUCTION_VERSION}-{cup}-{model.mass:.4f}"
 
     def compute() -> dict[str, np.ndarray]:
         found = sample_suction_grasps(model, np.random.default_rng(int(model.mesh_hash[:12], 16)))

@@ -153,8 +153,12 @@ class SuctionCup:
         T_cup_obj = np.linalg.inv(T_world_cup) @ self.scene.object_pose(instance_id)
         quat = np.empty(4)
         mujoco.mju_mat2Quat(quat, np.ascontiguousarray(T_cup_obj[:3, :3]).ravel())
-        model.eq_data[weld, :3] = 0.0
-        model.eq_data[weld, 3:6] = T_cup_obj[:3, 3]
+        # The weld point is the lip's centre (in the part's frame), so that the weld's force acts there
+        # and its torque is the moment about the lip (what tears a seal).
+        T_obj_world = np.linalg.inv(self.scene.object_pose(instance_id))
+        lip = data.site_xpos[self._tcp]
+        model.eq_data[weld, :3] = T_obj_world[:3, :3] @ lip + T_obj_world[:3, 3]  # on the part
+        model.eq_data[weld, 3:6] = T_world_cup[:3, :3].T @ (lip - T_world_cup[:3, 3])  # on the cup
         model.eq_data[weld, 6:10] = quat
         model.eq_data[weld, 10] = 1.0
         data.eq_active[weld] = 1

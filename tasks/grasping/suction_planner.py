@@ -27,6 +27,9 @@ from tasks.grasping.sensed import NoSensorData, SensedObstacles
 
 HAND_DEPTH = 0.066  # m: the hand's body from its flange to the fingers' base, along its z
 LIP_MARGIN = 0.004  # m around the lip in the proxy (room for pose error)
+# The lip's last millimetres meet the target (left out of the sensed obstacles only within a margin of
+# its estimated surface): the proxy's lip stops this far short of the contact.
+LIP_CONTACT = 0.006
 
 
 @dataclass(frozen=True)
@@ -44,13 +47,14 @@ class SuctionPlannerConfig:
 
 def tool_boxes(sweep: float) -> list[tuple[np.ndarray, np.ndarray]]:
     """Axis-aligned boxes (lo, hi) of the suction tool in the TCP frame (z = approach, TCP at the lip):
-    the lip, the shaft and the hand, each swept `sweep` back along -z (the straight approach)."""
+    the lip (short of the contact by LIP_CONTACT), the shaft and the hand, each swept `sweep` back along -z
+    (the straight approach)."""
     r = SUCTION.cup_radius + LIP_MARGIN
     s = SUCTION.shaft_radius
     px, py, _ = PANDA.hand.palm_size
     hand_front = -(SUCTION.tcp_offset - HAND_DEPTH)
     return [
-        (np.array([-r, -r, -SUCTION.cup_height - sweep]), np.array([r, r, 0.0])),
+        (np.array([-r, -r, -SUCTION.cup_height - sweep]), np.array([r, r, -LIP_CONTACT])),
         (np.array([-s, -s, hand_front - sweep]), np.array([s, s, -SUCTION.cup_height])),
         (np.array([-px / 2, -py / 2, -SUCTION.tcp_offset - sweep]), np.array([px / 2, py / 2, hand_front])),
     ]
