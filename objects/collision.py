@@ -95,4 +95,15 @@ def collision_parts(model: ObjectModel) -> list[tuple[np.ndarray, np.ndarray]]:
     """Cached convex parts of `model` (object frame, metres)."""
     key = f"{model.mesh_hash}-{DECOMPOSITION_VERSION}"
     data = cache.cached("collision", key, lambda: _pack(convex_parts(model.vertices, model.faces)))
-    return _unpack(data)
+    parts = [part for part in _unpack(data) if _solid(part[0])]
+    return parts or [_convex_hull(model.vertices)]
+
+
+def _solid(vertices: np.ndarray, min_thickness: float = 1e-5) -> bool:
+    """Whether a part spans three dimensions (MuJoCo cannot build the hull of a flat one): its thinnest
+    principal extent is at least `min_thickness` metres."""
+    centred = vertices - vertices.mean(axis=0)
+    return bool(
+        len(vertices) >= 4
+        and np.linalg.svd(centred, compute_uv=False)[-1] / np.sqrt(len(vertices)) >= min_thickness
+    )

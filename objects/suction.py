@@ -187,9 +187,9 @@ def sample_suction_grasps(
 
 def object_suction_grasps(model: ObjectModel) -> SuctionSet:
     """Cached suction grasps of `model`, seeded by its mesh hash (every machine computes the same set)."""
-    from objects import cache
-
     import hashlib
+
+    from objects import cache
 
     cup = hashlib.sha256(repr(SUCTION).encode()).hexdigest()[:12]  # another cup, another annotation
     key = f"{model.mesh_hash}-{SUCTION_VERSION}-{cup}-{model.mass:.4f}"

@@ -97,3 +97,12 @@ def test_concave_objects_get_several_convex_parts(tmp_cache):
     assert len(collision.convex_parts(bowl.vertices, bowl.faces)) > 1
     box = next(procedural_object(s) for s in range(50) if procedural_object(s).metadata["kind"] == "box")
     assert len(collision.convex_parts(box.vertices, box.faces)) == 1
+
+
+def test_flat_convex_parts_are_left_out_of_the_collision_model():
+    """A decomposition part with coplanar vertices (MuJoCo cannot hull it) never reaches the scene."""
+    from objects.collision import _solid
+
+    square = np.array([[0, 0, 0], [0.01, 0, 0], [0, 0.01, 0], [0.01, 0.01, 0]], dtype=float)
+    tetra = np.array([[0, 0, 0], [0.01, 0, 0], [0, 0.01, 0], [0, 0, 0.01]], dtype=float)
+    assert not _solid(square) and _solid(tetra)

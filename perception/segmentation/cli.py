@@ -47,6 +47,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     score.add_argument("--scenes", type=int, default=20, help="seeded bins")
     score.add_argument("--objects", type=int, default=5, help="objects per bin")
     score.add_argument("--seed", type=int, default=4000, help="seed of the first bin")
+    score.add_argument("--bin", default="tray", help="the bin preset: tray or tote")
     score.add_argument("--json", type=Path, default=None, help="also write the figures here")
     score.set_defaults(func=run_score)
 
@@ -76,7 +77,7 @@ def run_score(args: argparse.Namespace) -> int:
     from perception.segmentation.evaluate import BinSet, score_segmenter
     from perception.segmentation.segmenter import create
 
-    bins = BinSet(args.split, args.scenes, args.objects, args.seed)
+    bins = BinSet(args.split, args.scenes, args.objects, args.seed, args.bin)
     results = {}
     print("| segmenter | AP50 | mean IoU | recall | identification | median s/frame |")
     print("|---|---|---|---|---|---|")

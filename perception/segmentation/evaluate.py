@@ -19,21 +19,25 @@ MIN_VISIB_FRACT = 0.1
 
 @dataclass(frozen=True)
 class BinSet:
-    """Which bins: `scenes` seeded bins of `objects` objects of `split` (seeds seed, seed + 1, ...)."""
+    """Which bins: `scenes` seeded bins of `objects` objects of `split` (seeds seed, seed + 1, ...) in the
+    `bin` preset."""
 
     split: str = "test"
     scenes: int = 20
     objects: int = 5
     seed: int = 4000
+    bin: str = "tray"  # the bin preset (sim.config.BIN_PRESETS)
 
 
 def score_segmenter(segmenter: Segmenter, bins: BinSet, progress: bool = True) -> dict:
     """Figures of one segmenter on the bins (the catalogue of each bin is its manifest)."""
-    from sim import BinScene, SceneConfig
+    from sim import BinConfig, BinScene, SceneConfig
 
     matches, identity_hits, seconds = [], [], []
     for k in tqdm(range(bins.scenes), desc=f"segmenter {segmenter.name}", unit="bin", disable=not progress):
-        config = SceneConfig(num_objects=bins.objects, split=bins.split, pickable_only=True)
+        config = SceneConfig(
+            num_objects=bins.objects, split=bins.split, pickable_only=True, bin=BinConfig.preset(bins.bin)
+        )
         with BinScene(config, seed=bins.seed + k) as scene:
             capture = scene.capture()
             catalogue = list(scene.object_models)
