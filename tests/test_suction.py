@@ -122,3 +122,21 @@ def test_suction_picks_from_the_tote_with_the_estimated_pose(tmp_path):
     assert summary["attempts"] >= 1
     rows = (tmp_path / "episodes.jsonl").read_text()
     assert '"gripper": "suction"' in (tmp_path / "config.json").read_text() and "success" in rows
+
+
+def test_the_eef_environment_drives_the_suction_tool():
+    import gymnasium as gym
+
+    import tasks  # noqa: F401
+
+    env = gym.make("binpick/BinPickEEF-v0", gripper="suction", bin="tote", num_objects=2)
+    try:
+        obs, _ = env.reset(seed=0)
+        obs, reward, terminated, truncated, info = env.step(
+            np.array([0, 0, -1, 0, 0, 0, -1.0], dtype=np.float32)
+        )
+        assert obs["finger_gap"][0] == 0.0 and info["held"] == [] and not info["sim_unstable"]
+        with pytest.raises(ValueError, match="unknown gripper 'magnet'"):
+            gym.make("binpick/BinPickEEF-v0", gripper="magnet")
+    finally:
+        env.close()

@@ -20,6 +20,7 @@ from tasks.grasping.controller import (
     PickController,
     SimulationUnstable,
 )
+from tasks.grasping.gripper import SuctionCup
 from tasks.grasping.ik import ArmIK
 
 MAX_STEP_TRANSLATION = 0.02  # m per step at |action| = 1
@@ -34,7 +35,9 @@ class BinPickEEFEnv(SceneEnv):
     (ground truth: a privileged observation for learning, unlike `BinPick-v0`'s segmenter labels), the
     TCP pose and the finger gap. Reward 1 when an object is lifted and held; the episode then
     terminates. `split` or `catalogue` (a user's parts; also reset options) choose the objects, `bin`
-    ("tray" or "tote"; also a reset option) the bin."""
+    ("tray" or "tote"; also a reset option) the bin. With `gripper="suction"` the last action switches
+    the vacuum (<= 0: on, engaging on a part the lip touches and seals on; > 0: off), `finger_gap` reads 0
+    and "held" means held by the vacuum."""
 
     metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 10}
 
@@ -45,12 +48,14 @@ class BinPickEEFEnv(SceneEnv):
         max_steps: int = 200,
         catalogue: str | None = None,
         bin: str = "tray",
+        gripper: str = "parallel",
         depth_noise: bool = True,
         render_mode: str | None = None,
     ) -> None:
         self.render_mode = render_mode
         self.catalogue = catalogue
         self.bin = bin
+        self.gripper = gripper
         self.split, self.num_objects, self.max_steps, self.depth_noise = (
             split,
             num_objects,
@@ -71,6 +76,7 @@ class BinPickEEFEnv(SceneEnv):
                 "split": split,
                 "catalogue": catalogue,
                 "bin": bin,
+                "gripper": gripper,
                 "num_objects": num_objects,
                 "max_attempts": None,
                 "planner": "sensed",
@@ -103,11 +109,12 @@ class BinPickEEFEnv(SceneEnv):
             split=options.get("split", self.split),
             catalogue=options.get("catalogue", self.catalogue),
             bin=BinConfig.preset(options.get("bin", self.bin)),
+            gripper=self.gripper,
         )
         if not self.depth_noise:
             config = replace(config, depth_noise=None)
         self.scene = BinScene(config, seed=int(self.np_random.integers(2**31 - 1)))
-        self.ik = ArmIK(PANDA.ready)
+        self.ik = ArmIK(PANDA.ready, gripper=config.gripper)
         self.controller = PickController(self.scene, self.ik, ControllerConfig())
         ready = np.eye(4)
         ready[:3, :3] = np.diag([1.0, -1.0, -1.0])
@@ -138,7 +145,18 @@ class BinPickEEFEnv(SceneEnv):
         except SimulationUnstable:
             unstable = True
         contacts = self.controller.finger_contacts()
-        held = set.intersection(*contacts.values()) if contacts else set()
+        gripper = self.controller.gripper
+        if isinstance(gripper, SuctionCup):
+            if action[6] > 0:
+                gripper.release()
+            elif gripper.engaged is None:
+                for instance in sorted(set().union(*contacts.values())):
+                    if gripper.seal(instance).ok:
+                        gripper.engage(instance)
+                        break
+            held = {gripper.engaged} if gripper.engaged is not None else set()
+        else:
+            held = set.intersection(*contacts.values()) if contacts else set()
         lifted = {i: float(self.scene.object_pose(i)[2, 3]) - z for i, z in self._rest.items()}
         success = any(lifted[i] >= self.controller.config.success_lift for i in held)
         info = {"is_success": success, "held": sorted(held), "lift_heights": lifted, "sim_unstable": unstable}
