@@ -138,6 +138,28 @@ class PlanResult:
         return self
 
 
+def sensed_obstacles(
+    scene: BinScene,
+    config: PlannerConfig,
+    observation: Observation | None,
+    target_mask: np.ndarray | None,
+    model: ObjectModel,
+    T_world_obj: np.ndarray,
+) -> SensedObstacles | None:
+    """The sensed obstacle model of the `sensed` mode (None in the `privileged` one); raises
+    PlanningInputError without the observation or mask, NoSensorData when they hold nothing to plan from."""
+    if config.mode != "sensed":
+        return None
+    if observation is None or target_mask is None:
+        raise PlanningInputError(
+            "the sensed planner needs the observation and the target's mask: "
+            "plan(T_world_obj, model, instance_id, observation=..., target_mask=...)"
+        )
+    return SensedObstacles.build(
+        observation, target_mask, model, T_world_obj, scene.config.bin, config.sensed
+    )
+
+
 class GraspPlanner:
     """Chooses a grasp for one target of a BinScene from an estimated T_world_obj."""
 
@@ -281,19 +303,10 @@ class GraspPlanner:
         that covers no object (a segmenter's false detection): then no object is moved to the estimate."""
         if len(model.grasps) == 0:
             return PlanResult(None).fail(f"object '{model.name}' has no grasp the hand can make")
-        sensed = None
-        if self.config.mode == "sensed":
-            if observation is None or target_mask is None:
-                raise PlanningInputError(
-                    "the sensed planner needs the observation and the target's mask: "
-                    "plan(T_world_obj, model, instance_id, observation=..., target_mask=...)"
-                )
-            try:
-                sensed = SensedObstacles.build(
-                    observation, target_mask, model, T_world_obj, self.scene.config.bin, self.config.sensed
-                )
-            except NoSensorData as why:
-                return PlanResult(None).fail(str(why))
+        try:
+            sensed = sensed_obstacles(self.scene, self.config, observation, target_mask, model, T_world_obj)
+        except NoSensorData as why:
+            return PlanResult(None).fail(str(why))
         found = self.candidates(T_world_obj, model)
         poses, quality, widths, turned = found.poses, found.quality, found.widths, found.turned
         down = -poses[:, 2, 2]  # approach z-axis . (0, 0, -1)

@@ -20,9 +20,8 @@ from objects.suction import object_suction_grasps
 from sim.observation import Observation
 from sim.panda import PANDA, SUCTION
 from sim.scene import BinScene
-from tasks.errors import PlanningInputError
 from tasks.grasping.ik import ArmIK
-from tasks.grasping.planner import Grasp, GraspPlanner, PlannerConfig, PlanResult, _near
+from tasks.grasping.planner import Grasp, GraspPlanner, PlannerConfig, PlanResult, _near, sensed_obstacles
 from tasks.grasping.sensed import NoSensorData, SensedObstacles
 
 HAND_DEPTH = 0.066  # m: the hand's body from its flange to the fingers' base, along its z
@@ -166,19 +165,10 @@ class SuctionPlanner:
                 f"object '{model.name}' has no flat patch the {SUCTION.cup_radius * 2000:.0f} mm cup seals on "
                 "(or none where the vacuum holds its weight)"
             )
-        sensed = None
-        if c.mode == "sensed":
-            if observation is None or target_mask is None:
-                raise PlanningInputError(
-                    "the sensed planner needs the observation and the target's mask: "
-                    "plan(T_world_obj, model, instance_id, observation=..., target_mask=...)"
-                )
-            try:
-                sensed = SensedObstacles.build(
-                    observation, target_mask, model, T_world_obj, self.scene.config.bin, c.sensed
-                )
-            except NoSensorData as why:
-                return PlanResult(None).fail(str(why))
+        try:
+            sensed = sensed_obstacles(self.scene, c, observation, target_mask, model, T_world_obj)
+        except NoSensorData as why:
+            return PlanResult(None).fail(str(why))
         R, t = T_world_obj[:3, :3], T_world_obj[:3, 3]
         points = grasps.points @ R.T + t
         approaches = grasps.approaches @ R.T
