@@ -121,12 +121,13 @@ def hold_margin(
     acceleration: float = 2.0,
     cup: SuctionCupSpec = SUCTION,
 ) -> float:
-    """How many times over the vacuum holds the part: min of the pull against the weight under the lift's
-    `acceleration` (m/s^2) and of the lip's moment limit against the weight's moment at `lever` (m, from
-    the cup's axis to the centre of mass). Below 1 the part drops."""
+    """How many times over the vacuum holds the part hanging from the cup: min of the vacuum's pull against
+    the weight under the lift's `acceleration` (m/s^2) and of the lip's tipping moment, (pull left after the
+    load) x cup radius, against the weight's moment at `lever` (m, from the cup's axis to the centre of
+    mass). Below 1 the part drops."""
     load = mass * (GRAVITY + acceleration)
     pull = cup.vacuum_force / max(load, 1e-9)
-    moment = cup.moment_factor * cup.vacuum_force * cup.cup_radius / max(load * lever, 1e-9)
+    moment = max(cup.vacuum_force - load, 0.0) * cup.cup_radius / max(load * lever, 1e-9)
     return float(min(pull, moment))
 
 

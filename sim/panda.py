@@ -124,9 +124,9 @@ class SuctionCupSpec:
     compliance: float = 0.006  # a 1.5-fold bellows: a plane tilted up to atan(6 / 22) = 15 deg still seals
     rim_points: int = 16  # points on the lip that must all land on the object
     vacuum_pressure: float = 60_000.0  # Pa below ambient (a vacuum ejector's working point)
-    # A moment about the lip tears the seal at this fraction of (vacuum force x cup radius).
-    moment_factor: float = 0.5
-    friction: float = 0.8  # rubber lip on a part: the shear it resists is this x the vacuum force
+    # What is left of the vacuum's pull after the load's own pull clamps the lip onto the part: the lip
+    # resists shear up to friction x that, and tips about its rim when the moment exceeds that x radius.
+    friction: float = 0.8  # rubber lip on a part
     safety_factor: float = 1.5  # the planner wants this margin over the static load
 
     @property

@@ -13,7 +13,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from sim.builder import STATIC_GEOMS
-from sim.panda import PANDA, SUCTION
+from sim.panda import PANDA
 from sim.scene import BinScene
 from tasks.errors import SimulationUnstable
 from tasks.grasping.gripper import Gripper, SuctionCup, make_gripper
@@ -47,8 +47,10 @@ class ControllerConfig:
     slip_lift: float = 0.01
     min_finger_gap: float = 0.003  # closing below this means the fingers met nothing
     safe_height: float = 0.12  # above the pre-grasp for the transit
-    press_time: float = 0.6  # suction: the press along the approach, past the planned contact by ...
-    press_depth: float = SUCTION.compliance  # ... this much, ending early when the lip touches
+    # Suction: a guarded move along the approach, up to press_depth past the planned contact (room for
+    # pose error), that ends when the lip touches; then the bellows' travel into the surface.
+    press_time: float = 1.0
+    press_depth: float = 0.03
 
 
 class PickController:

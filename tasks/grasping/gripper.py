@@ -87,7 +87,8 @@ class SuctionCup:
     """The suction tool: a cup whose vacuum is a weld to the part, engaged only when the seal model
     (`objects.suction.seals`, on the part's true surface where the lip actually is) says the lip seals,
     and released when the force or moment the weld carries exceeds what the vacuum holds
-    (`SUCTION.vacuum_force`, its friction and moment limits): the part is then `dropped`."""
+    (`SUCTION.vacuum_force`; the shear the lip's friction resists and the moment it tips at, both from
+    the pull left after the load's own): the part is then `dropped`."""
 
     name = "suction"
     open_command = PANDA.gripper_closed  # the finger joints stay closed; they carry no geometry
@@ -191,10 +192,11 @@ class SuctionCup:
             return
         pull, shear, moment = self.load()
         force = SUCTION.vacuum_force
+        clamp = max(force - pull, 0.0)  # what still presses the lip onto the part
         limits = (
             (pull, force, "pull"),
-            (shear, SUCTION.friction * force, "shear"),
-            (moment, SUCTION.moment_factor * force * SUCTION.cup_radius, "moment"),
+            (shear, SUCTION.friction * clamp, "shear"),
+            (moment, clamp * SUCTION.cup_radius, "moment"),
         )
         for value, limit, what in limits:
             if value > limit:
