@@ -142,7 +142,7 @@ def test_the_eef_environment_drives_the_suction_tool():
     env = gym.make("binpick/BinPickEEF-v0", gripper="suction", bin="tote", num_objects=2)
     try:
         obs, _ = env.reset(seed=0)
-        obs, reward, terminated, truncated, info = env.step(
+        obs, _reward, _terminated, _truncated, info = env.step(
             np.array([0, 0, -1, 0, 0, 0, -1.0], dtype=np.float32)
         )
         assert obs["finger_gap"][0] == 0.0 and info["held"] == [] and not info["sim_unstable"]
