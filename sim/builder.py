@@ -36,6 +36,7 @@ ARENA_BYTES_PER_OBJECT = 4 * 1024 * 1024
 GRIPPERS = ("parallel", "suction")
 SUCTION_CUP_BODY = "suction_cup"
 SUCTION_SHAFT_GEOM = "suction_shaft"
+SUCTION_LIP_GEOM = "suction_lip"
 SUCTION_WELD_PREFIX = "suction_weld_"  # + the object's body name: the vacuum, engaged when a seal forms
 
 
@@ -167,7 +168,7 @@ def _add_suction_tool(spec: mujoco.MjSpec) -> float:
     )
     cup = hand.add_body(name=SUCTION_CUP_BODY, pos=[0, 0, SUCTION.tcp_offset - SUCTION.cup_height / 2])
     cup.add_geom(
-        name="suction_lip",
+        name=SUCTION_LIP_GEOM,
         type=mujoco.mjtGeom.mjGEOM_CYLINDER,
         size=[SUCTION.cup_radius, SUCTION.cup_height / 2, 0],
         rgba=[0.15, 0.15, 0.18, 1],

@@ -261,7 +261,9 @@ class PickController:
             touched = next(iter(gripper.contacts().values()))
             if touched:
                 break
-        self._wait(0.1, gripper.closed_command, hold=self.ik.tcp_pose())
+        # Stop pushing: hold where the arm is (the IK's target lies deeper when the part stopped the lip).
+        self.ik.reset(data.qpos[:ARM_DOF])
+        self._wait(0.1, gripper.closed_command, hold=self.tcp_pose())
         touched |= next(iter(gripper.contacts().values()))
         self._phase(timings, "seal", t0)
         if not touched:

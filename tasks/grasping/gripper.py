@@ -95,11 +95,13 @@ class SuctionCup:
     closed_command = PANDA.gripper_closed
 
     def __init__(self, scene: BinScene) -> None:
-        from sim.builder import SUCTION_CUP_BODY, SUCTION_WELD_PREFIX
+        from sim.builder import SUCTION_CUP_BODY, SUCTION_LIP_GEOM, SUCTION_WELD_PREFIX
 
         model = scene.model
         self.scene = scene
         self._cup = model.body(SUCTION_CUP_BODY).id
+        self._lip = model.geom(SUCTION_LIP_GEOM).id
+        self._lip_collision = (int(model.geom_contype[self._lip]), int(model.geom_conaffinity[self._lip]))
         self._tcp = model.site(PANDA.tcp_site).id
         self._welds = {
             i.instance_id: model.equality(
@@ -163,15 +165,23 @@ class SuctionCup:
         model.eq_data[weld, 6:10] = quat
         model.eq_data[weld, 10] = 1.0
         data.eq_active[weld] = 1
+        # Sealed, the lip is part of the part: its contact would push against the weld that pulls (the two
+        # fighting inflate the load the vacuum sees); it collides again once released.
+        model.geom_contype[self._lip] = model.geom_conaffinity[self._lip] = 0
         self.engaged, self.dropped = instance_id, ""
 
     def release(self) -> None:
         for weld in self._welds.values():
             self.scene.data.eq_active[weld] = 0
+        self.scene.model.geom_contype[self._lip], self.scene.model.geom_conaffinity[self._lip] = (
+            self._lip_collision
+        )
         self.engaged = None
 
     def load(self) -> tuple[float, float, float]:
-        """(pull along the cup's axis, shear, moment) the weld carries now: N, N, N m."""
+        """(pull along the cup's axis, shear, moment) the weld carries now: N, N, N m. The pull is the
+        tension only (the weld's force along the approach away from the part; a push is the lip pressing
+        on the part, which no vacuum has to hold)."""
         data = self.scene.data
         weld = self._welds[self.engaged]
         rows = np.nonzero(
@@ -182,7 +192,7 @@ class SuctionCup:
             return 0.0, 0.0, 0.0
         force, moment = data.efc_force[rows[:3]], data.efc_force[rows[3:6]]
         axis = data.xmat[self._cup].reshape(3, 3)[:, 2]
-        pull = float(abs(force @ axis))
+        pull = float(max(force @ axis, 0.0))
         shear = float(np.linalg.norm(force - (force @ axis) * axis))
         return pull, shear, float(np.linalg.norm(moment))
 
