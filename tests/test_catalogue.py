@@ -221,3 +221,35 @@ def test_training_refuses_a_catalogue_holding_a_held_out_scan(tmp_path):
     assert trained.returncode != 0 and "segmenter training refuses it" in trained.stderr
     assert not (tmp_path / "run" / "cache").exists()  # nothing rendered
     refuse_held_out_parts(EXAMPLE, "MatchU training")  # the example parts are the user's own
+
+
+def test_a_dense_bin_of_30_parts_settles_in_the_tray_and_the_planner_works_on_it():
+    """30 copies drawn from the example parts: all at rest inside the tray, and a grasp is planned from
+    the true pose of one of the topmost parts around what the depth image shows."""
+    from sim import BinScene, SceneConfig
+    from sim.config import MAX_OBJECTS
+    from sim.panda import PANDA
+    from tasks.grasping.ik import ArmIK
+    from tasks.grasping.planner import GraspPlanner
+
+    assert MAX_OBJECTS >= 30
+    with BinScene(SceneConfig(num_objects=30, catalogue=EXAMPLE), seed=1) as scene:
+        assert len(scene.instances) == 30
+        half = np.array(scene.config.bin.inner_size[:2]) / 2 + 0.003
+        centre = np.array(scene.config.bin.center_xy)
+        for instance in scene.instances:
+            assert np.all(np.abs(instance.T_world_obj[:2, 3] - centre) <= half), instance.name
+        capture = scene.capture()
+        planner = GraspPlanner(scene, ArmIK(PANDA.ready))
+        top = sorted(scene.instances, key=lambda i: -i.T_world_obj[2, 3])[:3]
+        plans = [
+            planner.plan(
+                scene.object_pose(i.instance_id),
+                scene.object_models[i.instance_id - 1],
+                i.instance_id,
+                observation=capture.observation,
+                target_mask=capture.truth.mask == i.instance_id,
+            )
+            for i in top
+        ]
+        assert any(plan.ok for plan in plans), [plan.detail for plan in plans]

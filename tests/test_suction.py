@@ -111,7 +111,6 @@ def test_a_flat_top_part_without_flat_patch_gives_no_reachable_grasp_with_the_re
     assert "no flat patch the 22 mm cup seals on" in result.detail
 
 
-@pytest.mark.slow
 def test_suction_picks_from_the_tote_with_the_estimated_pose(tmp_path):
     """End to end in the tote: PPF's estimate from the camera, the suction planner on the sensed depth, the
     seal model and the vacuum. The masks are the renderer's (`gt`): the segmenter is trained on tray bins
