@@ -35,11 +35,7 @@ class Seal:
     reason: str
     spread: float  # m: how far apart along the approach the lip's points land (inf: off the part)
     point: np.ndarray  # (3,) the centre's hit (or the aimed point when it misses)
-
-    @property
-    def quality(self) -> float:
-        """1 for a flat patch, 0 at the compliance limit."""
-        return 0.0 if not self.ok else float(1.0 - self.spread / max(SUCTION.compliance, 1e-9))
+    quality: float = 0.0  # 1 for a flat patch, 0 at the cup's compliance limit (and for no seal)
 
 
 def _rim(approach: np.ndarray, radius: float, n: int) -> np.ndarray:
@@ -111,7 +107,7 @@ def seals(
                 )
             )
         else:
-            results.append(Seal(True, "", spread, centre))
+            results.append(Seal(True, "", spread, centre, float(1.0 - spread / max(cup.compliance, 1e-9))))
     return results
 
 

@@ -233,15 +233,12 @@ class ErrorContext:
         if len(vertices) > max_points:
             index = np.random.default_rng(0).choice(len(vertices), max_points, replace=False)
             vertices = vertices[index]
+        declared = model.symmetry_transforms()
         shape = None
         if geometric:
-            shape = np.concatenate(
-                [
-                    model.symmetry_transforms(),
-                    geometric_symmetry_transforms(model.vertices, model.faces, model.mesh_hash),
-                ]
-            )
-        return cls(model, vertices, model.symmetry_transforms(), DepthRenderer(model), shape)
+            own = geometric_symmetry_transforms(model.vertices, model.faces, model.mesh_hash)
+            shape = np.concatenate([declared, own])
+        return cls(model, vertices, declared, DepthRenderer(model), shape)
 
 
 def pose_errors(

@@ -16,7 +16,7 @@ from objects.model import ObjectModel
 from sim import assets
 from sim.camera import look_at, mujoco_quat
 from sim.config import RandomizationConfig, SceneConfig
-from sim.panda import PANDA, SUCTION, hand_boxes
+from sim.panda import PANDA, SUCTION, hand_boxes, tcp_offset
 
 SCENERY_GROUP = 0
 OBJECT_VISUAL_GROUP = 2
@@ -33,7 +33,6 @@ STATIC_GEOMS = ("table", "bin_floor", "bin_wall_xpos", "bin_wall_xneg", "bin_wal
 TABLE_CENTER_X = 0.35
 DEFAULT_ARENA_OBJECTS = 10  # up to this many objects MuJoCo's default arena holds their contacts
 ARENA_BYTES_PER_OBJECT = 4 * 1024 * 1024
-GRIPPERS = ("parallel", "suction")
 SUCTION_CUP_BODY = "suction_cup"
 SUCTION_SHAFT_GEOM = "suction_shaft"
 SUCTION_LIP_GEOM = "suction_lip"
@@ -148,11 +147,10 @@ def _add_scenery(spec: mujoco.MjSpec, config: SceneConfig, rng: np.random.Genera
 GRIPPER_STIFFNESS = 1500.0  # N/m; the Menagerie's 100 N/m squeezes with ~2 N, the real hand with up to 70 N
 
 
-def _add_suction_tool(spec: mujoco.MjSpec) -> float:
+def _add_suction_tool(spec: mujoco.MjSpec) -> None:
     """The suction tool in place of the fingers: the finger bodies keep their joints and inertia (the
     joint layout is the same for both grippers) but lose their geometry; a shaft leaves the hand's flange
-    and a cup body carries the lip at `SUCTION.tcp_offset`. The lip's contact is soft (its compliance).
-    Returns the TCP's offset along the hand's z."""
+    and a cup body carries the lip at `SUCTION.tcp_offset`. The lip's contact is soft (its compliance)."""
     for finger in PANDA.finger_bodies:
         for geom in list(spec.body(finger).geoms):
             spec.delete(geom)
@@ -178,7 +176,6 @@ def _add_suction_tool(spec: mujoco.MjSpec) -> float:
         solref=[0.02, 1.0],  # a soft lip: the bellows give
     )
     cup.gravcomp = 1.0
-    return SUCTION.tcp_offset
 
 
 def _add_suction_welds(spec: mujoco.MjSpec, bodies: list[str]) -> None:
@@ -200,13 +197,16 @@ def _add_suction_welds(spec: mujoco.MjSpec, bodies: list[str]) -> None:
 def _add_robot(spec: mujoco.MjSpec, gripper: str = "parallel") -> None:
     for name in PANDA.arm_bodies:
         spec.body(name).gravcomp = 1.0
-    tcp = _add_suction_tool(spec) if gripper == "suction" else PANDA.tcp_offset
+    if gripper == "suction":
+        _add_suction_tool(spec)
     # Stiffer finger servo (same 0..255 command range, same 100 N force limit).
     gripper = spec.actuator("actuator8")
     gripper.gainprm[0] = GRIPPER_STIFFNESS * 0.04 / 255
     gripper.biasprm[1] = -GRIPPER_STIFFNESS
     gripper.biasprm[2] = -0.05 * GRIPPER_STIFFNESS
-    spec.body("hand").add_site(name=PANDA.tcp_site, pos=[0, 0, tcp], size=[0.005, 0.005, 0.005], group=4)
+    spec.body("hand").add_site(
+        name=PANDA.tcp_site, pos=[0, 0, tcp_offset(gripper)], size=[0.005, 0.005, 0.005], group=4
+    )
     for light in list(spec.lights):
         if light.name == "top":
             spec.delete(light)
@@ -305,8 +305,6 @@ def build_spec(config: SceneConfig, models: list[ObjectModel], rng: np.random.Ge
     # No multisampling: it would blend segmentation id colours at object edges (and costs 30 % here).
     spec.visual.quality.offsamples = 0
     if config.with_robot:
-        if config.gripper not in GRIPPERS:
-            raise ValueError(f"unknown gripper '{config.gripper}'; expected one of {GRIPPERS}")
         _add_robot(spec, config.gripper)
         if config.hand_camera:
             spec.body("hand").add_camera(

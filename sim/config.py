@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 from sim.camera import CameraIntrinsics
 
+GRIPPERS = ("parallel", "suction")  # the Panda's end effectors: the Franka hand, or a suction tool
 MAX_OBJECTS = 30  # per bin: dense bins of small parts; the pick environments' action space has this size
 
 
@@ -127,5 +128,7 @@ class SceneConfig:
             raise ValueError(
                 f"object_names must name 1 to {MAX_OBJECTS} objects, got {len(self.object_names)}"
             )
+        if self.gripper not in GRIPPERS:
+            raise ValueError(f"unknown gripper '{self.gripper}'; expected one of {GRIPPERS}")
         if any(s <= 0 for s in self.bin.inner_size):
             raise ValueError(f"bin inner_size must be positive, got {self.bin.inner_size}")

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
-from dataclasses import replace
 from pathlib import Path
+
+from perception.config_json import add_training_data_arguments, with_training_data_arguments
 
 DEFAULT_CONFIG = Path(__file__).with_name("configs") / "cpu.json"
 
@@ -35,13 +36,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--render-only", action="store_true", help="only render the training data (e.g. in parallel)"
     )
-    parser.add_argument(
-        "--catalogue",
-        default=None,
-        help="train on bins of your own parts (a mesh folder, .toml/.json or bop:DIR) instead of the train "
-        "split; parts of the test or validation split are refused",
-    )
-    parser.add_argument("--bin", default=None, help="render the training bins in this preset (tray, tote)")
+    add_training_data_arguments(parser)
     parser.add_argument("--device", default=None, help="torch device (default: cuda if available, else cpu)")
     parser.set_defaults(func=run)
 
@@ -54,10 +49,7 @@ def run(args: argparse.Namespace) -> int:
         config.steps = args.steps
     if args.max_hours is not None:
         config.max_hours = args.max_hours
-    if args.catalogue is not None:
-        config.data = replace(config.data, catalogue=args.catalogue)
-    if args.bin is not None:
-        config.data = replace(config.data, bin=args.bin)
+    config.data = with_training_data_arguments(config.data, args)
     if args.render_only:
         render_only(config, args.out)
         return 0

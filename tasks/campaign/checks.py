@@ -34,7 +34,7 @@ def check_campaign(config: CampaignConfig, out: Path) -> None:
 
     if config.bin not in BIN_PRESETS:
         raise CampaignError(f"unknown bin '{config.bin}'; expected one of {sorted(BIN_PRESETS)}")
-    from sim.builder import GRIPPERS
+    from sim.config import GRIPPERS
 
     if config.gripper not in GRIPPERS:
         raise CampaignError(f"unknown gripper '{config.gripper}'; expected one of {GRIPPERS}")

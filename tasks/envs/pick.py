@@ -316,7 +316,7 @@ def check_settings(settings: dict) -> None:
 
         load_catalogue(str(settings["catalogue"]))  # a CatalogueError (a ValueError) names what is wrong
     BinConfig.preset(settings.get("bin", "tray"))  # a ValueError names the presets
-    from sim.builder import GRIPPERS
+    from sim.config import GRIPPERS
 
     if settings.get("gripper", "parallel") not in GRIPPERS:
         raise ValueError(f"unknown gripper '{settings['gripper']}'; expected one of {GRIPPERS}")

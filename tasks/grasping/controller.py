@@ -69,7 +69,7 @@ class PickController:
         self.gripper = gripper or make_gripper(scene)
         model = scene.model
         self._steps_per_tick = max(1, round(self.config.control_dt / model.opt.timestep))
-        self._hand_bodies = {model.body(n).id for n in PANDA.hand_bodies} | set(self.gripper.contacts())
+        self._hand_bodies = {model.body(n).id for n in PANDA.hand_bodies} | self.gripper.bodies
         self._static_geoms = {model.geom(n).id for n in STATIC_GEOMS}
         self._tcp = model.site(PANDA.tcp_site).id
 
@@ -245,8 +245,8 @@ class PickController:
 
     def _seal(self, grasp: Grasp, instance_id: int | None, timings: dict[str, float]) -> Outcome | None:
         """Press along the approach until the lip touches something, then the seal model on the true
-        surface under the lip of what it touches (the target first): the vacuum engages on the first
-        part it seals on (which may be a neighbour: then `wrong_object`), else NO_SEAL with why."""
+        surface under the lip of each part it touches: the vacuum engages on the one it seals on (which
+        may be a neighbour: then `wrong_object`), else NO_SEAL with why."""
         config, data = self.config, self.scene.data
         gripper = self.gripper
         assert isinstance(gripper, SuctionCup)
@@ -258,26 +258,33 @@ class PickController:
             waypoint = start.copy()
             waypoint[:3, 3] += grasp.approach * config.press_depth * tick / ticks
             self.tick(self.ik.step(waypoint), gripper.closed_command)
-            touched = next(iter(gripper.contacts().values()))
+            touched = gripper.touching()
             if touched:
                 break
         # Stop pushing: hold where the arm is (the IK's target lies deeper when the part stopped the lip).
         self.ik.reset(data.qpos[:ARM_DOF])
         self._wait(0.1, gripper.closed_command, hold=self.tcp_pose())
-        touched |= next(iter(gripper.contacts().values()))
+        touched |= gripper.touching()
         self._phase(timings, "seal", t0)
         if not touched:
             return Outcome(Reason.NO_SEAL, detail="the cup touched nothing where the part was expected")
-        order = sorted(touched, key=lambda i: i != instance_id)
-        reasons = []
-        for candidate in order:
-            seal = gripper.seal(candidate)
-            if seal.ok:
-                gripper.engage(candidate)
-                return None
-            reasons.append(
-                seal.reason if candidate == instance_id else f"instance {candidate}: {seal.reason}"
-            )
+        # Physics, not intent: the vacuum seals on the part whose surface the lip sits on, the nearest
+        # sealing one under the lip's centre when it touches several.
+        found = {candidate: gripper.seal(candidate) for candidate in sorted(touched)}
+        lip = self.tcp_pose()[:3, 3]
+        sealing = [c for c, seal in found.items() if seal.ok]
+        if sealing:
+
+            def gap(c: int) -> float:  # the seal's point is in the part's frame
+                T = self.scene.object_pose(c)
+                return float(np.linalg.norm(T[:3, :3] @ found[c].point + T[:3, 3] - lip))
+
+            gripper.engage(min(sealing, key=gap))
+            return None
+        reasons = [  # the report names the planned target's reason first
+            found[c].reason if c == instance_id else f"instance {c}: {found[c].reason}"
+            for c in sorted(found, key=lambda c: c != instance_id)
+        ]
         return Outcome(Reason.NO_SEAL, detail="; ".join(reasons), target_contact=instance_id in touched)
 
     def _lift(self, grasp: Grasp, timings: dict[str, float]) -> None:

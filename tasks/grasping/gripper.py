@@ -22,6 +22,7 @@ class Gripper(Protocol):
     name: str
     open_command: float
     closed_command: float
+    bodies: set[int]  # the gripping bodies (fingers, cup): their contact with the bin is a collision
 
     def command(self, opening: float) -> float:
         """The actuator control for an opening (metres)."""
@@ -54,7 +55,7 @@ class ParallelJaw:
     def __init__(self, scene: BinScene) -> None:
         model = scene.model
         self.scene = scene
-        self._finger_bodies = {model.body(n).id for n in PANDA.finger_bodies}
+        self.bodies = {model.body(n).id for n in PANDA.finger_bodies}
         self._finger_qpos = [int(model.jnt_qposadr[model.joint(n).id]) for n in PANDA.finger_joints]
 
     def command(self, opening: float) -> float:
@@ -65,7 +66,7 @@ class ParallelJaw:
 
     def contacts(self) -> dict[int, set[int]]:
         data, model = self.scene.data, self.scene.model
-        touched: dict[int, set[int]] = {b: set() for b in self._finger_bodies}
+        touched: dict[int, set[int]] = {b: set() for b in self.bodies}
         for contact in data.contact[: data.ncon]:
             b1, b2 = model.geom_bodyid[contact.geom1], model.geom_bodyid[contact.geom2]
             for finger in (b1, b2):
@@ -100,6 +101,7 @@ class SuctionCup:
         model = scene.model
         self.scene = scene
         self._cup = model.body(SUCTION_CUP_BODY).id
+        self.bodies = {self._cup}
         self._lip = model.geom(SUCTION_LIP_GEOM).id
         self._lip_collision = (int(model.geom_contype[self._lip]), int(model.geom_conaffinity[self._lip]))
         self._tcp = model.site(PANDA.tcp_site).id
@@ -129,6 +131,10 @@ class SuctionCup:
                 if instance:
                     touched.add(instance)
         return {self._cup: touched}
+
+    def touching(self) -> set[int]:
+        """The instances the lip touches now."""
+        return self.contacts()[self._cup]
 
     def holds(self, instance_id: int) -> bool:
         return self.engaged == instance_id

@@ -138,6 +138,20 @@ class PlanResult:
         return self
 
 
+def at_estimate(scene: BinScene, instance_id: int | None, T_world_obj: np.ndarray):
+    """While planning, the target's collision body sits where the estimate puts it (nothing moves for a
+    segment that covers no object)."""
+    if instance_id is None:
+        return contextlib.nullcontext()
+    return scene.object_moved_to(instance_id, T_world_obj)
+
+
+def reachable(ik: ArmIK, grasp: Grasp) -> bool:
+    """IK reaches the pre-grasp from the ready pose, where every pick starts, and the grasp from there."""
+    q_pre, ok_pre = ik.solve(grasp.T_world_pregrasp, PANDA.ready)
+    return bool(ok_pre and ik.solve(grasp.T_world_tcp, q_pre)[1])
+
+
 def sensed_obstacles(
     scene: BinScene,
     config: PlannerConfig,
@@ -226,11 +240,7 @@ class GraspPlanner:
         model, data = self.scene.model, self.scene.data
         for centre, geom in zip(_finger_centres(opening), self._finger_geoms, strict=True):
             model.geom_pos[geom] = centre
-        quat = np.empty(4)
-        mujoco.mju_mat2Quat(quat, np.ascontiguousarray(T_world_tcp[:3, :3]).ravel())
-        data.mocap_pos[self._mocap] = T_world_tcp[:3, 3]
-        data.mocap_quat[self._mocap] = quat
-        mujoco.mj_kinematics(model, data)
+        self.place_proxy(T_world_tcp)
         fromto = np.zeros(6)
         for geom in palm_obstacles:
             distance = mujoco.mj_geomDistance(model, data, int(self._palm_geom), int(geom), cap, fromto)
@@ -245,6 +255,14 @@ class GraspPlanner:
                 if geom not in self._support_geoms:
                     best = min(best, distance)
         return best
+
+    def place_proxy(self, T_world_tcp: np.ndarray) -> None:
+        """Put the collision proxy (the mocap body) at this TCP pose for distance queries."""
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, np.ascontiguousarray(T_world_tcp[:3, :3]).ravel())
+        self.scene.data.mocap_pos[self._mocap] = T_world_tcp[:3, 3]
+        self.scene.data.mocap_quat[self._mocap] = quat
+        mujoco.mj_kinematics(self.scene.model, self.scene.data)
 
     def _park_proxy(self) -> None:
         self.scene.data.mocap_pos[self._mocap] = [0.0, 0.0, -10.0]
@@ -362,12 +380,7 @@ class GraspPlanner:
 
         failed: list[np.ndarray] = []
         checks = 0
-        moved = (
-            self.scene.object_moved_to(instance_id, T_world_obj)
-            if instance_id is not None
-            else contextlib.nullcontext()
-        )
-        with moved:
+        with at_estimate(self.scene, instance_id, T_world_obj):
             try:
                 for total, k, gap in _best_first(order, upper, gaps, score, c.min_clearance, c.check_chunk):
                     result.collision_free += 1
@@ -385,8 +398,7 @@ class GraspPlanner:
                         opening=self.opening(widths[k]),
                         pregrasp_distance=c.pregrasp_distance,
                     )
-                    q_pre, ok_pre = self.ik.solve(grasp.T_world_pregrasp, PANDA.ready)
-                    if ok_pre and self.ik.solve(poses[k], q_pre)[1]:
+                    if reachable(self.ik, grasp):
                         result.grasp = grasp
                         return result
                     failed.append(poses[k])

@@ -8,7 +8,6 @@ quality, hold margin, clearance and verticality. The planner never sees the targ
 
 from __future__ import annotations
 
-import contextlib
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -21,7 +20,16 @@ from sim.observation import Observation
 from sim.panda import PANDA, SUCTION
 from sim.scene import BinScene
 from tasks.grasping.ik import ArmIK
-from tasks.grasping.planner import Grasp, GraspPlanner, PlannerConfig, PlanResult, _near, sensed_obstacles
+from tasks.grasping.planner import (
+    Grasp,
+    GraspPlanner,
+    PlannerConfig,
+    PlanResult,
+    _near,
+    at_estimate,
+    reachable,
+    sensed_obstacles,
+)
 from tasks.grasping.sensed import NoSensorData, SensedObstacles
 
 HAND_DEPTH = 0.066  # m: the hand's body from its flange to the fingers' base, along its z
@@ -127,11 +135,7 @@ class SuctionPlanner:
     def clearance(self, T_world_tcp: np.ndarray, obstacles: list[int], cap: float) -> float:
         """Smallest distance (capped) from the tool proxy at this pose to the obstacles (MuJoCo)."""
         model, data = self.scene.model, self.scene.data
-        quat = np.empty(4)
-        mujoco.mju_mat2Quat(quat, np.ascontiguousarray(T_world_tcp[:3, :3]).ravel())
-        data.mocap_pos[self._jaw._mocap] = T_world_tcp[:3, 3]
-        data.mocap_quat[self._jaw._mocap] = quat
-        mujoco.mj_kinematics(model, data)
+        self._jaw.place_proxy(T_world_tcp)
         fromto = np.zeros(6)
         best = cap
         for proxy in self._jaw._proxy_geoms:
@@ -183,21 +187,12 @@ class SuctionPlanner:
         poses = _frames(points[chosen], approaches[chosen], s.turns, self._x_ready)
         owner = np.repeat(chosen, s.turns)
         obstacles = (
-            list(self._jaw._static_geoms)
-            if sensed is not None
-            else self._jaw._obstacles(instance_id, t)
-            if instance_id is not None
-            else list(self._jaw._static_geoms)
+            list(self._jaw._static_geoms) if sensed is not None else self._jaw._obstacles(instance_id, t)
         )
         scored = []
-        moved = (
-            self.scene.object_moved_to(instance_id, T_world_obj)
-            if instance_id is not None
-            else contextlib.nullcontext()
-        )
         failed: list[np.ndarray] = []
         checks = 0
-        with moved:
+        with at_estimate(self.scene, instance_id, T_world_obj):
             try:
                 for k, pose in enumerate(poses):
                     gap = self.clearance(pose, obstacles, c.clearance_cap)
@@ -221,8 +216,7 @@ class SuctionPlanner:
                         opening=0.0,
                         pregrasp_distance=c.pregrasp_distance,
                     )
-                    q_pre, ok_pre = self.ik.solve(grasp.T_world_pregrasp, PANDA.ready)
-                    if ok_pre and self.ik.solve(poses[k], q_pre)[1]:
+                    if reachable(self.ik, grasp):
                         result.grasp = grasp
                         return result
                     failed.append(poses[k])
