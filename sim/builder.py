@@ -200,10 +200,10 @@ def _add_robot(spec: mujoco.MjSpec, gripper: str = "parallel") -> None:
     if gripper == "suction":
         _add_suction_tool(spec)
     # Stiffer finger servo (same 0..255 command range, same 100 N force limit).
-    gripper = spec.actuator("actuator8")
-    gripper.gainprm[0] = GRIPPER_STIFFNESS * 0.04 / 255
-    gripper.biasprm[1] = -GRIPPER_STIFFNESS
-    gripper.biasprm[2] = -0.05 * GRIPPER_STIFFNESS
+    servo = spec.actuator("actuator8")
+    servo.gainprm[0] = GRIPPER_STIFFNESS * 0.04 / 255
+    servo.biasprm[1] = -GRIPPER_STIFFNESS
+    servo.biasprm[2] = -0.05 * GRIPPER_STIFFNESS
     spec.body("hand").add_site(
         name=PANDA.tcp_site, pos=[0, 0, tcp_offset(gripper)], size=[0.005, 0.005, 0.005], group=4
     )
