@@ -34,12 +34,14 @@ def assert_pick_rate(
     catalogue: str | None = None,
     bin: str = "tray",
     gripper: str = "parallel",
+    push: bool = True,
 ) -> dict:
     """Run a seeded pick campaign with `estimator` (a registry name or 'package.module:Class') and fail
     with the rate reached, its confidence interval, the failure reasons and the run folder when the
     grasp success rate is below `min_rate`. `segmenter` finds the objects ("learned": from the camera;
     "gt": the renderer's masks, ground truth); `catalogue` bins your own parts instead of `split`'s;
-    `bin` is "tray" or "tote", `gripper` "parallel" or "suction".
+    `bin` is "tray" or "tote", `gripper` "parallel" or "suction"; `push`: push a target no grasp reaches
+    (parallel jaw; pushes are not pick attempts).
     Returns the estimator's summary."""
     from tasks.campaign import CampaignConfig, run_campaign
 
@@ -58,6 +60,7 @@ def assert_pick_rate(
         catalogue=catalogue,
         bin=bin,
         gripper=gripper,
+        push=push,
     )
     result = run_campaign(config, folder, workers=workers, progress=False)
     summary = result.summary["estimators"][spec]

@@ -46,6 +46,12 @@ def add_arguments(parser: argparse.ArgumentParser, defaults: dict | None = None)
         "geometry (privileged: ground truth, marked in the report)",
     )
     parser.add_argument(
+        "--no-push",
+        action="store_true",
+        help="parallel jaw: refuse a target no grasp reaches (no_reachable_grasp) instead of pushing it "
+        "into free space first (a 'pushed' row, counted apart from pick attempts)",
+    )
+    parser.add_argument(
         "--catalogue",
         default=None,
         help="bins of your own parts instead of --split: a folder of meshes, a .toml/.json catalogue "
@@ -135,6 +141,7 @@ def config_from_args(args: argparse.Namespace) -> CampaignConfig:
         object_names=object_names,
         bin=args.bin,
         gripper=args.gripper,
+        push=not getattr(args, "no_push", False),
     )
 
 

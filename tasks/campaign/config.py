@@ -24,7 +24,9 @@ class CampaignConfig:
     objects from the camera; "gt" hands over the renderer's masks and identities (ground truth: every
     report marks it). `catalogue`: bins of the user's parts (a mesh folder, a .toml/.json catalogue or
     bop:DIR) instead of the split's objects. `bin`: "tray" (default) or "tote" (sim.config.BIN_PRESETS).
-    `gripper`: "parallel" (default) or "suction".
+    `gripper`: "parallel" (default) or "suction". `push`: with the parallel jaw, a target no grasp
+    reaches is pushed into free space (a `pushed` row, counted apart from pick attempts) instead of
+    being refused.
     """
 
     estimators: tuple[str, ...]
@@ -41,6 +43,7 @@ class CampaignConfig:
     object_names: tuple[str, ...] | None = None  # these objects in every bin instead of a draw
     bin: str = "tray"  # the bin preset: "tray" or "tote"
     gripper: str = "parallel"  # "parallel" (the Franka hand) or "suction" (a 22 mm cup)
+    push: bool = True  # parallel jaw: push a target no grasp reaches into free space
     attempt_timeout: float = 120.0  # s for estimation and for planning of one attempt; 0 = no limit
 
     def __post_init__(self) -> None:

@@ -39,6 +39,7 @@ def _environment(config: CampaignConfig, estimator: str) -> Any:
         config.object_names,
         config.bin,
         config.gripper,
+        config.push,
     )
     if key not in _envs:
         name, options = parse_spec(estimator)
@@ -58,6 +59,7 @@ def _environment(config: CampaignConfig, estimator: str) -> Any:
             object_names=config.object_names,
             bin=config.bin,
             gripper=config.gripper,
+            push=config.push,
         )
     return _envs[key]
 

@@ -10,6 +10,7 @@ from collections import Counter
 from pathlib import Path
 
 from tasks.campaign.config import CampaignConfig
+from tasks.grasping.outcome import Reason
 
 SUMMARY_JSON, SUMMARY_MD = "summary.json", "summary.md"
 
@@ -39,11 +40,18 @@ def percentile(values: list[float], q: float) -> float | None:
     return float(ordered[min(len(ordered) - 1, round(q * (len(ordered) - 1)))])
 
 
+def is_push(row: dict) -> bool:
+    """A row of a push (no grasp reached the target, the hand pushed it): an action, not a pick."""
+    return row.get("reason") == str(Reason.PUSHED)
+
+
 def bin_picking_figures(rows: list[dict]) -> dict:
     """The field's figures: clearance (objects removed / objects in the bins), attempts per removed
-    object, reliability per executed grasp (Dex-Net's), the longest run of consecutive failed attempts
-    in an episode, and picks per hour on simulated motion time (this machine's wall-time figure is in
-    the summary's `timing`, with the other figures that differ between identical runs)."""
+    object (pushes counted too: every action the robot made), reliability per executed grasp
+    (Dex-Net's), the longest run of consecutive failed pick attempts in an episode (pushes neither
+    break nor extend it), and picks per hour on simulated motion time, pushes' motion included (this
+    machine's wall-time figure is in the summary's `timing`, with the other figures that differ between
+    identical runs)."""
     objects = sum(r.get("objects_in_bin", 0) for r in rows if r.get("attempt") == 1)
     removed = sum(r.get("grasp_outcome") == "success" or bool(r.get("is_success")) for r in rows)
     successes = sum(bool(r.get("is_success")) for r in rows)
@@ -55,12 +63,15 @@ def bin_picking_figures(rows: list[dict]) -> dict:
     for group in by_episode.values():
         run = 0
         for row in sorted(group, key=lambda r: r["attempt"]):
+            if is_push(row):
+                continue
             run = 0 if row.get("is_success") else run + 1
             longest = max(longest, run)
     simulated = sum(sum((r.get("timings") or {}).values()) for r in rows)
     return {
         "clearance_rate": removed / objects if objects else None,
         "attempts_per_removed_object": len(rows) / removed if removed else None,
+        "pushes": sum(is_push(r) for r in rows),
         "executed_grasps": len(executed),
         "success_per_executed_grasp": sum(r.get("is_success", False) for r in executed) / len(executed)
         if executed
@@ -77,8 +88,10 @@ def picks_per_hour_wall(rows: list[dict]) -> float | None:
     return 3600 * sum(bool(r.get("is_success")) for r in rows) / wall if wall else None
 
 
-def summarize_estimator(rows: list[dict]) -> dict:
-    """Figures of one estimator's attempt rows (episode errors count as failed attempts)."""
+def summarize_estimator(actions: list[dict]) -> dict:
+    """Figures of one estimator's rows: pick attempts (episode errors count as failed ones) and pushes,
+    counted apart (`pushes`; the field's figures in `bin_picking` count every action)."""
+    rows = [r for r in actions if not is_push(r)]
     attempts = len(rows)
     successes = sum(bool(r.get("is_success")) for r in rows)
     low, high = wilson_interval(successes, attempts)
@@ -113,7 +126,8 @@ def summarize_estimator(rows: list[dict]) -> dict:
         ),
         "median_translation_mm": median([r["pose_errors"]["translation_mm"] for r in estimated]),
         # attempts on a real object whose segment was identified as that object
-        "bin_picking": bin_picking_figures(rows),
+        "pushes": len(actions) - attempts,
+        "bin_picking": bin_picking_figures(actions),
         "identification_rate": sum(bool(r.get("identity_correct")) for r in identified) / len(identified)
         if identified
         else None,
@@ -124,7 +138,7 @@ def summarize_estimator(rows: list[dict]) -> dict:
                 [r["estimator_runtime"] for r in rows if "estimator_runtime" in r], 0.9
             ),
             "median_attempt_s": median([r["wall_time"] for r in rows if "wall_time" in r]),
-            "picks_per_hour_wall": picks_per_hour_wall(rows),
+            "picks_per_hour_wall": picks_per_hour_wall(actions),
             "median_segmenter_s": median([r["segmenter_runtime"] for r in rows if "segmenter_runtime" in r]),
         },
     }
@@ -203,15 +217,15 @@ def table(summary: dict) -> str:
 def field_table(summary: dict) -> str:
     """The bin-picking figures as a Markdown table (summary.md and report.html)."""
     lines = [
-        "| estimator | clearance | attempts / removed object | success per executed grasp | longest failure run "
-        "| picks / h (simulated motion) | picks / h (wall, perception included) | identification |",
+        "| estimator | clearance | attempts / removed object (pushes) | success per executed grasp | longest "
+        "failure run | picks / h (simulated motion) | picks / h (wall, perception included) | identification |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for name, s in summary["estimators"].items():
         f = s.get("bin_picking", {})
         lines.append(
             f"| {display_name(name, s)} | {_pct(f.get('clearance_rate'))} | {_num(f.get('attempts_per_removed_object'), 2)} "
-            f"| {_pct(f.get('success_per_executed_grasp'))} ({f.get('executed_grasps', 0)}) "
+            f"({f.get('pushes', 0)}) | {_pct(f.get('success_per_executed_grasp'))} ({f.get('executed_grasps', 0)}) "
             f"| {f.get('longest_failure_run', '-')} "
             f"| {_num(f.get('picks_per_hour_simulated'), 0)} | {_num(s['timing'].get('picks_per_hour_wall'), 0)} "
             f"| {_pct(s.get('identification_rate'))} |"
@@ -241,8 +255,9 @@ def write_summary(folder: Path, summary: dict) -> None:
     header = (
         f"# Campaign summary\n\n{c['episodes']} episodes per estimator, seed {c['seed']}, {c['objects']} objects "
         f"per {bin_words(c)} from {objects_source(c)}, at most {c['max_attempts'] or 2 * c['objects']} attempts per "
-        "episode. Success rates count every attempt; AR and ADD(-S)-0.1d are over the same attempts (no "
-        "estimate scores 0).\n\n"
+        "episode. Success rates count every pick attempt (refusals included; a push, made when no grasp "
+        "reached the target, is no pick attempt: pushes are counted apart); AR and ADD(-S)-0.1d are over the "
+        "same attempts (no estimate scores 0).\n\n"
     )
     (folder / SUMMARY_MD).write_text(
         header + table(summary) + "\n\nBin picking:\n\n" + field_table(summary) + "\n"

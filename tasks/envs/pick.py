@@ -21,7 +21,9 @@ from tasks.grasping.controller import PickController
 from tasks.grasping.ik import ArmIK
 from tasks.grasping.limits import DEFAULT_ATTEMPT_TIMEOUT
 from tasks.grasping.outcome import Reason
-from tasks.grasping.planner import PLANNER_MODES, PlannerConfig
+from tasks.grasping.planner import PLANNER_MODES, GraspPlanner, PlannerConfig
+from tasks.grasping.policy import GraspMemory
+from tasks.grasping.push import PushPlanner
 from tasks.grasping.suction_planner import make_planner
 
 
@@ -73,7 +75,9 @@ class BinPickEnv(SceneEnv):
     `pickable_only=False` lets the test objects the hand cannot pick into the bins too. `estimator` is a
     registry name, an import path ('package.module:Class'), or an estimator object. `planner`: "sensed"
     (default: the hand is checked against what the depth image shows) or "privileged" (against the
-    other objects' true geometry: ground truth, an upper bound); `info["planner"]` says which.
+    other objects' true geometry: ground truth, an upper bound); `info["planner"]` says which. `push`
+    (parallel jaw): a target no grasp reaches is pushed into free space instead (`reason` "pushed",
+    reward 0, `info["push"]` the push; it counts toward `max_attempts`); False: `no_reachable_grasp`.
     `attempt_timeout` limits estimation and planning of each attempt (then `reason` is `timeout`); in one
     process the limit is a SIGALRM timer, kept only when the environment steps in the main thread.
 
@@ -89,6 +93,7 @@ class BinPickEnv(SceneEnv):
     | segmenter | "learned" | yes |
     | max_attempts | 2 x num_objects | yes |
     | planner | "sensed" | yes |
+    | push | True (parallel jaw only) | yes |
     | attempt_timeout | 120 s (0: none) | no |
     | depth_noise | True | no |
     | pickable_only | True | no |
@@ -109,6 +114,7 @@ class BinPickEnv(SceneEnv):
         segmenter: str | Any = segmenters.DEFAULT_SEGMENTER,
         max_attempts: int | None = None,
         planner: str = "sensed",
+        push: bool = True,
         attempt_timeout: float = DEFAULT_ATTEMPT_TIMEOUT,
         depth_noise: bool = True,
         pickable_only: bool = True,
@@ -132,6 +138,7 @@ class BinPickEnv(SceneEnv):
             "segmenter": segmenter,
             "max_attempts": max_attempts,
             "planner": planner,
+            "push": bool(push),
         }
         _check_planner(planner)
         self.depth_noise = depth_noise
@@ -152,6 +159,7 @@ class BinPickEnv(SceneEnv):
         self._segmenters: dict[str, Any] = {}
         self.detections: list[Detection] = []
         self._attempts = 0
+        self._grasp_memory = GraspMemory()
         check_settings(self._defaults)
         self._estimator(estimator, estimator_options or {})  # a bad name fails here, at gym.make
         self._segmenter(segmenter)
@@ -230,10 +238,17 @@ class BinPickEnv(SceneEnv):
             prepare(self._manifest)
         self.planner_mode = _check_planner(settings["planner"])
         planner = make_planner(self.scene, ik, PlannerConfig(mode=self.planner_mode))
+        pusher = PushPlanner(planner) if settings["push"] and isinstance(planner, GraspPlanner) else None
         self._attempt = PickAttempt(
-            self.scene, estimator, planner, PickController(self.scene, ik), timeout=self.attempt_timeout
+            self.scene,
+            estimator,
+            planner,
+            PickController(self.scene, ik),
+            timeout=self.attempt_timeout,
+            pusher=pusher,
         )
         self._attempts = 0
+        self._grasp_memory = GraspMemory()
         self.last_estimate = None  # T_cam_obj the last attempt's grasp was planned from
         observation = self._observe()
         info = {
@@ -274,7 +289,15 @@ class BinPickEnv(SceneEnv):
             return self._observe(), 0.0, False, truncated, {**info, **segmenter_info}
         detection = self.detections[index]
         segmenter_runtime = self.segmenter_runtime
-        report = self._attempt.run(detection, self.last_observation)
+        report = self._attempt.run(
+            detection, self.last_observation, avoid=self._grasp_memory.avoid(detection.mask)
+        )
+        if (
+            report.grasp is not None
+            and report.grasp_outcome
+            and Reason(report.grasp_outcome).failed_at_the_part
+        ):
+            self._grasp_memory.record(detection.mask, np.array(report.grasp["T_world_tcp"]))
         if report.grasp_outcome == str(Reason.SUCCESS):  # the robot believes it took what it identified
             names = [m.name for m in self._believed]
             if detection.name in names:

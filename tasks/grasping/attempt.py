@@ -4,6 +4,7 @@ the object the segment covers, the plan, the motion."""
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -19,6 +20,7 @@ from tasks.grasping.controller import PickController
 from tasks.grasping.limits import DEFAULT_ATTEMPT_TIMEOUT, AttemptTimeout, phase
 from tasks.grasping.outcome import Outcome, Reason
 from tasks.grasping.planner import GraspPlanner
+from tasks.grasping.push import PushPlanner
 
 
 @dataclass
@@ -41,6 +43,7 @@ class AttemptReport:
     estimator_runtime: float = 0.0
     pose_errors: dict[str, float | bool] = field(default_factory=dict)
     grasp: dict | None = None
+    push: dict | None = None  # the push made instead of a pick, when no grasp reached the target
     grasp_outcome: str = ""  # what the motion did (success = lifted and held), even under wrong_identity
     bin_unchanged: bool = False  # the attempt ended before the fingers closed (whatever the reason says)
     timings: dict[str, float] = field(default_factory=dict)
@@ -70,6 +73,7 @@ class AttemptReport:
             "estimator_runtime": self.estimator_runtime,
             "pose_errors": dict(self.pose_errors),
             "grasp": self.grasp,
+            "push": self.push,
             "grasp_outcome": self.grasp_outcome,
             "bin_unchanged": self.bin_unchanged,
             "timings": dict(self.timings),
@@ -100,7 +104,8 @@ def covered_instance(detection: Detection, capture: Capture, in_play: set[int]) 
 class PickAttempt:
     """Runs attempts on one scene with one estimator; the planner only ever sees the estimate and the
     observation. Estimation and planning each get `timeout` seconds (0: no limit); past it the attempt
-    ends as `timeout`, naming the phase."""
+    ends as `timeout`, naming the phase. With a `pusher`, a target no grasp reaches is pushed into free
+    space instead (`pushed`: not a pick; the next attempt sees it where it went)."""
 
     def __init__(
         self,
@@ -109,7 +114,9 @@ class PickAttempt:
         planner: GraspPlanner,
         controller: PickController,
         timeout: float = DEFAULT_ATTEMPT_TIMEOUT,
+        pusher: PushPlanner | None = None,
     ) -> None:
+        self.pusher = pusher
         self.timeout = float(timeout)
         self.scene = scene
         self.estimator = estimator
@@ -123,7 +130,9 @@ class PickAttempt:
             self._contexts[model.name] = ErrorContext.for_model(model, geometric=True)
         return self._contexts[model.name]
 
-    def run(self, detection: Detection, obs: Capture) -> AttemptReport:
+    def run(self, detection: Detection, obs: Capture, avoid: Sequence[np.ndarray] = ()) -> AttemptReport:
+        """One attempt on `detection` in the frame `obs`; `avoid` holds grasps (T_world_tcp) that already
+        failed on this segment, which the planner does not choose again."""
         start = time.perf_counter()
         in_play = {i.instance_id for i in self.scene.instances if self.scene.in_play(i.instance_id)}
         instance_id, iou = covered_instance(detection, obs, in_play)
@@ -187,11 +196,14 @@ class PickAttempt:
                     instance_id,
                     observation=obs.observation,
                     target_mask=detection.mask,
+                    avoid=avoid,
                 )
         except AttemptTimeout as timeout:
             return finish(Reason.TIMEOUT, str(timeout))
         if plan.grasp is None:
-            return finish(Reason.NO_REACHABLE_GRASP, plan.detail)
+            if self.pusher is None:
+                return finish(Reason.NO_REACHABLE_GRASP, plan.detail)
+            return self._push(T_world_obj_est, detection, obs, instance_id, plan.detail, report, finish)
         report.grasp = plan.grasp.as_dict()
         with phase("execute", 0):  # simulated: bounded by the controller's phase time limits
             outcome: Outcome = self.controller.execute(plan.grasp, instance_id)
@@ -199,5 +211,27 @@ class PickAttempt:
         report.timings, report.lift_height = outcome.timings, outcome.lift_height
         if outcome.success and instance_id is not None:
             self.scene.remove_object(instance_id)
+        self.controller.go_home()
+        return finish(outcome.reason, outcome.detail)
+
+    def _push(self, T_world_obj_est, detection, obs, instance_id, why_no_grasp, report, finish):
+        """Push the target into free space (or say why not, after why no grasp reached it)."""
+        try:
+            with phase("plan", self.timeout):
+                planned = self.pusher.plan(
+                    T_world_obj_est, detection.model, instance_id, obs.observation, detection.mask
+                )
+        except AttemptTimeout as timeout:
+            return finish(Reason.TIMEOUT, str(timeout))
+        if not planned.ok:
+            return finish(Reason.NO_REACHABLE_GRASP, f"{why_no_grasp}; no push either: {planned.detail}")
+        before = self.scene.object_pose(instance_id)[:3, 3] if instance_id is not None else None
+        with phase("execute", 0):
+            outcome = self.controller.push(planned.push)
+        report.push = planned.push.as_dict()
+        if before is not None:  # evaluation only: how far the object really went
+            moved = self.scene.object_pose(instance_id)[:3, 3] - before
+            report.push["object_moved_mm"] = round(float(np.linalg.norm(moved[:2])) * 1000, 1)
+        report.timings = outcome.timings
         self.controller.go_home()
         return finish(outcome.reason, outcome.detail)

@@ -20,6 +20,7 @@ from tasks.grasping.gripper import Gripper, SuctionCup, make_gripper
 from tasks.grasping.ik import ARM_DOF, ArmIK
 from tasks.grasping.outcome import Outcome, Reason
 from tasks.grasping.planner import Grasp
+from tasks.grasping.push import Push
 
 
 @dataclass(frozen=True)
@@ -189,6 +190,58 @@ class PickController:
         outcome = failure or self._judge(instance_id, rest_heights)
         if suction:
             self.gripper.release()
+        outcome.timings, outcome.wall_time = timings, time.perf_counter() - wall
+        return outcome
+
+    def push(self, push: Push) -> Outcome:
+        """Close the hand, come down beside the object from above, slide along the push at the push's
+        speed and back up: PUSHED, or how the motion failed (the hand touching the bin or the table,
+        the arm not following)."""
+        wall = time.perf_counter()
+        timings: dict[str, float] = {}
+        data, config = self.scene.data, self.config
+        closed = self.gripper.closed_command
+        length = float(np.linalg.norm(push.T_world_end[:3, 3] - push.T_world_start[:3, 3]))
+        above = push.T_world_above.copy()
+        above[2, 3] += config.safe_height
+        outcome = Outcome(
+            Reason.PUSHED,
+            detail=f"pushed it {push.travel * 100:.0f} cm toward "
+            f"({push.direction[0]:+.2f}, {push.direction[1]:+.2f})",
+        )
+        try:
+            self.ik.reset(data.qpos[:ARM_DOF])
+            t0 = data.time
+            self._joint_move(PANDA.ready, config.ready_time, closed)
+            self._phase(timings, "open", t0)
+            t0 = data.time
+            failed, why = self.move(above, config.transit_time, closed)
+            if failed is None:
+                failed, why = self.move(
+                    push.T_world_above, config.pregrasp_time, closed, check_collision=True
+                )
+            if failed is None:
+                failed, why = self.move(
+                    push.T_world_start, config.approach_time, closed, check_collision=True
+                )
+            self._phase(timings, "pregrasp", t0)
+            if failed is None:
+                t0 = data.time
+                failed, why = self.move(
+                    push.T_world_end, max(length / push.speed, 0.2), closed, check_collision=True
+                )
+                self._phase(timings, "push", t0)
+            t0 = data.time  # back off the part, then up (lifting along it would drag it back)
+            retreat = self.tcp_pose()
+            retreat[:3, 3] -= push.direction * push.back_off
+            self.move(retreat, 0.3, closed)
+            retreat[2, 3] += push.pregrasp_distance
+            self.move(retreat, config.pregrasp_time, closed)
+            self._phase(timings, "retreat", t0)
+            if failed is not None:
+                outcome = Outcome(failed, detail=f"while pushing: {why}")
+        except SimulationUnstable:
+            outcome = Outcome(Reason.SIM_UNSTABLE, detail="the simulation diverged while pushing")
         outcome.timings, outcome.wall_time = timings, time.perf_counter() - wall
         return outcome
 

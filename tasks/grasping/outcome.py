@@ -20,6 +20,9 @@ class Reason(StrEnum):
     MISSED = "missed"  # the fingers closed on nothing
     NO_SEAL = "no_seal"  # suction: the lip found no seal on the surface it touched (detail: why)
     DROPPED = "dropped"  # suction: the vacuum let go under the load (pull, shear or moment)
+    # no grasp reached the target, so the closed hand pushed it into free space: not a pick (summaries
+    # count pushes apart from pick attempts) and not a failure; the bin changed
+    PUSHED = "pushed"
     SLIPPED = "slipped"  # the target was held but not lifted (or dropped)
     WRONG_OBJECT = "wrong_object"  # another object was lifted
     SIM_UNSTABLE = "sim_unstable"  # the physics diverged
@@ -37,6 +40,11 @@ class Reason(StrEnum):
     def is_success(self) -> bool:
         return self is Reason.SUCCESS
 
+    @property
+    def failed_at_the_part(self) -> bool:
+        """The hand reached the part and the grasp itself failed: that grasp is not worth repeating."""
+        return self in _FAILED_AT_THE_PART
+
 
 _UNCHANGED_BIN = frozenset(
     {
@@ -49,6 +57,9 @@ _UNCHANGED_BIN = frozenset(
         Reason.TIMEOUT,
     }
 )
+
+
+_FAILED_AT_THE_PART = frozenset({Reason.MISSED, Reason.SLIPPED, Reason.NO_SEAL, Reason.DROPPED})
 
 
 @dataclass

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import heapq
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -193,7 +194,7 @@ class GraspPlanner:
         model.geom_pos[self._palm_geom] = (hi + lo) / 2
         model.geom_rbound[self._palm_geom] = float(np.linalg.norm(half))  # the broad phase's sphere
         model.geom_aabb[self._palm_geom] = np.concatenate([np.zeros(3), half])
-        self._static_geoms = [model.geom(n).id for n in STATIC_GEOMS]
+        self.static_geoms = [model.geom(n).id for n in STATIC_GEOMS]
         # What objects rest on: the hand must clear it, but distance from it earns no score (a flat
         # object's best grasp has its fingertips just above the floor).
         self._support_geoms = {model.geom(n).id for n in ("table", "bin_floor")}
@@ -207,9 +208,10 @@ class GraspPlanner:
             if model.geom_contype[g] or model.geom_conaffinity[g]
         ]
 
-    def _obstacles(self, target_instance: int, near: np.ndarray) -> list[int]:
-        """Static scenery plus collision geoms of the other objects still in the bin near the grasp."""
-        geoms = list(self._static_geoms)
+    def obstacles(self, target_instance: int, near: np.ndarray) -> list[int]:
+        """Static scenery plus collision geoms of the other objects still in the bin near `near` (the
+        privileged mode's obstacles: ground truth)."""
+        geoms = list(self.static_geoms)
         for instance in self.scene.instances:
             if instance.instance_id == target_instance or not self.scene.in_play(instance.instance_id):
                 continue
@@ -264,7 +266,7 @@ class GraspPlanner:
         self.scene.data.mocap_quat[self._mocap] = quat
         mujoco.mj_kinematics(self.scene.model, self.scene.data)
 
-    def _park_proxy(self) -> None:
+    def park_proxy(self) -> None:
         self.scene.data.mocap_pos[self._mocap] = [0.0, 0.0, -10.0]
         mujoco.mj_kinematics(self.scene.model, self.scene.data)
 
@@ -313,18 +315,26 @@ class GraspPlanner:
         instance_id: int | None,
         observation: Observation | None = None,
         target_mask: np.ndarray | None = None,
+        avoid: Sequence[np.ndarray] = (),
+        sensed: SensedObstacles | None = None,
     ) -> PlanResult:
         """The best grasp on `instance_id` given its estimated pose, or why there is none. IK is checked
         from the ready pose, where every pick starts. The `sensed` mode checks the hand against what the
         `observation` shows (less the target's `target_mask` and what the estimate explains); the
         `privileged` mode against the other objects' true geometry. `instance_id` is None for a segment
-        that covers no object (a segmenter's false detection): then no object is moved to the estimate."""
+        that covers no object (a segmenter's false detection): then no object is moved to the estimate.
+        Grasps near a pose in `avoid` (T_world_tcp of grasps that already failed on this segment) are
+        not chosen again. `sensed` (sensed mode): an obstacle model already built from this observation
+        (e.g. to ask whether the target would be graspable somewhere else)."""
         if len(model.grasps) == 0:
             return PlanResult(None).fail(f"object '{model.name}' has no grasp the hand can make")
-        try:
-            sensed = sensed_obstacles(self.scene, self.config, observation, target_mask, model, T_world_obj)
-        except NoSensorData as why:
-            return PlanResult(None).fail(str(why))
+        if sensed is None or self.config.mode != "sensed":
+            try:
+                sensed = sensed_obstacles(
+                    self.scene, self.config, observation, target_mask, model, T_world_obj
+                )
+            except NoSensorData as why:
+                return PlanResult(None).fail(str(why))
         found = self.candidates(T_world_obj, model)
         poses, quality, widths, turned = found.poses, found.quality, found.widths, found.turned
         down = -poses[:, 2, 2]  # approach z-axis . (0, 0, -1)
@@ -346,9 +356,9 @@ class GraspPlanner:
         upper = upper + c.comfort_weight * comfort
         order = sorted(cone, key=lambda k: -upper[k])
         if sensed is None:
-            obstacles = self._obstacles(instance_id, T_world_obj[:3, 3])
+            obstacles = self.obstacles(instance_id, T_world_obj[:3, 3])
         else:
-            obstacles = list(self._static_geoms)
+            obstacles = list(self.static_geoms)
         # A turned grasp's palm was never checked against the object itself (the annotation's was): it
         # is, against the object where the estimate puts it.
         target_geoms = self._collision_geoms(instance_id) if instance_id is not None else []
@@ -378,7 +388,7 @@ class GraspPlanner:
                 + c.comfort_weight * comfort[k]
             )
 
-        failed: list[np.ndarray] = []
+        failed: list[np.ndarray] = [np.asarray(pose) for pose in avoid]  # grasps that already failed here
         checks = 0
         with at_estimate(self.scene, instance_id, T_world_obj):
             try:
@@ -403,7 +413,7 @@ class GraspPlanner:
                         return result
                     failed.append(poses[k])
             finally:
-                self._park_proxy()
+                self.park_proxy()
         if result.collision_free == 0:
             what = "the objects the camera sees" if sensed is not None else "other objects"
             return result.fail(f"every grasp in the cone collides with the bin or {what}")
@@ -429,12 +439,16 @@ class GraspPlanner:
             out[chosen] = sensed.clearance(world).min(axis=1)
         return np.minimum(out, self.config.clearance_cap)
 
-    def sensed_clearance(self, sensed: SensedObstacles, pose: np.ndarray, width: float) -> float:
+    def sensed_clearance(
+        self, sensed: SensedObstacles, pose: np.ndarray, width: float, opening: float | None = None
+    ) -> float:
         """The capped clearance of the hand proxy at one pose to the sensed obstacles (below
-        min_clearance: a collision). Patches of the proxy's surface whose centre is farther from every
-        obstacle than the cap plus the patch radius are skipped (the distance field is 1-Lipschitz)."""
+        min_clearance: a collision), fingers opened for a grasp of `width` or `opening` apart. Patches of
+        the proxy's surface whose centre is farther from every obstacle than the cap plus the patch
+        radius are skipped (the distance field is 1-Lipschitz)."""
         cap = self.config.clearance_cap
-        proxy = _proxy_patches(self._sensed_opening(width), self.config.pregrasp_distance, sensed.cell)
+        gap = self._sensed_opening(width) if opening is None else opening
+        proxy = _proxy_patches(gap, self.config.pregrasp_distance, sensed.cell)
         R, t = pose[:3, :3], pose[:3, 3]
         at_centres = sensed.clearance(proxy.points[proxy.centres] @ R.T + t)
         near = at_centres - proxy.radii < cap

@@ -57,6 +57,21 @@ class AttemptMemory:
             self._declined.clear()
 
 
+class GraspMemory:
+    """The grasps that failed once the hand reached the part (missed, slipped, no seal, dropped), by the
+    segment they were planned on: the same grasp on the same object would most likely fail again, so
+    the planner avoids them (a robot's memory of its own actions; matched by segment IoU)."""
+
+    def __init__(self) -> None:
+        self._failed: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def avoid(self, mask: np.ndarray) -> list[np.ndarray]:
+        return [pose for m, pose in self._failed if _iou(m, mask) >= SAME_OBJECT_IOU]
+
+    def record(self, mask: np.ndarray, T_world_tcp: np.ndarray) -> None:
+        self._failed.append((mask, np.asarray(T_world_tcp)))
+
+
 def choose_detection(
     depth: np.ndarray, labels: np.ndarray, candidates: list[int], memory: AttemptMemory
 ) -> int:

@@ -163,7 +163,7 @@ def _drop_explained(
     """Observed points near the estimated target surface are the target's (its mask may miss edges)."""
     if not len(points):
         return points
-    surface = _surface_samples(model, config.target_samples) @ T_world_obj[:3, :3].T + T_world_obj[:3, 3]
+    surface = surface_samples(model, config.target_samples) @ T_world_obj[:3, :3].T + T_world_obj[:3, 3]
     reach = model.diameter / 2 + config.target_margin
     near = np.linalg.norm(points - T_world_obj[:3, 3], axis=1) < reach
     if near.any():
@@ -177,7 +177,7 @@ def _drop_explained(
 _SURFACES: dict[tuple[str, str, int], np.ndarray] = {}
 
 
-def _surface_samples(model: ObjectModel, n: int) -> np.ndarray:
+def surface_samples(model: ObjectModel, n: int) -> np.ndarray:
     """Seeded surface points of a model (object frame), memoised by mesh."""
     key = (model.mesh_hash, model.name, n)
     if key not in _SURFACES:

@@ -8,6 +8,7 @@ quality, hold margin, clearance and verticality. The planner never sees the targ
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -160,8 +161,10 @@ class SuctionPlanner:
         instance_id: int | None,
         observation: Observation | None = None,
         target_mask: np.ndarray | None = None,
+        avoid: Sequence[np.ndarray] = (),
     ) -> PlanResult:
-        """The best suction grasp given the estimated pose, or why there is none."""
+        """The best suction grasp given the estimated pose, or why there is none; grasps near a pose in
+        `avoid` (ones that already failed on this segment) are not chosen again."""
         c, s = self.config, self.suction
         grasps = object_suction_grasps(model)
         if len(grasps) == 0:
@@ -187,10 +190,10 @@ class SuctionPlanner:
         poses = _frames(points[chosen], approaches[chosen], s.turns, self._x_ready)
         owner = np.repeat(chosen, s.turns)
         obstacles = (
-            list(self._jaw._static_geoms) if sensed is not None else self._jaw._obstacles(instance_id, t)
+            list(self._jaw.static_geoms) if sensed is not None else self._jaw.obstacles(instance_id, t)
         )
         scored = []
-        failed: list[np.ndarray] = []
+        failed: list[np.ndarray] = [np.asarray(pose) for pose in avoid]  # grasps that already failed here
         checks = 0
         with at_estimate(self.scene, instance_id, T_world_obj):
             try:
@@ -221,7 +224,7 @@ class SuctionPlanner:
                         return result
                     failed.append(poses[k])
             finally:
-                self._jaw._park_proxy()
+                self._jaw.park_proxy()
         if result.collision_free == 0:
             what = "the objects the camera sees" if sensed is not None else "other objects"
             return result.fail(f"every sealing patch in the cone puts the tool into the bin or {what}")

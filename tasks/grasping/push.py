@@ -1,0 +1,255 @@
+"""A linear push, for a target no grasp reaches (Danielczuk et al., "Linear Push Policies to Increase
+Grasp Access for Robot Bin Picking", CASE 2018): the closed hand, fingers down, slides the object along
+the floor away from what blocks the jaw (a wall, a neighbour) into the freest space it can reach.
+
+Planned from the same inputs as a grasp: the estimated pose, the CAD model and the depth image (the
+object's path is checked against the sensed neighbours and the bin's walls; the hand's against the
+workcell with MuJoCo and against what the camera sees, or the other objects' true geometry in the
+`privileged` planner mode). Pushes are ranked by the free space around the object where they leave it (the
+paper's "free space" policy: the most room for the fingers on every side), and one is made only if the
+grasp planner finds a reachable grasp on the object there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from objects.model import ObjectModel
+from sim.observation import Observation
+from sim.panda import PANDA
+from tasks.grasping.planner import GraspPlanner, at_estimate, sensed_obstacles
+from tasks.grasping.sensed import NoSensorData, SensedObstacles, surface_samples
+
+
+@dataclass(frozen=True)
+class PushConfig:
+    directions: int = 16  # horizontal directions tried, evenly spaced
+    travels: tuple[float, ...] = (0.05, 0.08)  # m the object is moved
+    contact_gap: float = 0.006  # m between the fingers and the object's extent where the push starts
+    tip_height: float = 0.012  # m of the fingertips above the floor (capped at half the object's height)
+    min_tip_height: float = 0.008  # the fingertips never go lower (the floor's min clearance plus noise)
+    path_step: float = 0.01  # m between the hand and object poses checked along the path
+    object_margin: float = 0.005  # m the pushed object keeps from the walls and the sensed neighbours
+    # A push is made only if the grasp planner finds a reachable grasp on the object where the push
+    # leaves it (against the same sensed obstacles); this many of the best clear pushes are asked.
+    max_grasp_checks: int = 4
+    free_space_cap: float = 0.06  # m of room around the pushed object beyond which it earns nothing
+    centre_weight: float = 0.2  # preference for pushes toward the bin's centre, per unit cosine
+    speed: float = 0.08  # m/s of the hand along the push
+    surface_points: int = 600  # points on the model checked along the object's path
+
+
+@dataclass
+class Push:
+    """A planned push: the TCP poses where the fingers go down beside the object and where they stop."""
+
+    T_world_start: np.ndarray
+    T_world_end: np.ndarray
+    direction: np.ndarray  # unit, horizontal (world)
+    travel: float  # m the object is to move
+    free_space: float  # m of room around the object at the end (capped)
+    score: float
+    speed: float = PushConfig.speed  # m/s of the hand along the push
+    back_off: float = 0.01  # m the hand backs off the part before it rises
+    pregrasp_distance: float = PANDA.pregrasp_distance
+
+    @property
+    def T_world_above(self) -> np.ndarray:
+        """Where the closed hand comes down from: straight above the start."""
+        above = self.T_world_start.copy()
+        above[2, 3] += self.pregrasp_distance
+        return above
+
+    def as_dict(self) -> dict:
+        return {
+            "kind": "push",
+            "direction": [round(float(v), 4) for v in self.direction[:2]],
+            "travel": round(self.travel, 4),
+            "free_space": round(self.free_space, 4),
+            "score": round(self.score, 4),
+            "start": [round(float(v), 4) for v in self.T_world_start[:3, 3]],
+        }
+
+
+@dataclass
+class PushPlan:
+    push: Push | None
+    detail: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return self.push is not None
+
+
+class PushPlanner:
+    """Plans pushes with a GraspPlanner's hand proxy, workcell and obstacle model."""
+
+    def __init__(self, grasps: GraspPlanner, config: PushConfig | None = None) -> None:
+        self.grasps = grasps
+        self.config = config or PushConfig()
+
+    def plan(
+        self,
+        T_world_obj: np.ndarray,
+        model: ObjectModel,
+        instance_id: int | None,
+        observation: Observation,
+        target_mask: np.ndarray,
+    ) -> PushPlan:
+        """The push that leaves the object the most room, or why there is none."""
+        c, planner = self.config, self.grasps
+        bin_config = planner.scene.config.bin
+        try:
+            sensed = sensed_obstacles(
+                planner.scene, planner.config, observation, target_mask, model, T_world_obj
+            )
+            if sensed is None:  # privileged mode: the object's path is still checked against the camera
+                sensed = SensedObstacles.build(
+                    observation, target_mask, model, T_world_obj, bin_config, planner.config.sensed
+                )
+        except NoSensorData as why:
+            return PushPlan(None, str(why))
+        surface = surface_samples(model, c.surface_points) @ T_world_obj[:3, :3].T + T_world_obj[:3, 3]
+        floor = bin_config.floor_z
+        height = float(surface[:, 2].max() - floor)
+        tip_z = floor + max(c.min_tip_height, min(c.tip_height, height / 2))
+        centre = T_world_obj[:3, 3]
+        to_middle = np.array([*bin_config.center_xy, 0.0]) - np.array([centre[0], centre[1], 0.0])
+        to_middle /= max(float(np.linalg.norm(to_middle)), 1e-9)
+        hand_obstacles = (
+            list(planner.static_geoms)
+            if planner.config.mode == "sensed"
+            else planner.obstacles(instance_id or 0, centre)
+        )
+        options: list[Push] = []
+        for angle in np.arange(c.directions) * 2 * np.pi / c.directions:
+            d = np.array([np.cos(angle), np.sin(angle), 0.0])
+            behind = _contact_offset(surface[:, :2] - centre[:2], d[:2], PANDA.hand.finger_thickness)
+            for travel in c.travels:
+                room = self._room(surface, d, travel, sensed, bin_config)
+                if room is None:
+                    continue
+                # the fingers' front face (half a finger width ahead of the TCP) a gap behind the object
+                offset = behind - c.contact_gap - PANDA.hand.finger_width / 2
+                start = np.array([*(centre[:2] + d[:2] * offset), tip_z + PANDA.hand.tip_beyond_tcp])
+                for T_start in _hand_poses(d, start):
+                    T_end = T_start.copy()
+                    T_end[:3, 3] += d * (travel + c.contact_gap)
+                    score = min(room, c.free_space_cap) / c.free_space_cap + c.centre_weight * float(
+                        d @ to_middle
+                    )
+                    options.append(
+                        Push(T_start, T_end, d, travel, min(room, c.free_space_cap), score, c.speed)
+                    )
+        if not options:
+            return PushPlan(None, "no push gives it room without meeting a wall or a neighbour on the way")
+        options.sort(key=lambda p: -p.score)
+        graspable: dict[tuple, bool] = {}  # by where the object ends (either wrist turn gets there)
+        with at_estimate(planner.scene, instance_id, T_world_obj):
+            try:
+                for push in options:
+                    end = (round(float(np.arctan2(push.direction[1], push.direction[0])), 6), push.travel)
+                    if graspable.get(end) is False:
+                        continue
+                    if len(graspable) >= c.max_grasp_checks and end not in graspable:
+                        break
+                    if not (self._hand_clear(push, hand_obstacles, sensed) and self._reachable(push)):
+                        continue
+                    if end not in graspable:
+                        graspable[end] = self._graspable_after(push, T_world_obj, model, instance_id, sensed)
+                    if graspable[end]:
+                        return PushPlan(push)
+            finally:
+                planner.park_proxy()
+        if not graspable:
+            return PushPlan(None, f"none of {len(options)} pushes is clear and reachable for the closed hand")
+        return PushPlan(
+            None, f"no grasp reaches it where the {len(graspable)} best clear pushes would leave it"
+        )
+
+    def _graspable_after(
+        self,
+        push: Push,
+        T_world_obj: np.ndarray,
+        model: ObjectModel,
+        instance_id: int | None,
+        sensed: SensedObstacles,
+    ) -> bool:
+        """Whether the grasp planner finds a reachable grasp on the object where the push leaves it."""
+        moved = T_world_obj.copy()
+        moved[:3, 3] += push.direction * push.travel
+        return self.grasps.plan(moved, model, instance_id, sensed=sensed).ok
+
+    def _room(
+        self, surface: np.ndarray, d: np.ndarray, travel: float, sensed: SensedObstacles, bin_config
+    ) -> float | None:
+        """The room around the object where the push leaves it (m), or None when its path meets a wall
+        or a sensed neighbour, or when it leaves the object less room than it has."""
+        c = self.config
+        half = np.array(bin_config.inner_size[:2]) / 2
+        middle = np.array(bin_config.center_xy)
+
+        def room_at(points: np.ndarray) -> float:
+            to_wall = float((half - np.abs(points[:, :2] - middle)).min())
+            return min(to_wall, float(sensed.clearance(points).min()))
+
+        # an object already nearer than the margin (against a wall) may not come any nearer
+        now = room_at(surface)
+        margin = min(c.object_margin, now - 0.001)
+        room = np.inf
+        for s in np.append(np.arange(c.path_step, travel, c.path_step), travel):
+            room = room_at(surface + d * s)
+            if room < margin:
+                return None
+        return room if room >= now else None
+
+    def _hand_clear(self, push: Push, obstacles: list[int], sensed: SensedObstacles) -> bool:
+        """The closed hand clears the workcell and the sensed obstacles coming down and along the path
+        (its palm box covers the descent from above)."""
+        planner, c = self.grasps, self.config
+        length = float(np.linalg.norm(push.T_world_end[:3, 3] - push.T_world_start[:3, 3]))
+        for s in np.append(np.arange(0.0, length, c.path_step), length):
+            T = push.T_world_start.copy()
+            T[:3, 3] += push.direction * s
+            if (
+                planner.clearance(T, obstacles, planner.config.clearance_cap, opening=0.0)
+                < planner.config.min_clearance
+            ):
+                return False
+            if planner.sensed_clearance(sensed, T, width=0.0, opening=0.0) < planner.config.min_clearance:
+                return False
+        return True
+
+    def _reachable(self, push: Push) -> bool:
+        ik = self.grasps.ik
+        q_above, ok = ik.solve(push.T_world_above, PANDA.ready)
+        if not ok:
+            return False
+        q_start, ok = ik.solve(push.T_world_start, q_above)
+        return bool(ok and ik.solve(push.T_world_end, q_start)[1])
+
+
+def _hand_poses(d: np.ndarray, tcp: np.ndarray) -> list[np.ndarray]:
+    """The fingers-down TCP poses at `tcp` with the closed fingers' broad side facing the push (closing
+    axis across it): the wrist turned either way, the one with the hand's x toward +x first."""
+    down = np.array([0.0, 0.0, -1.0])
+    poses = []
+    for x in (d, -d):
+        y = np.cross(down, x)
+        T = np.eye(4)
+        T[:3, :3] = np.column_stack([x, y, down])
+        T[:3, 3] = tcp
+        poses.append(T)
+    return sorted(poses, key=lambda T: -T[0, 0])
+
+
+def _contact_offset(points_xy: np.ndarray, d: np.ndarray, half_width: float) -> float:
+    """How far behind the centre (along -d) the hand, coming along the line through the centre, first
+    meets the part: the nearest of its points within the hand's half width of that line (all of them
+    if none is: a part with a hole there)."""
+    along = points_xy @ d
+    across = np.abs(points_xy @ np.array([-d[1], d[0]]))
+    band = across <= half_width
+    return float((along[band] if band.any() else along).min())
