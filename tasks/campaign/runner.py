@@ -19,7 +19,7 @@ from tasks.campaign.lock import RunLock
 from tasks.campaign.plots import write_plots
 from tasks.campaign.report import write_report
 from tasks.campaign.store import EpisodeLog, complete_episodes, read_rows
-from tasks.campaign.summary import summarize, write_summary
+from tasks.campaign.summary import is_push, summarize, write_summary
 from tasks.campaign.watchdog import HEARTBEAT_DIR
 from tasks.errors import CampaignInterrupted
 
@@ -104,7 +104,7 @@ def _run_locked(
     else:
         stream = run_serial(config, tasks, out)
     log = EpisodeLog(out)
-    attempts = sum(len(rows) for rows in done.values())
+    attempts = sum(not is_push(r) for rows in done.values() for r in rows)  # pick attempts
     successes = sum(bool(r.get("is_success")) for rows in done.values() for r in rows)
     bar = tqdm(total=len(tasks), desc="episodes", unit="ep", disable=not progress, dynamic_ncols=True)
     stopped = {}
@@ -113,7 +113,7 @@ def _run_locked(
             for task, rows in stream:
                 log.append(rows)
                 done[task] = rows
-                attempts += len(rows)
+                attempts += sum(not is_push(r) for r in rows)
                 successes += sum(bool(r.get("is_success")) for r in rows)
                 bar.set_postfix_str(f"success {successes}/{attempts} ({successes / max(attempts, 1):.0%})")
                 bar.update(1)
