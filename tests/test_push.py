@@ -37,7 +37,7 @@ def test_a_planned_push_moves_the_part_where_it_was_planned_to_go(binpick_scene)
 
     outcome = PickController(scene, ik).push(push)
     assert outcome.reason is Reason.PUSHED, outcome.detail
-    assert list(outcome.timings) == ["open", "pregrasp", "push", "retreat"]
+    assert list(outcome.timings) == ["open", "pregrasp", "approach", "push", "retreat"]
     shift = scene.object_pose(1)[:3, 3] - before[:3, 3]
     along = float(shift[:2] @ d[:2])
     # a part that rolls or turns goes less far than the hand (the next attempt sees where it went)

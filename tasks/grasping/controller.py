@@ -202,29 +202,13 @@ class PickController:
         data, config = self.scene.data, self.config
         closed = self.gripper.closed_command
         length = float(np.linalg.norm(push.T_world_end[:3, 3] - push.T_world_start[:3, 3]))
-        above = push.T_world_above.copy()
-        above[2, 3] += config.safe_height
         outcome = Outcome(
             Reason.PUSHED,
             detail=f"pushed it {push.travel * 100:.0f} cm toward "
             f"({push.direction[0]:+.2f}, {push.direction[1]:+.2f})",
         )
         try:
-            self.ik.reset(data.qpos[:ARM_DOF])
-            t0 = data.time
-            self._joint_move(PANDA.ready, config.ready_time, closed)
-            self._phase(timings, "open", t0)
-            t0 = data.time
-            failed, why = self.move(above, config.transit_time, closed)
-            if failed is None:
-                failed, why = self.move(
-                    push.T_world_above, config.pregrasp_time, closed, check_collision=True
-                )
-            if failed is None:
-                failed, why = self.move(
-                    push.T_world_start, config.approach_time, closed, check_collision=True
-                )
-            self._phase(timings, "pregrasp", t0)
+            failed, why = self._come_in(push.T_world_above, push.T_world_start, closed, timings)
             if failed is None:
                 t0 = data.time
                 failed, why = self.move(
@@ -258,27 +242,34 @@ class PickController:
         timings[name] = round(self.scene.data.time - started, 3)
 
     def _approach(self, grasp: Grasp, timings: dict[str, float]) -> Outcome | None:
-        """Ready pose, above the pre-grasp, the pre-grasp, then straight in along the approach."""
+        """Open to the grasp's opening and come in along the approach to the grasp."""
+        opened = self.gripper.command(grasp.opening)
+        failed, why = self._come_in(grasp.T_world_pregrasp, grasp.T_world_tcp, opened, timings)
+        return None if failed is None else Outcome(failed, detail=why)
+
+    def _come_in(
+        self, pregrasp: np.ndarray, goal: np.ndarray, gripper: float, timings: dict[str, float]
+    ) -> tuple[Reason | None, str]:
+        """Ready pose, above the pre-grasp, the pre-grasp, then straight in to `goal` (phases open,
+        pregrasp, approach): (None, "") or how it failed."""
         data, config = self.scene.data, self.config
         self.ik.reset(data.qpos[:ARM_DOF])
-        pregrasp = grasp.T_world_pregrasp
         above = pregrasp.copy()
         above[2, 3] += config.safe_height
-        opened = self.gripper.command(grasp.opening)
         t0 = data.time
-        self._joint_move(PANDA.ready, config.ready_time, opened)
+        self._joint_move(PANDA.ready, config.ready_time, gripper)
         self._phase(timings, "open", t0)
         t0 = data.time
-        failed, why = self.move(above, config.transit_time, opened)
+        failed, why = self.move(above, config.transit_time, gripper)
         if failed is None:
-            failed, why = self.move(pregrasp, config.pregrasp_time, opened, check_collision=True)
+            failed, why = self.move(pregrasp, config.pregrasp_time, gripper, check_collision=True)
         self._phase(timings, "pregrasp", t0)
         if failed is not None:
-            return Outcome(failed, detail=why)
+            return failed, why
         t0 = data.time
-        failed, why = self.move(grasp.T_world_tcp, config.approach_time, opened, check_collision=True)
+        failed, why = self.move(goal, config.approach_time, gripper, check_collision=True)
         self._phase(timings, "approach", t0)
-        return None if failed is None else Outcome(failed, detail=why)
+        return failed, why
 
     def _close(self, grasp: Grasp, timings: dict[str, float]) -> Outcome | None:
         """Close until the fingers stop moving; MISSED when they met nothing."""
