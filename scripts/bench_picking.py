@@ -36,6 +36,12 @@ def main() -> None:
     )
     parser.add_argument("--segmenter", default="gt", help="what finds the objects (gt: ground truth)")
     parser.add_argument(
+        "--push",
+        action="store_true",
+        help="push a part no grasp reaches (a push then counts as that part's first attempt); "
+        "default: no pushes, so the figure is the first grasp's",
+    )
+    parser.add_argument(
         "--planner", choices=("sensed", "privileged"), default="sensed", help="what grasps are planned around"
     )
     parser.add_argument("--out", type=Path, default=Path("runs/bench_picking.json"))
@@ -68,6 +74,7 @@ def main() -> None:
             wall_clock_metrics=True,
             planner=args.planner,
             segmenter=args.segmenter,
+            push=args.push,
         )
         reasons: collections.Counter = collections.Counter()
         walls, successes, attempts = [], 0, 0

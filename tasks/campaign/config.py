@@ -81,6 +81,7 @@ class CampaignConfig:
         if unknown:
             raise CampaignError(f"unknown campaign settings {sorted(unknown)}")
         names = data.get("object_names")
+        data = {"push": False, **data}  # a run folder from before pushes existed ran without them
         return cls(
             **{
                 **data,

@@ -1,6 +1,7 @@
 """A linear push, for a target no grasp reaches (Danielczuk et al., "Linear Push Policies to Increase
 Grasp Access for Robot Bin Picking", CASE 2018): the closed hand, fingers down, slides the object along
-the floor away from what blocks the jaw (a wall, a neighbour) into the freest space it can reach.
+the floor into free space where the jaw reaches it (e.g. away from a neighbour or from the palm's reach
+of a wall). A part lying against a wall cannot be pushed off it: the hand does not fit behind it.
 
 Planned from the same inputs as a grasp: the estimated pose, the CAD model and the depth image (the
 object's path is checked against the sensed neighbours and the bin's walls; the hand's against the
@@ -25,6 +26,8 @@ from tasks.grasping.sensed import NoSensorData, SensedObstacles, surface_samples
 
 @dataclass(frozen=True)
 class PushConfig:
+    """How pushes are planned and made (lengths in metres)."""
+
     directions: int = 16  # horizontal directions tried, evenly spaced
     travels: tuple[float, ...] = (0.05, 0.08)  # m the object is moved
     contact_gap: float = 0.006  # m between the fingers and the object's extent where the push starts
