@@ -77,3 +77,25 @@ def test_pregrasp_distance_of_the_config_sets_the_proxy_sweep_and_the_grasp(binp
     assert grasp.pregrasp_distance == 0.06
     offset = grasp.T_world_tcp[:3, 3] - grasp.T_world_pregrasp[:3, 3]
     np.testing.assert_allclose(offset, grasp.approach * 0.06, atol=1e-12)
+
+
+def test_the_arm_must_clear_the_tote_not_only_the_hand(binpick_scene):
+    from sim.config import BinConfig
+
+    scene = binpick_scene(seed=6, objects=5, pickable_only=True, bin=BinConfig.preset("tote"))
+    ik = ArmIK(PANDA.ready)
+    planner = GraspPlanner(scene, ik, PlannerConfig(mode="privileged"))
+    state = scene.data.qpos.copy()
+    assert planner.arm_clear(PANDA.ready)
+    # a configuration an earlier planner chose for a grasp by the tote's +y wall: the hand cleared it,
+    # the forearm (link5) leaned on the wall and stopped the arm 21 mm short
+    assert not planner.arm_clear(np.array([-1.89, -1.27, 1.88, -2.08, 1.47, 1.99, 1.55]))
+    np.testing.assert_array_equal(scene.data.qpos, state)  # the check leaves the scene as it was
+    grasps = [planner.plan(scene.object_pose(i), scene.object_models[i - 1], i).grasp for i in range(1, 6)]
+    grasps = [g for g in grasps if g is not None]
+    assert grasps
+    # (in this bin, a planner that checked only the hand chose 4 grasps, all 4 with the arm on the tote)
+    for grasp in grasps:  # every planned grasp has the arm clear where IK puts it
+        q_pre, _ = ik.solve(grasp.T_world_pregrasp, PANDA.ready)
+        q, _ = ik.solve(grasp.T_world_tcp, q_pre)
+        assert planner.arm_clear(q_pre) and planner.arm_clear(q)

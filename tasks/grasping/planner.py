@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import heapq
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -147,10 +147,14 @@ def at_estimate(scene: BinScene, instance_id: int | None, T_world_obj: np.ndarra
     return scene.object_moved_to(instance_id, T_world_obj)
 
 
-def reachable(ik: ArmIK, grasp: Grasp) -> bool:
-    """IK reaches the pre-grasp from the ready pose, where every pick starts, and the grasp from there."""
+def reachable(ik: ArmIK, grasp: Grasp, arm_clear: Callable[[np.ndarray], bool] | None = None) -> bool:
+    """IK reaches the pre-grasp from the ready pose, where every pick starts, and the grasp from there;
+    with `arm_clear`, the arm's links clear the bin at both (GraspPlanner.arm_clear)."""
     q_pre, ok_pre = ik.solve(grasp.T_world_pregrasp, PANDA.ready)
-    return bool(ok_pre and ik.solve(grasp.T_world_tcp, q_pre)[1])
+    if not ok_pre:
+        return False
+    q, ok = ik.solve(grasp.T_world_tcp, q_pre)
+    return bool(ok and (arm_clear is None or (arm_clear(q_pre) and arm_clear(q))))
 
 
 def sensed_obstacles(
@@ -198,6 +202,15 @@ class GraspPlanner:
         # What objects rest on: the hand must clear it, but distance from it earns no score (a flat
         # object's best grasp has its fingertips just above the floor).
         self._support_geoms = {model.geom(n).id for n in ("table", "bin_floor")}
+        # The arm's links beyond the shoulder against the bin: a deep tote's rim stops the forearm short
+        # of grasps the hand alone reaches (the hand itself is the proxy's business).
+        arm = {model.body(name).id for name in PANDA.arm_bodies[2:]}
+        self._arm_geoms = [
+            g
+            for g in range(model.ngeom)
+            if model.geom_bodyid[g] in arm and (model.geom_contype[g] or model.geom_conaffinity[g])
+        ]
+        self._bin_geoms = [g for g in self.static_geoms if model.geom(g).name != "table"]
 
     def _collision_geoms(self, instance_id: int) -> list[int]:
         model = self.scene.model
@@ -257,6 +270,24 @@ class GraspPlanner:
                 if geom not in self._support_geoms:
                     best = min(best, distance)
         return best
+
+    def arm_clear(self, q_arm: np.ndarray) -> bool:
+        """Whether the arm's links clear the bin (by min_clearance) at this joint configuration; the
+        scene's state is restored exactly."""
+        model, data = self.scene.model, self.scene.data
+        saved = data.qpos[: PANDA.arm_dof].copy()
+        data.qpos[: PANDA.arm_dof] = q_arm[: PANDA.arm_dof]
+        mujoco.mj_kinematics(model, data)
+        fromto = np.zeros(6)
+        try:
+            return all(
+                mujoco.mj_geomDistance(model, data, g, s, 0.05, fromto) >= self.config.min_clearance
+                for g in self._arm_geoms
+                for s in self._bin_geoms
+            )
+        finally:
+            data.qpos[: PANDA.arm_dof] = saved
+            mujoco.mj_kinematics(model, data)
 
     def place_proxy(self, T_world_tcp: np.ndarray) -> None:
         """Put the collision proxy (the mocap body) at this TCP pose for distance queries."""
@@ -408,7 +439,7 @@ class GraspPlanner:
                         opening=self.opening(widths[k]),
                         pregrasp_distance=c.pregrasp_distance,
                     )
-                    if reachable(self.ik, grasp):
+                    if reachable(self.ik, grasp, self.arm_clear):
                         result.grasp = grasp
                         return result
                     failed.append(poses[k])

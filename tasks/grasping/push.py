@@ -226,12 +226,17 @@ class PushPlanner:
         return True
 
     def _reachable(self, push: Push) -> bool:
-        ik = self.grasps.ik
+        """IK reaches above the start from the ready pose, the start and the end, the arm clear of the
+        bin at the start and the end."""
+        ik, arm_clear = self.grasps.ik, self.grasps.arm_clear
         q_above, ok = ik.solve(push.T_world_above, PANDA.ready)
         if not ok:
             return False
         q_start, ok = ik.solve(push.T_world_start, q_above)
-        return bool(ok and ik.solve(push.T_world_end, q_start)[1])
+        if not (ok and arm_clear(q_start)):
+            return False
+        q_end, ok = ik.solve(push.T_world_end, q_start)
+        return bool(ok and arm_clear(q_end))
 
 
 def _hand_poses(d: np.ndarray, tcp: np.ndarray) -> list[np.ndarray]:
