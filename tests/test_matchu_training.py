@@ -69,3 +69,22 @@ def test_auto_precision_is_bf16_only_where_it_pays(monkeypatch):
     assert training.resolve_precision("auto", torch.device("cpu")) == "bf16"
     with pytest.raises(ValueError, match="expected one of"):
         training.check_config(TrainConfig(precision="fp16"))
+
+
+def test_warm_start_copies_what_matches_and_refuses_what_does_not(tmp_path):
+    from perception.matchu.network import MatchUNet, NetworkConfig
+    from perception.matchu.train import warm_start
+
+    older = MatchUNet(NetworkConfig(fusion_layers=1, colors_in_3d=True))
+    newer = MatchUNet(NetworkConfig(fusion_layers=2, colors_in_3d=False))
+    copied, total = warm_start(newer, older.state_dict(), tmp_path / "older.pt")
+    assert 0 < copied < total
+    image = "image_encoder"
+    for name, tensor in newer.state_dict().items():
+        if name.startswith(image):
+            assert torch.equal(tensor, older.state_dict()[name])
+    # the first point layer takes colours in one and not the other: it keeps its own initialisation
+    first = "point_encoder.point_mlp.0.weight"
+    assert newer.state_dict()[first].shape != older.state_dict()[first].shape
+    with pytest.raises(ValueError, match="none of its 1 tensors"):
+        warm_start(newer, {"unrelated.weight": torch.zeros(3)}, tmp_path / "other.pt")

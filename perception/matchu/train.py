@@ -290,6 +290,7 @@ class TrainState:
     seen: int = 0
     wall: float = 0.0
     best: float = -1.0  # best validation AR of `matchu` so far (model selection)
+    initialised_from: str = ""  # e.g. "matchu.pt: 115 of 608 tensors" (warm start); "" from scratch
 
 
 def load_state(config: TrainConfig, out: Path, init_weights: Path | None, device: torch.device) -> TrainState:
@@ -304,12 +305,36 @@ def load_state(config: TrainConfig, out: Path, init_weights: Path | None, device
         optimiser.load_state_dict(saved["optimiser"])
         state.step, state.seen, state.wall = saved["step"], saved["samples"], saved["wall"]
         state.best = saved.get("best", -1.0)
+        state.initialised_from = saved.get("initialised_from", "")
     elif init_weights is not None:
         initial = torch.load(init_weights, map_location=device, weights_only=False)
-        net.load_state_dict(initial["state_dict"])
-        state.seen = int(initial.get("meta", {}).get("samples_seen", 0))
-        state.wall = float(initial.get("meta", {}).get("train_wall_s", 0.0))
+        copied, total = warm_start(net, initial["state_dict"], init_weights)
+        state.initialised_from = f"{init_weights}: {copied} of {total} tensors"
+        if copied == total:  # the same network: training goes on, and so do its counters
+            state.seen = int(initial.get("meta", {}).get("samples_seen", 0))
+            state.wall = float(initial.get("meta", {}).get("train_wall_s", 0.0))
     return state
+
+
+def warm_start(net: MatchUNet, weights: dict[str, torch.Tensor], source: Path) -> tuple[int, int]:
+    """Copy every tensor of `weights` whose name and shape match one of `net`'s (all of them when the
+    architecture is the same; e.g. only the image and point encoders of an older network); returns
+    (tensors copied, tensors in net). The rest keep their fresh initialisation."""
+    own = net.state_dict()
+    matching = {k: v for k, v in weights.items() if k in own and own[k].shape == v.shape}
+    if not matching:
+        raise ValueError(
+            f"{source}: none of its {len(weights)} tensors matches this network's names and shapes "
+            f"(expected a MatchU checkpoint, e.g. perception/matchu/checkpoints/matchu.pt)"
+        )
+    net.load_state_dict(matching, strict=False)
+    params = sum(v.numel() for v in matching.values())
+    print(
+        f"initial weights from {source}: {len(matching)} of {len(own)} tensors "
+        f"({params / 1e6:.2f} M of {sum(v.numel() for v in own.values()) / 1e6:.2f} M values); "
+        "the rest start fresh"
+    )
+    return len(matching), len(own)
 
 
 def save_state(
@@ -324,6 +349,7 @@ def save_state(
             "samples": state.seen,
             "wall": state.wall,
             "best": state.best,
+            "initialised_from": state.initialised_from,
         },
         checkpoint_path.with_suffix(".tmp"),
     )
@@ -337,6 +363,7 @@ def weights_meta(state: TrainState, config: TrainConfig, loaded: int, samples: i
         "samples_seen": state.seen,
         "train_wall_s": round(state.wall, 1),
         "seed": config.seed,
+        "initialised_from": state.initialised_from,
         "precision": config.precision,
         "train_scenes_loaded": loaded,
         "train_samples": samples,
