@@ -31,7 +31,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "--init-weights",
         type=Path,
         default=None,
-        help="start from these weights when OUT has no checkpoint (e.g. the shipped matchu.pt); every tensor whose name and shape match is copied, the rest start fresh (the counts are printed)",
+        help=(
+            "start from these weights when OUT has no checkpoint (e.g. the shipped matchu.pt); every "
+            "tensor whose name and shape match is copied, the rest start fresh (the counts are printed)"
+        ),
     )
     parser.add_argument(
         "--render-only", action="store_true", help="only render the training data (e.g. in parallel)"
