@@ -15,7 +15,7 @@ import trimesh
 from objects.model import ObjectModel
 from sim import assets
 from sim.camera import look_at, mujoco_quat
-from sim.config import RandomizationConfig, SceneConfig
+from sim.config import BinConfig, RandomizationConfig, SceneConfig
 from sim.panda import PANDA, SUCTION, hand_boxes, tcp_offset
 
 SCENERY_GROUP = 0
@@ -31,6 +31,7 @@ HAND_CAMERA_QUAT = (0.0, 1.0, 0.0, 0.0)
 TABLE_SIZE = (0.9, 0.8, 0.02)  # half extents
 STATIC_GEOMS = ("table", "bin_floor", "bin_wall_xpos", "bin_wall_xneg", "bin_wall_ypos", "bin_wall_yneg")
 TABLE_CENTER_X = 0.35
+BIN_FRICTION = (0.6, 0.005, 0.0001)  # sliding, torsional, rolling (a plastic bin)
 DEFAULT_ARENA_OBJECTS = 10  # up to this many objects MuJoCo's default arena holds their contacts
 ARENA_BYTES_PER_OBJECT = 4 * 1024 * 1024
 SUCTION_CUP_BODY = "suction_cup"
@@ -98,28 +99,8 @@ def _add_scenery(spec: mujoco.MjSpec, config: SceneConfig, rng: np.random.Genera
         material="table_mat",
         group=SCENERY_GROUP,
     )
-    bin_cfg = config.bin
-    lx, ly, lz = bin_cfg.inner_size
-    t, tf = bin_cfg.wall_thickness, bin_cfg.floor_thickness
-    cx, cy = bin_cfg.center_xy
-    bin_body = world.add_body(name="bin", pos=[cx, cy, 0])
-    walls = {
-        "bin_floor": ([lx / 2 + t, ly / 2 + t, tf / 2], [0, 0, tf / 2]),
-        "bin_wall_xpos": ([t / 2, ly / 2 + t, lz / 2], [lx / 2 + t / 2, 0, tf + lz / 2]),
-        "bin_wall_xneg": ([t / 2, ly / 2 + t, lz / 2], [-lx / 2 - t / 2, 0, tf + lz / 2]),
-        "bin_wall_ypos": ([lx / 2, t / 2, lz / 2], [0, ly / 2 + t / 2, tf + lz / 2]),
-        "bin_wall_yneg": ([lx / 2, t / 2, lz / 2], [0, -ly / 2 - t / 2, tf + lz / 2]),
-    }
-    for name, (size, pos) in walls.items():
-        bin_body.add_geom(
-            name=name,
-            type=mujoco.mjtGeom.mjGEOM_BOX,
-            size=size,
-            pos=pos,
-            material="bin_mat",
-            group=SCENERY_GROUP,
-            friction=[0.6, 0.005, 0.0001],
-        )
+    add_bin(world, config.bin, material="bin_mat")
+    cx, cy = config.bin.center_xy
     lights = [
         ([cx - 0.3, cy - 0.4, 1.4], [0.55, 0.55, 0.55]),
         ([cx + 0.4, cy + 0.3, 1.2], [0.35, 0.35, 0.35]),
@@ -212,6 +193,76 @@ def _add_robot(spec: mujoco.MjSpec, gripper: str = "parallel") -> None:
             spec.delete(light)
 
 
+def add_bin(parent: mujoco.MjsBody, bin_cfg: BinConfig, material: str = "") -> None:
+    """The bin's floor and four walls (boxes in a static body named "bin")."""
+    lx, ly, lz = bin_cfg.inner_size
+    t, tf = bin_cfg.wall_thickness, bin_cfg.floor_thickness
+    cx, cy = bin_cfg.center_xy
+    bin_body = parent.add_body(name="bin", pos=[cx, cy, 0])
+    walls = {
+        "bin_floor": ([lx / 2 + t, ly / 2 + t, tf / 2], [0, 0, tf / 2]),
+        "bin_wall_xpos": ([t / 2, ly / 2 + t, lz / 2], [lx / 2 + t / 2, 0, tf + lz / 2]),
+        "bin_wall_xneg": ([t / 2, ly / 2 + t, lz / 2], [-lx / 2 - t / 2, 0, tf + lz / 2]),
+        "bin_wall_ypos": ([lx / 2, t / 2, lz / 2], [0, ly / 2 + t / 2, tf + lz / 2]),
+        "bin_wall_yneg": ([lx / 2, t / 2, lz / 2], [0, -ly / 2 - t / 2, tf + lz / 2]),
+    }
+    for name, (size, pos) in walls.items():
+        bin_body.add_geom(
+            name=name,
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=size,
+            pos=pos,
+            material=material,
+            group=SCENERY_GROUP,
+            friction=list(BIN_FRICTION),
+        )
+
+
+def set_physics_options(spec: mujoco.MjSpec, timestep: float) -> None:
+    """The solver settings every world here is simulated with (the scene's and the push predictor's)."""
+    spec.option.timestep = timestep
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.impratio = 10.0
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.noslip_iterations = 2
+
+
+def collision_part_masses(model: ObjectModel) -> list[float]:
+    """The object's mass shared among its convex collision parts by volume."""
+    volumes = np.array(
+        [max(trimesh.Trimesh(v, f, process=False).convex_hull.volume, 1e-9) for v, f in model.collision_parts]
+    )
+    return (model.mass * volumes / volumes.sum()).tolist()
+
+
+def add_collision_mesh_assets(spec: mujoco.MjSpec, model: ObjectModel, key: str) -> list[str]:
+    """One mesh asset per convex collision part of the object; returns their names."""
+    names = []
+    for k, (vertices, _faces) in enumerate(model.collision_parts):
+        name = f"{key}_part{k}"
+        spec.add_mesh(name=name, uservert=np.asarray(vertices, np.float32).ravel().tolist())
+        names.append(name)
+    return names
+
+
+def add_collision_geoms(
+    body: mujoco.MjsBody, model: ObjectModel, parts: list[str], masses: list[float]
+) -> None:
+    """The object's physical geoms (its convex parts, with its friction and contact softness)."""
+    for k, (part, mass) in enumerate(zip(parts, masses, strict=True)):
+        body.add_geom(
+            name=f"{body.name}_col{k}",
+            type=mujoco.mjtGeom.mjGEOM_MESH,
+            meshname=part,
+            mass=mass,
+            group=OBJECT_COLLISION_GROUP,
+            friction=[model.friction, 0.01, 0.0002],
+            condim=4,
+            rgba=[0.5, 0.5, 0.5, 0.0],
+            solref=[0.004, 1.0],
+        )
+
+
 def _add_object_assets(spec: mujoco.MjSpec, model: ObjectModel, key: str) -> tuple[list[str], list[float]]:
     """Visual mesh, texture, material and collision meshes of one object; returns part names and masses."""
     _textured_material(spec, f"{key}_mat", model.texture, specular=0.3, shininess=0.3)
@@ -223,15 +274,7 @@ def _add_object_assets(spec: mujoco.MjSpec, model: ObjectModel, key: str) -> tup
         userfacetexcoord=np.arange(model.faces.size, dtype=np.int32).tolist(),
         inertia=mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL,
     )
-    parts = model.collision_parts
-    volumes = np.array([max(trimesh.Trimesh(v, f, process=False).convex_hull.volume, 1e-9) for v, f in parts])
-    masses = model.mass * volumes / volumes.sum()
-    names = []
-    for k, (vertices, _faces) in enumerate(parts):
-        name = f"{key}_part{k}"
-        spec.add_mesh(name=name, uservert=np.asarray(vertices, np.float32).ravel().tolist())
-        names.append(name)
-    return names, masses.tolist()
+    return add_collision_mesh_assets(spec, model, key), collision_part_masses(model)
 
 
 def _add_object(
@@ -250,18 +293,7 @@ def _add_object(
         group=OBJECT_VISUAL_GROUP,
         mass=0,
     )
-    for k, (part, mass) in enumerate(zip(parts, masses, strict=True)):
-        body.add_geom(
-            name=f"{body_name}_col{k}",
-            type=mujoco.mjtGeom.mjGEOM_MESH,
-            meshname=part,
-            mass=mass,
-            group=OBJECT_COLLISION_GROUP,
-            friction=[model.friction, 0.01, 0.0002],
-            condim=4,
-            rgba=[0.5, 0.5, 0.5, 0.0],
-            solref=[0.004, 1.0],
-        )
+    add_collision_geoms(body, model, parts, masses)
     return body_name
 
 
@@ -289,11 +321,7 @@ def build_spec(config: SceneConfig, models: list[ObjectModel], rng: np.random.Ge
     """The scene's MjSpec with every object parked below the table (placed by the dropper)."""
     spec = mujoco.MjSpec.from_file(str(assets.panda_mjcf())) if config.with_robot else mujoco.MjSpec()
     spec.modelname = "binpick"
-    spec.option.timestep = config.timestep
-    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
-    spec.option.impratio = 10.0
-    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    spec.option.noslip_iterations = 2
+    set_physics_options(spec, config.timestep)
     if (
         len(models) > DEFAULT_ARENA_OBJECTS
     ):  # dense bins: room for their contacts (MuJoCo warns and drops them)

@@ -1,7 +1,10 @@
 """A linear push, for a target no grasp reaches (Danielczuk et al., "Linear Push Policies to Increase
 Grasp Access for Robot Bin Picking", CASE 2018): the closed hand, fingers down, slides the object along
 the floor into free space where the jaw reaches it (e.g. away from a neighbour or from the palm's reach
-of a wall). A part lying against a wall cannot be pushed off it: the hand does not fit behind it.
+of a wall). The hand does not fit behind a part lying against a wall, so pushes are also tried along
+lines beside the part's centre: such a push on the part's end, slanted away from the wall, turns it and
+moves it off the wall. Where a push leaves the part is predicted by simulating it (`push_sim`: the part
+alone in the bin, at the estimated pose, pushed by the fingertips), not by translating it.
 
 Planned from the same inputs as a grasp: the estimated pose, the CAD model and the depth image (the
 object's path is checked against the sensed neighbours and the bin's walls; the hand's against the
@@ -21,6 +24,7 @@ from objects.model import ObjectModel
 from sim.observation import Observation
 from sim.panda import PANDA
 from tasks.grasping.planner import GraspPlanner, at_estimate, sensed_obstacles
+from tasks.grasping.push_sim import PushSimulator
 from tasks.grasping.sensed import NoSensorData, SensedObstacles, surface_samples
 
 
@@ -29,6 +33,9 @@ class PushConfig:
     """How pushes are planned and made (lengths in metres)."""
 
     directions: int = 16  # horizontal directions tried, evenly spaced
+    # lines the fingers push along: through the centre and beside it, as fractions of how far the
+    # fingers can go to either side and still meet the part full-width
+    lateral_fractions: tuple[float, ...] = (0.0, -0.5, 0.5, -1.0, 1.0)
     travels: tuple[float, ...] = (0.05, 0.08)  # m the object is moved
     contact_gap: float = 0.006  # m between the fingers and the object's extent where the push starts
     tip_height: float = 0.012  # m of the fingertips above the floor (capped at half the object's height)
@@ -55,6 +62,8 @@ class Push:
     free_space: float  # m of room around the object at the end (capped)
     score: float
     speed: float = PushConfig.speed  # m/s of the hand along the push
+    lateral: float = 0.0  # m the line pushed along passes beside the part's centre (left of the push > 0)
+    T_world_obj_end: np.ndarray | None = None  # where the simulated push left the part (estimated frame)
     back_off: float = 0.01  # m the hand backs off the part before it rises
     pregrasp_distance: float = PANDA.pregrasp_distance
 
@@ -70,6 +79,7 @@ class Push:
             "kind": "push",
             "direction": [round(float(v), 4) for v in self.direction[:2]],
             "travel": round(self.travel, 4),
+            "lateral": round(self.lateral, 4),
             "free_space": round(self.free_space, 4),
             "score": round(self.score, 4),
             "start": [round(float(v), 4) for v in self.T_world_start[:3, 3]],
@@ -92,6 +102,7 @@ class PushPlanner:
     def __init__(self, grasps: GraspPlanner, config: PushConfig | None = None) -> None:
         self.grasps = grasps
         self.config = config or PushConfig()
+        self.simulator = PushSimulator(grasps.scene.config.bin, grasps.scene.config.timestep)
 
     def plan(
         self,
@@ -127,25 +138,49 @@ class PushPlanner:
             else planner.obstacles(instance_id or 0, centre)
         )
         options: list[Push] = []
+        half_thickness = PANDA.hand.finger_thickness  # the closed fingers' half breadth across the push
+        local = surface[:, :2] - centre[:2]
         for angle in np.arange(c.directions) * 2 * np.pi / c.directions:
             d = np.array([np.cos(angle), np.sin(angle), 0.0])
-            behind = _contact_offset(surface[:, :2] - centre[:2], d[:2], PANDA.hand.finger_thickness)
-            for travel in c.travels:
-                room = self._room(surface, d, travel, sensed, bin_config)
-                if room is None:
-                    continue
+            across = local @ np.array([-d[1], d[0]])
+            reach = max(0.0, min(-across.min(), across.max()) - half_thickness)
+            for lateral in sorted({round(f * reach, 4) for f in c.lateral_fractions}, key=abs):
+                side = np.array([-d[1], d[0], 0.0]) * lateral
+                behind = _contact_offset(local - side[:2], d[:2], half_thickness)
                 # the fingers' front face (half a finger width ahead of the TCP) a gap behind the object
                 offset = behind - c.contact_gap - PANDA.hand.finger_width / 2
-                start = np.array([*(centre[:2] + d[:2] * offset), tip_z + PANDA.hand.tip_beyond_tcp])
-                for T_start in _hand_poses(d, start):
-                    T_end = T_start.copy()
-                    T_end[:3, 3] += d * (travel + c.contact_gap)
-                    score = min(room, c.free_space_cap) / c.free_space_cap + c.centre_weight * float(
-                        d @ to_middle
+                start = np.array(
+                    [*(centre[:2] + side[:2] + d[:2] * offset), tip_z + PANDA.hand.tip_beyond_tcp]
+                )
+                starts = [T for T in _hand_poses(d, start) if self._hand_clear_at(T, hand_obstacles, sensed)]
+                if not starts:
+                    continue
+                for travel in c.travels:
+                    predicted = self.simulator.predict(
+                        model, T_world_obj, starts[0], d, travel + c.contact_gap, c.speed, c.path_step
                     )
-                    options.append(
-                        Push(T_start, T_end, d, travel, min(room, c.free_space_cap), score, c.speed)
-                    )
+                    room = self._room(surface, T_world_obj, predicted.path, sensed, bin_config)
+                    if room is None:
+                        continue
+                    for T_start in starts:
+                        T_end = T_start.copy()
+                        T_end[:3, 3] += d * (travel + c.contact_gap)
+                        score = min(room, c.free_space_cap) / c.free_space_cap + c.centre_weight * float(
+                            d @ to_middle
+                        )
+                        options.append(
+                            Push(
+                                T_start,
+                                T_end,
+                                d,
+                                travel,
+                                min(room, c.free_space_cap),
+                                score,
+                                c.speed,
+                                lateral=lateral,
+                                T_world_obj_end=predicted.T_world_end,
+                            )
+                        )
         if not options:
             return PushPlan(None, "no push gives it room without meeting a wall or a neighbour on the way")
         options.sort(key=lambda p: -p.score)
@@ -153,7 +188,8 @@ class PushPlanner:
         with at_estimate(planner.scene, instance_id, T_world_obj):
             try:
                 for push in options:
-                    end = (round(float(np.arctan2(push.direction[1], push.direction[0])), 6), push.travel)
+                    angle = round(float(np.arctan2(push.direction[1], push.direction[0])), 6)
+                    end = (angle, push.lateral, push.travel)
                     if graspable.get(end) is False:
                         continue
                     if len(graspable) >= c.max_grasp_checks and end not in graspable:
@@ -181,15 +217,23 @@ class PushPlanner:
         sensed: SensedObstacles,
     ) -> bool:
         """Whether the grasp planner finds a reachable grasp on the object where the push leaves it."""
-        moved = T_world_obj.copy()
-        moved[:3, 3] += push.direction * push.travel
+        moved = push.T_world_obj_end
+        if moved is None:
+            moved = T_world_obj.copy()
+            moved[:3, 3] += push.direction * push.travel
         return self.grasps.plan(moved, model, instance_id, sensed=sensed).ok
 
     def _room(
-        self, surface: np.ndarray, d: np.ndarray, travel: float, sensed: SensedObstacles, bin_config
+        self,
+        surface: np.ndarray,
+        T_world_obj: np.ndarray,
+        path: list[np.ndarray],
+        sensed: SensedObstacles,
+        bin_config,
     ) -> float | None:
-        """The room around the object where the push leaves it (m), or None when its path meets a wall
-        or a sensed neighbour, or when it leaves the object less room than it has."""
+        """The room around the object where the push leaves it (m), or None when its simulated path
+        (`path`: its poses) comes nearer a wall or a sensed neighbour than the margin, or when it leaves
+        the object less room than it has."""
         c = self.config
         half = np.array(bin_config.inner_size[:2]) / 2
         middle = np.array(bin_config.center_xy)
@@ -202,11 +246,23 @@ class PushPlanner:
         now = room_at(surface)
         margin = min(c.object_margin, now - 0.001)
         room = np.inf
-        for s in np.append(np.arange(c.path_step, travel, c.path_step), travel):
-            room = room_at(surface + d * s)
+        T_obj_world = np.linalg.inv(T_world_obj)
+        for T in path[1:]:
+            moved = T @ T_obj_world
+            room = room_at(surface @ moved[:3, :3].T + moved[:3, 3])
             if room < margin:
                 return None
         return room if room >= now else None
+
+    def _hand_clear_at(self, T: np.ndarray, obstacles: list[int], sensed: SensedObstacles) -> bool:
+        """The closed hand clears the workcell and the sensed obstacles where the push starts (its palm
+        box covers the descent from above)."""
+        planner = self.grasps
+        minimum = planner.config.min_clearance
+        return (
+            planner.clearance(T, obstacles, planner.config.clearance_cap, opening=0.0) >= minimum
+            and planner.sensed_clearance(sensed, T, width=0.0, opening=0.0) >= minimum
+        )
 
     def _hand_clear(self, push: Push, obstacles: list[int], sensed: SensedObstacles) -> bool:
         """The closed hand clears the workcell and the sensed obstacles coming down and along the path
@@ -254,9 +310,9 @@ def _hand_poses(d: np.ndarray, tcp: np.ndarray) -> list[np.ndarray]:
 
 
 def _contact_offset(points_xy: np.ndarray, d: np.ndarray, half_width: float) -> float:
-    """How far behind the centre (along -d) the hand, coming along the line through the centre, first
-    meets the part: the nearest of its points within the hand's half width of that line (all of them
-    if none is: a part with a hole there)."""
+    """How far behind the origin of `points_xy` (along -d) the hand, coming along the line through that
+    origin, first meets the part: the nearest of its points within the hand's half width of that line
+    (all of them if none is: a part with a hole there)."""
     along = points_xy @ d
     across = np.abs(points_xy @ np.array([-d[1], d[0]]))
     band = across <= half_width

@@ -1,0 +1,128 @@
+"""Where a push leaves the part, predicted by simulating it: the part alone (its CAD model's convex parts
+at the estimated pose, its mass and friction) in the robot's own bin, pushed by the closed fingertips as a
+kinematic box along the planned path. A robot knows its workcell and the part's model, not its neighbours
+(the planner checks the part's simulated path against what the camera sees around it).
+
+Simulating rather than translating the part is what makes off-centre pushes plannable: a part lying
+along a wall, pushed on its end beside the centre line, turns about its far corner and its near end
+leaves the wall, where the fingers then fit; a translation model can only slide it along the wall.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from objects.model import ObjectModel
+from sim.builder import (
+    add_bin,
+    add_collision_geoms,
+    add_collision_mesh_assets,
+    collision_part_masses,
+    set_physics_options,
+)
+from sim.config import BinConfig
+from sim.panda import PANDA
+
+PUSHED = "pushed"
+FINGERS = "fingers"
+
+
+@dataclass(frozen=True)
+class PushPrediction:
+    """The part's poses along a simulated push (world), the last where it comes to rest."""
+
+    path: list[np.ndarray]  # T_world_obj every `sample_every` m of the hand's travel
+    T_world_end: np.ndarray
+
+    @property
+    def moved(self) -> float:
+        """m the part's origin moved."""
+        return float(np.linalg.norm(self.T_world_end[:3, 3] - self.path[0][:3, 3]))
+
+
+class PushSimulator:
+    """A part-alone MuJoCo world per object model, compiled once and reused for every push on it."""
+
+    def __init__(self, bin_config: BinConfig, timestep: float = 0.002) -> None:
+        self.bin_config = bin_config
+        self.timestep = timestep
+        self._worlds: dict[str, tuple[mujoco.MjModel, mujoco.MjData]] = {}
+
+    def _world(self, model: ObjectModel) -> tuple[mujoco.MjModel, mujoco.MjData]:
+        if model.name not in self._worlds:
+            spec = mujoco.MjSpec()
+            spec.modelname = "push_prediction"
+            set_physics_options(spec, self.timestep)
+            add_bin(spec.worldbody, self.bin_config)
+            parts = add_collision_mesh_assets(spec, model, "part")
+            body = spec.worldbody.add_body(name=PUSHED)
+            body.add_freejoint()
+            add_collision_geoms(body, model, parts, collision_part_masses(model))
+            hand = PANDA.hand
+            fingers = spec.worldbody.add_body(name=FINGERS, mocap=True, pos=[0, 0, -1])
+            # the two closed fingers side by side: finger_width along the push, two thicknesses across
+            fingers.add_geom(
+                type=mujoco.mjtGeom.mjGEOM_BOX,
+                size=[hand.finger_width / 2, hand.finger_thickness, hand.finger_length / 2],
+                pos=[0, 0, -hand.tip_beyond_tcp + hand.finger_length / 2],
+            )
+            compiled = spec.compile()
+            self._worlds[model.name] = (compiled, mujoco.MjData(compiled))
+        return self._worlds[model.name]
+
+    def predict(
+        self,
+        model: ObjectModel,
+        T_world_obj: np.ndarray,
+        T_world_start: np.ndarray,
+        direction: np.ndarray,
+        length: float,
+        speed: float,
+        sample_every: float = 0.01,
+        settle_s: float = 0.25,
+    ) -> PushPrediction:
+        """Settle the part at its estimated pose, move the fingertips (TCP pose `T_world_start`, fingers
+        down) `length` m along `direction` at `speed`, let the part come to rest; the part's poses."""
+        world, data = self._world(model)
+        mujoco.mj_resetData(world, data)
+        data.qpos[:3] = T_world_obj[:3, 3]
+        mujoco.mju_mat2Quat(data.qpos[3:7], np.ascontiguousarray(T_world_obj[:3, :3]).ravel())
+        data.mocap_pos[0] = T_world_start[:3, 3]
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, np.ascontiguousarray(T_world_start[:3, :3]).ravel())
+        data.mocap_quat[0] = quat
+        # the fingers wait above until the part has settled where the estimate puts it
+        data.mocap_pos[0, 2] += 0.2
+        _run(world, data, settle_s)
+        data.mocap_pos[0] = T_world_start[:3, 3]
+        mujoco.mj_forward(world, data)
+        path = [_pose(data)]
+        steps = max(int(np.ceil(length / (speed * world.opt.timestep))), 1)
+        per_sample = max(round(sample_every / (speed * world.opt.timestep)), 1)
+        for k in range(1, steps + 1):
+            data.mocap_pos[0] = T_world_start[:3, 3] + direction * length * k / steps
+            mujoco.mj_step(world, data)
+            if k % per_sample == 0:
+                path.append(_pose(data))
+        data.mocap_pos[0, 2] += 0.2  # the hand rises; the part comes to rest
+        _run(world, data, settle_s)
+        end = _pose(data)
+        path.append(end)
+        return PushPrediction(path, end)
+
+
+def _run(world: mujoco.MjModel, data: mujoco.MjData, seconds: float) -> None:
+    for _ in range(int(seconds / world.opt.timestep)):
+        mujoco.mj_step(world, data)
+
+
+def _pose(data: mujoco.MjData) -> np.ndarray:
+    T = np.eye(4)
+    mat = np.zeros(9)
+    mujoco.mju_quat2Mat(mat, data.qpos[3:7])
+    T[:3, :3] = mat.reshape(3, 3)
+    T[:3, 3] = data.qpos[:3]
+    return T
