@@ -203,8 +203,10 @@ class GraspPlanner:
         # object's best grasp has its fingertips just above the floor).
         self._support_geoms = {model.geom(n).id for n in ("table", "bin_floor")}
         # The arm's links beyond the shoulder against the bin: a deep tote's rim stops the forearm short
-        # of grasps the hand alone reaches (the hand itself is the proxy's business).
-        arm = {model.body(name).id for name in PANDA.arm_bodies[2:]}
+        # of grasps the hand alone reaches. The hand and its fingers are the proxy's business: the
+        # proxy has the opening (or the closed fingers) of the motion planned, the model's fingers only
+        # the opening they have now.
+        arm = {model.body(name).id for name in PANDA.arm_bodies[2 : PANDA.arm_dof]}
         self._arm_geoms = [
             g
             for g in range(model.ngeom)

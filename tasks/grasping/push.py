@@ -24,7 +24,7 @@ from objects.model import ObjectModel
 from sim.observation import Observation
 from sim.panda import PANDA
 from tasks.grasping.planner import GraspPlanner, at_estimate, sensed_obstacles
-from tasks.grasping.push_sim import PushSimulator
+from tasks.grasping.push_sim import PushSimulator, translated
 from tasks.grasping.sensed import NoSensorData, SensedObstacles, surface_samples
 
 
@@ -45,6 +45,9 @@ class PushConfig:
     # A push is made only if the grasp planner finds a reachable grasp on the object where the push
     # leaves it (against the same sensed obstacles); this many of the best clear pushes are asked.
     max_grasp_checks: int = 4
+    # Otherwise the best clear push that gives the object at least this much more room is made (a part
+    # against a wall comes off it a step at a time); one that gives it less is not worth the motion.
+    min_room_gain: float = 0.005
     free_space_cap: float = 0.06  # m of room around the pushed object beyond which it earns nothing
     centre_weight: float = 0.2  # preference for pushes toward the bin's centre, per unit cosine
     speed: float = 0.08  # m/s of the hand along the push
@@ -64,6 +67,7 @@ class Push:
     speed: float = PushConfig.speed  # m/s of the hand along the push
     lateral: float = 0.0  # m the line pushed along passes beside the part's centre (left of the push > 0)
     T_world_obj_end: np.ndarray | None = None  # where the simulated push left the part (estimated frame)
+    room_gain: float = 0.0  # m of room it gives the object (the room where it ends less the room now)
     back_off: float = 0.01  # m the hand backs off the part before it rises
     pregrasp_distance: float = PANDA.pregrasp_distance
 
@@ -138,6 +142,7 @@ class PushPlanner:
             else planner.obstacles(instance_id or 0, centre)
         )
         options: list[Push] = []
+        room_now = _room_at(surface, sensed, bin_config)
         half_thickness = PANDA.hand.finger_thickness  # the closed fingers' half breadth across the push
         local = surface[:, :2] - centre[:2]
         for angle in np.arange(c.directions) * 2 * np.pi / c.directions:
@@ -159,6 +164,10 @@ class PushPlanner:
                     predicted = self.simulator.predict(
                         model, T_world_obj, starts[0], d, travel + c.contact_gap, c.speed, c.path_step
                     )
+                    if not predicted.rests_alone:  # held up by a neighbour: assume it slides with the hand
+                        if lateral:
+                            continue
+                        predicted = translated(T_world_obj, d, travel, c.path_step)
                     room = self._room(surface, T_world_obj, predicted.path, sensed, bin_config)
                     if room is None:
                         continue
@@ -179,12 +188,14 @@ class PushPlanner:
                                 c.speed,
                                 lateral=lateral,
                                 T_world_obj_end=predicted.T_world_end,
+                                room_gain=min(room, c.free_space_cap) - room_now,
                             )
                         )
         if not options:
             return PushPlan(None, "no push gives it room without meeting a wall or a neighbour on the way")
         options.sort(key=lambda p: -p.score)
         graspable: dict[tuple, bool] = {}  # by where the object ends (either wrist turn gets there)
+        progress: Push | None = None  # the best clear, reachable push that gives it room enough
         with at_estimate(planner.scene, instance_id, T_world_obj):
             try:
                 for push in options:
@@ -196,12 +207,16 @@ class PushPlanner:
                         break
                     if not (self._hand_clear(push, hand_obstacles, sensed) and self._reachable(push)):
                         continue
+                    if progress is None and push.room_gain >= c.min_room_gain:
+                        progress = push
                     if end not in graspable:
                         graspable[end] = self._graspable_after(push, T_world_obj, model, instance_id, sensed)
                     if graspable[end]:
                         return PushPlan(push)
             finally:
                 planner.park_proxy()
+        if progress is not None:  # no grasp there yet, but room enough that the next push may make one
+            return PushPlan(progress)
         if not graspable:
             return PushPlan(None, f"none of {len(options)} pushes is clear and reachable for the closed hand")
         return PushPlan(
@@ -235,21 +250,14 @@ class PushPlanner:
         (`path`: its poses) comes nearer a wall or a sensed neighbour than the margin, or when it leaves
         the object less room than it has."""
         c = self.config
-        half = np.array(bin_config.inner_size[:2]) / 2
-        middle = np.array(bin_config.center_xy)
-
-        def room_at(points: np.ndarray) -> float:
-            to_wall = float((half - np.abs(points[:, :2] - middle)).min())
-            return min(to_wall, float(sensed.clearance(points).min()))
-
         # an object already nearer than the margin (against a wall) may not come any nearer
-        now = room_at(surface)
+        now = _room_at(surface, sensed, bin_config)
         margin = min(c.object_margin, now - 0.001)
         room = np.inf
         T_obj_world = np.linalg.inv(T_world_obj)
         for T in path[1:]:
             moved = T @ T_obj_world
-            room = room_at(surface @ moved[:3, :3].T + moved[:3, 3])
+            room = _room_at(surface @ moved[:3, :3].T + moved[:3, 3], sensed, bin_config)
             if room < margin:
                 return None
         return room if room >= now else None
@@ -293,6 +301,13 @@ class PushPlanner:
             return False
         q_end, ok = ik.solve(push.T_world_end, q_start)
         return bool(ok and arm_clear(q_end))
+
+
+def _room_at(points: np.ndarray, sensed: SensedObstacles, bin_config) -> float:
+    """m from these points of the object to the nearest wall or sensed neighbour."""
+    half = np.array(bin_config.inner_size[:2]) / 2
+    to_wall = float((half - np.abs(points[:, :2] - np.array(bin_config.center_xy))).min())
+    return min(to_wall, float(sensed.clearance(points).min()))
 
 
 def _hand_poses(d: np.ndarray, tcp: np.ndarray) -> list[np.ndarray]:

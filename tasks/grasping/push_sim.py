@@ -28,6 +28,8 @@ from sim.panda import PANDA
 
 PUSHED = "pushed"
 FINGERS = "fingers"
+REST_SHIFT = 0.005  # m and deg a part may settle from the estimate and still count as resting alone
+REST_TURN_DEG = 5.0
 
 
 @dataclass(frozen=True)
@@ -36,6 +38,9 @@ class PushPrediction:
 
     path: list[np.ndarray]  # T_world_obj every `sample_every` m of the hand's travel
     T_world_end: np.ndarray
+    # whether the part, alone, stays where the estimate puts it before the push (a part leaning on a
+    # neighbour falls over in a world without it: then the prediction says nothing)
+    rests_alone: bool = True
 
     @property
     def moved(self) -> float:
@@ -97,6 +102,7 @@ class PushSimulator:
         # the fingers wait above until the part has settled where the estimate puts it
         data.mocap_pos[0, 2] += 0.2
         _run(world, data, settle_s)
+        rests_alone = _close(_pose(data), T_world_obj, REST_SHIFT, REST_TURN_DEG)
         data.mocap_pos[0] = T_world_start[:3, 3]
         mujoco.mj_forward(world, data)
         path = [_pose(data)]
@@ -111,7 +117,23 @@ class PushSimulator:
         _run(world, data, settle_s)
         end = _pose(data)
         path.append(end)
-        return PushPrediction(path, end)
+        return PushPrediction(path, end, rests_alone)
+
+
+def translated(T_world_obj: np.ndarray, direction: np.ndarray, travel: float, step: float) -> PushPrediction:
+    """The prediction of a part that slides with the hand (where the simulation says nothing)."""
+    path = []
+    for s in np.append(np.arange(0.0, travel, step), travel):
+        T = T_world_obj.copy()
+        T[:3, 3] += direction * s
+        path.append(T)
+    return PushPrediction(path, path[-1])
+
+
+def _close(A: np.ndarray, B: np.ndarray, shift: float, turn_deg: float) -> bool:
+    cos = (np.trace(A[:3, :3].T @ B[:3, :3]) - 1) / 2
+    turned = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    return bool(np.linalg.norm(A[:3, 3] - B[:3, 3]) <= shift and turned <= turn_deg)
 
 
 def _run(world: mujoco.MjModel, data: mujoco.MjData, seconds: float) -> None:
