@@ -4,14 +4,19 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import trimesh
+from scipy.spatial.transform import Rotation
 
+from objects.model import ObjectModel
+from sim.config import BinConfig
 from sim.panda import PANDA
 from tasks.campaign.summary import summarize_estimator
 from tasks.grasping.controller import PickController
 from tasks.grasping.ik import ArmIK
 from tasks.grasping.outcome import Reason
 from tasks.grasping.planner import GraspPlanner
-from tasks.grasping.push import PushPlanner
+from tasks.grasping.push import PushConfig, PushPlanner, _hand_poses
+from tasks.grasping.push_sim import PushSimulator
 
 
 def test_a_planned_push_moves_the_part_where_it_was_planned_to_go(binpick_scene):
@@ -30,10 +35,11 @@ def test_a_planned_push_moves_the_part_where_it_was_planned_to_go(binpick_scene)
     ahead = np.abs(points @ np.array([-d[1], d[0]])) < PANDA.hand.finger_thickness  # in the hand's way
     assert ahead.any() and (points[ahead] @ d[:2]).min() > PANDA.hand.finger_width / 2
     assert push.T_world_start[2, 3] - PANDA.hand.tip_beyond_tcp < scene.config.bin.floor_z + 0.02
-    # the planner only pushes a part somewhere a grasp reaches it
-    moved = before.copy()
-    moved[:3, 3] += d * push.travel
-    assert planner.plan(moved, model, 1, capture.observation, capture.mask == 1).ok
+    # the planner pushes a part only where a grasp reaches it (as its simulation predicts), or to give
+    # it room enough that a later push may
+    moved = push.T_world_obj_end
+    reached = planner.plan(moved, model, 1, capture.observation, capture.mask == 1).ok
+    assert reached or push.room_gain >= PushConfig().min_room_gain
 
     outcome = PickController(scene, ik).push(push)
     assert outcome.reason is Reason.PUSHED, outcome.detail
@@ -76,3 +82,57 @@ def test_pushes_are_counted_apart_from_pick_attempts():
     assert figures["attempts_per_removed_object"] == pytest.approx(5 / 2)  # every action counts
     assert figures["longest_failure_run"] == 1  # pushes neither break nor extend a run of failures
     assert figures["picks_per_hour_simulated"] == pytest.approx(3600 * 2 / 50)  # pushes' motion included
+
+
+def _box(size: tuple[float, float, float]) -> ObjectModel:
+    mesh = trimesh.creation.box(size)
+    faces = np.asarray(mesh.faces)
+    return ObjectModel(
+        "box",
+        "test",
+        np.asarray(mesh.vertices, float),
+        faces,
+        np.zeros((len(faces), 3, 2), np.float32),
+        np.full((4, 4, 3), 128, np.uint8),
+        mass=0.15,
+    )
+
+
+def test_the_push_simulation_turns_a_part_off_a_wall_where_a_centred_push_slides_it_along():
+    """A 90 x 50 x 30 mm box 2 mm from the tray's +y wall, pushed on its end toward -x: through its
+    centre it slides along the wall; slanted away from the wall beside the centre it comes off it."""
+    bin_config = BinConfig()
+    simulator = PushSimulator(bin_config)
+    wall_y = bin_config.center_xy[1] + bin_config.inner_size[1] / 2
+    T_box = np.eye(4)
+    T_box[:3, 3] = [0.5, wall_y - 0.025 - 0.002, bin_config.floor_z + 0.015]
+    model = _box((0.09, 0.05, 0.03))
+    tip_z = bin_config.floor_z + 0.012 + PANDA.hand.tip_beyond_tcp
+
+    def gap_to_wall(angle_deg: float, lateral: float) -> float:
+        d = np.array([-np.cos(np.radians(angle_deg)), -np.sin(np.radians(angle_deg)), 0.0])
+        contact = np.array([0.5 + 0.045, T_box[1, 3] + lateral, tip_z])
+        T_start = _hand_poses(d, contact - d * (0.006 + PANDA.hand.finger_width / 2))[0]
+        predicted = simulator.predict(model, T_box, T_start, d, 0.08, 0.08)
+        assert predicted.rests_alone and predicted.moved > 0.04
+        corners = model.vertices @ predicted.T_world_end[:3, :3].T + predicted.T_world_end[:3, 3]
+        return float(wall_y - corners[:, 1].max())
+
+    along = gap_to_wall(0.0, 0.0)
+    off = gap_to_wall(22.5, 0.01)
+    assert along < 0.004, f"a centred push left it {along * 1000:.1f} mm from the wall"
+    assert off > along + 0.006, f"the slanted push left it {off * 1000:.1f} mm from the wall"
+
+
+def test_a_part_that_does_not_rest_alone_at_its_estimate_is_flagged():
+    """Balanced on an edge (as if leaning on a neighbour), the part falls in a world without that
+    neighbour: the prediction says so instead of predicting from where it fell."""
+    bin_config = BinConfig()
+    simulator = PushSimulator(bin_config)
+    model = _box((0.03, 0.05, 0.12))
+    T_leaning = np.eye(4)
+    T_leaning[:3, :3] = Rotation.from_euler("x", 30, degrees=True).as_matrix()
+    T_leaning[:3, 3] = [0.5, 0.0, bin_config.floor_z + 0.065]
+    T_start = _hand_poses(np.array([1.0, 0, 0]), np.array([0.4, 0.0, bin_config.floor_z + 0.02]))[0]
+    predicted = simulator.predict(model, T_leaning, T_start, np.array([1.0, 0, 0]), 0.05, 0.08)
+    assert not predicted.rests_alone
