@@ -99,3 +99,26 @@ def test_the_arm_must_clear_the_tote_not_only_the_hand(binpick_scene):
         q_pre, _ = ik.solve(grasp.T_world_pregrasp, PANDA.ready)
         q, _ = ik.solve(grasp.T_world_tcp, q_pre)
         assert planner.arm_clear(q_pre) and planner.arm_clear(q)
+
+
+def test_a_grasp_that_failed_is_not_chosen_again_where_the_part_moved(planner_scene):
+    """The grasp memory avoids a failed grasp by the model's annotation, not only by pose: a miss
+    nudges the part, and the same contacts come back centimetres away from where they failed."""
+    from tasks.grasping.policy import FailedGrasp, GraspMemory
+
+    scene, planner = planner_scene
+    model, T = scene.object_models[0], scene.object_pose(1)
+    first = planner.plan(T, model, 1).grasp
+    assert first is not None
+    far_away = first.T_world_tcp.copy()
+    far_away[:3, 3] += [0.0, 0.0, 0.5]  # no candidate is near this pose: only the index can match
+    memory = GraspMemory()
+    mask = np.zeros((4, 4), bool)
+    mask[:2] = True
+    memory.record(mask, FailedGrasp(far_away, first.index, model.name))
+    again = planner.plan(T, model, 1, avoid=memory.avoid(mask)).grasp
+    assert again is not None and again.index != first.index
+    # another segment, or the same annotation index on another model, is not affected
+    assert memory.avoid(~mask) == []
+    other = [FailedGrasp(far_away, first.index, "another_model")]
+    assert planner.plan(T, model, 1, avoid=other).grasp.index == first.index

@@ -22,7 +22,7 @@ from tasks.grasping.ik import ArmIK
 from tasks.grasping.limits import DEFAULT_ATTEMPT_TIMEOUT
 from tasks.grasping.outcome import Reason
 from tasks.grasping.planner import PLANNER_MODES, GraspPlanner, PlannerConfig
-from tasks.grasping.policy import GraspMemory
+from tasks.grasping.policy import FailedGrasp, GraspMemory
 from tasks.grasping.push import PushPlanner
 from tasks.grasping.suction_planner import make_planner
 
@@ -297,7 +297,10 @@ class BinPickEnv(SceneEnv):
             and report.grasp_outcome
             and Reason(report.grasp_outcome).failed_at_the_part
         ):
-            self._grasp_memory.record(detection.mask, np.array(report.grasp["T_world_tcp"]))
+            failed = FailedGrasp(
+                np.array(report.grasp["T_world_tcp"]), report.grasp.get("index"), detection.model.name
+            )
+            self._grasp_memory.record(detection.mask, failed)
         if report.grasp_outcome == str(Reason.SUCCESS):  # the robot believes it took what it identified
             names = [m.name for m in self._believed]
             if detection.name in names:

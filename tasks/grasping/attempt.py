@@ -20,6 +20,7 @@ from tasks.grasping.controller import PickController
 from tasks.grasping.limits import DEFAULT_ATTEMPT_TIMEOUT, AttemptTimeout, phase
 from tasks.grasping.outcome import Outcome, Reason
 from tasks.grasping.planner import GraspPlanner
+from tasks.grasping.policy import FailedGrasp
 from tasks.grasping.push import PushPlanner
 
 
@@ -130,9 +131,9 @@ class PickAttempt:
             self._contexts[model.name] = ErrorContext.for_model(model, geometric=True)
         return self._contexts[model.name]
 
-    def run(self, detection: Detection, obs: Capture, avoid: Sequence[np.ndarray] = ()) -> AttemptReport:
-        """One attempt on `detection` in the frame `obs`; `avoid` holds grasps (T_world_tcp) that already
-        failed on this segment, which the planner does not choose again."""
+    def run(self, detection: Detection, obs: Capture, avoid: Sequence[FailedGrasp] = ()) -> AttemptReport:
+        """One attempt on `detection` in the frame `obs`; `avoid` holds grasps that already failed on
+        this segment, which the planner does not choose again."""
         start = time.perf_counter()
         in_play = {i.instance_id for i in self.scene.instances if self.scene.in_play(i.instance_id)}
         instance_id, iou = covered_instance(detection, obs, in_play)

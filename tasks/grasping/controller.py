@@ -91,16 +91,14 @@ class PickController:
             raise SimulationUnstable()
         self.gripper.update()
 
-    def _hand_touches_scenery(self) -> bool:
+    def _hand_touches_scenery(self) -> str:
+        """What of the hand touches what of the workcell ("left_finger on bin_wall_xpos"), or ""."""
         data, model = self.scene.data, self.scene.model
         for contact in data.contact[: data.ncon]:
-            g1, g2 = contact.geom1, contact.geom2
-            b1, b2 = model.geom_bodyid[g1], model.geom_bodyid[g2]
-            if (b1 in self._hand_bodies and g2 in self._static_geoms) or (
-                b2 in self._hand_bodies and g1 in self._static_geoms
-            ):
-                return True
-        return False
+            for hand, scenery in ((contact.geom1, contact.geom2), (contact.geom2, contact.geom1)):
+                if model.geom_bodyid[hand] in self._hand_bodies and scenery in self._static_geoms:
+                    return f"{model.body(model.geom_bodyid[hand]).name} on {model.geom(scenery).name}"
+        return ""
 
     def finger_contacts(self) -> dict[int, set[int]]:
         """Instance ids touched by each finger body."""
@@ -129,8 +127,9 @@ class PickController:
             waypoint[:3, :3] = slerp([s]).as_matrix()[0]
             waypoint[:3, 3] = (1 - s) * start[:3, 3] + s * goal[:3, 3]
             self.tick(self.ik.step(waypoint), gripper)
-            if check_collision and self._hand_touches_scenery():
-                return Reason.COLLISION, "the hand touched the bin or the table"
+            touch = self._hand_touches_scenery() if check_collision else ""
+            if touch:
+                return Reason.COLLISION, f"the hand touched the bin or the table ({touch})"
         for _ in range(int(self.config.settle_time_limit / self.config.control_dt)):
             q = self.ik.step(goal)
             self.tick(q, gripper)

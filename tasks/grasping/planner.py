@@ -28,6 +28,7 @@ from sim.scene import BinScene
 from tasks.errors import PlanningInputError
 from tasks.grasping.ik import ArmIK
 from tasks.grasping.outcome import Reason
+from tasks.grasping.policy import FailedGrasp, failed_indices
 from tasks.grasping.sensed import NoSensorData, SensedConfig, SensedObstacles
 
 FLIP_ABOUT_APPROACH = np.diag([-1.0, -1.0, 1.0, 1.0])  # the same grasp with the fingers swapped
@@ -348,7 +349,7 @@ class GraspPlanner:
         instance_id: int | None,
         observation: Observation | None = None,
         target_mask: np.ndarray | None = None,
-        avoid: Sequence[np.ndarray] = (),
+        avoid: Sequence[FailedGrasp] = (),
         sensed: SensedObstacles | None = None,
     ) -> PlanResult:
         """The best grasp on `instance_id` given its estimated pose, or why there is none. IK is checked
@@ -356,8 +357,8 @@ class GraspPlanner:
         `observation` shows (less the target's `target_mask` and what the estimate explains); the
         `privileged` mode against the other objects' true geometry. `instance_id` is None for a segment
         that covers no object (a segmenter's false detection): then no object is moved to the estimate.
-        Grasps near a pose in `avoid` (T_world_tcp of grasps that already failed on this segment) are
-        not chosen again. `sensed` (sensed mode): an obstacle model already built from this observation
+        Grasps in `avoid` (that already failed on this segment: the same annotation of the same model, or
+        a pose near one) are not chosen again. `sensed` (sensed mode): an obstacle model already built from this observation
         (e.g. to ask whether the target would be graspable somewhere else)."""
         if len(model.grasps) == 0:
             return PlanResult(None).fail(f"object '{model.name}' has no grasp the hand can make")
@@ -421,7 +422,8 @@ class GraspPlanner:
                 + c.comfort_weight * comfort[k]
             )
 
-        failed: list[np.ndarray] = [np.asarray(pose) for pose in avoid]  # grasps that already failed here
+        failed = [np.asarray(grasp.T_world_tcp) for grasp in avoid]  # grasps that already failed here
+        failed_index = failed_indices(avoid, model.name)
         checks = 0
         with at_estimate(self.scene, instance_id, T_world_obj):
             try:
@@ -429,8 +431,8 @@ class GraspPlanner:
                     result.collision_free += 1
                     if checks >= c.max_ik_checks:
                         break
-                    if any(_near(poses[k], pose) for pose in failed):
-                        continue  # a depth or turn variant of a pose the arm could not reach
+                    if int(found.index[k]) in failed_index or any(_near(poses[k], p) for p in failed):
+                        continue  # a grasp that failed here, or a variant of a pose the arm could not reach
                     checks += 1
                     grasp = Grasp(
                         poses[k],

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterable
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -57,19 +58,36 @@ class AttemptMemory:
             self._declined.clear()
 
 
+@dataclass(frozen=True)
+class FailedGrasp:
+    """A grasp that reached the part and failed: where the hand was, and which of the model's grasps
+    it was (`index` into the grasp set of the model named `model`; None where not known)."""
+
+    T_world_tcp: np.ndarray
+    index: int | None = None
+    model: str = ""
+
+
+def failed_indices(avoid: Iterable[FailedGrasp], model: str) -> set[int]:
+    """Which of the model's grasps (by index) already failed on this segment."""
+    return {g.index for g in avoid if g.index is not None and g.model == model}
+
+
 class GraspMemory:
     """The grasps that failed once the hand reached the part (missed, slipped, no seal, dropped), by the
     segment they were planned on: the same grasp on the same object would most likely fail again, so
-    the planner avoids them (a robot's memory of its own actions; matched by segment IoU)."""
+    the planner avoids them (a robot's memory of its own actions; matched by segment IoU). A grasp is
+    the same by its pose or by the model's grasp it was: a missed grasp nudges the part, and the same
+    contacts come back centimetres away."""
 
     def __init__(self) -> None:
-        self._failed: list[tuple[np.ndarray, np.ndarray]] = []
+        self._failed: list[tuple[np.ndarray, FailedGrasp]] = []
 
-    def avoid(self, mask: np.ndarray) -> list[np.ndarray]:
-        return [pose for m, pose in self._failed if _iou(m, mask) >= SAME_OBJECT_IOU]
+    def avoid(self, mask: np.ndarray) -> list[FailedGrasp]:
+        return [grasp for m, grasp in self._failed if _iou(m, mask) >= SAME_OBJECT_IOU]
 
-    def record(self, mask: np.ndarray, T_world_tcp: np.ndarray) -> None:
-        self._failed.append((mask, np.asarray(T_world_tcp)))
+    def record(self, mask: np.ndarray, grasp: FailedGrasp) -> None:
+        self._failed.append((mask, grasp))
 
 
 def choose_detection(

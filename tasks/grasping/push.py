@@ -161,9 +161,13 @@ class PushPlanner:
                 if not starts:
                     continue
                 for travel in c.travels:
+                    if _into_wall(surface, d, travel, bin_config):
+                        continue  # squeezed between the fingers and a wall: nowhere to go
                     predicted = self.simulator.predict(
                         model, T_world_obj, starts[0], d, travel + c.contact_gap, c.speed, c.path_step
                     )
+                    if not predicted.plausible:
+                        continue
                     if not predicted.rests_alone:  # held up by a neighbour: assume it slides with the hand
                         if lateral:
                             continue
@@ -303,11 +307,26 @@ class PushPlanner:
         return bool(ok and arm_clear(q_end))
 
 
+def _wall_room(points: np.ndarray, bin_config) -> float:
+    """m from these points to the nearest wall (negative: beyond it)."""
+    half = np.array(bin_config.inner_size[:2]) / 2
+    return float((half - np.abs(points[:, :2] - np.array(bin_config.center_xy))).min())
+
+
+def _into_wall(surface: np.ndarray, d: np.ndarray, travel: float, bin_config, step: float = 0.01) -> bool:
+    """Whether sliding the object `travel` along `d` drives it into a wall (nearer than it is, by more
+    than a millimetre, once nearer than 5 mm): a push the simulation could only resolve by launching it."""
+    now = _wall_room(surface, bin_config)
+    floor = min(PushConfig.object_margin, now - 0.001)
+    return any(
+        _wall_room(surface + d * s, bin_config) < floor
+        for s in np.append(np.arange(step, travel, step), travel)
+    )
+
+
 def _room_at(points: np.ndarray, sensed: SensedObstacles, bin_config) -> float:
     """m from these points of the object to the nearest wall or sensed neighbour."""
-    half = np.array(bin_config.inner_size[:2]) / 2
-    to_wall = float((half - np.abs(points[:, :2] - np.array(bin_config.center_xy))).min())
-    return min(to_wall, float(sensed.clearance(points).min()))
+    return min(_wall_room(points, bin_config), float(sensed.clearance(points).min()))
 
 
 def _hand_poses(d: np.ndarray, tcp: np.ndarray) -> list[np.ndarray]:

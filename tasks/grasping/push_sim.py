@@ -30,6 +30,8 @@ PUSHED = "pushed"
 FINGERS = "fingers"
 REST_SHIFT = 0.005  # m and deg a part may settle from the estimate and still count as resting alone
 REST_TURN_DEG = 5.0
+MAX_OVERSHOOT = 0.03  # m a pushed part may slide beyond the hand's travel (a plausible prediction)
+MAX_RISE = 0.03  # m it may rise (tipping onto a taller side)
 
 
 @dataclass(frozen=True)
@@ -41,6 +43,9 @@ class PushPrediction:
     # whether the part, alone, stays where the estimate puts it before the push (a part leaning on a
     # neighbour falls over in a world without it: then the prediction says nothing)
     rests_alone: bool = True
+    # whether the part went no farther than the hand and stayed on the floor: a part squeezed between
+    # the kinematic fingers and a wall is launched, and then the prediction says nothing
+    plausible: bool = True
 
     @property
     def moved(self) -> float:
@@ -117,7 +122,12 @@ class PushSimulator:
         _run(world, data, settle_s)
         end = _pose(data)
         path.append(end)
-        return PushPrediction(path, end, rests_alone)
+        start = path[0][:3, 3]
+        plausible = all(
+            np.linalg.norm(T[:2, 3] - start[:2]) <= length + MAX_OVERSHOOT and T[2, 3] - start[2] <= MAX_RISE
+            for T in path
+        )
+        return PushPrediction(path, end, rests_alone, plausible)
 
 
 def translated(T_world_obj: np.ndarray, direction: np.ndarray, travel: float, step: float) -> PushPrediction:

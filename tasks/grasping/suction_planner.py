@@ -31,6 +31,7 @@ from tasks.grasping.planner import (
     reachable,
     sensed_obstacles,
 )
+from tasks.grasping.policy import FailedGrasp, failed_indices
 from tasks.grasping.sensed import NoSensorData, SensedObstacles
 
 HAND_DEPTH = 0.066  # m: the hand's body from its flange to the fingers' base, along its z
@@ -161,10 +162,11 @@ class SuctionPlanner:
         instance_id: int | None,
         observation: Observation | None = None,
         target_mask: np.ndarray | None = None,
-        avoid: Sequence[np.ndarray] = (),
+        avoid: Sequence[FailedGrasp] = (),
     ) -> PlanResult:
         """The best suction grasp given the estimated pose, or why there is none; grasps near a pose in
-        `avoid` (ones that already failed on this segment) are not chosen again."""
+        `avoid` (ones that already failed on this segment: the same patch of the same model, or a pose
+        near one) are not chosen again."""
         c, s = self.config, self.suction
         grasps = object_suction_grasps(model)
         if len(grasps) == 0:
@@ -193,7 +195,8 @@ class SuctionPlanner:
             list(self._jaw.static_geoms) if sensed is not None else self._jaw.obstacles(instance_id, t)
         )
         scored = []
-        failed: list[np.ndarray] = [np.asarray(pose) for pose in avoid]  # grasps that already failed here
+        failed = [np.asarray(grasp.T_world_tcp) for grasp in avoid]  # grasps that already failed here
+        failed_index = failed_indices(avoid, model.name)
         checks = 0
         with at_estimate(self.scene, instance_id, T_world_obj):
             try:
@@ -207,7 +210,7 @@ class SuctionPlanner:
                 for total, k, gap in sorted(scored, key=lambda x: (-x[0], x[1])):
                     if checks >= s.max_ik_checks:
                         break
-                    if any(_near(poses[k], pose) for pose in failed):
+                    if int(owner[k]) in failed_index or any(_near(poses[k], p) for p in failed):
                         continue
                     checks += 1
                     grasp = Grasp(
