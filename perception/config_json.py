@@ -34,7 +34,12 @@ def add_training_data_arguments(parser: argparse.ArgumentParser) -> None:
         help="train on bins of your own parts (a mesh folder, .toml/.json or bop:DIR) instead of the train "
         "split; parts of the test or validation split are refused",
     )
-    parser.add_argument("--bin", default=None, help="render the training bins in this preset (tray, tote)")
+    parser.add_argument(
+        "--bin",
+        default=None,
+        help="render the training bins in this preset (tray, tote; the segmenter also takes 'tray,tote': "
+        "each scene draws one)",
+    )
 
 
 def with_training_data_arguments(data: Any, args: argparse.Namespace) -> Any:

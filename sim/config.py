@@ -44,6 +44,11 @@ class BinConfig:
             raise ValueError(f"unknown bin '{name}'; expected one of {sorted(BIN_PRESETS)}")
         return BIN_PRESETS[name]
 
+    @classmethod
+    def presets(cls, names: str) -> list[BinConfig]:
+        """The bins of a comma-separated list of preset names ("tray,tote": training data of both)."""
+        return [cls.preset(name.strip()) for name in names.split(",")]
+
 
 BIN_PRESETS: dict[str, BinConfig] = {
     "tray": BinConfig(),

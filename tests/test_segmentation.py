@@ -214,3 +214,28 @@ def test_an_unknown_segmenter_fails_at_the_door(tmp_path):
     with pytest.raises(CampaignError, match="unknown segmenter 'nope'"):
         run_campaign(config, tmp_path / "run", progress=False)
     assert not (tmp_path / "run").exists()
+
+
+def test_segmenter_training_data_can_mix_bins_and_names_an_unknown_one():
+    """`--bin tray,tote` renders each training scene in one of the two bins, drawn from its seed."""
+    from dataclasses import replace
+
+    from perception.segmentation.data import SegDataConfig, render_scene_frames
+    from perception.segmentation.train import SegTrainConfig, check_config
+
+    config = SegTrainConfig()
+    config.data = replace(SegDataConfig(), bin="tray,box")
+    with pytest.raises(ValueError, match="unknown bin 'box'"):
+        check_config(config)
+    mixed = replace(SegDataConfig(), bin="tray,tote", min_objects=1, max_objects=1, n_procedural=20)
+    nearest = []
+    for seed in range(6):
+        depth = render_scene_frames(seed, mixed)[0].depth
+        # the camera is 0.65 m above either floor: a tote's 0.20 m rim is the nearest thing in its frames,
+        # a tray's 5 cm rim and one object lie beyond 0.5 m
+        nearest.append(float(np.percentile(depth[depth > 0], 1)))
+    totes = sum(d < 0.5 for d in nearest)
+    assert 0 < totes < len(nearest), f"nearest depths {np.round(nearest, 3)}: expected trays and totes"
+    assert (
+        render_scene_frames(0, mixed)[0].depth.tobytes() == render_scene_frames(0, mixed)[0].depth.tobytes()
+    )

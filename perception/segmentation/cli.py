@@ -29,6 +29,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     train.add_argument(
         "--render-only", action="store_true", help="only render the training frames (e.g. in parallel)"
     )
+    train.add_argument(
+        "--init-weights",
+        type=Path,
+        default=None,
+        help="start from these weights when OUT has no checkpoint (e.g. the shipped segmenter.pt, to "
+        "fine-tune it for another bin: --bin tray,tote)",
+    )
     add_training_data_arguments(train)
     train.set_defaults(func=run_train)
 
@@ -59,7 +66,7 @@ def run_train(args: argparse.Namespace) -> int:
     if args.render_only:
         render_only(config, args.out)
         return 0
-    print(f"best weights: {train(config, args.out)}")
+    print(f"best weights: {train(config, args.out, init_weights=args.init_weights)}")
     return 0
 
 

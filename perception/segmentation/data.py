@@ -29,7 +29,7 @@ class SegDataConfig:
     stride: int = 2  # network resolution = camera resolution / stride
     # draw the bins from a user's catalogue (objects.catalogue) instead of `split`
     catalogue: str | None = None
-    bin: str = "tray"  # the bin preset (sim.config.BIN_PRESETS)
+    bin: str = "tray"  # the bin preset (sim.config.BIN_PRESETS); "tray,tote": each scene draws one
 
 
 @dataclass
@@ -64,11 +64,13 @@ def render_scene_frames(seed: int, config: SegDataConfig, visibility: bool = Fal
     if config.split == "test":
         raise ValueError("the segmenter never trains on the test split")
     rng = np.random.default_rng([seed, 29])
+    num_objects = int(rng.integers(config.min_objects, config.max_objects + 1))
+    bins = BinConfig.presets(config.bin)
     scene_config = SceneConfig(
-        num_objects=int(rng.integers(config.min_objects, config.max_objects + 1)),
+        num_objects=num_objects,
         split=config.split,
         catalogue=config.catalogue,
-        bin=BinConfig.preset(config.bin),
+        bin=bins[int(rng.integers(len(bins)))] if len(bins) > 1 else bins[0],
         randomization=RandomizationConfig(),
         n_procedural=config.n_procedural,
     )

@@ -194,15 +194,17 @@ def check_config(config: SegTrainConfig) -> None:
         raise ValueError("the segmenter never trains or selects models on the test split")
     from sim.config import BinConfig
 
-    BinConfig.preset(config.data.bin)  # a ValueError names the presets
+    BinConfig.presets(config.data.bin)  # a ValueError names the presets
     if config.data.catalogue is not None:
         from objects.catalogue import refuse_held_out_parts
 
         refuse_held_out_parts(config.data.catalogue, "segmenter training")
 
 
-def train(config: SegTrainConfig, out: Path) -> Path:
-    """Train (resuming from `out/checkpoint.pt` if there); returns the path of the best weights."""
+def train(config: SegTrainConfig, out: Path, init_weights: Path | None = None) -> Path:
+    """Train (resuming from `out/checkpoint.pt` if there, else starting from `init_weights` when given,
+    e.g. the shipped segmenter.pt to fine-tune it for another bin); returns the path of the best
+    weights."""
     check_config(config)
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(config.to_dict(), indent=2))
@@ -229,6 +231,15 @@ def train(config: SegTrainConfig, out: Path) -> Path:
         schedule.load_state_dict(state["schedule"])
         step, best, elapsed_before = state["step"], state["best"], state["elapsed"]
         rng = np.random.default_rng([config.seed, step])
+    elif init_weights is not None:
+        initial = torch.load(init_weights, map_location="cpu", weights_only=False)
+        if initial.get("network") != asdict(net.config):
+            raise ValueError(
+                f"{init_weights}: its network {initial.get('network')} is not this config's "
+                f"{asdict(net.config)}"
+            )
+        net.load_state_dict(initial["state_dict"])
+        print(f"initial weights from {init_weights}")
     log = open(out / "train_log.jsonl", "a")
     frames = load_frames([p for p in paths if p.exists()])
     start = time.time()
