@@ -41,6 +41,9 @@ class PushConfig:
     tip_height: float = 0.012  # m of the fingertips above the floor (capped at half the object's height)
     min_tip_height: float = 0.008  # the fingertips never go lower (the floor's min clearance plus noise)
     path_step: float = 0.01  # m between the hand and object poses checked along the path
+    # m the closed hand keeps from the bin and the table along a push (more than a grasp's 3 mm: the
+    # part pushes back, and the fingers, pressed sideways, touched a wall 3 mm away)
+    workcell_clearance: float = 0.008
     object_margin: float = 0.005  # m the pushed object keeps from the walls and the sensed neighbours
     # A push is made only if the grasp planner finds a reachable grasp on the object where the push
     # leaves it (against the same sensed obstacles); this many of the best clear pushes are asked.
@@ -267,29 +270,22 @@ class PushPlanner:
         return room if room >= now else None
 
     def _hand_clear_at(self, T: np.ndarray, obstacles: list[int], sensed: SensedObstacles) -> bool:
-        """The closed hand clears the workcell and the sensed obstacles where the push starts (its palm
-        box covers the descent from above)."""
+        """The closed hand, at TCP pose T, clears the workcell by `workcell_clearance` and the sensed
+        obstacles by the planner's min_clearance (its palm box covers the descent from above)."""
         planner = self.grasps
-        minimum = planner.config.min_clearance
         return (
-            planner.clearance(T, obstacles, planner.config.clearance_cap, opening=0.0) >= minimum
-            and planner.sensed_clearance(sensed, T, width=0.0, opening=0.0) >= minimum
+            planner.clearance(T, obstacles, planner.config.clearance_cap, opening=0.0)
+            >= self.config.workcell_clearance
+            and planner.sensed_clearance(sensed, T, width=0.0, opening=0.0) >= planner.config.min_clearance
         )
 
     def _hand_clear(self, push: Push, obstacles: list[int], sensed: SensedObstacles) -> bool:
-        """The closed hand clears the workcell and the sensed obstacles coming down and along the path
-        (its palm box covers the descent from above)."""
-        planner, c = self.grasps, self.config
+        """The closed hand clears the workcell and the sensed obstacles coming down and along the path."""
         length = float(np.linalg.norm(push.T_world_end[:3, 3] - push.T_world_start[:3, 3]))
-        for s in np.append(np.arange(0.0, length, c.path_step), length):
+        for s in np.append(np.arange(0.0, length, self.config.path_step), length):
             T = push.T_world_start.copy()
             T[:3, 3] += push.direction * s
-            if (
-                planner.clearance(T, obstacles, planner.config.clearance_cap, opening=0.0)
-                < planner.config.min_clearance
-            ):
-                return False
-            if planner.sensed_clearance(sensed, T, width=0.0, opening=0.0) < planner.config.min_clearance:
+            if not self._hand_clear_at(T, obstacles, sensed):
                 return False
         return True
 
