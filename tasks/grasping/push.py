@@ -86,7 +86,7 @@ class Push:
             "kind": "push",
             "direction": [round(float(v), 4) for v in self.direction[:2]],
             "travel": round(self.travel, 4),
-            "lateral": round(self.lateral, 4),
+            "lateral": round(float(self.lateral), 4),
             "free_space": round(self.free_space, 4),
             "score": round(self.score, 4),
             "start": [round(float(v), 4) for v in self.T_world_start[:3, 3]],

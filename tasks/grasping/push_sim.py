@@ -59,10 +59,11 @@ class PushSimulator:
     def __init__(self, bin_config: BinConfig, timestep: float = 0.002) -> None:
         self.bin_config = bin_config
         self.timestep = timestep
-        self._worlds: dict[str, tuple[mujoco.MjModel, mujoco.MjData]] = {}
+        self._worlds: dict[tuple[str, str], tuple[mujoco.MjModel, mujoco.MjData]] = {}
 
     def _world(self, model: ObjectModel) -> tuple[mujoco.MjModel, mujoco.MjData]:
-        if model.name not in self._worlds:
+        key = (model.name, model.mesh_hash)
+        if key not in self._worlds:
             spec = mujoco.MjSpec()
             spec.modelname = "push_prediction"
             set_physics_options(spec, self.timestep)
@@ -80,8 +81,8 @@ class PushSimulator:
                 pos=[0, 0, -hand.tip_beyond_tcp + hand.finger_length / 2],
             )
             compiled = spec.compile()
-            self._worlds[model.name] = (compiled, mujoco.MjData(compiled))
-        return self._worlds[model.name]
+            self._worlds[key] = (compiled, mujoco.MjData(compiled))
+        return self._worlds[key]
 
     def predict(
         self,
