@@ -70,6 +70,7 @@ def render_scene_frames(seed: int, config: SegDataConfig, visibility: bool = Fal
         num_objects=num_objects,
         split=config.split,
         catalogue=config.catalogue,
+        # one bin draws nothing, so its scenes stay those rendered before mixed bins existed
         bin=bins[int(rng.integers(len(bins)))] if len(bins) > 1 else bins[0],
         randomization=RandomizationConfig(),
         n_procedural=config.n_procedural,

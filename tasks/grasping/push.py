@@ -152,6 +152,10 @@ class PushPlanner:
             d = np.array([np.cos(angle), np.sin(angle), 0.0])
             across = local @ np.array([-d[1], d[0]])
             reach = max(0.0, min(-across.min(), across.max()) - half_thickness)
+            # squeezed between the fingers and a wall, a part has nowhere to go
+            travels = [t for t in c.travels if not _into_wall(surface, d, t, bin_config)]
+            if not travels:
+                continue
             for lateral in sorted({round(f * reach, 4) for f in c.lateral_fractions}, key=abs):
                 side = np.array([-d[1], d[0], 0.0]) * lateral
                 behind = _contact_offset(local - side[:2], d[:2], half_thickness)
@@ -163,9 +167,7 @@ class PushPlanner:
                 starts = [T for T in _hand_poses(d, start) if self._hand_clear_at(T, hand_obstacles, sensed)]
                 if not starts:
                     continue
-                for travel in c.travels:
-                    if _into_wall(surface, d, travel, bin_config):
-                        continue  # squeezed between the fingers and a wall: nowhere to go
+                for travel in travels:
                     predicted = self.simulator.predict(
                         model, T_world_obj, starts[0], d, travel + c.contact_gap, c.speed, c.path_step
                     )
@@ -175,7 +177,7 @@ class PushPlanner:
                         if lateral:
                             continue
                         predicted = translated(T_world_obj, d, travel, c.path_step)
-                    room = self._room(surface, T_world_obj, predicted.path, sensed, bin_config)
+                    room = self._room(surface, T_world_obj, predicted.path, room_now, sensed, bin_config)
                     if room is None:
                         continue
                     for T_start in starts:
@@ -250,15 +252,15 @@ class PushPlanner:
         surface: np.ndarray,
         T_world_obj: np.ndarray,
         path: list[np.ndarray],
+        now: float,
         sensed: SensedObstacles,
         bin_config,
     ) -> float | None:
         """The room around the object where the push leaves it (m), or None when its simulated path
         (`path`: its poses) comes nearer a wall or a sensed neighbour than the margin, or when it leaves
-        the object less room than it has."""
+        the object less room than it has (`now`, m)."""
         c = self.config
         # an object already nearer than the margin (against a wall) may not come any nearer
-        now = _room_at(surface, sensed, bin_config)
         margin = min(c.object_margin, now - 0.001)
         room = np.inf
         T_obj_world = np.linalg.inv(T_world_obj)

@@ -25,6 +25,7 @@ from sim.builder import (
 )
 from sim.config import BinConfig
 from sim.panda import PANDA
+from tasks.grasping.planner import _near
 
 PUSHED = "pushed"
 FINGERS = "fingers"
@@ -108,7 +109,7 @@ class PushSimulator:
         # the fingers wait above until the part has settled where the estimate puts it
         data.mocap_pos[0, 2] += 0.2
         _run(world, data, settle_s)
-        rests_alone = _close(_pose(data), T_world_obj, REST_SHIFT, REST_TURN_DEG)
+        rests_alone = _near(_pose(data), T_world_obj, REST_SHIFT, REST_TURN_DEG)
         data.mocap_pos[0] = T_world_start[:3, 3]
         mujoco.mj_forward(world, data)
         path = [_pose(data)]
@@ -139,12 +140,6 @@ def translated(T_world_obj: np.ndarray, direction: np.ndarray, travel: float, st
         T[:3, 3] += direction * s
         path.append(T)
     return PushPrediction(path, path[-1])
-
-
-def _close(A: np.ndarray, B: np.ndarray, shift: float, turn_deg: float) -> bool:
-    cos = (np.trace(A[:3, :3].T @ B[:3, :3]) - 1) / 2
-    turned = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
-    return bool(np.linalg.norm(A[:3, 3] - B[:3, 3]) <= shift and turned <= turn_deg)
 
 
 def _run(world: mujoco.MjModel, data: mujoco.MjData, seconds: float) -> None:
