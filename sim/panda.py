@@ -82,6 +82,9 @@ class PandaSpec:
     # How far back along the approach the pre-grasp pose sits: the planner's IK check, the proxy's palm
     # sweep and the controller's motion all use this unless a PlannerConfig says otherwise.
     pregrasp_distance: float = 0.10
+    # How high above the pre-grasp the hand comes from the ready pose (the controller's transit, then
+    # straight down to the pre-grasp); the planners check that the IK reaches it too.
+    transit_height: float = 0.12
     # The planner's collision proxy: a mocap body with one box geom per `hand_boxes` entry, by name.
     proxy_body: str = "gripper_proxy"
     proxy_geoms: tuple[str, str, str] = ("proxy_finger_neg", "proxy_finger_pos", "proxy_palm")

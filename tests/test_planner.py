@@ -122,3 +122,40 @@ def test_a_grasp_that_failed_is_not_chosen_again_where_the_part_moved(planner_sc
     assert memory.avoid(~mask) == []
     other = [FailedGrasp(far_away, first.index, "another_model")]
     assert planner.plan(T, model, 1, avoid=other).grasp.index == first.index
+
+
+def test_a_grasp_needs_surface_toward_the_palm(planner_scene):
+    """A grasp whose contacts lie within `min_slide` of an edge toward the palm is not made: the pads
+    squeeze the edge and ride over it (a standing mug's rim, 2 mm below its top: `missed`)."""
+    import copy
+    import dataclasses
+
+    scene, planner = planner_scene
+    model, T = scene.object_models[0], scene.object_pose(1)
+    found = planner.candidates(T, model)
+    slides = model.grasps.slides[found.index]
+    assert np.all(slides[~found.turned] >= planner.config.min_slide)
+    on_edges = copy.copy(model)  # the same grasps, every one on an edge
+    on_edges.__dict__["grasps"] = dataclasses.replace(model.grasps, slides=np.zeros(len(model.grasps)))
+    unturned = GraspPlanner(scene, planner.ik, PlannerConfig(mode="privileged", min_turn_deg=180.0))
+    assert unturned.plan(T, model, 1).ok
+    result = unturned.plan(T, on_edges, 1)  # (a turned grasp's slide is measured again on the mesh)
+    assert result.reason == Reason.NO_REACHABLE_GRASP and "edge" in result.detail
+
+
+def test_the_hand_stays_out_of_the_target_itself(planner_scene):
+    """The hand is checked against the target's own collision parts where the estimate puts it (the
+    CAD model's convex decomposition fills concavities an annotation reaches into, e.g. a mug's inside)."""
+    scene, planner = planner_scene
+    for i in (1, 2, 3):
+        T, model = scene.object_pose(i), scene.object_models[i - 1]
+        own = planner._collision_geoms(i)
+        inside = T.copy()  # the hand 6 cm below the part's centre, pointing down: the palm in the part
+        inside[:3, :3] = np.diag([1.0, -1.0, -1.0])
+        inside[2, 3] -= 0.06
+        assert planner.clearance(inside, [], 0.05, target=own) < 0
+        assert planner.clearance(inside, [], 0.05) == 0.05  # not an obstacle otherwise
+        grasp = planner.plan(T, model, i).grasp
+        if grasp is not None:
+            with scene.object_moved_to(i, T):
+                assert planner.clearance(grasp.T_world_tcp, [], 0.05, grasp.opening, target=own) >= 0

@@ -27,7 +27,7 @@ from tasks.grasping.push import Push
 class ControllerConfig:
     control_dt: float = 0.02
     ready_time: float = 1.0  # observe pose -> ready pose, in joint space
-    transit_time: float = 1.5  # ready pose -> above the pre-grasp
+    transit_time: float = 1.5  # ready pose -> above the pre-grasp, in joint space
     pregrasp_time: float = 0.8
     approach_time: float = 1.0
     close_time_limit: float = 1.5
@@ -47,7 +47,6 @@ class ControllerConfig:
     # A target raised more than this (but less than success_lift), or still held, slipped; else missed.
     slip_lift: float = 0.01
     min_finger_gap: float = 0.003  # closing below this means the fingers met nothing
-    safe_height: float = 0.12  # above the pre-grasp for the transit
     # Suction: a guarded move along the approach, up to press_depth past the planned contact (room for
     # pose error), that ends when the lip touches; then the bellows' travel into the surface.
     press_time: float = 1.0
@@ -254,14 +253,19 @@ class PickController:
         data, config = self.scene.data, self.config
         self.ik.reset(data.qpos[:ARM_DOF])
         above = pregrasp.copy()
-        above[2, 3] += config.safe_height
+        above[2, 3] += PANDA.transit_height
         t0 = data.time
         self._joint_move(PANDA.ready, config.ready_time, gripper)
         self._phase(timings, "open", t0)
         t0 = data.time
-        failed, why = self.move(above, config.transit_time, gripper)
-        if failed is None:
-            failed, why = self.move(pregrasp, config.pregrasp_time, gripper, check_collision=True)
+        # to above the pre-grasp in joint space, to the IK's solution from the ready pose: the one the
+        # planner checked (a Cartesian transit can take the wrist into its limit on another branch)
+        q_above, ok = self.ik.solve(above, PANDA.ready)
+        if not ok:
+            self._phase(timings, "pregrasp", t0)
+            return Reason.IK_FAILED, "no IK solution above the pre-grasp"
+        self._joint_move(q_above, config.transit_time, gripper)
+        failed, why = self.move(pregrasp, config.pregrasp_time, gripper, check_collision=True)
         self._phase(timings, "pregrasp", t0)
         if failed is not None:
             return failed, why

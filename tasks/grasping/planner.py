@@ -102,10 +102,11 @@ class PlannerConfig:
     finger_margin: float = 0.012
     max_ik_checks: int = 12  # distinct poses (depth and turn variants of a failed one are skipped)
     # Shallower variants (m back along the approach), which lift the fingertips off the floor for flat
-    # objects: a grasp moves back as far as its contacts stay on the object (GraspSet.slides), or by
-    # `pad_tolerance` in any case (the contacts then sit nearer the fingertips, still on the pads).
+    # objects: a grasp moves back as far as its contacts stay on the object (GraspSet.slides).
     depth_offsets: tuple[float, ...] = (0.0, 0.004, 0.008, 0.012)
-    pad_tolerance: float = 0.004
+    # A grasp's contacts need the object's surface to go on this far toward the palm (its slide): nearer
+    # an edge the pads squeeze the edge and ride over it (a standing mug's rim, 2 mm below its top).
+    min_slide: float = 0.004
     min_turn_deg: float = 5.0  # grasps closer than this to their most upright turn are not turned
     depth_penalty: float = 10.0  # score lost per metre of shallower grasp
     # What the hand is checked against besides the known workcell (tray, table): "sensed" = the depth
@@ -148,14 +149,33 @@ def at_estimate(scene: BinScene, instance_id: int | None, T_world_obj: np.ndarra
     return scene.object_moved_to(instance_id, T_world_obj)
 
 
+def come_in(
+    ik: ArmIK,
+    T_world_pregrasp: np.ndarray,
+    T_world_goal: np.ndarray,
+    arm_clear: Callable[[np.ndarray], bool] | None = None,
+) -> np.ndarray | None:
+    """The arm's joints at `T_world_goal` when the IK follows the controller's way in (the ready pose,
+    `PANDA.transit_height` above the pre-grasp, the pre-grasp, the goal), else None; with `arm_clear`,
+    the arm's links must clear the bin at the pre-grasp and the goal (GraspPlanner.arm_clear)."""
+    above = T_world_pregrasp.copy()
+    above[2, 3] += PANDA.transit_height
+    q_above, ok = ik.solve(above, PANDA.ready)
+    if not ok:
+        return None
+    q_pre, ok = ik.solve(T_world_pregrasp, q_above)
+    if not ok or (arm_clear is not None and not arm_clear(q_pre)):
+        return None
+    q, ok = ik.solve(T_world_goal, q_pre)
+    if not ok or (arm_clear is not None and not arm_clear(q)):
+        return None
+    return q
+
+
 def reachable(ik: ArmIK, grasp: Grasp, arm_clear: Callable[[np.ndarray], bool] | None = None) -> bool:
-    """IK reaches the pre-grasp from the ready pose, where every pick starts, and the grasp from there;
-    with `arm_clear`, the arm's links clear the bin at both (GraspPlanner.arm_clear)."""
-    q_pre, ok_pre = ik.solve(grasp.T_world_pregrasp, PANDA.ready)
-    if not ok_pre:
-        return False
-    q, ok = ik.solve(grasp.T_world_tcp, q_pre)
-    return bool(ok and (arm_clear is None or (arm_clear(q_pre) and arm_clear(q))))
+    """IK reaches the grasp the controller's way in (`come_in`), the arm clear of the bin with
+    `arm_clear`."""
+    return come_in(ik, grasp.T_world_pregrasp, grasp.T_world_tcp, arm_clear) is not None
 
 
 def sensed_obstacles(
@@ -249,21 +269,22 @@ class GraspPlanner:
         obstacles: list[int],
         cap: float,
         opening: float | None = None,
-        palm_obstacles: list[int] | tuple[int, ...] = (),
+        target: list[int] | tuple[int, ...] = (),
     ) -> float:
         """Smallest distance (capped) from the hand proxy at this TCP pose, fingers `opening` apart
         (default: fully open), to the obstacles. The floor and table must be cleared by min_clearance but
-        do not count toward the clearance; `palm_obstacles` must not touch the palm and do not count
-        either (a penetration returns its negative distance)."""
+        do not count toward the clearance; the `target`'s geoms must not touch the hand (fingers or palm)
+        and do not count either (a penetration returns its negative distance)."""
         model, data = self.scene.model, self.scene.data
         for centre, geom in zip(_finger_centres(opening), self._finger_geoms, strict=True):
             model.geom_pos[geom] = centre
         self.place_proxy(T_world_tcp)
         fromto = np.zeros(6)
-        for geom in palm_obstacles:
-            distance = mujoco.mj_geomDistance(model, data, int(self._palm_geom), int(geom), cap, fromto)
-            if distance < 0:
-                return distance
+        for proxy in self._proxy_geoms:
+            for geom in target:
+                distance = mujoco.mj_geomDistance(model, data, int(proxy), int(geom), cap, fromto)
+                if distance < 0:
+                    return distance
         best = cap
         for proxy in self._proxy_geoms:
             for geom in obstacles:
@@ -323,7 +344,7 @@ class GraspPlanner:
         if turned.any():  # slides along the new approach, measured on the mesh in the object frame
             T_obj_tcp = np.einsum("ij,njk->nik", np.linalg.inv(T_world_obj), base[turned])
             slides[turned] = grasp_slides(model, T_obj_tcp, grasps.widths[index[turned]])
-        reach = np.maximum(slides, self.config.pad_tolerance) + 1e-9
+        reach = np.where(slides >= self.config.min_slide - 1e-9, slides + 1e-9, -1.0)
         variants, indices, flags, depths = [], [], [], []
         for offset in self.config.depth_offsets:
             keep = offset <= reach
@@ -370,7 +391,12 @@ class GraspPlanner:
             except NoSensorData as why:
                 return PlanResult(None).fail(str(why))
         found = self.candidates(T_world_obj, model)
-        poses, quality, widths, turned = found.poses, found.quality, found.widths, found.turned
+        if len(found) == 0:
+            return PlanResult(None).fail(
+                f"every grasp of '{model.name}' holds it within {self.config.min_slide * 1000:.0f} mm of "
+                "an edge (the pads would ride over it)"
+            )
+        poses, quality, widths = found.poses, found.quality, found.widths
         down = -poses[:, 2, 2]  # approach z-axis . (0, 0, -1)
         in_cone = down >= np.cos(np.radians(self.config.approach_cone_deg))
         # Prefer the finger orientation whose hand x-axis points away from the robot base (wrist comfort).
@@ -393,8 +419,10 @@ class GraspPlanner:
             obstacles = self.obstacles(instance_id, T_world_obj[:3, 3])
         else:
             obstacles = list(self.static_geoms)
-        # A turned grasp's palm was never checked against the object itself (the annotation's was): it
-        # is, against the object where the estimate puts it.
+        # The hand must not enter the object itself where the estimate puts it: its collision parts (the
+        # CAD model's convex decomposition, what the simulation collides) fill concavities the
+        # annotation's fingers reach into (the inside of a mug), and a turned grasp's palm was never
+        # checked against it.
         target_geoms = self._collision_geoms(instance_id) if instance_id is not None else []
 
         def gaps(ks: list[int]) -> list[float]:
@@ -404,7 +432,7 @@ class GraspPlanner:
                     obstacles,
                     c.clearance_cap,
                     self.opening(widths[k]),
-                    palm_obstacles=target_geoms if turned[k] else (),
+                    target=target_geoms,
                 )
                 for k in ks
             ]

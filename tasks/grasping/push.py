@@ -23,7 +23,7 @@ import numpy as np
 from objects.model import ObjectModel
 from sim.observation import Observation
 from sim.panda import PANDA
-from tasks.grasping.planner import GraspPlanner, at_estimate, sensed_obstacles
+from tasks.grasping.planner import GraspPlanner, at_estimate, come_in, sensed_obstacles
 from tasks.grasping.push_sim import PushSimulator, translated
 from tasks.grasping.sensed import NoSensorData, SensedObstacles, surface_samples
 
@@ -292,14 +292,11 @@ class PushPlanner:
         return True
 
     def _reachable(self, push: Push) -> bool:
-        """IK reaches above the start from the ready pose, the start and the end, the arm clear of the
-        bin at the start and the end."""
+        """IK reaches the start the controller's way in (`come_in`) and the end from there, the arm clear
+        of the bin at the start and the end."""
         ik, arm_clear = self.grasps.ik, self.grasps.arm_clear
-        q_above, ok = ik.solve(push.T_world_above, PANDA.ready)
-        if not ok:
-            return False
-        q_start, ok = ik.solve(push.T_world_start, q_above)
-        if not (ok and arm_clear(q_start)):
+        q_start = come_in(ik, push.T_world_above, push.T_world_start, arm_clear)
+        if q_start is None:
             return False
         q_end, ok = ik.solve(push.T_world_end, q_start)
         return bool(ok and arm_clear(q_end))
