@@ -3,8 +3,9 @@
 A grasp is the pose of the hand's tool centre point (TCP, between the finger pads) in the object frame:
 z is the approach direction (from the hand into the object), y the finger closing axis, x = y cross z.
 Candidates come from ray casts through the mesh (open3d's Embree scene); a pair of contacts is kept when
-both lie inside the friction cone of the closing line, the width fits the hand, and a box proxy of the
-open hand does not intersect the object's surface.
+both lie inside the friction cone of the closing line, the width fits the hand, a box proxy of the open
+hand does not intersect the object's surface, and the contacts hold on the object's collision parts too
+(the convex decomposition the simulation's fingers touch).
 """
 
 from __future__ import annotations
@@ -15,12 +16,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from objects import cache, geometry
-from sim.panda import PANDA_HAND, HandGeometry, hand_boxes
+from sim.panda import HULL_BOXES, PANDA_HAND, HandGeometry, hand_boxes
 
 if TYPE_CHECKING:
     from objects.model import ObjectModel
 
-GRASP_VERSION = "antipodal-v8"
+GRASP_VERSION = "antipodal-v9"
 MIN_GRASPS = 100  # below this, sample harder
 MAX_SLIDE = 0.012  # m; see GraspSet.slides
 # Grasps narrower than this must hold on a surface reaching 2 x SLIDE_STEP both ways along the approach
@@ -143,7 +144,7 @@ def _hand_clear_of_object(
     """Which grasps keep the open hand off the object's surface; thin grasps (< THIN_WIDTH) also need
     a surface reaching 2 x SLIDE_STEP both ways along the approach (a wall, not a lip)."""
     surface, _, _ = geometry.sample_surface(model.vertices, model.faces, 2500, rng)
-    boxes = hand_boxes(hand)
+    boxes = [box for k, box in enumerate(hand_boxes(hand)) if k not in HULL_BOXES]  # the workcell's
     free = np.zeros(len(poses), dtype=bool)
     for start in range(0, len(poses), 512):
         rot, pos = poses[start : start + 512, :3, :3], poses[start : start + 512, :3, 3]
@@ -158,6 +159,44 @@ def _hand_clear_of_object(
         )
         free[np.nonzero(thin)[0][~deep]] = False
     return free
+
+
+def _antipodal_on_collision_parts(
+    model: ObjectModel,
+    poses: np.ndarray,
+    widths: np.ndarray,
+    hand: HandGeometry,
+    reach: float = 0.02,
+    max_bulge: float = 0.010,
+    max_sink: float = 0.004,
+) -> np.ndarray:
+    """Which grasps also hold on the object's collision parts (its convex decomposition: what the
+    simulation's fingers touch): a ray along the closing axis from `reach` outside each contact meets the
+    parts' outer surface at most `max_bulge` outside the mesh's contact (the fingers open 12 mm wider a
+    side than the grasp, and close on the hull where it bulges) and at most `max_sink` inside it, inside
+    the friction cone. A hull that fills a concavity puts a sloped face where the mesh's contact is, and
+    the fingers squeeze the part out of their grip (a waisted part: both contacts 45 deg off the closing
+    axis, `missed`)."""
+    import open3d as o3d
+
+    if len(poses) == 0:
+        return np.zeros(0, dtype=bool)
+    vertices, faces, offset = [], [], 0
+    for part_vertices, part_faces in model.collision_parts:
+        vertices.append(part_vertices)
+        faces.append(part_faces + offset)
+        offset += len(part_vertices)
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(np.concatenate(vertices).astype(np.float32), np.concatenate(faces).astype(np.uint32))
+    closing, centre = poses[:, :3, 1], poses[:, :3, 3]
+    outside = closing * (widths[:, None] / 2 + reach)
+    directions = np.concatenate([closing, -closing])
+    rays = np.hstack([np.concatenate([centre - outside, centre + outside]), directions])
+    hits = scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))
+    t_hit = hits["t_hit"].numpy().reshape(2, -1)
+    facing = np.abs(np.sum(hits["primitive_normals"].numpy() * directions, axis=1)).reshape(2, -1)
+    near = (t_hit >= reach - max_bulge) & (t_hit <= reach + max_sink)
+    return np.all(near & (facing >= np.cos(np.arctan(hand.friction))), axis=0)
 
 
 def sample_antipodal_grasps(
@@ -180,7 +219,9 @@ def sample_antipodal_grasps(
         return empty
     poses, pair, score = _grasp_frames(model, pairs, rng, approaches_per_pair)
     widths = pairs.widths[pair]
-    candidates = np.nonzero(_hand_clear_of_object(model, poses, widths, raycaster, rng, hand))[0]
+    clear = _hand_clear_of_object(model, poses, widths, raycaster, rng, hand)
+    clear[clear] = _antipodal_on_collision_parts(model, poses[clear], widths[clear], hand)
+    candidates = np.nonzero(clear)[0]
     if len(candidates) == 0:
         return empty
     chosen = candidates[_diverse_best(poses[candidates, :3, 2], score[candidates], max_grasps)]

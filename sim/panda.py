@@ -15,35 +15,60 @@ import numpy as np
 
 @dataclass(frozen=True)
 class HandGeometry:
-    """Box proxy of the Franka hand in the TCP frame (metres)."""
+    """Box proxy of the Franka hand in the TCP frame (metres). Each finger is a core box (its body and
+    pad: what must not touch a part) and boxes that bound the Menagerie finger's convex hull (14-16 mm
+    thick beyond the pad at the tip, 26 mm at the root), which must not touch the workcell; then the palm."""
 
     max_width: float = 0.08  # full opening of the fingers
     min_width: float = 0.004
     finger_width: float = 0.022  # along x
-    finger_thickness: float = 0.012  # along y, outside the opening
+    finger_thickness: float = 0.012  # along y, outside the opening: the finger's core
     finger_length: float = 0.046  # along z, from the fingertip back to the palm (37 mm behind the TCP)
     tip_beyond_tcp: float = 0.009  # fingertips reach this far past the TCP along z (Menagerie pads: 8 mm)
+    # The finger's hull outside the opening: this thick along its whole length, and `knuckle_thickness`
+    # from the palm to `knuckle_front` behind the TCP (it widens from 16 mm 10 mm behind the TCP to 26 mm
+    # 25 mm behind it).
+    hull_thickness: float = 0.016
+    knuckle_thickness: float = 0.0265
+    knuckle_front: float = 0.010
     palm_size: tuple[float, float, float] = (0.065, 0.21, 0.07)  # x, y, z extents behind the fingers
     friction: float = 0.4  # Coulomb coefficient used for the friction cone
+
+
+# Which of `hand_boxes` (and of `PandaSpec.proxy_geoms`) are the fingers' (they move with the opening),
+# which is the palm, and which bound the fingers' hull: those are checked against the workcell only
+# (touching the bin ends an attempt; the hull's outer bevels brushing a part does not fail a pick, and
+# checking them against the parts refused one pick in ten on validation bins), the cores and the palm
+# against everything.
+FINGER_BOXES: tuple[int, ...] = (0, 1, 3, 4, 5, 6)
+PALM_BOX = 2
+HULL_BOXES: tuple[int, ...] = (3, 4, 5, 6)
 
 
 def hand_boxes(
     hand: HandGeometry, sweep: float = 0.0, opening: float | None = None
 ) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Axis-aligned boxes (lo, hi) of the hand in the TCP frame: the two fingers (the -y one first) with
-    the given finger gap (default: fully open) and the palm. `sweep` extends the palm back along -z to
-    cover the straight approach from a pre-grasp that far back (the fingers' sweep lies inside it)."""
+    """Axis-aligned boxes (lo, hi) of the hand in the TCP frame, in `PandaSpec.proxy_geoms` order: the
+    two fingers' cores (the -y one first) with the given finger gap (default: fully open), the palm, the
+    two fingers' hulls, the two fingers' knuckles. `sweep` extends the palm back along -z to cover the
+    straight approach from a pre-grasp that far back (the fingers' sweep lies inside it)."""
     half_open = (hand.max_width if opening is None else min(opening, hand.max_width)) / 2
     z_tip = hand.tip_beyond_tcp
     z_root = z_tip - hand.finger_length
     fx = hand.finger_width / 2
-    boxes = []
-    for sign in (-1.0, 1.0):
-        y_in, y_out = sign * half_open, sign * (half_open + hand.finger_thickness)
-        boxes.append((np.array([-fx, min(y_in, y_out), z_root]), np.array([fx, max(y_in, y_out), z_tip])))
+
+    def finger(sign: float, thickness: float, z_front: float) -> tuple[np.ndarray, np.ndarray]:
+        y_in, y_out = sign * half_open, sign * (half_open + thickness)
+        return np.array([-fx, min(y_in, y_out), z_root]), np.array([fx, max(y_in, y_out), z_front])
+
     px, py, pz = hand.palm_size
-    boxes.append((np.array([-px / 2, -py / 2, z_root - pz - sweep]), np.array([px / 2, py / 2, z_root])))
-    return boxes
+    palm = (np.array([-px / 2, -py / 2, z_root - pz - sweep]), np.array([px / 2, py / 2, z_root]))
+    return [
+        *(finger(sign, hand.finger_thickness, z_tip) for sign in (-1.0, 1.0)),
+        palm,
+        *(finger(sign, hand.hull_thickness, z_tip) for sign in (-1.0, 1.0)),
+        *(finger(sign, hand.knuckle_thickness, -hand.knuckle_front) for sign in (-1.0, 1.0)),
+    ]
 
 
 @dataclass(frozen=True)
@@ -87,7 +112,15 @@ class PandaSpec:
     transit_height: float = 0.12
     # The planner's collision proxy: a mocap body with one box geom per `hand_boxes` entry, by name.
     proxy_body: str = "gripper_proxy"
-    proxy_geoms: tuple[str, str, str] = ("proxy_finger_neg", "proxy_finger_pos", "proxy_palm")
+    proxy_geoms: tuple[str, ...] = (
+        "proxy_finger_neg",
+        "proxy_finger_pos",
+        "proxy_palm",
+        "proxy_hull_neg",
+        "proxy_hull_pos",
+        "proxy_knuckle_neg",
+        "proxy_knuckle_pos",
+    )
 
     @property
     def home(self) -> np.ndarray:

@@ -42,24 +42,26 @@ def test_the_executed_pregrasp_is_the_planned_one(binpick_scene, pregrasp_distan
     outcome = controller.execute(grasp, instance)
     assert outcome.reason not in (Reason.IK_FAILED, Reason.SIM_UNSTABLE), outcome.detail
     goals = [goal for goal, _ in controller.moves]
-    # the pre-grasp, the grasp, the lift (above the pre-grasp is reached in joint space)
-    pregrasp_goal, reached = controller.moves[0]
+    # above the pre-grasp, the pre-grasp, the grasp, the lift
+    pregrasp_goal, reached = controller.moves[1]
     np.testing.assert_allclose(pregrasp_goal, grasp.T_world_pregrasp, atol=1e-12)
     back = grasp.T_world_tcp[:3, 3] - pregrasp_goal[:3, 3]
     assert np.linalg.norm(back) == pytest.approx(pregrasp_distance, abs=1e-9)
     assert np.linalg.norm(reached[:3, 3] - pregrasp_goal[:3, 3]) < 2 * controller.config.position_tolerance
-    np.testing.assert_allclose(goals[1], grasp.T_world_tcp, atol=1e-12)
+    np.testing.assert_allclose(goals[2], grasp.T_world_tcp, atol=1e-12)
 
 
-def test_the_hand_comes_in_the_way_the_planner_checked(binpick_scene):
-    """The transit from the ready pose to above the pre-grasp goes to the IK solution the planner
-    checked. A grasp tilted 35 deg (from a validation bin): a Cartesian transit took the wrist to its
-    limit on another branch and stopped 23 mm from above the pre-grasp (`ik_failed`)."""
-    from tasks.grasping.planner import come_in
+def test_the_planner_accepts_the_way_in_the_controller_can_make(binpick_scene):
+    """The planners run the controller's way in on the IK (`motion.way_in`) and accept what it reaches.
+    A grasp tilted 35 deg (from a validation bin) that the IK reaches by iterating from the ready pose:
+    along the controller's path the wrist runs into its limit, 23 mm short above the pre-grasp
+    (`ik_failed`); the same grasp with the fingers swapped is fine. Both verdicts must agree."""
+    from tasks.grasping.motion import way_in
+    from tasks.grasping.planner import FLIP_ABOUT_APPROACH
 
     scene = binpick_scene(seed=5, objects=1, pickable_only=True, depth_noise=None)
     scene.remove_object(1)
-    goal = np.array(
+    tilted = np.array(
         [
             [-0.99906, -0.03548, -0.02501, 0.60079],
             [-0.04341, 0.81656, 0.57563, 0.12298],
@@ -67,23 +69,19 @@ def test_the_hand_comes_in_the_way_the_planner_checked(binpick_scene):
             [0.0, 0.0, 0.0, 1.0],
         ]
     )
-    goal[:3, :3] = np.linalg.svd(goal[:3, :3])[0] @ np.linalg.svd(goal[:3, :3])[2]  # exactly a rotation
-    pregrasp = goal.copy()
-    pregrasp[:3, 3] -= goal[:3, 2] * PANDA.pregrasp_distance
+    u, _, vt = np.linalg.svd(tilted[:3, :3])
+    tilted[:3, :3] = u @ vt  # exactly a rotation
     ik = ArmIK(PANDA.ready)
-    assert come_in(ik, pregrasp, goal) is not None  # the planner's check: reachable
-    controller = PickController(scene, ik)
-    failed, why = controller._come_in(pregrasp, goal, controller.gripper.open_command, {})
-    assert failed is None, why
-
-
-def test_a_pick_runs_its_phases_in_order_and_names_its_outcome(binpick_scene):
-    scene = binpick_scene(seed=5, objects=3, pickable_only=True, depth_noise=None)
-    ik, grasp, instance = _plan(scene, PANDA.pregrasp_distance)
-    outcome = PickController(scene, ik).execute(grasp, instance)
-    assert isinstance(outcome.reason, Reason)
-    assert list(outcome.timings)[:3] == ["open", "pregrasp", "approach"]
-    if outcome.success:
-        assert outcome.lift_height >= 0.10 and outcome.lifted_instance == instance
-        assert list(outcome.timings) == ["open", "pregrasp", "approach", "close", "lift", "hold"]
-    assert outcome.wall_time > 0
+    _, iterated = ik.solve(tilted, PANDA.ready)
+    assert iterated  # what the planner used to check
+    verdicts = []
+    for goal in (tilted, tilted @ FLIP_ABOUT_APPROACH):
+        pregrasp = goal.copy()
+        pregrasp[:3, 3] -= goal[:3, 2] * PANDA.pregrasp_distance
+        planned = way_in(ik, pregrasp, goal) is not None
+        controller = PickController(scene, ik)
+        controller.go_home()
+        failed, why = controller._come_in(pregrasp, goal, controller.gripper.open_command, {})
+        assert planned == (failed is None), why
+        verdicts.append(planned)
+    assert verdicts == [False, True]

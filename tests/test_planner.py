@@ -7,6 +7,7 @@ import pytest
 
 from sim.panda import PANDA
 from tasks.grasping.ik import ArmIK
+from tasks.grasping.motion import way_in
 from tasks.grasping.outcome import Reason
 from tasks.grasping.planner import GraspCandidates, GraspPlanner, PlannerConfig
 
@@ -95,10 +96,16 @@ def test_the_arm_must_clear_the_tote_not_only_the_hand(binpick_scene):
     grasps = [g for g in grasps if g is not None]
     assert grasps
     # (in this bin, a planner that checked only the hand chose 4 grasps, all 4 with the arm on the tote)
-    for grasp in grasps:  # every planned grasp has the arm clear where IK puts it
-        q_pre, _ = ik.solve(grasp.T_world_pregrasp, PANDA.ready)
-        q, _ = ik.solve(grasp.T_world_tcp, q_pre)
-        assert planner.arm_clear(q_pre) and planner.arm_clear(q)
+    for grasp in grasps:  # every planned grasp has the arm clear where the way in puts it
+        checked: list[np.ndarray] = []
+
+        def record(q: np.ndarray, checked: list = checked) -> bool:
+            checked.append(q)
+            return True
+
+        q = way_in(ik, grasp.T_world_pregrasp, grasp.T_world_tcp, record)
+        assert q is not None and len(checked) == 2  # the pre-grasp and the grasp
+        assert all(planner.arm_clear(q) for q in checked)
 
 
 def test_a_grasp_that_failed_is_not_chosen_again_where_the_part_moved(planner_scene):

@@ -6,11 +6,9 @@ touches, the seal model on the surface it touches, and the vacuum."""
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
 
 from sim.builder import STATIC_GEOMS
 from sim.panda import PANDA
@@ -18,39 +16,10 @@ from sim.scene import BinScene
 from tasks.errors import SimulationUnstable
 from tasks.grasping.gripper import Gripper, SuctionCup, make_gripper
 from tasks.grasping.ik import ARM_DOF, ArmIK
+from tasks.grasping.motion import ControllerConfig, cartesian_waypoints
 from tasks.grasping.outcome import Outcome, Reason
 from tasks.grasping.planner import Grasp
 from tasks.grasping.push import Push
-
-
-@dataclass(frozen=True)
-class ControllerConfig:
-    control_dt: float = 0.02
-    ready_time: float = 1.0  # observe pose -> ready pose, in joint space
-    transit_time: float = 1.5  # ready pose -> above the pre-grasp, in joint space
-    pregrasp_time: float = 0.8
-    approach_time: float = 1.0
-    close_time_limit: float = 1.5
-    # Closing ends once the finger gap has changed by less than close_still_gap for close_still_ticks
-    # control ticks in a row (the fingers rest on the object or on each other).
-    close_still_ticks: int = 5
-    close_still_gap: float = 1e-4
-    lift_height: float = 0.15
-    lift_time: float = 1.5
-    hold_time: float = 1.0
-    return_time: float = 1.5
-    joint_settle_time: float = 0.3  # after a joint-space move, for the arm to come to rest
-    settle_time_limit: float = 0.6  # extra time for the arm to catch up at the end of a move
-    position_tolerance: float = 0.01
-    rotation_tolerance: float = np.radians(6)
-    success_lift: float = 0.10
-    # A target raised more than this (but less than success_lift), or still held, slipped; else missed.
-    slip_lift: float = 0.01
-    min_finger_gap: float = 0.003  # closing below this means the fingers met nothing
-    # Suction: a guarded move along the approach, up to press_depth past the planned contact (room for
-    # pose error), that ends when the lip touches; then the bellows' travel into the surface.
-    press_time: float = 1.0
-    press_depth: float = 0.03
 
 
 class PickController:
@@ -115,16 +84,7 @@ class PickController:
     ) -> tuple[Reason | None, str]:
         """Interpolate the TCP from where the IK is to `goal`, then let the arm settle on it: (None, "")
         when it got there, else (COLLISION or IK_FAILED, what happened)."""
-        start = self.ik.tcp_pose()
-        rotations = Rotation.from_matrix(np.stack([start[:3, :3], goal[:3, :3]]))
-        slerp = Slerp([0.0, 1.0], rotations)
-        ticks = max(1, round(duration / self.config.control_dt))
-        for tick in range(1, ticks + 1):
-            s = tick / ticks
-            s = s * s * (3 - 2 * s)  # smooth start and stop
-            waypoint = np.eye(4)
-            waypoint[:3, :3] = slerp([s]).as_matrix()[0]
-            waypoint[:3, 3] = (1 - s) * start[:3, 3] + s * goal[:3, 3]
+        for waypoint in cartesian_waypoints(self.ik.tcp_pose(), goal, duration, self.config.control_dt):
             self.tick(self.ik.step(waypoint), gripper)
             touch = self._hand_touches_scenery() if check_collision else ""
             if touch:
@@ -209,9 +169,7 @@ class PickController:
             failed, why = self._come_in(push.T_world_above, push.T_world_start, closed, timings)
             if failed is None:
                 t0 = data.time
-                failed, why = self.move(
-                    push.T_world_end, max(length / push.speed, 0.2), closed, check_collision=True
-                )
+                failed, why = self.move(push.T_world_end, push.duration(length), closed, check_collision=True)
                 self._phase(timings, "push", t0)
             t0 = data.time  # back off the part, then up (lifting along it would drag it back)
             retreat = self.tcp_pose()
@@ -249,7 +207,8 @@ class PickController:
         self, pregrasp: np.ndarray, goal: np.ndarray, gripper: float, timings: dict[str, float]
     ) -> tuple[Reason | None, str]:
         """Ready pose, above the pre-grasp, the pre-grasp, then straight in to `goal` (phases open,
-        pregrasp, approach): (None, "") or how it failed."""
+        pregrasp, approach; the planners ran the same moves on the IK: `motion.way_in`): (None, "") or
+        how it failed."""
         data, config = self.scene.data, self.config
         self.ik.reset(data.qpos[:ARM_DOF])
         above = pregrasp.copy()
@@ -258,14 +217,9 @@ class PickController:
         self._joint_move(PANDA.ready, config.ready_time, gripper)
         self._phase(timings, "open", t0)
         t0 = data.time
-        # to above the pre-grasp in joint space, to the IK's solution from the ready pose: the one the
-        # planner checked (a Cartesian transit can take the wrist into its limit on another branch)
-        q_above, ok = self.ik.solve(above, PANDA.ready)
-        if not ok:
-            self._phase(timings, "pregrasp", t0)
-            return Reason.IK_FAILED, "no IK solution above the pre-grasp"
-        self._joint_move(q_above, config.transit_time, gripper)
-        failed, why = self.move(pregrasp, config.pregrasp_time, gripper, check_collision=True)
+        failed, why = self.move(above, config.transit_time, gripper)
+        if failed is None:
+            failed, why = self.move(pregrasp, config.pregrasp_time, gripper, check_collision=True)
         self._phase(timings, "pregrasp", t0)
         if failed is not None:
             return failed, why

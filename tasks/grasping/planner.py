@@ -23,10 +23,11 @@ from objects.grasps import grasp_slides
 from objects.model import ObjectModel
 from sim.builder import STATIC_GEOMS
 from sim.observation import Observation
-from sim.panda import PANDA, hand_boxes
+from sim.panda import FINGER_BOXES, HULL_BOXES, PALM_BOX, PANDA, hand_boxes
 from sim.scene import BinScene
 from tasks.errors import PlanningInputError
 from tasks.grasping.ik import ArmIK
+from tasks.grasping.motion import way_in
 from tasks.grasping.outcome import Reason
 from tasks.grasping.policy import FailedGrasp, failed_indices
 from tasks.grasping.sensed import NoSensorData, SensedConfig, SensedObstacles
@@ -149,33 +150,10 @@ def at_estimate(scene: BinScene, instance_id: int | None, T_world_obj: np.ndarra
     return scene.object_moved_to(instance_id, T_world_obj)
 
 
-def come_in(
-    ik: ArmIK,
-    T_world_pregrasp: np.ndarray,
-    T_world_goal: np.ndarray,
-    arm_clear: Callable[[np.ndarray], bool] | None = None,
-) -> np.ndarray | None:
-    """The arm's joints at `T_world_goal` when the IK follows the controller's way in (the ready pose,
-    `PANDA.transit_height` above the pre-grasp, the pre-grasp, the goal), else None; with `arm_clear`,
-    the arm's links must clear the bin at the pre-grasp and the goal (GraspPlanner.arm_clear)."""
-    above = T_world_pregrasp.copy()
-    above[2, 3] += PANDA.transit_height
-    q_above, ok = ik.solve(above, PANDA.ready)
-    if not ok:
-        return None
-    q_pre, ok = ik.solve(T_world_pregrasp, q_above)
-    if not ok or (arm_clear is not None and not arm_clear(q_pre)):
-        return None
-    q, ok = ik.solve(T_world_goal, q_pre)
-    if not ok or (arm_clear is not None and not arm_clear(q)):
-        return None
-    return q
-
-
 def reachable(ik: ArmIK, grasp: Grasp, arm_clear: Callable[[np.ndarray], bool] | None = None) -> bool:
-    """IK reaches the grasp the controller's way in (`come_in`), the arm clear of the bin with
+    """The IK runs the controller's way in to the grasp (`motion.way_in`), the arm clear of the bin with
     `arm_clear`."""
-    return come_in(ik, grasp.T_world_pregrasp, grasp.T_world_tcp, arm_clear) is not None
+    return way_in(ik, grasp.T_world_pregrasp, grasp.T_world_tcp, arm_clear) is not None
 
 
 def sensed_obstacles(
@@ -210,10 +188,12 @@ class GraspPlanner:
         model = scene.model
         self._mocap = int(model.body_mocapid[model.body(PANDA.proxy_body).id])
         self._proxy_geoms = [model.geom(name).id for name in PANDA.proxy_geoms]
-        self._finger_geoms = self._proxy_geoms[:2]  # the -y finger, the +y finger (hand_boxes order)
-        self._palm_geom = self._proxy_geoms[2]
+        # the fingers' tips and knuckles (moved per opening) and the palm, in hand_boxes order
+        self._finger_geoms = [self._proxy_geoms[k] for k in FINGER_BOXES]
+        self._palm_geom = self._proxy_geoms[PALM_BOX]
+        self._hull_geoms = {self._proxy_geoms[k] for k in HULL_BOXES}  # against the workcell only
         # The palm box sweeps this planner's own approach (its pre-grasp distance).
-        lo, hi = hand_boxes(PANDA.hand, sweep=self.config.pregrasp_distance)[2]
+        lo, hi = hand_boxes(PANDA.hand, sweep=self.config.pregrasp_distance)[PALM_BOX]
         half = (hi - lo) / 2
         model.geom_size[self._palm_geom] = half
         model.geom_pos[self._palm_geom] = (hi + lo) / 2
@@ -280,14 +260,18 @@ class GraspPlanner:
             model.geom_pos[geom] = centre
         self.place_proxy(T_world_tcp)
         fromto = np.zeros(6)
+        workcell = set(self.static_geoms)
         for proxy in self._proxy_geoms:
-            for geom in target:
+            for geom in () if proxy in self._hull_geoms else target:
                 distance = mujoco.mj_geomDistance(model, data, int(proxy), int(geom), cap, fromto)
                 if distance < 0:
                     return distance
         best = cap
         for proxy in self._proxy_geoms:
+            hull = proxy in self._hull_geoms
             for geom in obstacles:
+                if hull and geom not in workcell:
+                    continue
                 distance = mujoco.mj_geomDistance(model, data, int(proxy), int(geom), cap, fromto)
                 if distance < self.config.min_clearance:
                     return distance
@@ -555,7 +539,8 @@ def _proxy_patches(opening: float, sweep: float, spacing: float, patch_size: int
     """The hand proxy's surface for the sensed check, in patches of patch_size x patch_size points."""
     points, patches = [], []
     count = 0
-    for lo, hi in hand_boxes(PANDA.hand, sweep=sweep, opening=opening):
+    boxes = hand_boxes(PANDA.hand, sweep=sweep, opening=opening)
+    for lo, hi in (box for k, box in enumerate(boxes) if k not in HULL_BOXES):  # workcell only
         n = np.maximum(2, np.ceil((hi - lo) / spacing).astype(int) + 1)
         axes = [np.linspace(lo[d], hi[d], n[d]) for d in range(3)]
         for d in range(3):
@@ -603,6 +588,7 @@ def _near(a: np.ndarray, b: np.ndarray, distance: float = 0.015, angle_deg: floa
 
 
 @lru_cache(maxsize=256)
-def _finger_centres(opening: float | None) -> tuple[np.ndarray, np.ndarray]:
-    """Centres of the two finger boxes of `hand_boxes` (the -y one first) at this finger gap."""
-    return tuple((lo + hi) / 2 for lo, hi in hand_boxes(PANDA.hand, opening=opening)[:2])
+def _finger_centres(opening: float | None) -> list[np.ndarray]:
+    """Centres of the finger boxes of `hand_boxes` (FINGER_BOXES) at this gap."""
+    boxes = hand_boxes(PANDA.hand, opening=opening)
+    return [(boxes[k][0] + boxes[k][1]) / 2 for k in FINGER_BOXES]

@@ -23,7 +23,8 @@ import numpy as np
 from objects.model import ObjectModel
 from sim.observation import Observation
 from sim.panda import PANDA
-from tasks.grasping.planner import GraspPlanner, at_estimate, come_in, sensed_obstacles
+from tasks.grasping.motion import ControllerConfig, follow, way_in
+from tasks.grasping.planner import GraspPlanner, at_estimate, sensed_obstacles
 from tasks.grasping.push_sim import PushSimulator, translated
 from tasks.grasping.sensed import NoSensorData, SensedObstacles, surface_samples
 
@@ -73,6 +74,10 @@ class Push:
     room_gain: float = 0.0  # m of room it gives the object (the room where it ends less the room now)
     back_off: float = 0.01  # m the hand backs off the part before it rises
     pregrasp_distance: float = PANDA.pregrasp_distance
+
+    def duration(self, length: float) -> float:
+        """s the hand takes along a push path `length` m long (at the push's speed, at least 0.2 s)."""
+        return max(length / self.speed, 0.2)
 
     @property
     def T_world_above(self) -> np.ndarray:
@@ -292,14 +297,13 @@ class PushPlanner:
         return True
 
     def _reachable(self, push: Push) -> bool:
-        """IK reaches the start the controller's way in (`come_in`) and the end from there, the arm clear
-        of the bin at the start and the end."""
+        """The IK runs the controller's way in to the start (`motion.way_in`) and the push along it, the
+        arm clear of the bin at the start and the end."""
         ik, arm_clear = self.grasps.ik, self.grasps.arm_clear
-        q_start = come_in(ik, push.T_world_above, push.T_world_start, arm_clear)
-        if q_start is None:
+        if way_in(ik, push.T_world_above, push.T_world_start, arm_clear) is None:
             return False
-        q_end, ok = ik.solve(push.T_world_end, q_start)
-        return bool(ok and arm_clear(q_end))
+        length = float(np.linalg.norm(push.T_world_end[:3, 3] - push.T_world_start[:3, 3]))
+        return follow(ik, push.T_world_end, push.duration(length), ControllerConfig()) and arm_clear(ik.q_arm)
 
 
 def _wall_room(points: np.ndarray, bin_config) -> float:

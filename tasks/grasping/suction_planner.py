@@ -125,9 +125,11 @@ class SuctionPlanner:
         ik.reset(PANDA.ready)
         self._x_ready = ik.tcp_pose()[:3, 0]
         model = scene.model
-        for geom, (lo, hi) in zip(
-            self._jaw._proxy_geoms, tool_boxes(self.config.pregrasp_distance), strict=True
-        ):
+        boxes = tool_boxes(self.config.pregrasp_distance)
+        self._tool_geoms = self._jaw._proxy_geoms[: len(boxes)]  # the jaw's proxy, resized to the tool
+        for geom in self._jaw._proxy_geoms[len(boxes) :]:  # the rest stays far out of the way
+            model.geom_pos[geom] = [0.0, 0.0, 10.0]
+        for geom, (lo, hi) in zip(self._tool_geoms, boxes, strict=True):
             half = (hi - lo) / 2
             model.geom_size[geom] = half
             model.geom_pos[geom] = (hi + lo) / 2
@@ -140,7 +142,7 @@ class SuctionPlanner:
         self._jaw.place_proxy(T_world_tcp)
         fromto = np.zeros(6)
         best = cap
-        for proxy in self._jaw._proxy_geoms:
+        for proxy in self._tool_geoms:
             for geom in obstacles:
                 distance = mujoco.mj_geomDistance(model, data, int(proxy), int(geom), cap, fromto)
                 if distance < self.config.min_clearance:
