@@ -233,3 +233,40 @@ def test_record_video(tmp_path):
     env.close()
     videos = list((tmp_path / "videos").glob("*.mp4"))
     assert videos and videos[0].stat().st_size > 1000
+
+
+def test_a_declined_part_waits_until_the_bin_changes_near_it():
+    """A part the planner refused is not asked again after a pick elsewhere in the bin (same refusal,
+    one more failed attempt), only once the depth image changed near it (a neighbour gone, a push)."""
+    from tasks.grasping.policy import AttemptMemory
+
+    rng = np.random.default_rng(0)
+    floor = np.full((240, 320), 0.65, np.float32)
+    refused = np.zeros(floor.shape, bool)
+    refused[100:140, 40:80] = True
+    far, near = np.zeros_like(refused), np.zeros_like(refused)
+    far[100:140, 260:300] = True  # 180 px away
+    near[100:140, 90:120] = True  # 10 px away
+    with_parts = floor.copy()
+    for part in (refused, far, near):
+        with_parts[part] = 0.60
+
+    def frame(depth):  # a new capture: new noise
+        return depth + rng.normal(0, 0.0016, depth.shape).astype(np.float32)
+
+    memory = AttemptMemory()
+    memory.record(refused, True, frame(with_parts))
+    assert memory.declined(refused)
+    far_gone = with_parts.copy()
+    far_gone[far] = 0.65
+    memory.record(far, False, frame(far_gone))  # picked: far from the refused part
+    assert memory.declined(refused)
+    near_gone = far_gone.copy()
+    near_gone[near] = 0.65
+    memory.record(near, False, frame(near_gone))  # its neighbour picked
+    assert not memory.declined(refused)
+    # without depth images any change of the bin makes it worth another try
+    blind = AttemptMemory()
+    blind.record(refused, True)
+    blind.record(far, False)
+    assert not blind.declined(refused)

@@ -165,7 +165,11 @@ def _run(config: CampaignConfig, estimator: str, episode: int, out: Path | None,
         rows.append(row)
         if mask is None:
             break
-        memory.record(mask, bool(info.get("bin_unchanged", Reason(info["reason"]).leaves_bin_unchanged)))
+        memory.record(
+            mask,
+            bool(info.get("bin_unchanged", Reason(info["reason"]).leaves_bin_unchanged)),
+            observation["depth"],
+        )
         if terminated or truncated:
             break
 

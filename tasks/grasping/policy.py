@@ -6,6 +6,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 
 MIN_VISIBLE_PIXELS = 50
 
@@ -26,6 +27,12 @@ def highest_first(depth: np.ndarray, segmentation: np.ndarray, candidates: Itera
 
 
 SAME_OBJECT_IOU = 0.5  # a segment this close to an earlier one is taken for the same object
+# A declined segment is tried again once the bin changed near it: the depth within CHANGE_RADIUS_PX of
+# the segment (8 cm at the overhead camera's ~1 mm a pixel: a neighbour's room, a push's reach) differs
+# by more than CHANGE_DEPTH (5 sigma of the depth noise) on more than CHANGE_FRACTION of those pixels.
+CHANGE_RADIUS_PX = 80
+CHANGE_DEPTH = 0.008
+CHANGE_FRACTION = 0.005
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> float:
@@ -33,29 +40,45 @@ def _iou(a: np.ndarray, b: np.ndarray) -> float:
     return np.count_nonzero(a & b) / union if union else 0.0
 
 
+def changed_near(mask: np.ndarray, before: np.ndarray, after: np.ndarray) -> bool:
+    """Whether the depth image changed near a segment between two frames (see CHANGE_RADIUS_PX)."""
+    near = ndimage.distance_transform_edt(~mask) <= CHANGE_RADIUS_PX
+    seen_before, seen_after = near & (before > 0), near & (after > 0)
+    both = seen_before & seen_after
+    differs = np.count_nonzero(np.abs(after[both] - before[both]) > CHANGE_DEPTH)
+    return differs + np.count_nonzero(seen_before != seen_after) > CHANGE_FRACTION * np.count_nonzero(near)
+
+
 class AttemptMemory:
-    """What a robot remembers between attempts, from its own segments only: how often it tried the
-    object at a segment, and which segments' attempts left the bin unchanged since it last changed (so
-    trying them again would only repeat the attempt). Segments are matched across frames by IoU."""
+    """What a robot remembers between attempts, from its own segments and depth images only: how often
+    it tried the object at a segment, and which segments' attempts left the bin unchanged (so trying them
+    again would only repeat the attempt) while nothing near them changed since. Segments are matched
+    across frames by IoU."""
 
     def __init__(self) -> None:
         self._tried: list[tuple[np.ndarray, int]] = []
-        self._declined: list[np.ndarray] = []
+        self._declined: list[tuple[np.ndarray, np.ndarray | None]] = []
 
     def tries(self, mask: np.ndarray) -> int:
         return max((n for m, n in self._tried if _iou(m, mask) >= SAME_OBJECT_IOU), default=0)
 
     def declined(self, mask: np.ndarray) -> bool:
-        return any(_iou(m, mask) >= SAME_OBJECT_IOU for m in self._declined)
+        return any(_iou(m, mask) >= SAME_OBJECT_IOU for m, _ in self._declined)
 
-    def record(self, mask: np.ndarray, left_bin_unchanged: bool) -> None:
+    def record(self, mask: np.ndarray, left_bin_unchanged: bool, depth: np.ndarray | None = None) -> None:
+        """An attempt on the segment `mask`, and the depth image after it (optional: without it, any
+        change of the bin makes every declined segment worth another try)."""
         self._tried = [(m, n) for m, n in self._tried if _iou(m, mask) < SAME_OBJECT_IOU] + [
             (mask, self.tries(mask) + 1)
         ]
         if left_bin_unchanged:
-            self._declined.append(mask)
+            self._declined.append((mask, depth))
         else:
-            self._declined.clear()
+            self._declined = [
+                (m, before)
+                for m, before in self._declined
+                if before is not None and depth is not None and not changed_near(m, before, depth)
+            ]
 
 
 @dataclass(frozen=True)
