@@ -162,7 +162,7 @@ class PickController:
         length = float(np.linalg.norm(push.T_world_end[:3, 3] - push.T_world_start[:3, 3]))
         outcome = Outcome(
             Reason.PUSHED,
-            detail=f"pushed it {push.travel * 100:.0f} cm toward "
+            detail=f"{'dragged it from its top' if push.on_top else 'pushed it'} {push.travel * 100:.0f} cm toward "
             f"({push.direction[0]:+.2f}, {push.direction[1]:+.2f})",
         )
         try:

@@ -3,8 +3,10 @@ Grasp Access for Robot Bin Picking", CASE 2018): the closed hand, fingers down, 
 the floor into free space where the jaw reaches it (e.g. away from a neighbour or from the palm's reach
 of a wall). The hand does not fit behind a part lying against a wall, so pushes are also tried along
 lines beside the part's centre: such a push on the part's end, slanted away from the wall, turns it and
-moves it off the wall. Where a push leaves the part is predicted by simulating it (`push_sim`: the part
-alone in the bin, at the estimated pose, pushed by the fingertips), not by translating it.
+moves it off the wall. A part lying along a wall with no room behind it at all can be pushed from its
+top: the closed fingertips come down on it, press and drag it away from the wall (a bottle rolls off it).
+Where a push leaves the part is predicted by simulating it (`push_sim`: the part alone in the bin, at
+the estimated pose, pushed by the fingertips), not by translating it.
 
 Planned from the same inputs as a grasp: the estimated pose, the CAD model and the depth image (the
 object's path is checked against the sensed neighbours and the bin's walls; the hand's against the
@@ -37,7 +39,7 @@ class PushConfig:
     # lines the fingers push along: through the centre and beside it, as fractions of how far the
     # fingers can go to either side and still meet the part full-width
     lateral_fractions: tuple[float, ...] = (0.0, -0.5, 0.5, -1.0, 1.0)
-    travels: tuple[float, ...] = (0.05, 0.08)  # m the object is moved
+    travels: tuple[float, ...] = (0.03, 0.05, 0.08)  # m the object is moved
     contact_gap: float = 0.006  # m between the fingers and the object's extent where the push starts
     tip_height: float = 0.012  # m of the fingertips above the floor (capped at half the object's height)
     min_tip_height: float = 0.008  # the fingertips never go lower (the floor's min clearance plus noise)
@@ -54,6 +56,14 @@ class PushConfig:
     min_room_gain: float = 0.005
     free_space_cap: float = 0.06  # m of room around the pushed object beyond which it earns nothing
     centre_weight: float = 0.2  # preference for pushes toward the bin's centre, per unit cosine
+    # Pushes from the part's top: the closed fingertips come down on it, this far into its top surface,
+    # and drag it along (a bottle lying along a wall rolls off it, where no finger fits behind it).
+    top_pushes: bool = True
+    # ... planned for a part with less room than this around it (the closed fingers, 22 mm along the
+    # push plus the contact gap, get behind a part with more)
+    top_push_room: float = 0.03
+    press_depth: float = 0.003
+    descend: float = 0.03  # m the simulated fingertips come down onto the part from
     speed: float = 0.08  # m/s of the hand along the push
     surface_points: int = 600  # points on the model checked along the object's path
 
@@ -70,6 +80,7 @@ class Push:
     score: float
     speed: float = PushConfig.speed  # m/s of the hand along the push
     lateral: float = 0.0  # m the line pushed along passes beside the part's centre (left of the push > 0)
+    on_top: bool = False  # the fingertips press on the part's top and drag it, rather than push its side
     T_world_obj_end: np.ndarray | None = None  # where the simulated push left the part (estimated frame)
     room_gain: float = 0.0  # m of room it gives the object (the room where it ends less the room now)
     back_off: float = 0.01  # m the hand backs off the part before it rises
@@ -92,6 +103,7 @@ class Push:
             "direction": [round(float(v), 4) for v in self.direction[:2]],
             "travel": round(self.travel, 4),
             "lateral": round(float(self.lateral), 4),
+            "on_top": self.on_top,
             "free_space": round(self.free_space, 4),
             "score": round(self.score, 4),
             "start": [round(float(v), 4) for v in self.T_world_start[:3, 3]],
@@ -205,6 +217,10 @@ class PushPlanner:
                                 room_gain=min(room, c.free_space_cap) - room_now,
                             )
                         )
+            if c.top_pushes and room_now < c.top_push_room:
+                options += self._top_pushes(
+                    model, T_world_obj, surface, d, travels, room_now, sensed, hand_obstacles, to_middle
+                )
         if not options:
             return PushPlan(None, "no push gives it room without meeting a wall or a neighbour on the way")
         options.sort(key=lambda p: -p.score)
@@ -214,7 +230,7 @@ class PushPlanner:
             try:
                 for push in options:
                     angle = round(float(np.arctan2(push.direction[1], push.direction[0])), 6)
-                    end = (angle, push.lateral, push.travel)
+                    end = (angle, push.lateral, push.travel, push.on_top)
                     if graspable.get(end) is False:
                         continue
                     if len(graspable) >= c.max_grasp_checks and end not in graspable:
@@ -236,6 +252,72 @@ class PushPlanner:
         return PushPlan(
             None, f"no grasp reaches it where the {len(graspable)} best clear pushes would leave it"
         )
+
+    def _top_pushes(
+        self,
+        model: ObjectModel,
+        T_world_obj: np.ndarray,
+        surface: np.ndarray,
+        d: np.ndarray,
+        travels: list[float],
+        room_now: float,
+        sensed: SensedObstacles,
+        hand_obstacles: list[int],
+        to_middle: np.ndarray,
+    ) -> list[Push]:
+        """Pushes along `d` from the part's top: the closed fingertips `press_depth` into its highest
+        surface under them, above its centre, dragging it `travel` (its motion simulated)."""
+        c, hand = self.config, PANDA.hand
+        centre = T_world_obj[:3, 3]
+        local = surface[:, :2] - centre[:2]
+        under = (np.abs(local @ d[:2]) <= hand.finger_width / 2) & (
+            np.abs(local @ np.array([-d[1], d[0]])) <= hand.finger_thickness
+        )
+        if not under.any():
+            return []
+        tip_z = float(surface[under, 2].max()) - c.press_depth
+        start = np.array([centre[0], centre[1], tip_z + hand.tip_beyond_tcp])
+        bin_config = self.grasps.scene.config.bin
+        pushes = []
+        for T_start in (T for T in _hand_poses(d, start) if self._hand_clear_at(T, hand_obstacles, sensed)):
+            for travel in travels:
+                predicted = self.simulator.predict(
+                    model,
+                    T_world_obj,
+                    T_start,
+                    d,
+                    travel,
+                    c.speed,
+                    c.path_step,
+                    descend=c.descend,
+                    on_top=True,
+                )
+                if not (predicted.plausible and predicted.rests_alone):
+                    continue
+                room = self._room(surface, T_world_obj, predicted.path, room_now, sensed, bin_config)
+                if room is None:
+                    continue
+                T_end = T_start.copy()
+                T_end[:3, 3] += d * travel
+                room = min(room, c.free_space_cap)
+                score = room / c.free_space_cap + c.centre_weight * float(d @ to_middle)
+                pushes.append(
+                    Push(
+                        T_start,
+                        T_end,
+                        d,
+                        travel,
+                        room,
+                        score,
+                        c.speed,
+                        on_top=True,
+                        T_world_obj_end=predicted.T_world_end,
+                        room_gain=room - room_now,
+                        back_off=0.0,  # straight up: backing off along the push would drag it back
+                    )
+                )
+            break  # one wrist turn is enough: the part sees the same fingertips either way
+        return pushes
 
     def _graspable_after(
         self,

@@ -29,6 +29,9 @@ from tasks.grasping.planner import _near
 
 PUSHED = "pushed"
 FINGERS = "fingers"
+DRAG_TARGET = "drag_target"
+DRAGGER = "dragger"
+DRAGGER_MASS = 0.5  # kg of the welded fingertips (their weight presses on the part too)
 REST_SHIFT = 0.005  # m and deg a part may settle from the estimate and still count as resting alone
 REST_TURN_DEG = 5.0
 MAX_OVERSHOOT = 0.03  # m a pushed part may slide beyond the hand's travel (a plausible prediction)
@@ -75,12 +78,28 @@ class PushSimulator:
             add_collision_geoms(body, model, parts, collision_part_masses(model))
             hand = PANDA.hand
             fingers = spec.worldbody.add_body(name=FINGERS, mocap=True, pos=[0, 0, -1])
-            # the two closed fingers side by side: finger_width along the push, two thicknesses across
+            # the two closed fingers side by side: finger_width along the push, two thicknesses across,
+            # from the fingertips (tip_beyond_tcp past the TCP along the approach, +z) back to the palm
             fingers.add_geom(
                 type=mujoco.mjtGeom.mjGEOM_BOX,
                 size=[hand.finger_width / 2, hand.finger_thickness, hand.finger_length / 2],
-                pos=[0, 0, -hand.tip_beyond_tcp + hand.finger_length / 2],
+                pos=[0, 0, hand.tip_beyond_tcp - hand.finger_length / 2],
             )
+            # for pushes from the top: the same fingertips on a body welded to a second mocap body. A
+            # mocap body has no velocity, so its contacts push but never drag by friction; the welded
+            # body moves with a velocity, and presses with the weld's (soft) stiffness, as an arm would.
+            spec.worldbody.add_body(name=DRAG_TARGET, mocap=True, pos=[0, 0, -2])
+            dragger = spec.worldbody.add_body(name=DRAGGER, pos=[0, 0, -2])
+            dragger.add_freejoint()
+            dragger.add_geom(
+                type=mujoco.mjtGeom.mjGEOM_BOX,
+                size=[hand.finger_width / 2, hand.finger_thickness, hand.finger_length / 2],
+                pos=[0, 0, hand.tip_beyond_tcp - hand.finger_length / 2],
+                mass=DRAGGER_MASS,
+            )
+            weld = spec.add_equality()
+            weld.type, weld.objtype = mujoco.mjtEq.mjEQ_WELD, mujoco.mjtObj.mjOBJ_BODY
+            weld.name1, weld.name2 = DRAGGER, DRAG_TARGET
             compiled = spec.compile()
             self._worlds[key] = (compiled, mujoco.MjData(compiled))
         return self._worlds[key]
@@ -95,32 +114,46 @@ class PushSimulator:
         speed: float,
         sample_every: float = 0.01,
         settle_s: float = 0.25,
+        on_top: bool = False,
+        descend: float = 0.03,
     ) -> PushPrediction:
         """Settle the part at its estimated pose, move the fingertips (TCP pose `T_world_start`, fingers
-        down) `length` m along `direction` at `speed`, let the part come to rest; the part's poses."""
+        down) `length` m along `direction` at `speed`, let the part come to rest; the part's poses. With
+        `on_top` the fingertips come down onto the part from `descend` m above its top (a push from the
+        top: they press and drag it by friction)."""
         world, data = self._world(model)
         mujoco.mj_resetData(world, data)
         data.qpos[:3] = T_world_obj[:3, 3]
         mujoco.mju_mat2Quat(data.qpos[3:7], np.ascontiguousarray(T_world_obj[:3, :3]).ravel())
-        data.mocap_pos[0] = T_world_start[:3, 3]
+        hand = 1 if on_top else 0  # which mocap body moves the fingertips
         quat = np.zeros(4)
         mujoco.mju_mat2Quat(quat, np.ascontiguousarray(T_world_start[:3, :3]).ravel())
-        data.mocap_quat[0] = quat
+        data.mocap_quat[hand] = quat
         # the fingers wait above until the part has settled where the estimate puts it
-        data.mocap_pos[0, 2] += 0.2
+        data.mocap_pos[hand] = T_world_start[:3, 3] + [0.0, 0.0, 0.2]
+        if on_top:
+            data.qpos[7:10], data.qpos[10:14] = data.mocap_pos[hand], quat
         _run(world, data, settle_s)
         rests_alone = _near(_pose(data), T_world_obj, REST_SHIFT, REST_TURN_DEG)
-        data.mocap_pos[0] = T_world_start[:3, 3]
-        mujoco.mj_forward(world, data)
+        if on_top:  # straight down onto the part's top
+            down = max(int(np.ceil(descend / (speed * world.opt.timestep))), 1)
+            data.qpos[7:10] = T_world_start[:3, 3] + [0.0, 0.0, descend]
+            data.qvel[6:] = 0.0
+            for k in range(down + 1):
+                data.mocap_pos[hand] = T_world_start[:3, 3] + [0.0, 0.0, descend * (1 - k / down)]
+                mujoco.mj_step(world, data)
+        else:
+            data.mocap_pos[hand] = T_world_start[:3, 3]
+            mujoco.mj_forward(world, data)
         path = [_pose(data)]
         steps = max(int(np.ceil(length / (speed * world.opt.timestep))), 1)
         per_sample = max(round(sample_every / (speed * world.opt.timestep)), 1)
         for k in range(1, steps + 1):
-            data.mocap_pos[0] = T_world_start[:3, 3] + direction * length * k / steps
+            data.mocap_pos[hand] = T_world_start[:3, 3] + direction * length * k / steps
             mujoco.mj_step(world, data)
             if k % per_sample == 0:
                 path.append(_pose(data))
-        data.mocap_pos[0, 2] += 0.2  # the hand rises; the part comes to rest
+        data.mocap_pos[hand, 2] += 0.2  # the hand rises; the part comes to rest
         _run(world, data, settle_s)
         end = _pose(data)
         path.append(end)
