@@ -188,10 +188,11 @@ class GraspPlanner:
         model = scene.model
         self._mocap = int(model.body_mocapid[model.body(PANDA.proxy_body).id])
         self._proxy_geoms = [model.geom(name).id for name in PANDA.proxy_geoms]
-        # the fingers' tips and knuckles (moved per opening) and the palm, in hand_boxes order
+        # the fingers' cores, hulls and knuckles (moved per opening) and the palm, in hand_boxes order
         self._finger_geoms = [self._proxy_geoms[k] for k in FINGER_BOXES]
         self._palm_geom = self._proxy_geoms[PALM_BOX]
         self._hull_geoms = {self._proxy_geoms[k] for k in HULL_BOXES}  # against the workcell only
+        self._workcell = set(self.static_geoms)
         # The palm box sweeps this planner's own approach (its pre-grasp distance).
         lo, hi = hand_boxes(PANDA.hand, sweep=self.config.pregrasp_distance)[PALM_BOX]
         half = (hi - lo) / 2
@@ -253,14 +254,14 @@ class GraspPlanner:
     ) -> float:
         """Smallest distance (capped) from the hand proxy at this TCP pose, fingers `opening` apart
         (default: fully open), to the obstacles. The floor and table must be cleared by min_clearance but
-        do not count toward the clearance; the `target`'s geoms must not touch the hand (fingers or palm)
-        and do not count either (a penetration returns its negative distance)."""
+        do not count toward the clearance; the `target`'s geoms must not touch the fingers' cores or the
+        palm and do not count either (a penetration returns its negative distance). The fingers' hull
+        boxes are checked against the workcell only (sim.panda.HULL_BOXES)."""
         model, data = self.scene.model, self.scene.data
         for centre, geom in zip(_finger_centres(opening), self._finger_geoms, strict=True):
             model.geom_pos[geom] = centre
         self.place_proxy(T_world_tcp)
         fromto = np.zeros(6)
-        workcell = set(self.static_geoms)
         for proxy in self._proxy_geoms:
             for geom in () if proxy in self._hull_geoms else target:
                 distance = mujoco.mj_geomDistance(model, data, int(proxy), int(geom), cap, fromto)
@@ -270,7 +271,7 @@ class GraspPlanner:
         for proxy in self._proxy_geoms:
             hull = proxy in self._hull_geoms
             for geom in obstacles:
-                if hull and geom not in workcell:
+                if hull and geom not in self._workcell:
                     continue
                 distance = mujoco.mj_geomDistance(model, data, int(proxy), int(geom), cap, fromto)
                 if distance < self.config.min_clearance:
