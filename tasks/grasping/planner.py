@@ -192,7 +192,6 @@ class GraspPlanner:
         self._finger_geoms = [self._proxy_geoms[k] for k in FINGER_BOXES]
         self._palm_geom = self._proxy_geoms[PALM_BOX]
         self._hull_geoms = {self._proxy_geoms[k] for k in HULL_BOXES}  # against the workcell only
-        self._workcell = set(self.static_geoms)
         # The palm box sweeps this planner's own approach (its pre-grasp distance).
         lo, hi = hand_boxes(PANDA.hand, sweep=self.config.pregrasp_distance)[PALM_BOX]
         half = (hi - lo) / 2
@@ -201,6 +200,7 @@ class GraspPlanner:
         model.geom_rbound[self._palm_geom] = float(np.linalg.norm(half))  # the broad phase's sphere
         model.geom_aabb[self._palm_geom] = np.concatenate([np.zeros(3), half])
         self.static_geoms = [model.geom(n).id for n in STATIC_GEOMS]
+        self._workcell = set(self.static_geoms)
         # What objects rest on: the hand must clear it, but distance from it earns no score (a flat
         # object's best grasp has its fingertips just above the floor).
         self._support_geoms = {model.geom(n).id for n in ("table", "bin_floor")}
