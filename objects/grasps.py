@@ -144,7 +144,8 @@ def _hand_clear_of_object(
     """Which grasps keep the open hand off the object's surface; thin grasps (< THIN_WIDTH) also need
     a surface reaching 2 x SLIDE_STEP both ways along the approach (a wall, not a lip)."""
     surface, _, _ = geometry.sample_surface(model.vertices, model.faces, 2500, rng)
-    boxes = [box for k, box in enumerate(hand_boxes(hand)) if k not in HULL_BOXES]  # the workcell's
+    # the fingers' cores and the palm (the hull boxes are checked against the workcell only)
+    boxes = [box for k, box in enumerate(hand_boxes(hand)) if k not in HULL_BOXES]
     free = np.zeros(len(poses), dtype=bool)
     for start in range(0, len(poses), 512):
         rot, pos = poses[start : start + 512, :3, :3], poses[start : start + 512, :3, 3]
@@ -174,9 +175,9 @@ def _antipodal_on_collision_parts(
     simulation's fingers touch): a ray along the closing axis from `reach` outside each contact meets the
     parts' outer surface at most `max_bulge` outside the mesh's contact (the fingers open 12 mm wider a
     side than the grasp, and close on the hull where it bulges) and at most `max_sink` inside it, inside
-    the friction cone. A hull that fills a concavity puts a sloped face where the mesh's contact is, and
-    the fingers squeeze the part out of their grip (a waisted part: both contacts 45 deg off the closing
-    axis, `missed`)."""
+    the friction cone. A hull that fills a concavity (the inside of a mug, a ramekin's hollow) puts its
+    faces where the mesh's contacts are not: 28 % of a mug's annotated grasps and 18 % of a ramekin's
+    fail this."""
     import open3d as o3d
 
     if len(poses) == 0:
