@@ -277,46 +277,50 @@ class PushPlanner:
             return []
         tip_z = float(surface[under, 2].max()) - c.press_depth
         start = np.array([centre[0], centre[1], tip_z + hand.tip_beyond_tcp])
+        # one wrist turn (the first clear one): the part sees the same fingertips either way
+        T_start = next(
+            (T for T in _hand_poses(d, start) if self._hand_clear_at(T, hand_obstacles, sensed)), None
+        )
+        if T_start is None:
+            return []
         bin_config = self.grasps.scene.config.bin
         pushes = []
-        for T_start in (T for T in _hand_poses(d, start) if self._hand_clear_at(T, hand_obstacles, sensed)):
-            for travel in travels:
-                predicted = self.simulator.predict(
-                    model,
-                    T_world_obj,
+        for travel in travels:
+            predicted = self.simulator.predict(
+                model,
+                T_world_obj,
+                T_start,
+                d,
+                travel,
+                c.speed,
+                c.path_step,
+                descend=c.descend,
+                on_top=True,
+            )
+            if not (predicted.plausible and predicted.rests_alone):
+                continue
+            room = self._room(surface, T_world_obj, predicted.path, room_now, sensed, bin_config)
+            if room is None:
+                continue
+            T_end = T_start.copy()
+            T_end[:3, 3] += d * travel
+            room = min(room, c.free_space_cap)
+            score = room / c.free_space_cap + c.centre_weight * float(d @ to_middle)
+            pushes.append(
+                Push(
                     T_start,
+                    T_end,
                     d,
                     travel,
+                    room,
+                    score,
                     c.speed,
-                    c.path_step,
-                    descend=c.descend,
                     on_top=True,
+                    T_world_obj_end=predicted.T_world_end,
+                    room_gain=room - room_now,
+                    back_off=0.0,  # straight up: backing off along the push would drag it back
                 )
-                if not (predicted.plausible and predicted.rests_alone):
-                    continue
-                room = self._room(surface, T_world_obj, predicted.path, room_now, sensed, bin_config)
-                if room is None:
-                    continue
-                T_end = T_start.copy()
-                T_end[:3, 3] += d * travel
-                room = min(room, c.free_space_cap)
-                score = room / c.free_space_cap + c.centre_weight * float(d @ to_middle)
-                pushes.append(
-                    Push(
-                        T_start,
-                        T_end,
-                        d,
-                        travel,
-                        room,
-                        score,
-                        c.speed,
-                        on_top=True,
-                        T_world_obj_end=predicted.T_world_end,
-                        room_gain=room - room_now,
-                        back_off=0.0,  # straight up: backing off along the push would drag it back
-                    )
-                )
-            break  # one wrist turn is enough: the part sees the same fingertips either way
+            )
         return pushes
 
     def _graspable_after(

@@ -76,27 +76,14 @@ class PushSimulator:
             body = spec.worldbody.add_body(name=PUSHED)
             body.add_freejoint()
             add_collision_geoms(body, model, parts, collision_part_masses(model))
-            hand = PANDA.hand
-            fingers = spec.worldbody.add_body(name=FINGERS, mocap=True, pos=[0, 0, -1])
-            # the two closed fingers side by side: finger_width along the push, two thicknesses across,
-            # from the fingertips (tip_beyond_tcp past the TCP along the approach, +z) back to the palm
-            fingers.add_geom(
-                type=mujoco.mjtGeom.mjGEOM_BOX,
-                size=[hand.finger_width / 2, hand.finger_thickness, hand.finger_length / 2],
-                pos=[0, 0, hand.tip_beyond_tcp - hand.finger_length / 2],
-            )
+            _add_closed_fingers(spec.worldbody.add_body(name=FINGERS, mocap=True, pos=[0, 0, -1]))
             # for pushes from the top: the same fingertips on a body welded to a second mocap body. A
             # mocap body has no velocity, so its contacts push but never drag by friction; the welded
             # body moves with a velocity, and presses with the weld's (soft) stiffness, as an arm would.
             spec.worldbody.add_body(name=DRAG_TARGET, mocap=True, pos=[0, 0, -2])
             dragger = spec.worldbody.add_body(name=DRAGGER, pos=[0, 0, -2])
             dragger.add_freejoint()
-            dragger.add_geom(
-                type=mujoco.mjtGeom.mjGEOM_BOX,
-                size=[hand.finger_width / 2, hand.finger_thickness, hand.finger_length / 2],
-                pos=[0, 0, hand.tip_beyond_tcp - hand.finger_length / 2],
-                mass=DRAGGER_MASS,
-            )
+            _add_closed_fingers(dragger, mass=DRAGGER_MASS)
             weld = spec.add_equality()
             weld.type, weld.objtype = mujoco.mjtEq.mjEQ_WELD, mujoco.mjtObj.mjOBJ_BODY
             weld.name1, weld.name2 = DRAGGER, DRAG_TARGET
@@ -125,20 +112,23 @@ class PushSimulator:
         mujoco.mj_resetData(world, data)
         data.qpos[:3] = T_world_obj[:3, 3]
         mujoco.mju_mat2Quat(data.qpos[3:7], np.ascontiguousarray(T_world_obj[:3, :3]).ravel())
-        hand = 1 if on_top else 0  # which mocap body moves the fingertips
+        # which mocap body moves the fingertips; where the welded fingertips' free joint is
+        hand = int(world.body_mocapid[world.body(DRAG_TARGET if on_top else FINGERS).id])
+        qpos = int(world.jnt_qposadr[world.body(DRAGGER).jntadr[0]])
+        qvel = int(world.jnt_dofadr[world.body(DRAGGER).jntadr[0]])
         quat = np.zeros(4)
         mujoco.mju_mat2Quat(quat, np.ascontiguousarray(T_world_start[:3, :3]).ravel())
         data.mocap_quat[hand] = quat
         # the fingers wait above until the part has settled where the estimate puts it
         data.mocap_pos[hand] = T_world_start[:3, 3] + [0.0, 0.0, 0.2]
         if on_top:
-            data.qpos[7:10], data.qpos[10:14] = data.mocap_pos[hand], quat
+            data.qpos[qpos : qpos + 3], data.qpos[qpos + 3 : qpos + 7] = data.mocap_pos[hand], quat
         _run(world, data, settle_s)
         rests_alone = _near(_pose(data), T_world_obj, REST_SHIFT, REST_TURN_DEG)
         if on_top:  # straight down onto the part's top
             down = max(int(np.ceil(descend / (speed * world.opt.timestep))), 1)
-            data.qpos[7:10] = T_world_start[:3, 3] + [0.0, 0.0, descend]
-            data.qvel[6:] = 0.0
+            data.qpos[qpos : qpos + 3] = T_world_start[:3, 3] + [0.0, 0.0, descend]
+            data.qvel[qvel : qvel + 6] = 0.0
             for k in range(down + 1):
                 data.mocap_pos[hand] = T_world_start[:3, 3] + [0.0, 0.0, descend * (1 - k / down)]
                 mujoco.mj_step(world, data)
@@ -163,6 +153,19 @@ class PushSimulator:
             for T in path
         )
         return PushPrediction(path, end, rests_alone, plausible)
+
+
+def _add_closed_fingers(body: mujoco.MjsBody, mass: float | None = None) -> None:
+    """The two closed fingers side by side as one box: finger_width along the push, two thicknesses
+    across, from the fingertips (tip_beyond_tcp past the TCP along the approach, +z) back to the palm."""
+    hand = PANDA.hand
+    geom = body.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[hand.finger_width / 2, hand.finger_thickness, hand.finger_length / 2],
+        pos=[0, 0, hand.tip_beyond_tcp - hand.finger_length / 2],
+    )
+    if mass is not None:
+        geom.mass = mass
 
 
 def translated(T_world_obj: np.ndarray, direction: np.ndarray, travel: float, step: float) -> PushPrediction:

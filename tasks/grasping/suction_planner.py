@@ -126,9 +126,8 @@ class SuctionPlanner:
         self._x_ready = ik.tcp_pose()[:3, 0]
         model = scene.model
         boxes = tool_boxes(self.config.pregrasp_distance)
-        self._tool_geoms = self._jaw._proxy_geoms[: len(boxes)]  # the jaw's proxy, resized to the tool
-        for geom in self._jaw._proxy_geoms[len(boxes) :]:  # the rest stays far out of the way
-            model.geom_pos[geom] = [0.0, 0.0, 10.0]
+        # the jaw's first proxy boxes, resized to the tool (the others are never queried here)
+        self._tool_geoms = self._jaw._proxy_geoms[: len(boxes)]
         for geom, (lo, hi) in zip(self._tool_geoms, boxes, strict=True):
             half = (hi - lo) / 2
             model.geom_size[geom] = half
