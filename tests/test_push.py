@@ -15,6 +15,7 @@ from tasks.grasping.controller import PickController
 from tasks.grasping.ik import ArmIK
 from tasks.grasping.outcome import Reason
 from tasks.grasping.planner import GraspPlanner
+from tasks.grasping.policy import PastPush, PushMemory
 from tasks.grasping.push import PushConfig, PushPlanner, _hand_poses
 from tasks.grasping.push_sim import PushSimulator
 
@@ -40,6 +41,10 @@ def test_a_planned_push_moves_the_part_where_it_was_planned_to_go(binpick_scene)
     moved = push.T_world_obj_end
     reached = planner.plan(moved, model, 1, capture.observation, capture.mask == 1).ok
     assert reached or push.room_gain >= PushConfig().min_room_gain
+    # a push like one that left the part where it was is not made again
+    made = PastPush(tuple(push.direction[:2]), push.on_top)
+    again = PushPlanner(planner).plan(before, model, 1, capture.observation, capture.mask == 1, avoid=[made])
+    assert again.push is None or not made.same_as(again.push.direction, again.push.on_top), again.detail
 
     outcome = PickController(scene, ik).push(push)
     assert outcome.reason is Reason.PUSHED, outcome.detail
@@ -51,6 +56,22 @@ def test_a_planned_push_moves_the_part_where_it_was_planned_to_go(binpick_scene)
     assert np.linalg.norm(shift[:2] - along * d[:2]) < along  # within 45 deg of the planned direction
     half = np.array(scene.config.bin.inner_size[:2]) / 2
     assert np.all(np.abs(scene.object_pose(1)[:2, 3] - scene.config.bin.center_xy) < half)
+
+
+def test_a_push_that_left_the_part_where_it_was_is_remembered_and_one_that_moved_it_is_not():
+    pushed = np.zeros((240, 320), bool)
+    pushed[100:160, 100:160] = True  # a 60 px (~6 cm) part
+    memory = PushMemory()
+    memory.record(pushed, PastPush((1.0, 0.0), on_top=True))
+    assert memory.still(pushed) == [PastPush((1.0, 0.0), on_top=True)]
+    nudged = np.roll(pushed, 1, axis=1)  # 1 px: segmentation noise, the part is where it was
+    assert memory.still(nudged)
+    moved = np.roll(pushed, 6, axis=1)  # 6 px along the push: a step made
+    assert memory.still(moved) == []
+    past = memory.still(pushed)[0]
+    assert past.same_as(np.array([np.cos(0.1), np.sin(0.1), 0.0]), True)  # 6 deg off: the same push
+    assert not past.same_as(np.array([np.cos(0.3), np.sin(0.3), 0.0]), True)  # 17 deg off: another
+    assert not past.same_as(np.array([1.0, 0.0, 0.0]), False)  # a side push is another kind
 
 
 def test_pushes_are_counted_apart_from_pick_attempts():

@@ -22,7 +22,7 @@ from tasks.grasping.ik import ArmIK
 from tasks.grasping.limits import DEFAULT_ATTEMPT_TIMEOUT
 from tasks.grasping.outcome import Reason
 from tasks.grasping.planner import PLANNER_MODES, GraspPlanner, PlannerConfig
-from tasks.grasping.policy import FailedGrasp, GraspMemory
+from tasks.grasping.policy import FailedGrasp, GraspMemory, PastPush, PushMemory
 from tasks.grasping.push import PushPlanner
 from tasks.grasping.suction_planner import make_planner
 
@@ -160,6 +160,7 @@ class BinPickEnv(SceneEnv):
         self.detections: list[Detection] = []
         self._attempts = 0
         self._grasp_memory = GraspMemory()
+        self._push_memory = PushMemory()
         check_settings(self._defaults)
         self._estimator(estimator, estimator_options or {})  # a bad name fails here, at gym.make
         self._segmenter(segmenter)
@@ -249,6 +250,7 @@ class BinPickEnv(SceneEnv):
         )
         self._attempts = 0
         self._grasp_memory = GraspMemory()
+        self._push_memory = PushMemory()
         self.last_estimate = None  # T_cam_obj the last attempt's grasp was planned from
         observation = self._observe()
         info = {
@@ -290,8 +292,14 @@ class BinPickEnv(SceneEnv):
         detection = self.detections[index]
         segmenter_runtime = self.segmenter_runtime
         report = self._attempt.run(
-            detection, self.last_observation, avoid=self._grasp_memory.avoid(detection.mask)
+            detection,
+            self.last_observation,
+            avoid=self._grasp_memory.avoid(detection.mask),
+            avoid_pushes=self._push_memory.still(detection.mask),
         )
+        if report.push is not None:
+            made = PastPush(tuple(report.push["direction"]), bool(report.push["on_top"]))
+            self._push_memory.record(detection.mask, made)
         if (
             report.grasp is not None
             and report.grasp_outcome

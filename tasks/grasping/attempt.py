@@ -20,7 +20,7 @@ from tasks.grasping.controller import PickController
 from tasks.grasping.limits import DEFAULT_ATTEMPT_TIMEOUT, AttemptTimeout, phase
 from tasks.grasping.outcome import Outcome, Reason
 from tasks.grasping.planner import GraspPlanner
-from tasks.grasping.policy import FailedGrasp
+from tasks.grasping.policy import FailedGrasp, PastPush
 from tasks.grasping.push import PushPlanner
 
 
@@ -131,9 +131,15 @@ class PickAttempt:
             self._contexts[model.name] = ErrorContext.for_model(model, geometric=True)
         return self._contexts[model.name]
 
-    def run(self, detection: Detection, obs: Capture, avoid: Sequence[FailedGrasp] = ()) -> AttemptReport:
+    def run(
+        self,
+        detection: Detection,
+        obs: Capture,
+        avoid: Sequence[FailedGrasp] = (),
+        avoid_pushes: Sequence[PastPush] = (),
+    ) -> AttemptReport:
         """One attempt on `detection` in the frame `obs`; `avoid` holds grasps that already failed on
-        this segment, which the planner does not choose again."""
+        this segment and `avoid_pushes` pushes that did not move it, which are not chosen again."""
         start = time.perf_counter()
         in_play = {i.instance_id for i in self.scene.instances if self.scene.in_play(i.instance_id)}
         instance_id, iou = covered_instance(detection, obs, in_play)
@@ -204,7 +210,9 @@ class PickAttempt:
         if plan.grasp is None:
             if self.pusher is None:
                 return finish(Reason.NO_REACHABLE_GRASP, plan.detail)
-            return self._push(T_world_obj_est, detection, obs, instance_id, plan.detail, report, finish)
+            return self._push(
+                T_world_obj_est, detection, obs, instance_id, plan.detail, report, finish, avoid_pushes
+            )
         report.grasp = plan.grasp.as_dict()
         with phase("execute", 0):  # simulated: bounded by the controller's phase time limits
             outcome: Outcome = self.controller.execute(plan.grasp, instance_id)
@@ -215,12 +223,17 @@ class PickAttempt:
         self.controller.go_home()
         return finish(outcome.reason, outcome.detail)
 
-    def _push(self, T_world_obj_est, detection, obs, instance_id, why_no_grasp, report, finish):
+    def _push(self, T_world_obj_est, detection, obs, instance_id, why_no_grasp, report, finish, avoid_pushes):
         """Push the target into free space (or say why not, after why no grasp reached it)."""
         try:
             with phase("plan", self.timeout):
                 planned = self.pusher.plan(
-                    T_world_obj_est, detection.model, instance_id, obs.observation, detection.mask
+                    T_world_obj_est,
+                    detection.model,
+                    instance_id,
+                    obs.observation,
+                    detection.mask,
+                    avoid=avoid_pushes,
                 )
         except AttemptTimeout as timeout:
             return finish(Reason.TIMEOUT, str(timeout))

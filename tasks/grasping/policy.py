@@ -113,6 +113,38 @@ class GraspMemory:
         self._failed.append((mask, grasp))
 
 
+STILL_IOU = 0.9  # a segment this close to the one a push was made on: the part did not move (~3 mm)
+SAME_PUSH_COS = float(np.cos(np.radians(10)))  # pushes this close in direction (and of one kind) are one
+
+
+@dataclass(frozen=True)
+class PastPush:
+    """A push the robot made: which way (unit, horizontal, world) and whether from the part's top."""
+
+    direction: tuple[float, float]
+    on_top: bool = False
+
+    def same_as(self, direction: np.ndarray, on_top: bool) -> bool:
+        return on_top == self.on_top and float(np.dot(self.direction, direction[:2])) >= SAME_PUSH_COS
+
+
+class PushMemory:
+    """The pushes made, by the segment they were made on. A part whose segment is still where it was
+    when a push was made on it (IoU >= STILL_IOU) did not move: that push is not made again (the
+    simulation predicted a motion the real contact did not give, e.g. fingertips slipping on a mug's
+    rim). A part that moved is free to be pushed the same way again (pushes go a step at a time)."""
+
+    def __init__(self) -> None:
+        self._made: list[tuple[np.ndarray, PastPush]] = []
+
+    def still(self, mask: np.ndarray) -> list[PastPush]:
+        """The pushes made on this segment that left it where it is."""
+        return [push for m, push in self._made if _iou(m, mask) >= STILL_IOU]
+
+    def record(self, mask: np.ndarray, push: PastPush) -> None:
+        self._made.append((mask, push))
+
+
 def choose_detection(
     depth: np.ndarray, labels: np.ndarray, candidates: list[int], memory: AttemptMemory
 ) -> int:

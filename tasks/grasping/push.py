@@ -18,6 +18,7 @@ grasp planner finds a reachable grasp on the object there.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,6 +28,7 @@ from sim.observation import Observation
 from sim.panda import PANDA
 from tasks.grasping.motion import ControllerConfig, follow, way_in
 from tasks.grasping.planner import GraspPlanner, at_estimate, sensed_obstacles
+from tasks.grasping.policy import PastPush
 from tasks.grasping.push_sim import PushSimulator, translated
 from tasks.grasping.sensed import NoSensorData, SensedObstacles, surface_samples
 
@@ -135,8 +137,10 @@ class PushPlanner:
         instance_id: int | None,
         observation: Observation,
         target_mask: np.ndarray,
+        avoid: Sequence[PastPush] = (),
     ) -> PushPlan:
-        """The push that leaves the object the most room, or why there is none."""
+        """The push that leaves the object the most room, or why there is none. Pushes like one in
+        `avoid` (made on this segment, which left the part where it was) are not made again."""
         c, planner = self.config, self.grasps
         bin_config = planner.scene.config.bin
         try:
@@ -223,6 +227,10 @@ class PushPlanner:
                 )
         if not options:
             return PushPlan(None, "no push gives it room without meeting a wall or a neighbour on the way")
+        fresh = [p for p in options if not any(past.same_as(p.direction, p.on_top) for past in avoid)]
+        if not fresh:
+            return PushPlan(None, f"the {len(options)} pushes left are like one that did not move it")
+        options = fresh
         options.sort(key=lambda p: -p.score)
         graspable: dict[tuple, bool] = {}  # by where the object ends (either wrist turn gets there)
         progress: Push | None = None  # the best clear, reachable push that gives it room enough
