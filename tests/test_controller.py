@@ -52,36 +52,60 @@ def test_the_executed_pregrasp_is_the_planned_one(binpick_scene, pregrasp_distan
 
 
 def test_the_planner_accepts_the_way_in_the_controller_can_make(binpick_scene):
-    """The planners run the controller's way in on the IK (`motion.way_in`) and accept what it reaches.
-    A grasp tilted 35 deg (from a validation bin) that the IK reaches by iterating from the ready pose:
-    along the controller's path the wrist runs into its limit, 23 mm short above the pre-grasp
-    (`ik_failed`); the same grasp with the fingers swapped is fine. Both verdicts must agree."""
-    from tasks.grasping.motion import way_in
+    """The planners run the controller's way in on the arm alone (`ArmDryRun.way_in`) and accept what it
+    reaches. A grasp tilted 35 deg (from a validation bin) that the IK reaches by iterating from the ready
+    pose: along the controller's path the wrist runs into its limit, 23 mm short above the pre-grasp
+    (`ik_failed`); the same grasp with the fingers swapped is fine. A suction pose tilted 18 deg that the
+    IK alone ends 1.2 tolerances short of (the arm settles onto it). The verdicts must agree."""
+    from tasks.grasping.motion import ArmDryRun
     from tasks.grasping.planner import FLIP_ABOUT_APPROACH
+
+    def come_in(scene, ik, goal: np.ndarray) -> tuple[bool, bool, str]:
+        pregrasp = goal.copy()
+        pregrasp[:3, 3] -= goal[:3, 2] * PANDA.pregrasp_distance
+        planned = ArmDryRun(ik, scene.config.timestep).way_in(pregrasp, goal) is not None
+        controller = PickController(scene, ik)
+        controller.go_home()
+        failed, why = controller._come_in(pregrasp, goal, controller.gripper.open_command, {})
+        return planned, failed is None, why
+
+    def rotation(T: np.ndarray) -> np.ndarray:
+        u, _, vt = np.linalg.svd(T[:3, :3])
+        T[:3, :3] = u @ vt  # exactly a rotation
+        return T
 
     scene = binpick_scene(seed=5, objects=1, pickable_only=True, depth_noise=None)
     scene.remove_object(1)
-    tilted = np.array(
-        [
-            [-0.99906, -0.03548, -0.02501, 0.60079],
-            [-0.04341, 0.81656, 0.57563, 0.12298],
-            [0.0, 0.57618, -0.81733, 0.05089],
-            [0.0, 0.0, 0.0, 1.0],
-        ]
+    tilted = rotation(
+        np.array(
+            [
+                [-0.99906, -0.03548, -0.02501, 0.60079],
+                [-0.04341, 0.81656, 0.57563, 0.12298],
+                [0.0, 0.57618, -0.81733, 0.05089],
+                [0.0, 0.0, 0.0, 1.0],
+            ]
+        )
     )
-    u, _, vt = np.linalg.svd(tilted[:3, :3])
-    tilted[:3, :3] = u @ vt  # exactly a rotation
     ik = ArmIK(PANDA.ready)
     _, iterated = ik.solve(tilted, PANDA.ready)
     assert iterated  # what the planner used to check
     verdicts = []
     for goal in (tilted, tilted @ FLIP_ABOUT_APPROACH):
-        pregrasp = goal.copy()
-        pregrasp[:3, 3] -= goal[:3, 2] * PANDA.pregrasp_distance
-        planned = way_in(ik, pregrasp, goal) is not None
-        controller = PickController(scene, ik)
-        controller.go_home()
-        failed, why = controller._come_in(pregrasp, goal, controller.gripper.open_command, {})
-        assert planned == (failed is None), why
+        planned, reached, why = come_in(scene, ik, goal)
+        assert planned == reached, why
         verdicts.append(planned)
     assert verdicts == [False, True]
+
+    suction = binpick_scene(seed=5, objects=1, pickable_only=True, depth_noise=None, gripper="suction")
+    suction.remove_object(1)
+    pose = rotation(
+        np.array(
+            [
+                [0.93831, 0.16209, 0.30545, 0.32697],
+                [0.15678, -0.98674, 0.04201, 0.03441],
+                [0.30821, 0.00847, -0.95128, 0.05396],
+                [0.0, 0.0, 0.0, 1.0],
+            ]
+        )
+    )
+    assert come_in(suction, ArmIK(PANDA.ready, gripper="suction"), pose)[:2] == (True, True)

@@ -7,7 +7,6 @@ import pytest
 
 from sim.panda import PANDA
 from tasks.grasping.ik import ArmIK
-from tasks.grasping.motion import way_in
 from tasks.grasping.outcome import Reason
 from tasks.grasping.planner import GraspCandidates, GraspPlanner, PlannerConfig
 
@@ -103,7 +102,7 @@ def test_the_arm_must_clear_the_tote_not_only_the_hand(binpick_scene):
             checked.append(q)
             return True
 
-        q = way_in(ik, grasp.T_world_pregrasp, grasp.T_world_tcp, record)
+        q = planner.arm.way_in(grasp.T_world_pregrasp, grasp.T_world_tcp, record)
         assert q is not None and len(checked) == 2  # the pre-grasp and the grasp
         assert all(planner.arm_clear(q) for q in checked)
 

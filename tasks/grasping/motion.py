@@ -1,11 +1,12 @@
 """How the hand moves: the controller's Cartesian moves (a smooth-step profile, the orientation slerped,
-the mink IK stepped once per control tick, then a settle), and the same moves run on the IK alone.
+the mink IK stepped once per control tick, then a settle), and the same moves run on the arm alone.
 
-The planners run a grasp's or a push's way in (`way_in`: the ready pose, `PANDA.transit_height` above
-the pre-grasp, the pre-grasp, the goal) before they accept it, so what they accept is what the controller
-does: a target the IK reaches by iterating from the ready pose may still be out of reach along the
-controller's path (a wrist driven into its limit on the way, a contorted branch that cannot follow the
-approach in the time it has).
+The planners run a grasp's or a push's way in (`ArmDryRun.way_in`: the ready pose, `PANDA.transit_height`
+above the pre-grasp, the pre-grasp, the goal) on the arm's own model with its actuators before they
+accept it, so what they accept is what the controller does: a target the IK reaches by iterating from the
+ready pose may still be out of reach along the controller's path (a wrist driven into its limit on the
+way, a contorted branch that cannot follow the approach in the time it has), and one the IK alone
+misses by a little the lagging arm may still settle on (the controller's tolerance at the end of a move).
 """
 
 from __future__ import annotations
@@ -13,11 +14,12 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from sim.panda import PANDA
-from tasks.grasping.ik import ArmIK
+from tasks.grasping.ik import ARM_DOF, TCP_SITE, ArmIK, robot_model
 
 
 @dataclass(frozen=True)
@@ -65,41 +67,73 @@ def cartesian_waypoints(start: np.ndarray, goal: np.ndarray, duration: float, dt
     return list(poses)
 
 
-def follow(ik: ArmIK, goal: np.ndarray, duration: float, config: ControllerConfig) -> bool:
-    """Run one of the controller's moves on the IK alone, from its configuration now: whether the IK's
-    TCP ends within the controller's tolerances of `goal` (at rest the arm is within a millimetre of the
-    IK; the controller accepts twice the tolerances at the end of its settle)."""
-    for waypoint in cartesian_waypoints(ik.tcp_pose(), goal, duration, config.control_dt):
-        ik.step(waypoint)
-    for _ in range(int(config.settle_time_limit / config.control_dt) + 1):
-        position, rotation = ik.error(goal)
-        if position < config.position_tolerance and rotation < config.rotation_tolerance:
-            return True
-        ik.step(goal)
-    return False
+class ArmDryRun:
+    """The arm alone (the IK's robot model with its position actuators, no scene), stepped through the
+    controller's moves tick by tick and judged as the controller judges the arm: what the physical arm
+    does on the way in, its lag and joint limits included, without the objects. The IK (`ik`) is the
+    controller's: each tick steps it toward the next waypoint and sends its joints to the actuators."""
 
+    def __init__(self, ik: ArmIK, timestep: float = 0.002, config: ControllerConfig | None = None) -> None:
+        self.ik = ik
+        self.config = config or ControllerConfig()
+        self.model = robot_model.__wrapped__(float(ik.model.site(TCP_SITE).pos[2]))  # its own copy
+        self.model.opt.timestep = timestep
+        self.data = mujoco.MjData(self.model)
+        self._site = self.model.site(TCP_SITE).id
+        self._substeps = max(1, round(self.config.control_dt / timestep))
 
-def way_in(
-    ik: ArmIK,
-    T_world_pregrasp: np.ndarray,
-    T_world_goal: np.ndarray,
-    arm_clear: Callable[[np.ndarray], bool] | None = None,
-    config: ControllerConfig | None = None,
-) -> np.ndarray | None:
-    """The arm's joints at `T_world_goal` when the IK runs the controller's way in from the ready pose,
-    else None; with `arm_clear`, the arm's links must clear the bin at the pre-grasp and at the goal
-    (GraspPlanner.arm_clear)."""
-    config = config or ControllerConfig()
-    above = T_world_pregrasp.copy()
-    above[2, 3] += PANDA.transit_height
-    ik.reset(PANDA.ready)
-    for goal, duration in (
-        (above, config.transit_time),
-        (T_world_pregrasp, config.pregrasp_time),
-        (T_world_goal, config.approach_time),
-    ):
-        if not follow(ik, goal, duration, config):
-            return None
-        if goal is not above and arm_clear is not None and not arm_clear(ik.q_arm):
-            return None
-    return ik.q_arm
+    def _error(self, goal: np.ndarray) -> tuple[float, float]:
+        position = float(np.linalg.norm(self.data.site_xpos[self._site] - goal[:3, 3]))
+        R = self.data.site_xmat[self._site].reshape(3, 3)
+        cos = (np.trace(R.T @ goal[:3, :3]) - 1) / 2
+        return position, float(np.arccos(np.clip(cos, -1, 1)))
+
+    def _tick(self, goal: np.ndarray) -> None:
+        self.data.ctrl[:ARM_DOF] = self.ik.step(goal)
+        mujoco.mj_step(self.model, self.data, nstep=self._substeps)
+
+    def start(self) -> None:
+        """At rest in the ready pose, as every pick starts."""
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[:ARM_DOF] = PANDA.ready
+        self.data.ctrl[:ARM_DOF] = PANDA.ready
+        mujoco.mj_forward(self.model, self.data)
+        self.ik.reset(PANDA.ready)
+
+    def move(self, goal: np.ndarray, duration: float) -> bool:
+        """One of the controller's moves (`PickController.move`) from where the arm is: whether it gets
+        there (within the tolerances during the settle, or twice them at its end)."""
+        c = self.config
+        for waypoint in cartesian_waypoints(self.ik.tcp_pose(), goal, duration, c.control_dt):
+            self._tick(waypoint)
+        for _ in range(int(c.settle_time_limit / c.control_dt)):
+            self._tick(goal)
+            position, rotation = self._error(goal)
+            if position < c.position_tolerance and rotation < c.rotation_tolerance:
+                return True
+        position, rotation = self._error(goal)
+        return position < 2 * c.position_tolerance and rotation < 2 * c.rotation_tolerance
+
+    def way_in(
+        self,
+        T_world_pregrasp: np.ndarray,
+        T_world_goal: np.ndarray,
+        arm_clear: Callable[[np.ndarray], bool] | None = None,
+    ) -> np.ndarray | None:
+        """The arm's joints at `T_world_goal` when the controller's way in from the ready pose gets
+        there, else None. With `arm_clear`, the arm's links must clear the bin at the pre-grasp and at
+        the goal (GraspPlanner.arm_clear)."""
+        c = self.config
+        above = T_world_pregrasp.copy()
+        above[2, 3] += PANDA.transit_height
+        self.start()
+        for goal, duration in (
+            (above, c.transit_time),
+            (T_world_pregrasp, c.pregrasp_time),
+            (T_world_goal, c.approach_time),
+        ):
+            if not self.move(goal, duration):
+                return None
+            if goal is not above and arm_clear is not None and not arm_clear(self.ik.q_arm):
+                return None
+        return self.ik.q_arm

@@ -27,7 +27,7 @@ from sim.panda import FINGER_BOXES, HULL_BOXES, PALM_BOX, PANDA, hand_boxes
 from sim.scene import BinScene
 from tasks.errors import PlanningInputError
 from tasks.grasping.ik import ArmIK
-from tasks.grasping.motion import way_in
+from tasks.grasping.motion import ArmDryRun
 from tasks.grasping.outcome import Reason
 from tasks.grasping.policy import FailedGrasp, failed_indices
 from tasks.grasping.sensed import NoSensorData, SensedConfig, SensedObstacles
@@ -150,10 +150,10 @@ def at_estimate(scene: BinScene, instance_id: int | None, T_world_obj: np.ndarra
     return scene.object_moved_to(instance_id, T_world_obj)
 
 
-def reachable(ik: ArmIK, grasp: Grasp, arm_clear: Callable[[np.ndarray], bool] | None = None) -> bool:
-    """The IK runs the controller's way in to the grasp (`motion.way_in`), the arm clear of the bin with
-    `arm_clear`."""
-    return way_in(ik, grasp.T_world_pregrasp, grasp.T_world_tcp, arm_clear) is not None
+def reachable(arm: ArmDryRun, grasp: Grasp, arm_clear: Callable[[np.ndarray], bool] | None = None) -> bool:
+    """The controller's way in to the grasp gets there on the arm alone (`ArmDryRun.way_in`), the arm
+    clear of the bin with `arm_clear`."""
+    return arm.way_in(grasp.T_world_pregrasp, grasp.T_world_tcp, arm_clear) is not None
 
 
 def sensed_obstacles(
@@ -201,6 +201,7 @@ class GraspPlanner:
         model.geom_aabb[self._palm_geom] = np.concatenate([np.zeros(3), half])
         self.static_geoms = [model.geom(n).id for n in STATIC_GEOMS]
         self._workcell = set(self.static_geoms)
+        self.arm = ArmDryRun(ik, scene.config.timestep)  # the way in, run on the arm alone
         # What objects rest on: the hand must clear it, but distance from it earns no score (a flat
         # object's best grasp has its fingertips just above the floor).
         self._support_geoms = {model.geom(n).id for n in ("table", "bin_floor")}
@@ -456,7 +457,7 @@ class GraspPlanner:
                         opening=self.opening(widths[k]),
                         pregrasp_distance=c.pregrasp_distance,
                     )
-                    if reachable(self.ik, grasp, self.arm_clear):
+                    if reachable(self.arm, grasp, self.arm_clear):
                         result.grasp = grasp
                         return result
                     failed.append(poses[k])

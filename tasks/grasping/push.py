@@ -26,7 +26,6 @@ import numpy as np
 from objects.model import ObjectModel
 from sim.observation import Observation
 from sim.panda import PANDA
-from tasks.grasping.motion import ControllerConfig, follow, way_in
 from tasks.grasping.planner import GraspPlanner, at_estimate, sensed_obstacles
 from tasks.grasping.policy import PastPush
 from tasks.grasping.push_sim import PushSimulator, translated
@@ -391,13 +390,13 @@ class PushPlanner:
         return True
 
     def _reachable(self, push: Push) -> bool:
-        """The IK runs the controller's way in to the start (`motion.way_in`) and the push along it, the
-        arm clear of the bin at the start and the end."""
-        ik, arm_clear = self.grasps.ik, self.grasps.arm_clear
-        if way_in(ik, push.T_world_above, push.T_world_start, arm_clear) is None:
+        """The arm makes the controller's way in to the start and the push along it
+        (`ArmDryRun.way_in`), clear of the bin at the start and the end."""
+        arm, arm_clear = self.grasps.arm, self.grasps.arm_clear
+        if arm.way_in(push.T_world_above, push.T_world_start, arm_clear) is None:
             return False
         length = float(np.linalg.norm(push.T_world_end[:3, 3] - push.T_world_start[:3, 3]))
-        return follow(ik, push.T_world_end, push.duration(length), ControllerConfig()) and arm_clear(ik.q_arm)
+        return arm.move(push.T_world_end, push.duration(length)) and arm_clear(arm.ik.q_arm)
 
 
 def _wall_room(points: np.ndarray, bin_config) -> float:

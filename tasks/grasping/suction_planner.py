@@ -223,7 +223,7 @@ class SuctionPlanner:
                         opening=0.0,
                         pregrasp_distance=c.pregrasp_distance,
                     )
-                    if reachable(self.ik, grasp, self._jaw.arm_clear):
+                    if reachable(self._jaw.arm, grasp, self._jaw.arm_clear):
                         result.grasp = grasp
                         return result
                     failed.append(poses[k])
