@@ -185,6 +185,11 @@ def _add_robot(spec: mujoco.MjSpec, gripper: str = "parallel") -> None:
     servo.gainprm[0] = GRIPPER_STIFFNESS * 0.04 / 255
     servo.biasprm[1] = -GRIPPER_STIFFNESS
     servo.biasprm[2] = -0.05 * GRIPPER_STIFFNESS
+    # The fingers never touch each other: their joint limits stop them at zero gap. With their contact on,
+    # fingers squeezed together by a wall (a sweep through a tote's wall, since fixed) went 10 mm through
+    # each other (the gap read -20 mm) and the contact held them interlocked: every later grasp "missed".
+    left, right = PANDA.finger_bodies
+    spec.add_exclude(bodyname1=left, bodyname2=right)
     spec.body("hand").add_site(
         name=PANDA.tcp_site, pos=[0, 0, tcp_offset(gripper)], size=[0.005, 0.005, 0.005], group=4
     )

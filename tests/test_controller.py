@@ -109,3 +109,38 @@ def test_the_planner_accepts_the_way_in_the_controller_can_make(binpick_scene):
         )
     )
     assert come_in(suction, ArmIK(PANDA.ready, gripper="suction"), pose)[:2] == (True, True)
+
+
+def test_the_hand_rises_out_of_a_deep_tote_before_it_turns_home(binpick_scene):
+    """From low in the tote (where a push ends) the arm goes home without touching the walls: it rises
+    above the rim first. (Turning home from there in joint space swept the fingers through the wall and
+    left them jammed shut: every later grasp missed.)"""
+    from sim.config import BinConfig
+
+    scene = binpick_scene(seed=2, objects=1, bin=BinConfig.preset("tote"), depth_noise=None)
+    scene.remove_object(1)
+    controller = PickController(scene, ArmIK(PANDA.ready))
+    controller.go_home()
+    low = np.eye(4)
+    low[:3, :3] = [[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]]  # down, the palm along the tote
+    low[:3, 3] = [0.5, -0.05, scene.config.bin.floor_z + 0.12]  # 9 cm below the rim
+    controller.ik.reset(PANDA.ready)
+    controller._joint_move(PANDA.ready, 1.0, controller.gripper.closed_command)
+    above = low.copy()
+    above[2, 3] = scene.config.bin.rim_z + 0.15
+    for goal in (above, low):
+        failed, why = controller.move(goal, 1.0, controller.gripper.closed_command, check_collision=True)
+        assert failed is None, why
+
+    touched: list[str] = []
+    tick = controller.tick
+
+    def watched(q_arm, gripper):
+        tick(q_arm, gripper)
+        touched.append(controller._hand_touches_scenery())
+
+    controller.tick = watched
+    controller.go_home()
+    assert not any(touched), sorted(set(touched) - {""})
+    np.testing.assert_allclose(scene.data.qpos[:7], PANDA.home[:7], atol=0.02)
+    assert controller.gripper.gap() > 0.95 * PANDA.hand.max_width  # open again

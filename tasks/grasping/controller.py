@@ -125,9 +125,18 @@ class PickController:
         self.ik.reset(q_goal)
 
     def go_home(self) -> None:
-        """Open the hand and return to the observe pose (out of the camera's view)."""
-        self.ik.reset(self.scene.data.qpos[:ARM_DOF])
-        self._joint_move(PANDA.home[:ARM_DOF], self.config.return_time, self.gripper.open_command)
+        """Rise out of the bin (`leave_clearance` above its rim, the gripper as it is), then open the hand
+        and return to the observe pose (out of the camera's view) in joint space."""
+        data, config = self.scene.data, self.config
+        self.ik.reset(data.qpos[:ARM_DOF])
+        clear = self.scene.config.bin.rim_z + config.leave_clearance
+        tcp = self.tcp_pose()
+        if tcp[2, 3] < clear:
+            up = tcp.copy()
+            up[2, 3] = clear
+            self.move(up, max((clear - tcp[2, 3]) / config.leave_speed, 0.2), float(data.ctrl[ARM_DOF]))
+            self.ik.reset(data.qpos[:ARM_DOF])
+        self._joint_move(PANDA.home[:ARM_DOF], config.return_time, self.gripper.open_command)
 
     def execute(self, grasp: Grasp, instance_id: int | None) -> Outcome:
         """Approach (open to the grasp's opening, ready pose, above the pre-grasp, pre-grasp, grasp),

@@ -40,6 +40,10 @@ class ControllerConfig:
     lift_time: float = 1.5
     hold_time: float = 1.0
     return_time: float = 1.5
+    # Before the arm turns home, the TCP rises straight up to this far above the bin's rim (from a deep
+    # tote, a joint-space move home swept the open fingers through the wall: 0.2 m of wall, 0.19 m TCP).
+    leave_clearance: float = 0.04
+    leave_speed: float = 0.25  # m/s of that rise
     joint_settle_time: float = 0.3  # after a joint-space move, for the arm to come to rest
     settle_time_limit: float = 0.6  # extra time for the arm to catch up at the end of a move
     position_tolerance: float = 0.01
