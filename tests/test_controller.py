@@ -144,3 +144,25 @@ def test_the_hand_rises_out_of_a_deep_tote_before_it_turns_home(binpick_scene):
     assert not any(touched), sorted(set(touched) - {""})
     np.testing.assert_allclose(scene.data.qpos[:7], PANDA.home[:7], atol=0.02)
     assert controller.gripper.gap() > 0.95 * PANDA.hand.max_width  # open again
+
+
+def test_a_part_picked_from_the_tote_is_lifted_out_over_its_rim(binpick_scene):
+    """The lift goes up lift_height or out of the bin, whichever is higher: from a 20 cm deep tote the part
+    (how far it hangs below the hand known from its estimate) is held above the rim, not inside it."""
+    from sim.config import BinConfig
+
+    scene = binpick_scene(
+        seed=4, objects=1, pickable_only=True, bin=BinConfig.preset("tote"), depth_noise=None
+    )
+    ik = ArmIK(PANDA.ready)
+    planner = GraspPlanner(scene, ik)
+    capture = scene.capture(visibility=False)
+    model, pose = scene.object_models[0], scene.object_pose(1)
+    plan = planner.plan(pose, model, 1, capture.observation, capture.mask == 1)
+    assert plan.ok, plan.detail
+    assert plan.grasp.hang > 0.01  # the part reaches below the TCP
+    outcome = PickController(scene, ik).execute(plan.grasp, 1)
+    assert outcome.reason is Reason.SUCCESS, outcome.detail
+    held = scene.object_pose(1)
+    lowest = float((model.vertices @ held[2, :3]).min() + held[2, 3])
+    assert lowest > scene.config.bin.rim_z, f"held {1000 * (scene.config.bin.rim_z - lowest):.0f} mm inside"

@@ -298,12 +298,16 @@ class PickController:
         return Outcome(Reason.NO_SEAL, detail="; ".join(reasons), target_contact=instance_id in touched)
 
     def _lift(self, grasp: Grasp, timings: dict[str, float]) -> None:
-        """Straight up by lift_height, then hold there."""
+        """Straight up by lift_height, or out of the bin where that is higher (the part, reaching
+        `grasp.hang` below the TCP at its estimate, `leave_clearance` above the rim: a deep tote), at the
+        lift's speed; then hold there."""
         config, data = self.config, self.scene.data
         t0 = data.time
         lifted = grasp.T_world_tcp.copy()
-        lifted[2, 3] += config.lift_height
-        self.move(lifted, config.lift_time, self.gripper.closed_command)
+        out = self.scene.config.bin.rim_z + config.leave_clearance + grasp.hang - lifted[2, 3]
+        rise = max(config.lift_height, out)
+        lifted[2, 3] += rise
+        self.move(lifted, config.lift_time * rise / config.lift_height, self.gripper.closed_command)
         self._phase(timings, "lift", t0)
         t0 = data.time
         self._wait(config.hold_time, self.gripper.closed_command, hold=lifted)

@@ -46,6 +46,7 @@ class Grasp:
     index: int  # which annotation of the object (in its grasp set)
     opening: float = PANDA.full_opening  # finger gap for the approach, metres
     pregrasp_distance: float = PANDA.pregrasp_distance  # the straight approach starts this far back
+    hang: float = 0.0  # m the part reaches below the TCP at its estimate (the lift takes it past the rim)
 
     @property
     def approach(self) -> np.ndarray:
@@ -148,6 +149,13 @@ def at_estimate(scene: BinScene, instance_id: int | None, T_world_obj: np.ndarra
     if instance_id is None:
         return contextlib.nullcontext()
     return scene.object_moved_to(instance_id, T_world_obj)
+
+
+def hang_below(model: ObjectModel, T_world_obj: np.ndarray, T_world_tcp: np.ndarray) -> float:
+    """How far the part, at its estimated pose, reaches below the TCP: how high the lift must take the TCP
+    above the bin's rim for the part to clear it."""
+    lowest = float((model.vertices @ T_world_obj[2, :3]).min() + T_world_obj[2, 3])
+    return max(0.0, float(T_world_tcp[2, 3]) - lowest)
 
 
 def reachable(arm: ArmDryRun, grasp: Grasp, arm_clear: Callable[[np.ndarray], bool] | None = None) -> bool:
@@ -456,6 +464,7 @@ class GraspPlanner:
                         int(found.index[k]),
                         opening=self.opening(widths[k]),
                         pregrasp_distance=c.pregrasp_distance,
+                        hang=hang_below(model, T_world_obj, poses[k]),
                     )
                     if reachable(self.arm, grasp, self.arm_clear):
                         result.grasp = grasp

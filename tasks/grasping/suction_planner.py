@@ -28,6 +28,7 @@ from tasks.grasping.planner import (
     PlanResult,
     _near,
     at_estimate,
+    hang_below,
     reachable,
     sensed_obstacles,
 )
@@ -222,6 +223,7 @@ class SuctionPlanner:
                         int(owner[k]),
                         opening=0.0,
                         pregrasp_distance=c.pregrasp_distance,
+                        hang=hang_below(model, T_world_obj, poses[k]),
                     )
                     if reachable(self._jaw.arm, grasp, self._jaw.arm_clear):
                         result.grasp = grasp
