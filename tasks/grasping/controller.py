@@ -216,7 +216,7 @@ class PickController:
         self, pregrasp: np.ndarray, goal: np.ndarray, gripper: float, timings: dict[str, float]
     ) -> tuple[Reason | None, str]:
         """Ready pose, above the pre-grasp, the pre-grasp, then straight in to `goal` (phases open,
-        pregrasp, approach; the planners ran the same moves on the IK: `motion.way_in`): (None, "") or
+        pregrasp, approach; the planners ran the same moves on the arm alone: `ArmDryRun.way_in`): (None, "") or
         how it failed."""
         data, config = self.scene.data, self.config
         self.ik.reset(data.qpos[:ARM_DOF])
