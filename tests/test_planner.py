@@ -128,6 +128,10 @@ def test_a_grasp_that_failed_is_not_chosen_again_where_the_part_moved(planner_sc
     assert memory.avoid(~mask) == []
     other = [FailedGrasp(far_away, first.index, "another_model")]
     assert planner.plan(T, model, 1, avoid=other).grasp.index == first.index
+    # every annotation failed already: refused, and the detail says why
+    every = [FailedGrasp(far_away, i, model.name) for i in range(len(model.grasps))]
+    refused = planner.plan(T, model, 1, avoid=every)
+    assert refused.grasp is None and "all like ones that already failed here" in refused.detail
 
 
 def test_a_grasp_needs_surface_toward_the_palm(planner_scene):

@@ -475,6 +475,10 @@ class GraspPlanner:
         if result.collision_free == 0:
             what = "the objects the camera sees" if sensed is not None else "other objects"
             return result.fail(f"every grasp in the cone collides with the bin or {what}")
+        if checks == 0:  # the grasp memory ruled out every one
+            return result.fail(
+                f"the {result.collision_free} collision-free grasps are all like ones that already failed here"
+            )
         return result.fail(f"none of the {checks} best distinct collision-free grasps is reachable")
 
     def _sensed_opening(self, width: float) -> float:

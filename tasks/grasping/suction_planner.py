@@ -234,6 +234,10 @@ class SuctionPlanner:
         if result.collision_free == 0:
             what = "the objects the camera sees" if sensed is not None else "other objects"
             return result.fail(f"every sealing patch in the cone puts the tool into the bin or {what}")
+        if checks == 0:  # the grasp memory ruled out every one
+            return result.fail(
+                f"the {result.collision_free} collision-free suction grasps are all like ones that already failed here"
+            )
         return result.fail(f"none of the {checks} best distinct collision-free suction grasps is reachable")
 
 
