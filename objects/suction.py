@@ -12,7 +12,7 @@ weight about the lip when the contact is off the centre of mass.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -23,8 +23,12 @@ if TYPE_CHECKING:
     from objects.model import ObjectModel
 
 GRAVITY = 9.81
-SUCTION_VERSION = 1  # bump when the annotation below changes what it finds
+SUCTION_VERSION = 2  # bump when the annotation below changes what it finds
 CAST_BACK = 0.05  # m behind the lip the rays start from
+# An annotated grasp must also seal with a lip this much wider: the cup lands a millimetre or so from where
+# it was planned (the press, the arm's settle), and a lip on the very edge of a face does not seal there
+# (traced: 0.6 mm off a planned patch, one lip point fell on the neighbouring face).
+SEAL_MARGIN = 0.002
 
 
 @dataclass(frozen=True)
@@ -151,16 +155,18 @@ class SuctionSet:
 def sample_suction_grasps(
     model: ObjectModel, rng: np.random.Generator, n: int = 3000, cup: SuctionCupSpec = SUCTION
 ) -> SuctionSet:
-    """Surface points with their normals (area-uniform), kept where the cup seals and the vacuum holds
-    the part with the safety factor; the weight's centre is the hull's centroid."""
+    """Surface points with their normals (area-uniform), kept where the cup seals (with a lip SEAL_MARGIN
+    wider too) and the vacuum holds the part with the safety factor; the weight's centre is the hull's
+    centroid."""
     sample = model.sample_surface(n, rng)
     scene = raycaster(model.vertices, model.faces)
     approaches = -sample.normals
     found = seals(scene, sample.points, approaches, cup)
+    wider = seals(scene, sample.points, approaches, replace(cup, cup_radius=cup.cup_radius + SEAL_MARGIN))
     centre = centre_of_mass(model)
     keep, quality, margins, points = [], [], [], []
     for i, seal in enumerate(found):
-        if not seal.ok:
+        if not (seal.ok and wider[i].ok):
             continue
         offset = centre - seal.point
         lever = float(np.linalg.norm(offset - (offset @ approaches[i]) * approaches[i]))
