@@ -23,11 +23,13 @@ if TYPE_CHECKING:
     from objects.model import ObjectModel
 
 GRAVITY = 9.81
-SUCTION_VERSION = 2  # bump when the annotation below changes what it finds
+SUCTION_VERSION = 3  # bump when the annotation below changes what it finds
 CAST_BACK = 0.05  # m behind the lip the rays start from
-# An annotated grasp must also seal with a lip this much wider: the cup lands a millimetre or so from where
-# it was planned (the press, the arm's settle), and a lip on the very edge of a face does not seal there
-# (traced: 0.6 mm off a planned patch, one lip point fell on the neighbouring face).
+# A grasp is robust when a lip this much wider seals too: the cup lands a millimetre or so from where it
+# was planned (the press, the arm's settle), and a lip on the very edge of a face may not seal there
+# (traced: 0.6 mm off a planned patch, one lip point fell on the neighbouring face). Planners try robust
+# grasps first; keeping only those refused small faces (validation tote bins: 3 no_seal fewer, 4
+# refusals more).
 SEAL_MARGIN = 0.002
 
 
@@ -147,6 +149,7 @@ class SuctionSet:
     approaches: np.ndarray  # (N, 3)
     quality: np.ndarray  # (N,) seal quality in [0, 1]
     margins: np.ndarray  # (N,) hold margin (>= SUCTION.safety_factor for every kept grasp)
+    robust: np.ndarray  # (N,) bool: a lip SEAL_MARGIN wider seals there too
 
     def __len__(self) -> int:
         return len(self.points)
@@ -155,9 +158,9 @@ class SuctionSet:
 def sample_suction_grasps(
     model: ObjectModel, rng: np.random.Generator, n: int = 3000, cup: SuctionCupSpec = SUCTION
 ) -> SuctionSet:
-    """Surface points with their normals (area-uniform), kept where the cup seals (with a lip SEAL_MARGIN
-    wider too) and the vacuum holds the part with the safety factor; the weight's centre is the hull's
-    centroid."""
+    """Surface points with their normals (area-uniform), kept where the cup seals and the vacuum holds
+    the part with the safety factor (and whether a lip SEAL_MARGIN wider seals too); the weight's centre
+    is the hull's centroid."""
     sample = model.sample_surface(n, rng)
     scene = raycaster(model.vertices, model.faces)
     approaches = -sample.normals
@@ -166,7 +169,7 @@ def sample_suction_grasps(
     centre = centre_of_mass(model)
     keep, quality, margins, points = [], [], [], []
     for i, seal in enumerate(found):
-        if not (seal.ok and wider[i].ok):
+        if not seal.ok:
             continue
         offset = centre - seal.point
         lever = float(np.linalg.norm(offset - (offset @ approaches[i]) * approaches[i]))
@@ -178,13 +181,14 @@ def sample_suction_grasps(
         margins.append(margin)
         points.append(seal.point)
     if not keep:
-        return SuctionSet(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0))
+        return SuctionSet(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0), np.zeros(0, bool))
     order = np.argsort(-(np.array(quality) + 0.1 * np.minimum(np.array(margins), 5.0)), kind="stable")
     return SuctionSet(
         points=np.array(points)[order],
         approaches=approaches[keep][order],
         quality=np.array(quality)[order],
         margins=np.array(margins)[order],
+        robust=np.array([wider[i].ok for i in keep])[order],
     )
 
 
@@ -204,7 +208,8 @@ def object_suction_grasps(model: ObjectModel) -> SuctionSet:
             "approaches": found.approaches,
             "quality": found.quality,
             "margins": found.margins,
+            "robust": found.robust,
         }
 
     data = cache.cached("suction", key, compute)
-    return SuctionSet(data["points"], data["approaches"], data["quality"], data["margins"])
+    return SuctionSet(data["points"], data["approaches"], data["quality"], data["margins"], data["robust"])

@@ -149,3 +149,31 @@ def test_the_eef_environment_drives_the_suction_tool():
             gym.make("binpick/BinPickEEF-v0", gripper="magnet")
     finally:
         env.close()
+
+
+def test_grasps_a_wider_lip_seals_on_too_are_marked_robust():
+    """A patch whose lip just fits a face seals, but a millimetre off it the lip falls on the next face:
+    such grasps are kept (a small face has no other) and marked not robust; planners try robust ones
+    first (`SuctionPlannerConfig.robust_weight`)."""
+    from objects.mesh_io import model_from_part
+    from objects.suction import SEAL_MARGIN, sample_suction_grasps
+    from objects.texture import TexturedPart, solid_texture, uniform_uvs
+
+    brick = trimesh.creation.box(extents=(0.1, 0.06, 0.04))
+    faces = np.asarray(brick.faces)
+    model = model_from_part(
+        TexturedPart(
+            np.asarray(brick.vertices), faces, uniform_uvs(len(faces)), solid_texture([0.5, 0.5, 0.5])
+        ),
+        name="test_brick",
+        source="test",
+    )
+    found = sample_suction_grasps(model, np.random.default_rng(0))
+    on_top = found.approaches[:, 2] < -0.99
+    top = found.points[on_top]
+    to_edge = np.min(np.abs(np.abs(top[:, :2]) - [0.05, 0.03]), axis=1)  # to the top face's nearest edge
+    robust = found.robust[on_top]
+    assert robust.any() and not robust.all()
+    assert np.all(to_edge[robust] >= SUCTION.cup_radius + SEAL_MARGIN - 1e-3)
+    assert np.all(to_edge[~robust] < SUCTION.cup_radius + SEAL_MARGIN + 1e-3)
+    assert np.all(to_edge >= SUCTION.cup_radius - 1e-3)  # every kept grasp seals with the real lip

@@ -52,6 +52,9 @@ class SuctionPlannerConfig:
     margin_cap: float = 5.0
     clearance_weight: float = 0.5
     verticality_weight: float = 0.5
+    # Robust grasps (a lip SEAL_MARGIN wider seals too: objects.suction) first: this outweighs every
+    # other term together (at most 2.25), so a patch on the edge of a face is the fallback.
+    robust_weight: float = 3.0
     max_ik_checks: int = 12
 
 
@@ -189,7 +192,7 @@ class SuctionPlanner:
         if len(in_cone) == 0:
             return result.fail("no sealing patch faces up within the approach cone")
         base = s.quality_weight * grasps.quality + s.margin_weight * np.minimum(grasps.margins, s.margin_cap)
-        base = base + s.verticality_weight * down
+        base = base + s.verticality_weight * down + s.robust_weight * grasps.robust
         chosen = in_cone[np.argsort(-base[in_cone], kind="stable")[: s.max_grasps]]
         poses = _frames(points[chosen], approaches[chosen], s.turns, self._x_ready)
         owner = np.repeat(chosen, s.turns)
