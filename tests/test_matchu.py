@@ -200,3 +200,22 @@ def test_patch_overlap_is_one_for_a_cloud_against_itself_and_zero_far_away():
     far[:3, 3] = [5.0, 0.0, 0.0]  # 5 diameters away: nothing corresponds
     same["T"] = collate([item], [far])["T"]
     assert float(patch_overlap(same, radius=0.04).max()) == 0.0
+
+
+@pytest.mark.parametrize(
+    "name, fusion, colours_in_3d",
+    [("matchu.pt", "v1", True), ("matchu_lft.pt", "lft", False)],
+)
+def test_the_shipped_weights_load_as_the_network_they_were_trained_as(name, fusion, colours_in_3d):
+    """Both shipped checkpoints (v1, the default; the paper's LFT design, a candidate) load with their
+    own network config and say in their meta how they were trained (training-split objects only)."""
+    from pathlib import Path
+
+    from perception.matchu.checkpoint import load_weights
+
+    path = Path(__file__).resolve().parents[1] / "perception" / "matchu" / "checkpoints" / name
+    net, _, meta = load_weights(str(path))
+    assert net.config.fusion == fusion and net.config.colors_in_3d is colours_in_3d
+    if fusion == "lft":
+        assert meta["samples_seen"] == 36000 and meta["seed"] == 1
+        assert meta["objects"].startswith("train split only")
