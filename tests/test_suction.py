@@ -13,6 +13,18 @@ from sim.panda import SUCTION
 DOWN = np.array([0.0, 0.0, -1.0])
 
 
+def _solid_model(mesh: trimesh.Trimesh, name: str):
+    """A one-colour ObjectModel of a hand-made mesh."""
+    from objects.mesh_io import model_from_part
+    from objects.texture import TexturedPart, solid_texture, uniform_uvs
+
+    faces = np.asarray(mesh.faces)
+    part = TexturedPart(
+        np.asarray(mesh.vertices), faces, uniform_uvs(len(faces)), solid_texture([0.6, 0.4, 0.3])
+    )
+    return model_from_part(part, name=name, source="test")
+
+
 def _seal(mesh: trimesh.Trimesh, point, approach=DOWN):
     return seals(raycaster(mesh.vertices, mesh.faces), np.array([point]), np.array([approach]))[0]
 
@@ -85,23 +97,13 @@ def test_the_suction_scene_has_the_tool_and_inactive_welds(binpick_scene):
 
 def test_a_flat_top_part_without_flat_patch_gives_no_reachable_grasp_with_the_reason(binpick_scene):
     """A part with no patch the cup seals on is refused by the planner, with a detail that says so."""
-    from objects.mesh_io import model_from_part
-    from objects.texture import TexturedPart, solid_texture, uniform_uvs
     from sim.config import BinConfig
     from sim.panda import PANDA
     from tasks.grasping.ik import ArmIK
     from tasks.grasping.planner import PlannerConfig
     from tasks.grasping.suction_planner import SuctionPlanner
 
-    ball = trimesh.creation.icosphere(3, radius=0.012)
-    faces = np.asarray(ball.faces)
-    model = model_from_part(
-        TexturedPart(
-            np.asarray(ball.vertices), faces, uniform_uvs(len(faces)), solid_texture([0.8, 0.2, 0.2])
-        ),
-        name="test_marble",
-        source="test",
-    )
+    model = _solid_model(trimesh.creation.icosphere(3, radius=0.012), "test_marble")
     scene = binpick_scene(seed=2, objects=1, bin=BinConfig.preset("tote"), gripper="suction")
     planner = SuctionPlanner(scene, ArmIK(PANDA.ready, gripper="suction"), PlannerConfig(mode="privileged"))
     pose = np.eye(4)
@@ -155,19 +157,9 @@ def test_grasps_a_wider_lip_seals_on_too_are_marked_robust():
     """A patch whose lip just fits a face seals, but a millimetre off it the lip falls on the next face:
     such grasps are kept (a small face has no other) and marked not robust; planners try robust ones
     first (`SuctionPlannerConfig.robust_weight`)."""
-    from objects.mesh_io import model_from_part
     from objects.suction import SEAL_MARGIN, sample_suction_grasps
-    from objects.texture import TexturedPart, solid_texture, uniform_uvs
 
-    brick = trimesh.creation.box(extents=(0.1, 0.06, 0.04))
-    faces = np.asarray(brick.faces)
-    model = model_from_part(
-        TexturedPart(
-            np.asarray(brick.vertices), faces, uniform_uvs(len(faces)), solid_texture([0.5, 0.5, 0.5])
-        ),
-        name="test_brick",
-        source="test",
-    )
+    model = _solid_model(trimesh.creation.box(extents=(0.1, 0.06, 0.04)), "test_brick")
     found = sample_suction_grasps(model, np.random.default_rng(0))
     on_top = found.approaches[:, 2] < -0.99
     top = found.points[on_top]
