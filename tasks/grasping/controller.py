@@ -15,7 +15,7 @@ from sim.panda import PANDA
 from sim.scene import BinScene
 from tasks.errors import SimulationUnstable
 from tasks.grasping.gripper import Gripper, SuctionCup, make_gripper
-from tasks.grasping.ik import ARM_DOF, ArmIK
+from tasks.grasping.ik import ARM_DOF, ArmIK, pose_error
 from tasks.grasping.motion import ControllerConfig, cartesian_waypoints
 from tasks.grasping.outcome import Outcome, Reason
 from tasks.grasping.planner import Grasp
@@ -104,9 +104,7 @@ class PickController:
         )
 
     def _error(self, goal: np.ndarray) -> tuple[float, float]:
-        current = self.tcp_pose()
-        cos = (np.trace(current[:3, :3].T @ goal[:3, :3]) - 1) / 2
-        return float(np.linalg.norm(current[:3, 3] - goal[:3, 3])), float(np.arccos(np.clip(cos, -1, 1)))
+        return pose_error(self.tcp_pose(), goal)
 
     def _wait(self, duration: float, gripper: float, hold: np.ndarray | None = None) -> None:
         for _ in range(round(duration / self.config.control_dt)):

@@ -25,6 +25,13 @@ def robot_model(tcp: float = PANDA.tcp_offset) -> mujoco.MjModel:
     return spec.compile()
 
 
+def pose_error(current: np.ndarray, target: np.ndarray) -> tuple[float, float]:
+    """Position (m) and rotation (rad) error between two TCP poses (4x4)."""
+    position = float(np.linalg.norm(current[:3, 3] - target[:3, 3]))
+    cos = (np.trace(current[:3, :3].T @ target[:3, :3]) - 1) / 2
+    return position, float(np.arccos(np.clip(cos, -1, 1)))
+
+
 class ArmIK:
     """A frame task on the TCP, a posture task, configuration and velocity limits, solved with daqp."""
 
@@ -73,10 +80,7 @@ class ArmIK:
 
     def error(self, T_world_tcp: np.ndarray) -> tuple[float, float]:
         """Position (m) and rotation (rad) error of the IK configuration to a target."""
-        current = self.tcp_pose()
-        position = float(np.linalg.norm(current[:3, 3] - T_world_tcp[:3, 3]))
-        cos = (np.trace(current[:3, :3].T @ T_world_tcp[:3, :3]) - 1) / 2
-        return position, float(np.arccos(np.clip(cos, -1, 1)))
+        return pose_error(self.tcp_pose(), T_world_tcp)
 
     def solve(
         self,

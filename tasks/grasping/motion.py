@@ -19,7 +19,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from sim.panda import PANDA
-from tasks.grasping.ik import ARM_DOF, TCP_SITE, ArmIK, robot_model
+from tasks.grasping.ik import ARM_DOF, TCP_SITE, ArmIK, pose_error, robot_model
 
 
 @dataclass(frozen=True)
@@ -87,10 +87,10 @@ class ArmDryRun:
         self._substeps = max(1, round(self.config.control_dt / timestep))
 
     def _error(self, goal: np.ndarray) -> tuple[float, float]:
-        position = float(np.linalg.norm(self.data.site_xpos[self._site] - goal[:3, 3]))
-        R = self.data.site_xmat[self._site].reshape(3, 3)
-        cos = (np.trace(R.T @ goal[:3, :3]) - 1) / 2
-        return position, float(np.arccos(np.clip(cos, -1, 1)))
+        current = np.eye(4)
+        current[:3, :3] = self.data.site_xmat[self._site].reshape(3, 3)
+        current[:3, 3] = self.data.site_xpos[self._site]
+        return pose_error(current, goal)
 
     def _tick(self, goal: np.ndarray) -> None:
         self.data.ctrl[:ARM_DOF] = self.ik.step(goal)

@@ -151,11 +151,10 @@ def at_estimate(scene: BinScene, instance_id: int | None, T_world_obj: np.ndarra
     return scene.object_moved_to(instance_id, T_world_obj)
 
 
-def hang_below(model: ObjectModel, T_world_obj: np.ndarray, T_world_tcp: np.ndarray) -> float:
-    """How far the part, at its estimated pose, reaches below the TCP: how high the lift must take the TCP
-    above the bin's rim for the part to clear it."""
-    lowest = float((model.vertices @ T_world_obj[2, :3]).min() + T_world_obj[2, 3])
-    return max(0.0, float(T_world_tcp[2, 3]) - lowest)
+def lowest_z(model: ObjectModel, T_world_obj: np.ndarray) -> float:
+    """The height of the part's lowest point at its estimated pose: a grasp's `hang` is its TCP's height
+    above it (how high the lift must take the TCP above the bin's rim for the part to clear it)."""
+    return float((model.vertices @ T_world_obj[2, :3]).min() + T_world_obj[2, 3])
 
 
 def reachable(arm: ArmDryRun, grasp: Grasp, arm_clear: Callable[[np.ndarray], bool] | None = None) -> bool:
@@ -446,6 +445,7 @@ class GraspPlanner:
 
         failed = [np.asarray(grasp.T_world_tcp) for grasp in avoid]  # grasps that already failed here
         failed_index = failed_indices(avoid, model.name)
+        bottom = lowest_z(model, T_world_obj)  # the part's lowest point, for each grasp's hang
         checks = 0
         with at_estimate(self.scene, instance_id, T_world_obj):
             try:
@@ -464,7 +464,7 @@ class GraspPlanner:
                         int(found.index[k]),
                         opening=self.opening(widths[k]),
                         pregrasp_distance=c.pregrasp_distance,
-                        hang=hang_below(model, T_world_obj, poses[k]),
+                        hang=max(0.0, float(poses[k][2, 3]) - bottom),
                     )
                     if reachable(self.arm, grasp, self.arm_clear):
                         result.grasp = grasp

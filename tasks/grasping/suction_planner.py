@@ -28,7 +28,7 @@ from tasks.grasping.planner import (
     PlanResult,
     _near,
     at_estimate,
-    hang_below,
+    lowest_z,
     reachable,
     sensed_obstacles,
 )
@@ -202,6 +202,7 @@ class SuctionPlanner:
         scored = []
         failed = [np.asarray(grasp.T_world_tcp) for grasp in avoid]  # grasps that already failed here
         failed_index = failed_indices(avoid, model.name)
+        bottom = lowest_z(model, T_world_obj)  # the part's lowest point, for each grasp's hang
         checks = 0
         with at_estimate(self.scene, instance_id, T_world_obj):
             try:
@@ -226,7 +227,7 @@ class SuctionPlanner:
                         int(owner[k]),
                         opening=0.0,
                         pregrasp_distance=c.pregrasp_distance,
-                        hang=hang_below(model, T_world_obj, poses[k]),
+                        hang=max(0.0, float(poses[k][2, 3]) - bottom),
                     )
                     if reachable(self._jaw.arm, grasp, self._jaw.arm_clear):
                         result.grasp = grasp
