@@ -138,3 +138,30 @@ def test_the_environment_and_campaigns_record_the_planner(tmp_path):
     for name in ("summary.md", "report.html"):
         text = (tmp_path / name).read_text()
         assert "Planner: privileged (ground truth" in text and "(ground truth)" in text
+
+
+def test_the_walls_the_camera_sees_are_the_known_workcell_not_obstacles(bin_scene):
+    """Depth noise puts about half the points seen on a wall's inner face just inside the bin; they are
+    the wall (which the planner checks exactly), not a phantom obstacle as high as the rim standing
+    inside it, which kept the hand from every part lying along a wall."""
+    scene, capture = bin_scene
+    sensed = SensedObstacles.build(
+        capture.observation, capture.mask == 1, scene.object_models[0], scene.object_pose(1), scene.config.bin
+    )
+    bin_config = scene.config.bin
+    half = np.array(bin_config.inner_size[:2]) / 2
+    centre = np.array(bin_config.center_xy)
+    z = bin_config.floor_z + bin_config.inner_size[2] / 2
+    points = []
+    for s in np.linspace(-0.9, 0.9, 40):  # 6 mm inside each wall, halfway up
+        points += [
+            [centre[0] + s * half[0], centre[1] + sign * (half[1] - 0.006), z] for sign in (-1, 1)
+        ] + [[centre[0] + sign * (half[0] - 0.006), centre[1] + s * half[1], z] for sign in (-1, 1)]
+    points = np.array(points)
+    objects = [
+        scene.object_models[i - 1].vertices @ scene.object_pose(i)[:3, :3].T + scene.object_pose(i)[:3, 3]
+        for i in range(1, 5)
+    ]
+    far = [p for p in points if all(np.linalg.norm(v[:, :2] - p[:2], axis=1).min() > 0.03 for v in objects)]
+    assert len(far) > 100
+    assert (sensed.clearance(np.array(far)) > 0.005).all()

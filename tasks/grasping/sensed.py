@@ -5,7 +5,7 @@ hand proxy's clearance.
 From the observation an attempt is planned from (depth, K, T_world_cam), with the target's own pixels
 (its mask) and the observed points that the *estimated* target model explains left out. The tray, table
 and robot are the known workcell: the planner checks them exactly with MuJoCo, so points on the floor,
-on the walls and outside the tray are left out here. No simulator state is read.
+on the walls' inner faces and outside the tray are left out here. No simulator state is read.
 """
 
 from __future__ import annotations
@@ -26,6 +26,10 @@ from tasks.errors import PlanningInputError
 class SensedConfig:
     cell: float = 0.004  # m: height-map and voxel size
     floor_margin: float = 0.006  # observed points this close above the floor are the (known) floor
+    # ... and points this close inside a wall's inner face, up to the rim, are the (known) wall: the
+    # camera sees the faces of the walls that face it, and depth noise puts half of those points just
+    # inside (without this a 4 mm phantom wall, as high as the rim, stood inside every wall)
+    wall_margin: float = 0.003
     target_margin: float = 0.008  # observed points this close to the estimated target surface are its own
     target_samples: int = 3000  # points sampled on the estimated target surface for that test
     pad: float = 0.04  # free margin around the tray interior (beyond the clearance cap)
@@ -122,7 +126,10 @@ class SensedObstacles:
         inside = np.all(np.abs(points[:, :2] - centre) < half, axis=1) & (
             points[:, 2] > floor + config.floor_margin
         )
-        points = points[inside]
+        on_wall = np.any(np.abs(points[:, :2] - centre) > half - config.wall_margin, axis=1) & (
+            points[:, 2] <= bin_config.rim_z + config.floor_margin
+        )
+        points = points[inside & ~on_wall]
         lo = centre - half - config.pad
         shape_xy = np.ceil((2 * half + 2 * config.pad) / config.cell).astype(int)
         heights = np.full(shape_xy, floor)
