@@ -186,3 +186,27 @@ def test_a_push_from_the_top_rolls_a_bottle_off_the_wall_it_lies_along():
     gap = float(wall_y - surface[:, 1].max())
     assert gap > 0.015, f"the bottle ended {gap * 1000:.1f} mm from the wall"
     assert predicted.T_world_end[2, 3] == pytest.approx(T_bottle[2, 3], abs=0.005)  # rolled, not lifted
+
+
+def test_a_part_is_pushed_from_its_top_exactly_where_no_finger_fits_behind_it(binpick_scene):
+    """A part with less room than `top_push_room` to a wall gets pushes from its top; with more, the
+    closed fingers fit behind it for a push on its side. No room between the two is left without a
+    push (with 30 mm, a part dragged 30-36 mm off a wall had neither)."""
+    scene = binpick_scene(seed=3, objects=1, pickable_only=True, depth_noise=None)
+    planner = GraspPlanner(scene, ArmIK(PANDA.ready))
+    c, bin_config = PushConfig(), scene.config.bin
+    wall_y = bin_config.center_xy[1] + bin_config.inner_size[1] / 2
+    d = np.array([0.0, -1.0, 0.0])  # away from the +y wall
+
+    def side_push_fits(room: float) -> bool:
+        # the fingers' front face `contact_gap` behind the part's face nearest the wall, as plan() puts it
+        tcp_y = wall_y - room + c.contact_gap + PANDA.hand.finger_width / 2
+        tcp = np.array([0.5, tcp_y, bin_config.floor_z + c.tip_height + PANDA.hand.tip_beyond_tcp])
+        static = list(planner.static_geoms)
+        return any(
+            planner.clearance(T, static, planner.config.clearance_cap, opening=0.0) >= c.workcell_clearance
+            for T in _hand_poses(d, tcp)
+        )
+
+    assert not side_push_fits(c.top_push_room - 0.001)
+    assert side_push_fits(c.top_push_room + 0.001)

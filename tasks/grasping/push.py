@@ -60,9 +60,10 @@ class PushConfig:
     # Pushes from the part's top: the closed fingertips come down on it, this far into its top surface,
     # and drag it along (a bottle lying along a wall rolls off it, where no finger fits behind it).
     top_pushes: bool = True
-    # ... planned for a part with less room than this around it (the closed fingers, 22 mm along the
-    # push plus the contact gap, get behind a part with more)
-    top_push_room: float = 0.03
+    # ... planned for a part with less room than this around it: the closed fingers (22 mm along the
+    # push), the contact gap and the workcell clearance behind them get behind a part with more (with
+    # 30 mm, the fingers alone, a part dragged 30-36 mm off a wall had neither push)
+    top_push_room: float = PANDA.hand.finger_width + contact_gap + workcell_clearance
     press_depth: float = 0.003
     descend: float = 0.03  # m the simulated fingertips come down onto the part from
     speed: float = 0.08  # m/s of the hand along the push
