@@ -210,3 +210,22 @@ def test_a_part_is_pushed_from_its_top_exactly_where_no_finger_fits_behind_it(bi
 
     assert not side_push_fits(c.top_push_room - 0.001)
     assert side_push_fits(c.top_push_room + 0.001)
+
+
+def test_the_fingertips_of_a_simulated_push_from_the_top_press_and_drag_where_the_hand_goes():
+    """The part-alone prediction of a push from the top: the welded fingertips come down onto the part
+    and drag a light box (20 g, the lightest procedural part) in the open along with them (they used to hang
+    from the weld as from a 1 m pendulum, fall onto the part and stay where they fell)."""
+    bin_config = BinConfig()
+    simulator = PushSimulator(bin_config)
+    model = _box((0.06, 0.06, 0.03))
+    model.mass = 0.02
+    T_box = np.eye(4)
+    T_box[:3, 3] = [0.5, 0.0, bin_config.floor_z + 0.015]
+    d = np.array([0.0, -1.0, 0.0])
+    top = bin_config.floor_z + 0.03
+    T_start = _hand_poses(d, np.array([0.5, 0.0, top - PushConfig().press_depth + PANDA.hand.tip_beyond_tcp]))[0]
+    predicted = simulator.predict(model, T_box, T_start, d, 0.05, 0.08, descend=0.03, on_top=True)
+    assert predicted.rests_alone and predicted.plausible
+    along = float((predicted.T_world_end[:3, 3] - T_box[:3, 3]) @ d)
+    assert along > 0.03, f"dragged {along * 1000:.1f} mm of 50"

@@ -79,7 +79,8 @@ class PushSimulator:
             _add_closed_fingers(spec.worldbody.add_body(name=FINGERS, mocap=True, pos=[0, 0, -1]))
             # for pushes from the top: the same fingertips on a body welded to a second mocap body. A
             # mocap body has no velocity, so its contacts push but never drag by friction; the welded
-            # body moves with a velocity, and presses with the weld's (soft) stiffness, as an arm would.
+            # body moves with a velocity, and presses with its weight and the weld's (soft) stiffness,
+            # about 9 N (the arm presses harder: 66 N commanded 3 mm into the floor; measured).
             spec.worldbody.add_body(name=DRAG_TARGET, mocap=True, pos=[0, 0, -2])
             dragger = spec.worldbody.add_body(name=DRAGGER, pos=[0, 0, -2])
             dragger.add_freejoint()
@@ -87,6 +88,10 @@ class PushSimulator:
             weld = spec.add_equality()
             weld.type, weld.objtype = mujoco.mjtEq.mjEQ_WELD, mujoco.mjtObj.mjOBJ_BODY
             weld.name1, weld.name2 = DRAGGER, DRAG_TARGET
+            # anchor at the dragger's origin, the two bodies' frames coincident, full torque: MjSpec's
+            # default data (a zero quaternion, data[1] = 1) anchored the weld 1 m along the dragger's y,
+            # where the fingertips hung from it as from a pendulum and fell on the part instead of pressing
+            weld.data = np.array([0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0], dtype=float)
             compiled = spec.compile()
             self._worlds[key] = (compiled, mujoco.MjData(compiled))
         return self._worlds[key]
