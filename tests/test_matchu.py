@@ -219,3 +219,38 @@ def test_the_shipped_weights_load_as_the_network_they_were_trained_as(name, fusi
     if fusion == "lft":
         assert meta["samples_seen"] == 36000 and meta["seed"] == 1
         assert meta["objects"].startswith("train split only")
+
+
+def test_a_pose_floating_in_front_of_the_seen_surface_is_caught_and_moved_back_onto_it():
+    """A flat part matched on the far side of its own visible face (its bottom on the observed top) has
+    the same points, one thickness nearer the camera: the camera would have seen it there. Verification
+    finds the free space it violates, and the pose moved back along the ray lies on what was seen."""
+    from types import SimpleNamespace
+
+    import trimesh
+
+    from perception.matchu.pose import PoseConfig, free_space_violation, onto_visible_surface
+
+    plate = trimesh.creation.box((0.10, 0.08, 0.02))
+    points, faces = trimesh.sample.sample_surface_even(plate, 3000, seed=0)
+    inputs = SimpleNamespace(
+        model=SimpleNamespace(points=np.asarray(points), normals=plate.face_normals[faces]),
+        diameter=float(np.linalg.norm(plate.extents)),
+    )
+    # the camera looks down +z at the plate's top face (its -z face, 0.59 m away), the table 0.61 m away
+    K = np.array([[600.0, 0, 160], [0, 600.0, 120], [0, 0, 1]])
+    truth = np.eye(4)
+    truth[:3, 3] = [0.0, 0.0, 0.60]
+    v, u = np.mgrid[0:240, 0:320]
+    x, y = (u - 160) / 600.0, (v - 120) / 600.0
+    on_plate = (np.abs(x * 0.59) <= 0.05) & (np.abs(y * 0.59) <= 0.04)
+    obs = SimpleNamespace(K=K, depth=np.where(on_plate, 0.59, 0.61))
+    config = PoseConfig()
+    assert free_space_violation(truth, inputs, obs, config)[0] < 0.05
+    assert onto_visible_surface(truth, inputs, obs, config) is None
+    floating = truth.copy()
+    floating[2, 3] -= 0.02  # bottom face on the seen top: the whole visible face 20 mm in front of it
+    violation, ahead = free_space_violation(floating, inputs, obs, config)
+    assert violation > 0.9 and ahead == pytest.approx(0.02, abs=0.002)
+    back = onto_visible_surface(floating, inputs, obs, config)
+    assert np.linalg.norm(back[:3, 3] - truth[:3, 3]) < 0.002

@@ -12,7 +12,7 @@ from perception.baselines.common import refine_icp
 from perception.matchu.batch import collate
 from perception.matchu.checkpoint import load_weights
 from perception.matchu.inputs import model_cloud, prepare_inputs
-from perception.matchu.pose import PoseConfig, correspondences, hypotheses, verify
+from perception.matchu.pose import PoseConfig, correspondences, hypotheses, onto_visible_surface, verify
 from perception.pointcloud import Cloud
 from perception.types import PoseEstimate, Target
 from sim.observation import Observation
@@ -25,7 +25,9 @@ PRESETS = {
 
 
 class MatchUEstimator:
-    """MatchU: network correspondences, hypotheses by RANSAC, 3D + RGB verification, optional ICP.
+    """MatchU: network correspondences, hypotheses by RANSAC, 3D + RGB + free-space verification,
+    optional ICP; a pose whose visible surface floats in front of what the camera saw is also tried moved
+    back onto it.
 
     Options override the preset: hypotheses, icp, kappa, ransac_iterations, checkpoint (path), seed.
     The RGB ablation is a checkpoint trained without RGB (`NetworkConfig(rgb=False)`), not an option.
@@ -99,12 +101,26 @@ class MatchUEstimator:
                 key=lambda h: -h[1],
             )
         best, score = scored[0]
+        model_cloud_ = Cloud(inputs.model.points, inputs.model.normals)
+
+        def refined(pose: np.ndarray) -> np.ndarray:
+            if not self.pose_config.icp:
+                return pose
+            return refine_icp(model_cloud_, inputs.scene_full, pose, inputs.diameter * 0.05)[0]
+
         if self.pose_config.icp:
-            model_cloud_ = Cloud(inputs.model.points, inputs.model.normals)
-            refined, _, _ = refine_icp(model_cloud_, inputs.scene_full, best, inputs.diameter * 0.05)
-            refined_score = verify(refined, inputs, obs, target.mask, self.pose_config)
-            if refined_score >= score:
-                best, score = refined, refined_score
+            candidate = refined(best)
+            candidate_score = verify(candidate, inputs, obs, target.mask, self.pose_config)
+            if candidate_score >= score:
+                best, score = candidate, candidate_score
+        # A flat part matched on the far side of its own visible face floats one thickness in front of
+        # it: the camera saw through it. Moved back onto what the camera saw (and refined), it may score.
+        moved = onto_visible_surface(best, inputs, obs, self.pose_config)
+        if moved is not None:
+            candidate = refined(moved)
+            candidate_score = verify(candidate, inputs, obs, target.mask, self.pose_config)
+            if candidate_score > score:
+                best, score = candidate, candidate_score
         return PoseEstimate(
             T_cam_obj=best, score=float(score), runtime=time.perf_counter() - start, hypotheses=scored
         )

@@ -1,5 +1,5 @@
 """From network outputs to a pose: top-kappa coarse matches, Sinkhorn fine correspondences, RANSAC over
-Kabsch fits for each hypothesis, 3D + RGB verification, optional ICP."""
+Kabsch fits for each hypothesis, 3D + RGB + free-space verification, optional ICP."""
 
 from __future__ import annotations
 
@@ -24,6 +24,9 @@ class PoseConfig:
     inlier_threshold: float = 0.05  # fraction of the diameter
     min_confidence: float = 0.05
     verify_threshold: float = 0.03  # fraction of the diameter, 3D agreement
+    # A chosen pose whose visible surface lies in front of what the camera saw on more than this share of
+    # it is also tried moved back onto the observed surface (`onto_visible_surface`).
+    max_free_space_violation: float = 0.2
     color_sigma: float = 0.15
     icp: bool = True
 
@@ -117,24 +120,53 @@ def ransac(
     return poses[best], int(mask.sum())
 
 
+def _facing_pixels(pose: np.ndarray, inputs: MatchUInputs, obs, shape: tuple[int, int]):
+    """The posed model's camera-facing points that project into the image: (pixel u, v; depth z;
+    their index among the model's points)."""
+    model = inputs.model
+    posed = model.points @ pose[:3, :3].T + pose[:3, 3]
+    normals = model.normals @ pose[:3, :3].T
+    facing = np.nonzero(np.sum(normals * posed, axis=1) < 0)[0]
+    facing = facing[posed[facing, 2] > 1e-6]
+    uvw = posed[facing] @ obs.K.T
+    uv = np.round(uvw[:, :2] / uvw[:, 2:3]).astype(int)
+    height, width = shape
+    inside = (uv[:, 0] >= 0) & (uv[:, 0] < width) & (uv[:, 1] >= 0) & (uv[:, 1] < height)
+    return uv[inside], posed[facing[inside], 2], facing[inside]
+
+
+def free_space_violation(
+    pose: np.ndarray, inputs: MatchUInputs, obs, config: PoseConfig
+) -> tuple[float, float]:
+    """(fraction, median depth) of the posed model's camera-facing points that lie in front of what the
+    camera saw at their pixel, by more than twice the verification threshold: the camera would have
+    seen the model there. A right pose violates none (what the camera saw is the model's surface or
+    something in front of it); a flat part placed on the far side of its own visible face (its bottom
+    on the observed top: the same points, one thickness nearer the camera) violates all of them."""
+    uv, z, _ = _facing_pixels(pose, inputs, obs, obs.depth.shape)
+    depth = obs.depth[uv[:, 1], uv[:, 0]]
+    valid = np.isfinite(depth) & (depth > 0)
+    if not valid.any():
+        return 0.0, 0.0
+    ahead = depth[valid] - z[valid]
+    front = ahead > 2 * config.verify_threshold * inputs.diameter
+    return float(front.mean()), float(np.median(ahead[front])) if front.any() else 0.0
+
+
 def verify(pose: np.ndarray, inputs: MatchUInputs, obs, mask: np.ndarray, config: PoseConfig) -> float:
     """3D agreement of the observed points with the posed model, times RGB agreement of the projected
-    model colours with the image inside the mask."""
+    model colours with the image inside the mask, times the share of the model's visible surface that
+    the camera did not see through (`free_space_violation`)."""
     model = inputs.model
     diameter = inputs.diameter
     posed = model.points @ pose[:3, :3].T + pose[:3, 3]
     observed = inputs.scene_full.points
     distance, _ = cKDTree(posed).query(observed, k=1)
     agreement_3d = float(np.mean(distance < config.verify_threshold * diameter))
-    normals = model.normals @ pose[:3, :3].T
-    facing = np.sum(normals * posed, axis=1) < 0
-    uvw = posed[facing] @ obs.K.T
-    uv = np.round(uvw[:, :2] / uvw[:, 2:3]).astype(int)
-    height, width = mask.shape
-    inside = (uv[:, 0] >= 0) & (uv[:, 0] < width) & (uv[:, 1] >= 0) & (uv[:, 1] < height)
-    if not inside.any():
+    uv, z, index = _facing_pixels(pose, inputs, obs, mask.shape)
+    if not len(uv):
         return 0.0
-    uv, colors, z = uv[inside], model.colors[facing][inside], posed[facing][inside, 2]
+    colors = model.colors[index]
     in_mask = mask[uv[:, 1], uv[:, 0]]
     depth = obs.depth[uv[:, 1], uv[:, 0]]
     seen = in_mask & (np.abs(depth - z) < config.verify_threshold * diameter * 2)
@@ -143,7 +175,21 @@ def verify(pose: np.ndarray, inputs: MatchUInputs, obs, mask: np.ndarray, config
     observed_colors = obs.rgb[uv[seen, 1], uv[seen, 0]].astype(np.float64) / 255.0
     similarity = np.exp(-np.sum((colors[seen] - observed_colors) ** 2, axis=1) / (2 * config.color_sigma**2))
     agreement_rgb = float(similarity.mean()) * float(in_mask.mean())
-    return agreement_3d * (0.5 + 0.5 * agreement_rgb)
+    violation, _ = free_space_violation(pose, inputs, obs, config)
+    return agreement_3d * (0.5 + 0.5 * agreement_rgb) * (1.0 - violation)
+
+
+def onto_visible_surface(pose: np.ndarray, inputs: MatchUInputs, obs, config: PoseConfig) -> np.ndarray | None:
+    """The pose moved back along the camera ray through its origin by the median depth its visible
+    surface lies in front of what the camera saw (None when it violates no free space): a flat part
+    matched on the far side of its visible face comes back onto it."""
+    violation, ahead = free_space_violation(pose, inputs, obs, config)
+    if violation < config.max_free_space_violation:
+        return None
+    moved = pose.copy()
+    ray = pose[:3, 3] / max(float(np.linalg.norm(pose[:3, 3])), 1e-9)
+    moved[:3, 3] += ray * ahead / max(float(ray[2]), 1e-3)  # `ahead` is a depth (along the camera z)
+    return moved
 
 
 def hypotheses(
