@@ -144,12 +144,17 @@ def free_space_violation(
     something in front of it); a flat part placed on the far side of its own visible face (its bottom
     on the observed top: the same points, one thickness nearer the camera) violates all of them."""
     uv, z, _ = _facing_pixels(pose, inputs, obs, obs.depth.shape)
-    depth = obs.depth[uv[:, 1], uv[:, 0]]
+    return _in_front(obs.depth[uv[:, 1], uv[:, 0]], z, 2 * config.verify_threshold * inputs.diameter)
+
+
+def _in_front(depth: np.ndarray, z: np.ndarray, tolerance: float) -> tuple[float, float]:
+    """(fraction, median excess) of model depths `z` more than `tolerance` in front of the observed
+    `depth` at their pixels (valid readings only)."""
     valid = np.isfinite(depth) & (depth > 0)
     if not valid.any():
         return 0.0, 0.0
     ahead = depth[valid] - z[valid]
-    front = ahead > 2 * config.verify_threshold * inputs.diameter
+    front = ahead > tolerance
     return float(front.mean()), float(np.median(ahead[front])) if front.any() else 0.0
 
 
@@ -175,7 +180,7 @@ def verify(pose: np.ndarray, inputs: MatchUInputs, obs, mask: np.ndarray, config
     observed_colors = obs.rgb[uv[seen, 1], uv[seen, 0]].astype(np.float64) / 255.0
     similarity = np.exp(-np.sum((colors[seen] - observed_colors) ** 2, axis=1) / (2 * config.color_sigma**2))
     agreement_rgb = float(similarity.mean()) * float(in_mask.mean())
-    violation, _ = free_space_violation(pose, inputs, obs, config)
+    violation, _ = _in_front(depth, z, config.verify_threshold * diameter * 2)
     return agreement_3d * (0.5 + 0.5 * agreement_rgb) * (1.0 - violation)
 
 
