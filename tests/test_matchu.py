@@ -203,12 +203,17 @@ def test_patch_overlap_is_one_for_a_cloud_against_itself_and_zero_far_away():
 
 
 @pytest.mark.parametrize(
-    "name, fusion, colours_in_3d",
-    [("matchu.pt", "v1", True), ("matchu_lft.pt", "lft", False)],
+    "name, fusion, colours_in_3d, rgb",
+    [
+        ("matchu.pt", "v1", True, True),
+        ("matchu_lft.pt", "lft", False, True),
+        ("matchu_norgb.pt", "lft", False, False),
+    ],
 )
-def test_the_shipped_weights_load_as_the_network_they_were_trained_as(name, fusion, colours_in_3d):
-    """Both shipped checkpoints (v1, the default; the paper's LFT design, a candidate) load with their
-    own network config and say in their meta how they were trained (training-split objects only)."""
+def test_the_shipped_weights_load_as_the_network_they_were_trained_as(name, fusion, colours_in_3d, rgb):
+    """The shipped checkpoints (v1, the default; the paper's LFT design, a candidate; the LFT network's
+    RGB ablation, trained without RGB) load with their own network config and say in their meta how
+    they were trained (training-split objects only)."""
     from pathlib import Path
 
     from perception.matchu.checkpoint import load_weights
@@ -216,8 +221,9 @@ def test_the_shipped_weights_load_as_the_network_they_were_trained_as(name, fusi
     path = Path(__file__).resolve().parents[1] / "perception" / "matchu" / "checkpoints" / name
     net, _, meta = load_weights(str(path))
     assert net.config.fusion == fusion and net.config.colors_in_3d is colours_in_3d
+    assert net.config.rgb is rgb
     if fusion == "lft":
-        assert meta["samples_seen"] == 36000 and meta["seed"] == 1
+        assert meta["samples_seen"] == (36000 if rgb else 16000) and meta["seed"] == 1
         assert meta["objects"].startswith("train split only")
 
 
