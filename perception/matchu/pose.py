@@ -174,13 +174,14 @@ def verify(pose: np.ndarray, inputs: MatchUInputs, obs, mask: np.ndarray, config
     colors = model.colors[index]
     in_mask = mask[uv[:, 1], uv[:, 0]]
     depth = obs.depth[uv[:, 1], uv[:, 0]]
-    seen = in_mask & (np.abs(depth - z) < config.verify_threshold * diameter * 2)
+    depth_tolerance = 2 * config.verify_threshold * diameter  # the seen surface, and free space
+    seen = in_mask & (np.abs(depth - z) < depth_tolerance)
     if not seen.any():
         return 0.0
     observed_colors = obs.rgb[uv[seen, 1], uv[seen, 0]].astype(np.float64) / 255.0
     similarity = np.exp(-np.sum((colors[seen] - observed_colors) ** 2, axis=1) / (2 * config.color_sigma**2))
     agreement_rgb = float(similarity.mean()) * float(in_mask.mean())
-    violation, _ = _in_front(depth, z, config.verify_threshold * diameter * 2)
+    violation, _ = _in_front(depth, z, depth_tolerance)
     return agreement_3d * (0.5 + 0.5 * agreement_rgb) * (1.0 - violation)
 
 

@@ -91,7 +91,9 @@ class PushSimulator:
             # anchor at the dragger's origin, the two bodies' frames coincident, full torque: MjSpec's
             # default data (a zero quaternion, data[1] = 1) anchored the weld 1 m along the dragger's y,
             # where the fingertips hung from it as from a pendulum and fell on the part instead of pressing
-            weld.data = np.array([0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 0], dtype=float)
+            data = np.zeros(len(weld.data))
+            data[6] = data[10] = 1.0  # relative quaternion (1, 0, 0, 0), torque scale 1
+            weld.data = data
             compiled = spec.compile()
             self._worlds[key] = (compiled, mujoco.MjData(compiled))
         return self._worlds[key]
