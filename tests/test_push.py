@@ -224,7 +224,9 @@ def test_the_fingertips_of_a_simulated_push_from_the_top_press_and_drag_where_th
     T_box[:3, 3] = [0.5, 0.0, bin_config.floor_z + 0.015]
     d = np.array([0.0, -1.0, 0.0])
     top = bin_config.floor_z + 0.03
-    T_start = _hand_poses(d, np.array([0.5, 0.0, top - PushConfig().press_depth + PANDA.hand.tip_beyond_tcp]))[0]
+    T_start = _hand_poses(
+        d, np.array([0.5, 0.0, top - PushConfig().press_depth + PANDA.hand.tip_beyond_tcp])
+    )[0]
     predicted = simulator.predict(model, T_box, T_start, d, 0.05, 0.08, descend=0.03, on_top=True)
     assert predicted.rests_alone and predicted.plausible
     along = float((predicted.T_world_end[:3, 3] - T_box[:3, 3]) @ d)

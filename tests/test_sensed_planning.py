@@ -154,9 +154,9 @@ def test_the_walls_the_camera_sees_are_the_known_workcell_not_obstacles(bin_scen
     z = bin_config.floor_z + bin_config.inner_size[2] / 2
     points = []
     for s in np.linspace(-0.9, 0.9, 40):  # 6 mm inside each wall, halfway up
-        points += [
-            [centre[0] + s * half[0], centre[1] + sign * (half[1] - 0.006), z] for sign in (-1, 1)
-        ] + [[centre[0] + sign * (half[0] - 0.006), centre[1] + s * half[1], z] for sign in (-1, 1)]
+        points += [[centre[0] + s * half[0], centre[1] + sign * (half[1] - 0.006), z] for sign in (-1, 1)] + [
+            [centre[0] + sign * (half[0] - 0.006), centre[1] + s * half[1], z] for sign in (-1, 1)
+        ]
     points = np.array(points)
     objects = [
         scene.object_models[i - 1].vertices @ scene.object_pose(i)[:3, :3].T + scene.object_pose(i)[:3, 3]

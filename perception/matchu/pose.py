@@ -185,7 +185,9 @@ def verify(pose: np.ndarray, inputs: MatchUInputs, obs, mask: np.ndarray, config
     return agreement_3d * (0.5 + 0.5 * agreement_rgb) * (1.0 - violation)
 
 
-def onto_visible_surface(pose: np.ndarray, inputs: MatchUInputs, obs, config: PoseConfig) -> np.ndarray | None:
+def onto_visible_surface(
+    pose: np.ndarray, inputs: MatchUInputs, obs, config: PoseConfig
+) -> np.ndarray | None:
     """The pose moved back along the camera ray through its origin by the median depth its visible
     surface lies in front of what the camera saw (None when it violates no free space): a flat part
     matched on the far side of its visible face comes back onto it."""
