@@ -260,3 +260,81 @@ def test_a_pose_floating_in_front_of_the_seen_surface_is_caught_and_moved_back_o
     assert violation > 0.9 and ahead == pytest.approx(0.02, abs=0.002)
     back = onto_visible_surface(floating, inputs, obs, config)
     assert np.linalg.norm(back[:3, 3] - truth[:3, 3]) < 0.002
+
+
+def test_ransac_triplets_are_distinct_and_drawn_as_sequential_sampling_by_weight():
+    """RANSAC's minimal samples: 3 distinct correspondences each, drawn one after another in proportion
+    to the weights of those left. With weights 1, 2, 3, 4 the chance that index 0 is among the three is
+    exactly 1 - P(it is the one left out), computed here by enumerating the draws."""
+    from itertools import permutations
+
+    from perception.matchu.pose import weighted_triplets
+
+    weights = np.array([1.0, 2.0, 3.0, 4.0])
+    samples = weighted_triplets(weights, 200_000, np.random.default_rng(0))
+    assert samples.shape == (200_000, 3)
+    assert np.all(np.sort(samples, axis=1)[:, 1:] != np.sort(samples, axis=1)[:, :-1])
+    included = np.zeros(4)
+    for order in permutations(range(4), 3):
+        p, left = 1.0, weights.sum()
+        for i in order:
+            p, left = p * weights[i] / left, left - weights[i]
+        included[list(order)] += p
+    measured = np.bincount(samples.ravel(), minlength=4) / len(samples)
+    np.testing.assert_allclose(measured, included, atol=0.004)
+    # a zero weight is never drawn while three others can be
+    assert 0 not in weighted_triplets(np.array([0.0, 1, 1, 1, 1]), 1000, np.random.default_rng(1))
+
+
+def test_ransac_recovers_a_pose_through_outliers():
+    """60 % of the correspondences right (1 mm noise), 40 % random: RANSAC finds the pose within 2 mm."""
+    from perception.matchu.pose import ransac
+
+    rng = np.random.default_rng(3)
+    model = rng.uniform(-0.05, 0.05, (300, 3))
+    truth = np.eye(4)
+    truth[:3, :3] = Rotation.from_euler("xyz", [20, -35, 70], degrees=True).as_matrix()
+    truth[:3, 3] = [0.02, -0.01, 0.5]
+    scene = model @ truth[:3, :3].T + truth[:3, 3] + rng.normal(0, 0.001, model.shape)
+    scene[180:] = rng.uniform(-0.05, 0.05, (120, 3)) + truth[:3, 3]
+    pose, inliers = ransac(model, scene, np.ones(300), 0.005, 200, rng)
+    assert inliers >= 170
+    assert np.linalg.norm(pose[:3, 3] - truth[:3, 3]) < 0.002
+    assert np.degrees(Rotation.from_matrix(pose[:3, :3] @ truth[:3, :3].T).magnitude()) < 1.0
+
+
+def test_verification_scores_the_seen_pose_above_one_beside_it():
+    """A plate seen from above: its true pose agrees with the observed points (measured in the model's
+    frame against one KD-tree) far better than the same pose 3 cm to the side."""
+    from types import SimpleNamespace
+
+    import trimesh
+
+    from perception.matchu.pose import PoseConfig, verify
+
+    plate = trimesh.creation.box((0.10, 0.08, 0.02))
+    points, faces = trimesh.sample.sample_surface_even(plate, 3000, seed=0)
+    points = np.asarray(points)
+    rng = np.random.default_rng(0)
+    model = cloud_inputs(
+        Cloud(points, plate.face_normals[faces], np.full((len(points), 3), 0.5)),
+        InputConfig(n_points=1024),
+        rng,
+    )
+    truth = np.eye(4)
+    truth[:3, 3] = [0.0, 0.0, 0.60]  # the camera looks down +z at the plate's -z face, 0.59 m away
+    K = np.array([[600.0, 0, 160], [0, 600.0, 120], [0, 0, 1]])
+    v, u = np.mgrid[0:240, 0:320]
+    x, y = (u - 160) / 600.0, (v - 120) / 600.0
+    on_plate = (np.abs(x * 0.59) <= 0.05) & (np.abs(y * 0.59) <= 0.04)
+    depth = np.where(on_plate, 0.59, 0.61)
+    seen = np.stack([x[on_plate] * 0.59, y[on_plate] * 0.59, np.full(on_plate.sum(), 0.59)], axis=1)
+    inputs = SimpleNamespace(
+        model=model, scene_full=Cloud(seen), diameter=float(np.linalg.norm(plate.extents))
+    )
+    obs = SimpleNamespace(K=K, depth=depth, rgb=np.full((240, 320, 3), 128, np.uint8))
+    beside = truth.copy()
+    beside[0, 3] += 0.03
+    right = verify(truth, inputs, obs, on_plate, PoseConfig())
+    assert right > 0.8
+    assert verify(beside, inputs, obs, on_plate, PoseConfig()) < 0.8 * right

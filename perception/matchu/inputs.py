@@ -8,6 +8,7 @@ alike; point pair features and neighbourhoods depend only on distances and angle
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import cv2
 import numpy as np
@@ -41,6 +42,11 @@ class CloudInputs:
     superpoints: np.ndarray  # (M,) indices of superpoints
     patches: np.ndarray  # (M, k_patch) nearest points of each superpoint
     node: np.ndarray  # (N,) nearest superpoint of each point
+
+    @cached_property
+    def tree(self) -> cKDTree:
+        """A KD-tree of `points` (built once: every hypothesis is verified against it)."""
+        return cKDTree(self.points)
 
 
 @dataclass

@@ -7,7 +7,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-from scipy.spatial import cKDTree
 
 from perception.matchu.inputs import MatchUInputs
 from perception.matchu.losses import fine_patches, fine_scores
@@ -96,6 +95,17 @@ def kabsch(source: np.ndarray, target: np.ndarray, weights: np.ndarray | None = 
     return pose
 
 
+def weighted_triplets(weights: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
+    """`count` draws of 3 distinct indices, each drawn in proportion to its weight among those left
+    (sampling without replacement), all at once: the 3 largest of log(weight) + Gumbel noise per draw
+    (the Gumbel top-k trick; the same distribution as drawing one index after another, ~100x faster
+    than as many `rng.choice` calls)."""
+    with np.errstate(divide="ignore"):
+        log_weights = np.log(np.asarray(weights, dtype=np.float64))
+    keys = log_weights[None, :] + rng.gumbel(size=(count, len(weights)))
+    return np.argpartition(-keys, 2, axis=1)[:, :3]
+
+
 def ransac(
     source: np.ndarray,
     target: np.ndarray,
@@ -108,8 +118,7 @@ def ransac(
     n = len(source)
     if n < 3:
         return np.eye(4), 0
-    probabilities = weights / weights.sum()
-    samples = np.stack([rng.choice(n, 3, replace=False, p=probabilities) for _ in range(iterations)])
+    samples = weighted_triplets(weights, iterations, rng)
     poses = kabsch(source[samples], target[samples])
     moved = np.einsum("kij,nj->kni", poses[:, :3, :3], source) + poses[:, None, :3, 3]
     inliers = np.linalg.norm(moved - target[None], axis=-1) < threshold
@@ -164,9 +173,10 @@ def verify(pose: np.ndarray, inputs: MatchUInputs, obs, mask: np.ndarray, config
     the camera did not see through (`free_space_violation`)."""
     model = inputs.model
     diameter = inputs.diameter
-    posed = model.points @ pose[:3, :3].T + pose[:3, 3]
-    observed = inputs.scene_full.points
-    distance, _ = cKDTree(posed).query(observed, k=1)
+    # Distances from the observed points to the posed model, measured in the model's frame (rigid
+    # motions keep them) so that one tree of the model serves every hypothesis.
+    observed_in_model = (inputs.scene_full.points - pose[:3, 3]) @ pose[:3, :3]
+    distance, _ = model.tree.query(observed_in_model, k=1)
     agreement_3d = float(np.mean(distance < config.verify_threshold * diameter))
     uv, z, index = _facing_pixels(pose, inputs, obs, mask.shape)
     if not len(uv):
