@@ -98,8 +98,8 @@ def kabsch(source: np.ndarray, target: np.ndarray, weights: np.ndarray | None = 
 def weighted_triplets(weights: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
     """`count` draws of 3 distinct indices, each drawn in proportion to its weight among those left
     (sampling without replacement), all at once: the 3 largest of log(weight) + Gumbel noise per draw
-    (the Gumbel top-k trick; the same distribution as drawing one index after another, ~100x faster
-    than as many `rng.choice` calls)."""
+    (the Gumbel top-k trick; the same distribution as drawing one index after another; for 200 draws
+    measured 24x faster than as many `rng.choice` calls from 50 weights, 6x from 300, 2x from 1,000)."""
     with np.errstate(divide="ignore"):
         log_weights = np.log(np.asarray(weights, dtype=np.float64))
     keys = log_weights[None, :] + rng.gumbel(size=(count, len(weights)))
