@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Idempotent set-up: Debian libraries for headless rendering and open3d, a .venv with the pinned
-# CPU torch, then the project in editable mode with its dev extras (BINPICK_EXTRAS=dev,ray adds Ray).
+# CPU torch, then the project in editable mode with its dev extras (BINPICK_EXTRAS=dev,ray adds Ray), every
+# package at the version in scripts/constraints.txt (the environment the README's figures come from;
+# BINPICK_CONSTRAINTS=none installs the newest versions pyproject.toml allows instead).
 # A second run with nothing to do finishes in seconds.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -8,6 +10,7 @@ cd "$(dirname "$0")/.."
 DEBIAN_PACKAGES=(libegl1 libegl-mesa0 libgl1-mesa-dri libusb-1.0-0 libgomp1)
 TORCH_PIN="torch==2.13.0"
 EXTRAS="${BINPICK_EXTRAS:-dev}"  # CI adds ray: BINPICK_EXTRAS=dev,ray
+CONSTRAINTS="${BINPICK_CONSTRAINTS:-scripts/constraints.txt}"
 PYTHON="${PYTHON:-python3.11}"
 command -v "$PYTHON" >/dev/null 2>&1 || PYTHON=python3
 
@@ -30,7 +33,12 @@ if [ ! -x .venv/bin/python ]; then
 fi
 
 stamp=.venv/.binpick-setup-stamp
-want=$( (cat pyproject.toml scripts/setup.sh; echo "$TORCH_PIN $EXTRAS") | sha256sum | cut -d' ' -f1)
+constraint_args=()
+if [ "$CONSTRAINTS" != "none" ]; then
+  [ -f "$CONSTRAINTS" ] || { echo "[setup] no constraints file '$CONSTRAINTS' (BINPICK_CONSTRAINTS=none for none)" >&2; exit 1; }
+  constraint_args=(-c "$CONSTRAINTS")
+fi
+want=$( (cat pyproject.toml scripts/setup.sh; [ "$CONSTRAINTS" != "none" ] && cat "$CONSTRAINTS"; echo "$TORCH_PIN $EXTRAS $CONSTRAINTS") | sha256sum | cut -d' ' -f1)
 if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then
   exit 0
 fi
@@ -39,7 +47,7 @@ if ! .venv/bin/python -c "import torch, sys; sys.exit(0 if torch.__version__.sta
   echo "[setup] installing $TORCH_PIN (CPU build)"
   .venv/bin/pip install -q "$TORCH_PIN"
 fi
-echo "[setup] installing binpick (editable, with extras: $EXTRAS)"
-.venv/bin/pip install -q -e ".[$EXTRAS]"
+echo "[setup] installing binpick (editable, with extras: $EXTRAS; constraints: $CONSTRAINTS)"
+.venv/bin/pip install -q "${constraint_args[@]}" -e ".[$EXTRAS]"
 echo "$want" > "$stamp"
 echo "[setup] done"
