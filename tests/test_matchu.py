@@ -223,7 +223,8 @@ def test_the_shipped_weights_load_as_the_network_they_were_trained_as(name, fusi
     assert net.config.fusion == fusion and net.config.colors_in_3d is colours_in_3d
     assert net.config.rgb is rgb
     if fusion == "lft":
-        assert meta["samples_seen"] == 36000 and meta["seed"] == 1  # the same budget, with and without RGB
+        # the RGB candidate was continued past the ablation's 36,000-sample budget (README: MatchU)
+        assert meta["samples_seen"] == (46000 if rgb else 36000) and meta["seed"] == 1
         assert meta["objects"].startswith("train split only")
 
 
