@@ -154,9 +154,12 @@ def _closed(transforms: list[np.ndarray]) -> np.ndarray:
 GEOMETRIC_SYMMETRY_VERSION = 1  # bump when detect_symmetries changes what it finds
 
 
-def geometric_symmetry_transforms(vertices: np.ndarray, faces: np.ndarray, mesh_hash: str) -> np.ndarray:
+def geometric_symmetry_transforms(
+    vertices: np.ndarray, faces: np.ndarray, mesh_hash: str, continuous_steps: int = 36
+) -> np.ndarray:
     """The shape's own symmetries (`detect_symmetries`) as (K, 4, 4) transforms, identity first, continuous
-    axes discretised; cached on disk by mesh content (detection takes 0.7-2.5 s an object)."""
+    axes in `continuous_steps` steps; cached on disk by mesh content (detection takes 0.7-2.5 s an
+    object)."""
     from objects import cache
     from objects.model import ContinuousSymmetry
 
@@ -172,4 +175,4 @@ def geometric_symmetry_transforms(vertices: np.ndarray, faces: np.ndarray, mesh_
     continuous = [
         ContinuousSymmetry(tuple(a), tuple(o)) for a, o in zip(data["axes"], data["offsets"], strict=True)
     ]
-    return symmetry_transforms(data["discrete"], continuous)
+    return symmetry_transforms(data["discrete"], continuous, continuous_steps)

@@ -211,9 +211,9 @@ def test_patch_overlap_is_one_for_a_cloud_against_itself_and_zero_far_away():
     ],
 )
 def test_the_shipped_weights_load_as_the_network_they_were_trained_as(name, fusion, colours_in_3d, rgb):
-    """The shipped checkpoints (v1, the default; the paper's LFT design, a candidate; the LFT network's
-    RGB ablation, trained without RGB) load with their own network config and say in their meta how
-    they were trained (training-split objects only)."""
+    """The shipped checkpoints (the paper's LFT design, the default; the first design, v1; the LFT
+    network's RGB ablation, trained without RGB) load with their own network config and say in their
+    meta how they were trained (training-split objects only)."""
     from pathlib import Path
 
     from perception.matchu.checkpoint import load_weights
@@ -226,6 +226,19 @@ def test_the_shipped_weights_load_as_the_network_they_were_trained_as(name, fusi
         # the RGB candidate was continued past the ablation's 36,000-sample budget (README: MatchU)
         assert meta["samples_seen"] == (46000 if rgb else 36000) and meta["seed"] == 1
         assert meta["objects"].startswith("train split only")
+
+
+def test_the_default_weights_and_presets_are_the_best_validated():
+    """`matchu` without options loads the LFT weights and turns its pose by the shape's symmetries;
+    `matchu-fast` does not (README, MatchU: validation figures of each choice)."""
+    from perception.matchu.checkpoint import SHIPPED_CHECKPOINT, load_weights
+    from perception.matchu.estimator import PRESETS
+
+    net, _, meta = load_weights()
+    assert SHIPPED_CHECKPOINT.name == "matchu_lft.pt"
+    assert net.config.fusion == "lft" and not net.config.colors_in_3d and net.config.rgb
+    assert meta["samples_seen"] == 46000
+    assert PRESETS["matchu"].symmetry_turns and not PRESETS["matchu-fast"].symmetry_turns
 
 
 def test_a_pose_floating_in_front_of_the_seen_surface_is_caught_and_moved_back_onto_it():
@@ -339,3 +352,50 @@ def test_verification_scores_the_seen_pose_above_one_beside_it():
     right = verify(truth, inputs, obs, on_plate, PoseConfig())
     assert right > 0.8
     assert verify(beside, inputs, obs, on_plate, PoseConfig()) < 0.8 * right
+
+
+def test_a_turn_by_the_shapes_symmetry_puts_the_coloured_face_back_where_it_was_seen():
+    """A plate red on one face and blue on the other, seen red side up: turned upside down it has the
+    same shape, so the 3D terms cannot tell, but the colours can. Verification scores the seen face
+    higher, and the symmetry turn brings a flipped estimate back to it."""
+    from types import SimpleNamespace
+
+    import trimesh
+
+    from objects.symmetry import rotation_about
+    from perception.matchu.pose import PoseConfig, best_symmetry_turn, verify
+
+    plate = trimesh.creation.box((0.10, 0.08, 0.02))
+    points, faces = trimesh.sample.sample_surface_even(plate, 3000, seed=0)
+    points, normals = np.asarray(points), plate.face_normals[faces]
+    red, blue = np.array([0.9, 0.1, 0.1]), np.array([0.1, 0.1, 0.9])
+    colors = np.where(normals[:, 2:3] < -0.5, red, np.where(normals[:, 2:3] > 0.5, blue, 0.5))
+    model = cloud_inputs(Cloud(points, normals, colors), InputConfig(n_points=1024), np.random.default_rng(0))
+    truth = np.eye(4)
+    truth[:3, 3] = [0.0, 0.0, 0.60]  # the camera looks down +z at the plate's -z face (red)
+    K = np.array([[600.0, 0, 160], [0, 600.0, 120], [0, 0, 1]])
+    v, u = np.mgrid[0:240, 0:320]
+    x, y = (u - 160) / 600.0, (v - 120) / 600.0
+    on_plate = (np.abs(x * 0.59) <= 0.05) & (np.abs(y * 0.59) <= 0.04)
+    seen = np.stack([x[on_plate] * 0.59, y[on_plate] * 0.59, np.full(on_plate.sum(), 0.59)], axis=1)
+    rgb = np.full((240, 320, 3), 128, np.uint8)
+    rgb[on_plate] = (red * 255).astype(np.uint8)
+    inputs = SimpleNamespace(
+        model=model, scene_full=Cloud(seen), diameter=float(np.linalg.norm(plate.extents))
+    )
+    obs = SimpleNamespace(K=K, depth=np.where(on_plate, 0.59, 0.61), rgb=rgb)
+    config = PoseConfig()
+
+    def score(pose):
+        return verify(pose, inputs, obs, on_plate, config)
+
+    flip = rotation_about([1, 0, 0], np.pi)  # the box's symmetry: the same shape, blue side up
+    flipped = truth @ flip
+    assert score(truth) > 1.3 * score(flipped)
+    turns = np.stack([np.eye(4), flip, rotation_about([0, 1, 0], np.pi), rotation_about([0, 0, 1], np.pi)])
+    turned, turned_score = best_symmetry_turn(flipped, score(flipped), turns, score)
+    assert turned[:3, 2] @ truth[:3, 2] > 0.99  # red side toward the camera again
+    assert turned_score == pytest.approx(score(turned)) and turned_score > score(flipped)
+    # a pose already right stays as it is
+    kept, _ = best_symmetry_turn(truth, score(truth), turns, score)
+    assert kept[:3, 2] @ truth[:3, 2] > 0.99

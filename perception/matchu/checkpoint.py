@@ -11,7 +11,9 @@ from perception.errors import CheckpointError
 from perception.matchu.inputs import InputConfig
 from perception.matchu.network import MatchUNet, NetworkConfig
 
-SHIPPED_CHECKPOINT = Path(__file__).with_name("checkpoints") / "matchu.pt"
+# The default weights: the paper's design (Latent Fusion Transformers, a geometry-only 3D branch), the best
+# validated (README, MatchU). `matchu.pt` beside it holds the first design's (v1), kept for comparison.
+SHIPPED_CHECKPOINT = Path(__file__).with_name("checkpoints") / "matchu_lft.pt"
 
 
 def save_weights(path: Path, net: MatchUNet, inputs: InputConfig, meta: dict) -> Path:

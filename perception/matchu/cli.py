@@ -32,7 +32,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         type=Path,
         default=None,
         help=(
-            "start from these weights when OUT has no checkpoint (e.g. the shipped matchu.pt); every "
+            "start from these weights when OUT has no checkpoint (e.g. the shipped matchu_lft.pt, the default); every "
             "tensor whose name and shape match is copied, the rest start fresh (the counts are printed)"
         ),
     )

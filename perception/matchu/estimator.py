@@ -12,24 +12,33 @@ from perception.baselines.common import refine_icp
 from perception.matchu.batch import collate
 from perception.matchu.checkpoint import load_weights
 from perception.matchu.inputs import model_cloud, prepare_inputs
-from perception.matchu.pose import PoseConfig, correspondences, hypotheses, onto_visible_surface, verify
+from perception.matchu.pose import (
+    PoseConfig,
+    best_symmetry_turn,
+    correspondences,
+    hypotheses,
+    onto_visible_surface,
+    verify,
+)
 from perception.pointcloud import Cloud
 from perception.types import PoseEstimate, Target
 from sim.observation import Observation
 
 PRESETS = {
-    "matchu": PoseConfig(hypotheses=20, icp=True),
+    "matchu": PoseConfig(hypotheses=20, icp=True, symmetry_turns=True),
     "matchu-fast": PoseConfig(hypotheses=1, icp=False),
-    "matchu-accurate": PoseConfig(hypotheses=64, icp=True),
+    "matchu-accurate": PoseConfig(hypotheses=64, icp=True, symmetry_turns=True),
 }
 
 
 class MatchUEstimator:
     """MatchU: network correspondences, hypotheses by RANSAC, 3D + RGB + free-space verification,
     optional ICP; a pose whose visible surface floats in front of what the camera saw is also tried moved
-    back onto it.
+    back onto it, and (`matchu`, `matchu-accurate`) turned by each of the shape's own symmetries, where
+    only the colours tell the turns apart.
 
-    Options override the preset: hypotheses, icp, kappa, ransac_iterations, checkpoint (path), seed.
+    Options override the preset: hypotheses, icp, kappa, ransac_iterations, symmetry_turns,
+    symmetry_steps, checkpoint (path), seed.
     The RGB ablation is a checkpoint trained without RGB (`NetworkConfig(rgb=False)`), not an option.
     """
 
@@ -49,6 +58,7 @@ class MatchUEstimator:
         )
         self.name = f"{preset}{suffix}{custom}"
         self._model_clouds: dict[tuple[str, str], Cloud] = {}
+        self._turns: dict[str, np.ndarray] = {}
 
     @classmethod
     def from_network(cls, net, input_config, preset: str = "matchu-fast", seed: int = 0) -> MatchUEstimator:
@@ -58,6 +68,7 @@ class MatchUEstimator:
         estimator.net, estimator.input_config, estimator.meta = net, input_config, {}
         estimator.seed, estimator.name = seed, preset
         estimator._model_clouds = {}
+        estimator._turns = {}
         return estimator
 
     def _model_points(self, target: Target) -> Cloud:
@@ -121,6 +132,25 @@ class MatchUEstimator:
             candidate_score = verify(candidate, inputs, obs, target.mask, self.pose_config)
             if candidate_score > score:
                 best, score = candidate, candidate_score
+        if self.pose_config.symmetry_turns:
+            best, score = best_symmetry_turn(
+                best,
+                score,
+                self._symmetries(target),
+                lambda pose: verify(pose, inputs, obs, target.mask, self.pose_config),
+            )
         return PoseEstimate(
             T_cam_obj=best, score=float(score), runtime=time.perf_counter() - start, hypotheses=scored
         )
+
+    def _symmetries(self, target: Target) -> np.ndarray:
+        """The model's geometric symmetry transforms, identity first (detected once per mesh, cached)."""
+        key = target.model.mesh_hash
+        if key not in self._turns:
+            from objects.symmetry import geometric_symmetry_transforms
+
+            model = target.model
+            self._turns[key] = geometric_symmetry_transforms(
+                model.vertices, model.faces, model.mesh_hash, self.pose_config.symmetry_steps
+            )
+        return self._turns[key]

@@ -3,6 +3,7 @@ Kabsch fits for each hypothesis, 3D + RGB + free-space verification, optional IC
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,6 +29,11 @@ class PoseConfig:
     max_free_space_violation: float = 0.2
     color_sigma: float = 0.15
     icp: bool = True
+    # The chosen pose is also tried turned by each of the shape's own symmetries (objects.symmetry: a box
+    # upside down, a can about its axis, continuous axes in `symmetry_steps` steps): the geometry cannot
+    # tell those apart, the colours can, and verification keeps the best.
+    symmetry_turns: bool = False
+    symmetry_steps: int = 12
 
 
 MIN_CORRESPONDENCES = 12
@@ -193,6 +199,21 @@ def verify(pose: np.ndarray, inputs: MatchUInputs, obs, mask: np.ndarray, config
     agreement_rgb = float(similarity.mean()) * float(in_mask.mean())
     violation, _ = _in_front(depth, z, depth_tolerance)
     return agreement_3d * (0.5 + 0.5 * agreement_rgb) * (1.0 - violation)
+
+
+def best_symmetry_turn(
+    pose: np.ndarray, score: float, turns: np.ndarray, score_of: Callable[[np.ndarray], float]
+) -> tuple[np.ndarray, float]:
+    """The pose turned by the symmetry transform (`turns`, identity first, in the model's frame) that
+    `score_of` scores highest, and its score; the pose itself unless a turn scores above it. The shape
+    looks the same under every turn: what tells them apart is the colour term of `verify`."""
+    best, best_score = pose, score
+    for turn in turns[1:]:
+        candidate = pose @ turn
+        candidate_score = score_of(candidate)
+        if candidate_score > best_score:
+            best, best_score = candidate, candidate_score
+    return best, best_score
 
 
 def onto_visible_surface(
