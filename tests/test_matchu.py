@@ -91,6 +91,25 @@ def test_descriptors_are_invariant_to_rigid_motions(net):
         assert change < 1e-4, (key, float(change))
 
 
+@pytest.mark.parametrize("fusion", ["lft", "v1"])
+def test_a_model_encoded_once_gives_the_same_descriptors_for_every_observation(fusion):
+    """The estimator encodes each CAD model once and reuses it: the descriptors must be those of the
+    full forward pass, for another observation of the same model too."""
+    torch.manual_seed(0)
+    small = MatchUNet(NetworkConfig(d_point=32, d_model=64, d_fine=32, heads=4, fusion=fusion)).double()
+    small.eval()
+    inputs, _ = _inputs()
+    rng = np.random.default_rng(5)
+    other = _rigid(inputs, (np.eye(4), _random_pose(rng)))
+    with torch.no_grad():
+        encoding = small.encode_model(_double([inputs])["model"])
+        for observation in (inputs, other):
+            batch = _double([observation])
+            full, cached = small(batch), small(batch, encoding)
+            for key in full:
+                torch.testing.assert_close(cached[key], full[key], rtol=0, atol=1e-12)
+
+
 def test_sinkhorn_marginals():
     scores = torch.randn(3, 5, 7, dtype=torch.float64)
     assign = log_sinkhorn_dustbin(scores, torch.tensor(0.5), iterations=200).exp()
@@ -230,7 +249,8 @@ def test_the_shipped_weights_load_as_the_network_they_were_trained_as(name, fusi
 
 def test_the_default_weights_and_presets_are_the_best_validated():
     """`matchu` without options loads the LFT weights and turns its pose by the shape's symmetries;
-    `matchu-fast` does not (README, MatchU: validation figures of each choice)."""
+    `matchu-fast` too, with fewer, shorter RANSACs on fewer observed points (README, MatchU: validation
+    figures of each choice)."""
     from perception.matchu.checkpoint import SHIPPED_CHECKPOINT, load_weights
     from perception.matchu.estimator import PRESETS
 
@@ -238,7 +258,9 @@ def test_the_default_weights_and_presets_are_the_best_validated():
     assert SHIPPED_CHECKPOINT.name == "matchu_lft.pt"
     assert net.config.fusion == "lft" and not net.config.colors_in_3d and net.config.rgb
     assert meta["samples_seen"] == 46000
-    assert PRESETS["matchu"].symmetry_turns and not PRESETS["matchu-fast"].symmetry_turns
+    assert PRESETS["matchu"].symmetry_turns and PRESETS["matchu-fast"].symmetry_turns
+    fast, full = PRESETS["matchu-fast"], PRESETS["matchu"]
+    assert fast.icp and fast.hypotheses < full.hypotheses and fast.max_observed_points == 512
 
 
 def test_a_pose_floating_in_front_of_the_seen_surface_is_caught_and_moved_back_onto_it():

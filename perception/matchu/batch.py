@@ -29,6 +29,11 @@ def _cloud(
     }
 
 
+def collate_cloud(cloud: CloudInputs, diameter: float, dtype: torch.dtype = torch.float32) -> dict:
+    """One cloud as a batch of one (coordinates divided by the object's diameter)."""
+    return _cloud([cloud], np.array([diameter], dtype=np.float64), torch.device("cpu"), dtype)
+
+
 def collate(
     items: list[MatchUInputs],
     poses: list[np.ndarray] | None = None,

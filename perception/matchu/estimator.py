@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
 
 from perception.baselines.common import refine_icp
-from perception.matchu.batch import collate
+from perception.matchu.batch import collate, collate_cloud
 from perception.matchu.checkpoint import load_weights
-from perception.matchu.inputs import model_cloud, prepare_inputs
+from perception.matchu.inputs import CloudInputs, cloud_inputs, model_cloud, prepare_inputs
 from perception.matchu.pose import (
     PoseConfig,
     best_symmetry_turn,
@@ -26,19 +26,38 @@ from sim.observation import Observation
 
 PRESETS = {
     "matchu": PoseConfig(hypotheses=20, icp=True, symmetry_turns=True),
-    "matchu-fast": PoseConfig(hypotheses=1, icp=False),
+    # Five short RANSACs, ICP and the symmetry turns on 512 of the observed points: on the validation
+    # bins (150 targets, 3 seeds) AR 0.703 against 0.712 for `matchu`, in about half its time.
+    "matchu-fast": PoseConfig(
+        hypotheses=5, ransac_iterations=100, icp=True, symmetry_turns=True, max_observed_points=512
+    ),
     "matchu-accurate": PoseConfig(hypotheses=64, icp=True, symmetry_turns=True),
 }
+
+
+@dataclass(frozen=True)
+class PreparedModel:
+    """A CAD model as MatchU sees it: its resampled cloud P and the network's encoding of P."""
+
+    inputs: CloudInputs
+    encoding: dict[str, torch.Tensor]
+
+
+def evenly_spaced(cloud: Cloud, limit: int | None) -> Cloud:
+    """At most `limit` points of the cloud, evenly spaced in its order (all of them for None)."""
+    if limit is None or len(cloud) <= limit:
+        return cloud
+    return cloud.select(np.linspace(0, len(cloud) - 1, limit).round().astype(np.int64))
 
 
 class MatchUEstimator:
     """MatchU: network correspondences, hypotheses by RANSAC, 3D + RGB + free-space verification,
     optional ICP; a pose whose visible surface floats in front of what the camera saw is also tried moved
-    back onto it, and (`matchu`, `matchu-accurate`) turned by each of the shape's own symmetries, where
-    only the colours tell the turns apart.
+    back onto it, and turned by each of the shape's own symmetries, where only the colours tell the
+    turns apart. The CAD model's cloud and its encoding by the network are computed once per model.
 
     Options override the preset: hypotheses, icp, kappa, ransac_iterations, symmetry_turns,
-    symmetry_steps, checkpoint (path), seed.
+    symmetry_steps, max_observed_points, checkpoint (path), seed.
     The RGB ablation is a checkpoint trained without RGB (`NetworkConfig(rgb=False)`), not an option.
     """
 
@@ -57,7 +76,7 @@ class MatchUEstimator:
             "" if not overrides else "(" + ",".join(f"{k}={v}" for k, v in sorted(overrides.items())) + ")"
         )
         self.name = f"{preset}{suffix}{custom}"
-        self._model_clouds: dict[tuple[str, str], Cloud] = {}
+        self._models: dict[tuple[str, str], PreparedModel] = {}
         self._turns: dict[str, np.ndarray] = {}
 
     @classmethod
@@ -67,29 +86,37 @@ class MatchUEstimator:
         estimator.pose_config = PRESETS[preset]
         estimator.net, estimator.input_config, estimator.meta = net, input_config, {}
         estimator.seed, estimator.name = seed, preset
-        estimator._model_clouds = {}
+        estimator._models = {}
         estimator._turns = {}
         return estimator
 
-    def _model_points(self, target: Target) -> Cloud:
+    def _prepared_model(self, target: Target) -> PreparedModel:
+        """The CAD cloud P and the network's encoding of it, computed once per model (a robot knows its
+        parts before it sees them) and reused for every observation."""
         # Geometry and texture: ketchup, green_ketchup and blue_ketchup share a mesh, not their colours.
         key = (target.model.mesh_hash, target.model.name)
-        if key not in self._model_clouds:
+        if key not in self._models:
             rng = np.random.default_rng([self.seed, 7])
-            self._model_clouds[key] = model_cloud(target.model, self.input_config.n_points * 2, rng)
-        return self._model_clouds[key]
+            points = model_cloud(target.model, self.input_config.n_points * 2, rng)
+            inputs = cloud_inputs(points, self.input_config, rng)
+            with torch.no_grad():
+                model_batch = collate_cloud(inputs, target.model.diameter)
+                self._models[key] = PreparedModel(inputs, self.net.encode_model(model_batch))
+        return self._models[key]
 
     def estimate(self, obs: Observation, target: Target) -> PoseEstimate | None:
         start = time.perf_counter()
         rng = np.random.default_rng([self.seed, target.instance_id])
+        prepared = self._prepared_model(target)
         inputs = prepare_inputs(
-            obs, target.mask, target.model, self.input_config, rng, self._model_points(target)
+            obs, target.mask, target.model, self.input_config, rng, model_inputs=prepared.inputs
         )
         if inputs is None:
             return None
+        inputs.scene_full = evenly_spaced(inputs.scene_full, self.pose_config.max_observed_points)
         with torch.no_grad():
             batch = collate([inputs])
-            outputs = self.net(batch)
+            outputs = self.net(batch, prepared.encoding)
             model_idx, scene_idx, weights = correspondences(
                 outputs,
                 batch,

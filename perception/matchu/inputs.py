@@ -125,17 +125,21 @@ def prepare_inputs(
     config: InputConfig,
     rng: np.random.Generator,
     model_points: Cloud | None = None,
+    model_inputs: CloudInputs | None = None,
 ) -> MatchUInputs | None:
-    """Inputs for one target, or None when the mask holds too little depth."""
+    """Inputs for one target, or None when the mask holds too little depth. `model_inputs` (the CAD
+    cloud already resampled, prepared once per model) skips preparing P again."""
     diameter = model.diameter
     scene = observed_cloud(obs, mask, diameter)
     if len(scene) < 32:
         return None
-    if model_points is None:
-        model_points = model_cloud(model, config.n_points * 2, rng)
+    if model_inputs is None:
+        if model_points is None:
+            model_points = model_cloud(model, config.n_points * 2, rng)
+        model_inputs = cloud_inputs(model_points, config, rng)
     crop, crop_K = crop_around_mask(obs.rgb, mask, obs.K, config.crop_size)
     return MatchUInputs(
-        model=cloud_inputs(model_points, config, rng),
+        model=model_inputs,
         scene=cloud_inputs(scene, config, rng),
         crop=crop,
         crop_K=crop_K,

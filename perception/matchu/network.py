@@ -393,14 +393,35 @@ class MatchUNet(nn.Module):
         self.fine_decoder = mlp(c.d_point + c.d_model, c.d_model, c.d_fine)
         self.dustbin = nn.Parameter(torch.tensor(1.0))
 
-    def forward(self, batch: dict[str, dict[str, torch.Tensor] | torch.Tensor]) -> dict[str, torch.Tensor]:
-        model, scene = batch["model"], batch["scene"]
+    def encode_model(self, model: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """What the network computes from the CAD cloud P alone (its point and superpoint descriptors
+        and, with the LFT fusion, its superpoint PPFs and positions): the same for every observation of
+        a model, so an estimator computes it once per model and passes it to `forward`."""
         p_points, p_super = self.point_encoder(model)
+        encoding = {"points": p_points, "super": p_super}
+        if self.config.fusion == "lft":
+            ppf = superpoint_ppf(
+                gather(model["points"], model["superpoints"]), gather(model["normals"], model["superpoints"])
+            )
+            encoding.update(ppf=ppf, pos=self.position(ppf))
+        return encoding
+
+    def forward(
+        self,
+        batch: dict[str, dict[str, torch.Tensor] | torch.Tensor],
+        model_encoding: dict[str, torch.Tensor] | None = None,
+    ) -> dict[str, torch.Tensor]:
+        """Descriptors for a batch; `model_encoding` (`encode_model(batch["model"])`, kept from an
+        earlier call) skips encoding P again."""
+        model, scene = batch["model"], batch["scene"]
+        if model_encoding is None:
+            model_encoding = self.encode_model(model)
+        p_points, p_super = model_encoding["points"], model_encoding["super"]
         q_points, q_super = self.point_encoder(scene)
         if self.config.fusion == "v1":
             p_super, q_super, pixels = self._fuse_v1(batch, p_super, q_super)
         else:
-            p_super, q_super, pixels = self._fuse(batch, p_super, q_super)
+            p_super, q_super, pixels = self._fuse(batch, p_super, q_super, model_encoding)
         p_fine = self.fine_decoder(torch.cat([p_points, gather(p_super, model["node"])], dim=-1))
         q_fine = self.fine_decoder(torch.cat([q_points, gather(q_super, scene["node"])], dim=-1))
         out = {
@@ -418,16 +439,14 @@ class MatchUNet(nn.Module):
         _b, d, hh, ww = image.shape
         return image.flatten(2).transpose(1, 2), sine_positional_encoding(d, hh, ww, image.device)
 
-    def _fuse(self, batch, p_super, q_super):
+    def _fuse(self, batch, p_super, q_super, model_encoding):
         """The paper's Latent Fusion Attention Module (or, without RGB, one Global Transformer)."""
-        model, scene = batch["model"], batch["scene"]
-        ppf_p = superpoint_ppf(
-            gather(model["points"], model["superpoints"]), gather(model["normals"], model["superpoints"])
-        )
+        scene = batch["scene"]
+        ppf_p, pos_p = model_encoding["ppf"], model_encoding["pos"]
         ppf_q = superpoint_ppf(
             gather(scene["points"], scene["superpoints"]), gather(scene["normals"], scene["superpoints"])
         )
-        pos_p, pos_q = self.position(ppf_p), self.position(ppf_q)
+        pos_q = self.position(ppf_q)
         # 3D-to-2D: a Global Transformer over P' and Q', then K' fused with Q' and then with P'.
         p_super, q_super = self.pre_global(p_super, q_super, ppf_p, ppf_q, pos_p, pos_q)
         if not self.config.rgb:

@@ -34,6 +34,9 @@ class PoseConfig:
     # tell those apart, the colours can, and verification keeps the best.
     symmetry_turns: bool = False
     symmetry_steps: int = 12
+    # Verification and ICP use at most this many of the observed points (evenly spaced in scan order,
+    # so spread over the mask); None: all of them (a median 4,400 per part in the validation bins).
+    max_observed_points: int | None = None
 
 
 MIN_CORRESPONDENCES = 12
