@@ -3,8 +3,10 @@
 Splits are fixed by `splits.json` beside this file (written by `binpick objects splits --write`):
 `test` holds the HOPE grocery scans and nothing else ever trains on them; `val` holds a few other
 shipped scans (whole mesh families) and procedural objects from seed `VAL_PROCEDURAL_BASE` on, for model
-selection and tuning; `train` holds the remaining shipped objects that fit the hand and the bin, plus
-procedural objects `proc-0`, `proc-1`, ...
+selection and tuning (`val-near-symmetric`, a part of it kept out of the default draw: textured cans and
+boxes whose flip only the texture tells apart, `objects.procedural.NEAR_SYMMETRIC_BASE` on); `train`
+holds the remaining shipped objects that fit the hand and the bin, plus procedural objects `proc-0`,
+`proc-1`, ...
 """
 
 from __future__ import annotations
@@ -18,7 +20,12 @@ import numpy as np
 
 from objects.errors import ObjectLoadError, UnknownObjectError
 from objects.model import ObjectModel
-from objects.procedural import parse_procedural_name, procedural_name, procedural_object
+from objects.procedural import (
+    NEAR_SYMMETRIC_BASE,
+    parse_procedural_name,
+    procedural_name,
+    procedural_object,
+)
 from objects.shipped import load_shipped, shipped_objects
 
 SPLITS_FILE = Path(__file__).with_name("splits.json")
@@ -27,6 +34,7 @@ DEFAULT_PROCEDURAL = 500
 # Validation: procedural seeds far from the training ones (proc-0 .. proc-<n_procedural - 1>).
 VAL_PROCEDURAL_BASE = 1_000_000
 DEFAULT_VAL_PROCEDURAL = 100
+VAL_NEAR_SYMMETRIC = 40  # near-symmetric validation parts, NEAR_SYMMETRIC_BASE on
 # Shipped mesh families held out of training for validation (every texture variant of each mesh).
 VAL_SHIPPED = (
     "glazed_rim_porcelain_ramekin",
@@ -65,8 +73,10 @@ def split_file() -> SplitFile:
 
 
 def split_names(split: str, n_procedural: int = DEFAULT_PROCEDURAL, pickable_only: bool = False) -> list[str]:
-    """Object names in a split ('train', 'val', 'test' or 'all'); train ends with `n_procedural` procedural
-    ones (proc-0 ...), val with `DEFAULT_VAL_PROCEDURAL` from `VAL_PROCEDURAL_BASE` on.
+    """Object names in a split ('train', 'val', 'test', 'val-near-symmetric' or 'all'); train ends with
+    `n_procedural` procedural ones (proc-0 ...), val with `DEFAULT_VAL_PROCEDURAL` from
+    `VAL_PROCEDURAL_BASE` on; 'val-near-symmetric' is `VAL_NEAR_SYMMETRIC` validation parts of their own
+    (`split_of` says 'val'), out of the default validation draw.
     `pickable_only` leaves out the test objects the Panda hand cannot pick from a bin (every training
     object fits the hand by construction of the split)."""
     splits = split_file()
@@ -78,13 +88,15 @@ def split_names(split: str, n_procedural: int = DEFAULT_PROCEDURAL, pickable_onl
         return list(splits.val_shipped) + [
             procedural_name(VAL_PROCEDURAL_BASE + i) for i in range(DEFAULT_VAL_PROCEDURAL)
         ]
+    if split == "val-near-symmetric":
+        return [procedural_name(NEAR_SYMMETRIC_BASE + i) for i in range(VAL_NEAR_SYMMETRIC)]
     if split == "all":
         return (
             split_names("test", pickable_only=pickable_only)
             + split_names("train", n_procedural)
             + split_names("val")
         )
-    raise ValueError(f"unknown split '{split}'; expected one of {(*SPLITS, 'all')}")
+    raise ValueError(f"unknown split '{split}'; expected one of {(*SPLITS, 'val-near-symmetric', 'all')}")
 
 
 def split_of(name: str) -> str:

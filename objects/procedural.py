@@ -1,9 +1,14 @@
-"""Seeded procedural training objects: boxes, cylinders, capsules, superquadrics and extrusions.
+"""Seeded procedural objects: boxes, cylinders, capsules, superquadrics and extrusions.
 
 `procedural_object(seed)` always returns the same object for the same seed; any non-negative integer
 is a valid seed, so the supply of distinct training objects is unbounded. Sizes are drawn so that at
 least one dimension fits the Panda hand (opening 0.08 m). Solid-coloured shapes declare their geometric
 symmetries; textured ones have none (the texture breaks them).
+
+Seeds from `NEAR_SYMMETRIC_BASE` on are a family of their own: textured cans and boxes a few per cent
+narrower at one end, like a grocery can with a rim or a carton with a tapered lid. Their end-for-end flip
+is no symmetry of the mesh, yet the shape barely tells it apart, so only the texture does: the failure
+a pose estimator shows on such parts, held out of training for validation (`objects.library`).
 """
 
 from __future__ import annotations
@@ -18,6 +23,8 @@ from objects.symmetry import rotation_about
 
 PREFIX = "proc-"
 KINDS = ("box", "cylinder", "capsule", "superquadric", "extrusion")
+NEAR_SYMMETRIC_KINDS = ("tapered_cylinder", "tapered_box")
+NEAR_SYMMETRIC_BASE = 2_000_000
 NAMESPACE = 0x5EED_0B1
 TEXTURE_SIZE = 128
 
@@ -101,7 +108,27 @@ def _shape(kind: str, rng: np.random.Generator) -> tuple[trimesh.Trimesh, np.nda
         return _superquadric(axes, rng.uniform(0.3, 1.5), rng.uniform(0.3, 1.5)), flips, ()
     if kind == "extrusion":
         return _extrusion(rng), np.zeros((0, 4, 4)), ()
-    raise ValueError(f"unknown procedural kind '{kind}'; expected one of {KINDS}")
+    if kind in NEAR_SYMMETRIC_KINDS:
+        return _tapered(kind, rng), np.zeros((0, 4, 4)), ()
+    raise ValueError(f"unknown procedural kind '{kind}'; expected one of {KINDS + NEAR_SYMMETRIC_KINDS}")
+
+
+def _tapered(kind: str, rng: np.random.Generator) -> trimesh.Trimesh:
+    """A can or a box whose top end is 4-10 % narrower than its bottom (a frustum along z)."""
+    if kind == "tapered_cylinder":
+        mesh = trimesh.creation.cylinder(
+            radius=rng.uniform(0.02, 0.036), height=rng.uniform(0.06, 0.14), sections=40
+        )
+    else:
+        mesh = trimesh.creation.box(
+            extents=(rng.uniform(0.03, 0.07), rng.uniform(0.05, 0.12), rng.uniform(0.06, 0.14))
+        )
+    vertices = np.array(mesh.vertices)
+    height = np.ptp(vertices[:, 2])
+    # Scale x and y linearly with height: 1 at the bottom, 1 - taper at the top.
+    scale = 1.0 - rng.uniform(0.04, 0.10) * (vertices[:, 2] - vertices[:, 2].min()) / height
+    vertices[:, :2] *= scale[:, None]
+    return trimesh.Trimesh(vertices, mesh.faces, process=False)
 
 
 def _random_colour(rng: np.random.Generator) -> np.ndarray:
@@ -134,6 +161,40 @@ def random_texture(rng: np.random.Generator, size: int = TEXTURE_SIZE) -> np.nda
     return np.round(image * 255).astype(np.uint8)
 
 
+def label_texture(rng: np.random.Generator, size: int = TEXTURE_SIZE) -> np.ndarray:
+    """A one-sided label: a background, a band, and coloured blocks placed at random (no symmetry)."""
+    yy, xx = np.mgrid[0:size, 0:size] / size
+    image = np.broadcast_to(_random_colour(rng), (size, size, 3)).copy()
+    band = rng.uniform(0.25, 0.6)
+    image[(yy > band) & (yy < band + rng.uniform(0.1, 0.25))] = _random_colour(rng)
+    for _ in range(int(rng.integers(4, 9))):
+        x0, y0 = rng.uniform(0, 0.85, 2)
+        w, h = rng.uniform(0.05, 0.3, 2)
+        image[(xx >= x0) & (xx < x0 + w) & (yy >= y0) & (yy < y0 + h)] = _random_colour(rng)
+    return np.round(image * 255).astype(np.uint8)
+
+
+def _wrap_uvs(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Face-corner UVs that wrap the texture once around the z axis (u: the angle, v: the height) for
+    side faces, and map the bottom and top caps to the first and last tenth of v (by position), so that
+    every point of the part shows its own piece of the texture."""
+    tri = vertices[faces]
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+    u = (np.arctan2(tri[..., 1], tri[..., 0]) / (2 * np.pi)) + 0.5
+    seam = np.ptp(u, axis=1) > 0.5  # a face across the angle's wrap: unwrap it, then clip
+    u[seam] = np.where(u[seam] < 0.5, u[seam] + 1.0, u[seam])
+    v = 0.1 + 0.8 * (tri[..., 2] - lo[2]) / max(hi[2] - lo[2], 1e-9)
+    cap = np.abs(normal[:, 2]) > 0.7
+    span = max(hi[0] - lo[0], hi[1] - lo[1], 1e-9)
+    cap_u = (tri[..., 0] - lo[0]) / span
+    cap_v = 0.1 * (tri[..., 1] - lo[1]) / span + np.where(normal[:, 2:3] > 0, 0.9, 0.0)
+    u = np.where(cap[:, None], cap_u, u)
+    v = np.where(cap[:, None], cap_v, v)
+    return np.clip(np.stack([u, v], axis=-1), 0, 1).astype(np.float32)
+
+
 def _box_projection_uvs(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Face-corner UVs by projecting each face on the plane of its dominant normal axis."""
     tri = vertices[faces]
@@ -147,15 +208,24 @@ def _box_projection_uvs(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 
 def procedural_object(seed: int) -> ObjectModel:
-    """The procedural training object of this seed."""
+    """The procedural object of this seed (a near-symmetric textured can or box from
+    `NEAR_SYMMETRIC_BASE` on)."""
     if seed < 0:
         raise ValueError(f"procedural seeds are non-negative integers, got {seed}")
     rng = np.random.default_rng([NAMESPACE, seed])
-    kind = KINDS[int(rng.integers(len(KINDS)))]
+    near_symmetric = seed >= NEAR_SYMMETRIC_BASE
+    kinds = NEAR_SYMMETRIC_KINDS if near_symmetric else KINDS
+    kind = kinds[int(rng.integers(len(kinds)))]
     mesh, discrete, continuous = _shape(kind, rng)
     vertices, faces = np.asarray(mesh.vertices), np.asarray(mesh.faces)
-    textured = rng.random() < 0.7
-    if textured:
+    textured = near_symmetric or rng.random() < 0.7
+    if near_symmetric:
+        # A label printed once around the part (no face repeats another's pattern, unlike the box
+        # projection), so that only the texture tells the part from its flip.
+        texture = label_texture(rng)
+        uvs = _wrap_uvs(vertices, faces)
+        discrete, continuous = np.zeros((0, 4, 4)), ()
+    elif textured:
         texture = random_texture(rng)
         uvs = _box_projection_uvs(vertices, faces)
         discrete, continuous = np.zeros((0, 4, 4)), ()

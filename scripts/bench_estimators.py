@@ -24,7 +24,9 @@ def main() -> None:
     parser.add_argument("--scenes", type=int, default=20)
     parser.add_argument("--objects", type=int, default=5)
     parser.add_argument("--seed", type=int, default=1000, help="first scene seed of the held-out export")
-    parser.add_argument("--split", choices=("test", "val"), default="test", help="objects of the export")
+    parser.add_argument(
+        "--split", choices=("test", "val", "val-near-symmetric"), default="test", help="objects of the export"
+    )
     parser.add_argument("--segmenter", default="gt", help="where targets come from (gt: ground-truth masks)")
     parser.add_argument("--out", type=Path, default=Path("runs/bench_est"))
     args = parser.parse_args()

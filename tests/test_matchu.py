@@ -91,6 +91,29 @@ def test_descriptors_are_invariant_to_rigid_motions(net):
         assert change < 1e-4, (key, float(change))
 
 
+def test_principal_flips_turn_a_tapered_can_end_for_end_about_its_centre():
+    """The flips are proper half turns about the centroid, and one of them swaps a tapered can's wide
+    and narrow ends (what no symmetry of its mesh does) while keeping its axis."""
+    from objects.procedural import NEAR_SYMMETRIC_BASE, procedural_object
+    from perception.matchu.pose import principal_flips
+
+    can = next(
+        m
+        for m in (procedural_object(NEAR_SYMMETRIC_BASE + i) for i in range(20))
+        if m.metadata["kind"] == "tapered_cylinder"
+    )
+    points = can.sample_surface(3000, np.random.default_rng(0)).points
+    flips = principal_flips(points)
+    centre = points.mean(axis=0)
+    for flip in flips:
+        rotation = flip[:3, :3]
+        np.testing.assert_allclose(rotation @ rotation, np.eye(3), atol=1e-9)
+        assert np.linalg.det(rotation) == pytest.approx(1.0)
+        np.testing.assert_allclose(flip[:3, :3] @ centre + flip[:3, 3], centre, atol=1e-9)
+    end_for_end = [f for f in flips if f[2, 2] < -0.99]  # the can's axis is the model's z
+    assert len(end_for_end) == 2
+
+
 @pytest.mark.parametrize("fusion", ["lft", "v1"])
 def test_a_model_encoded_once_gives_the_same_descriptors_for_every_observation(fusion):
     """The estimator encodes each CAD model once and reuses it: the descriptors must be those of the
@@ -249,8 +272,8 @@ def test_the_shipped_weights_load_as_the_network_they_were_trained_as(name, fusi
 
 def test_the_default_weights_and_presets_are_the_best_validated():
     """`matchu` without options loads the LFT weights and turns its pose by the shape's symmetries;
-    `matchu-fast` too, with fewer, shorter RANSACs on fewer observed points (README, MatchU: validation
-    figures of each choice)."""
+    `matchu-fast` too, with fewer, shorter RANSACs on fewer observed points; `matchu` also tries the
+    principal-axis flips, `matchu-fast` does not (README, MatchU: validation figures of each choice)."""
     from perception.matchu.checkpoint import SHIPPED_CHECKPOINT, load_weights
     from perception.matchu.estimator import PRESETS
 
@@ -261,6 +284,7 @@ def test_the_default_weights_and_presets_are_the_best_validated():
     assert PRESETS["matchu"].symmetry_turns and PRESETS["matchu-fast"].symmetry_turns
     fast, full = PRESETS["matchu-fast"], PRESETS["matchu"]
     assert fast.icp and fast.hypotheses < full.hypotheses and fast.max_observed_points == 512
+    assert full.principal_flips and not fast.principal_flips and full.max_observed_points == 2048
 
 
 def test_a_pose_floating_in_front_of_the_seen_surface_is_caught_and_moved_back_onto_it():

@@ -42,6 +42,38 @@ def test_validation_objects_are_neither_trained_nor_tested_on():
     assert split_of("proc-1000004") == "val" and split_of("proc-4") == "train"
 
 
+def test_near_symmetric_validation_parts_differ_from_their_flip_only_by_their_label():
+    """`val-near-symmetric`: validation parts (out of the default draw and of training), textured cans
+    and boxes narrower at the top than at the bottom, watertight, with no declared symmetry and a
+    texture that is not the same on opposite faces."""
+    import trimesh
+    from scipy.spatial import cKDTree
+
+    from objects.procedural import NEAR_SYMMETRIC_KINDS
+
+    names = split_names("val-near-symmetric")
+    assert len(names) == 40 and not set(names) & (set(split_names("val")) | set(split_names("train")))
+    assert {split_of(n) for n in names} == {"val"}
+    kinds = set()
+    for name in names[:12]:
+        model = load_object(name)
+        kinds.add(model.metadata["kind"])
+        assert model.metadata["textured"] and not len(model.symmetries_discrete)
+        assert not model.symmetries_continuous
+        mesh = trimesh.Trimesh(model.vertices, model.faces)
+        assert mesh.is_watertight and np.sort(model.bbox_size)[0] <= 0.075
+        z = model.vertices[:, 2]
+        width = [np.ptp(model.vertices[np.isclose(z, end), 0]) for end in (z.min(), z.max())]
+        assert 0.88 < width[1] / width[0] < 0.97  # the top end 4-10 % narrower
+        # Turned end for end (180 deg about x through the centre), the part shows other colours.
+        sample = model.sample_surface(6000, np.random.default_rng(0))
+        centre = (model.vertices.min(0) + model.vertices.max(0)) / 2
+        flipped = (sample.points - centre) * [1, -1, -1] + centre
+        _, nearest = cKDTree(sample.points).query(flipped)
+        assert np.abs(sample.colors - sample.colors[nearest]).sum(1).mean() > 0.15, name
+    assert kinds == set(NEAR_SYMMETRIC_KINDS)
+
+
 def test_train_and_test_share_no_object_by_name_or_mesh():
     test = split_names("test")
     train = split_names("train", n_procedural=60)

@@ -18,6 +18,7 @@ from perception.matchu.pose import (
     correspondences,
     hypotheses,
     onto_visible_surface,
+    principal_flips,
     verify,
 )
 from perception.pointcloud import Cloud
@@ -25,13 +26,18 @@ from perception.types import PoseEstimate, Target
 from sim.observation import Observation
 
 PRESETS = {
-    "matchu": PoseConfig(hypotheses=20, icp=True, symmetry_turns=True),
+    # The flips (near-symmetric cans and boxes) and verification and ICP on 2,048 observed points: on the
+    # validation bins AR 0.726 against 0.638 without the flips on the near-symmetric parts, 0.732
+    # against 0.722 and 0.709 on the other two exports (README, MatchU).
+    "matchu": PoseConfig(
+        hypotheses=20, icp=True, symmetry_turns=True, principal_flips=True, max_observed_points=2048
+    ),
     # Five short RANSACs, ICP and the symmetry turns on 512 of the observed points: on the validation
     # bins (150 targets, 3 seeds) AR 0.703 against 0.712 for `matchu`, in about half its time.
     "matchu-fast": PoseConfig(
         hypotheses=5, ransac_iterations=100, icp=True, symmetry_turns=True, max_observed_points=512
     ),
-    "matchu-accurate": PoseConfig(hypotheses=64, icp=True, symmetry_turns=True),
+    "matchu-accurate": PoseConfig(hypotheses=64, icp=True, symmetry_turns=True, principal_flips=True),
 }
 
 
@@ -53,11 +59,12 @@ def evenly_spaced(cloud: Cloud, limit: int | None) -> Cloud:
 class MatchUEstimator:
     """MatchU: network correspondences, hypotheses by RANSAC, 3D + RGB + free-space verification,
     optional ICP; a pose whose visible surface floats in front of what the camera saw is also tried moved
-    back onto it, and turned by each of the shape's own symmetries, where only the colours tell the
-    turns apart. The CAD model's cloud and its encoding by the network are computed once per model.
+    back onto it, turned end for end about its principal axes (`matchu`, `matchu-accurate`) and by each
+    of the shape's own symmetries, where only the colours tell the turns apart. The CAD model's cloud and
+    its encoding by the network are computed once per model.
 
     Options override the preset: hypotheses, icp, kappa, ransac_iterations, symmetry_turns,
-    symmetry_steps, max_observed_points, checkpoint (path), seed.
+    symmetry_steps, principal_flips, max_observed_points, checkpoint (path), seed.
     The RGB ablation is a checkpoint trained without RGB (`NetworkConfig(rgb=False)`), not an option.
     """
 
@@ -159,13 +166,21 @@ class MatchUEstimator:
             candidate_score = verify(candidate, inputs, obs, target.mask, self.pose_config)
             if candidate_score > score:
                 best, score = candidate, candidate_score
+
+        def score_of(pose: np.ndarray) -> float:
+            return verify(pose, inputs, obs, target.mask, self.pose_config)
+
+        options = [(best, score)]
+        if self.pose_config.principal_flips:
+            # A can or a box nearly the same at both ends: its flip is no symmetry of the mesh, so no turn
+            # proposes it. Turned end for end about each principal axis and refined, the best of the three
+            # competes with the pose (after the symmetry turns: a flipped can's label may need one too).
+            flipped = (refined(best @ flip) for flip in principal_flips(inputs.model.points))
+            options.append(max(((c, score_of(c)) for c in flipped), key=lambda option: option[1]))
         if self.pose_config.symmetry_turns:
-            best, score = best_symmetry_turn(
-                best,
-                score,
-                self._symmetries(target),
-                lambda pose: verify(pose, inputs, obs, target.mask, self.pose_config),
-            )
+            turns = self._symmetries(target)
+            options = [best_symmetry_turn(pose, s, turns, score_of) for pose, s in options]
+        best, score = max(options, key=lambda option: option[1])  # the first on a tie: unflipped
         return PoseEstimate(
             T_cam_obj=best, score=float(score), runtime=time.perf_counter() - start, hypotheses=scored
         )

@@ -37,6 +37,9 @@ class PoseConfig:
     # Verification and ICP use at most this many of the observed points (evenly spaced in scan order,
     # so spread over the mask); None: all of them (a median 4,400 per part in the validation bins).
     max_observed_points: int | None = None
+    # The chosen pose is also tried turned 180 deg about each principal axis of the model (and refined):
+    # the flips of near-symmetric parts that are no exact symmetry of the mesh (`principal_flips`).
+    principal_flips: bool = False
 
 
 MIN_CORRESPONDENCES = 12
@@ -217,6 +220,16 @@ def best_symmetry_turn(
         if candidate_score > best_score:
             best, best_score = candidate, candidate_score
     return best, best_score
+
+
+def principal_flips(points: np.ndarray) -> np.ndarray:
+    """(3, 4, 4) turns by 180 deg about the principal axes of `points` (model frame), through their
+    centroid: end for end, upside down and over, the flips a near-symmetric can or box hides."""
+    from objects.symmetry import rotation_about
+
+    centre = points.mean(axis=0)
+    _, _, axes = np.linalg.svd(points - centre, full_matrices=False)
+    return np.stack([rotation_about(axis, np.pi, centre) for axis in axes])
 
 
 def onto_visible_surface(
