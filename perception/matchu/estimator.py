@@ -26,14 +26,14 @@ from perception.types import PoseEstimate, Target
 from sim.observation import Observation
 
 PRESETS = {
-    # The flips (near-symmetric cans and boxes) and verification and ICP on 2,048 observed points: on the
-    # validation bins AR 0.726 against 0.638 without the flips on the near-symmetric parts, 0.732
-    # against 0.722 and 0.709 on the other two exports (README, MatchU).
+    # The flips: AR 0.726 against 0.638 without them on the near-symmetric validation parts (two seeds),
+    # +0.01-0.02 on the other validation exports; 2,048 observed points keep the median under 0.35 s
+    # (README, MatchU).
     "matchu": PoseConfig(
         hypotheses=20, icp=True, symmetry_turns=True, principal_flips=True, max_observed_points=2048
     ),
     # Five short RANSACs, ICP and the symmetry turns on 512 of the observed points: on the validation
-    # bins (150 targets, 3 seeds) AR 0.703 against 0.712 for `matchu`, in about half its time.
+    # bins (150 targets, 3 seeds) AR 0.703 against PPF's 0.598, in 0.09-0.14 s median per object.
     "matchu-fast": PoseConfig(
         hypotheses=5, ransac_iterations=100, icp=True, symmetry_turns=True, max_observed_points=512
     ),
