@@ -27,13 +27,13 @@ from sim.observation import Observation
 
 PRESETS = {
     # The flips: AR 0.726 against 0.638 without them on the near-symmetric validation parts (two seeds),
-    # +0.01-0.02 on the other validation exports; 2,048 observed points keep the median under 0.35 s
+    # +0.01-0.02 on the other validation exports; on 2,048 observed points it stays under 0.5 s a part
     # (README, MatchU).
     "matchu": PoseConfig(
         hypotheses=20, icp=True, symmetry_turns=True, principal_flips=True, max_observed_points=2048
     ),
     # Five short RANSACs, ICP and the symmetry turns on 512 of the observed points: on the validation
-    # bins (150 targets, 3 seeds) AR 0.703 against PPF's 0.598, in 0.09-0.14 s median per object.
+    # bins (150 targets, 3 seeds) AR 0.703 against PPF's 0.598, in about FPFH's time per part.
     "matchu-fast": PoseConfig(
         hypotheses=5, ransac_iterations=100, icp=True, symmetry_turns=True, max_observed_points=512
     ),
