@@ -224,7 +224,6 @@ def procedural_object(seed: int) -> ObjectModel:
         # projection), so that only the texture tells the part from its flip.
         texture = label_texture(rng)
         uvs = _wrap_uvs(vertices, faces)
-        discrete, continuous = np.zeros((0, 4, 4)), ()
     elif textured:
         texture = random_texture(rng)
         uvs = _box_projection_uvs(vertices, faces)

@@ -87,6 +87,13 @@ def voxel_downsample(cloud: Cloud, voxel: float) -> Cloud:
     return cloud.select(np.sort(order[first]))
 
 
+def evenly_spaced(cloud: Cloud, limit: int | None) -> Cloud:
+    """At most `limit` points of the cloud, evenly spaced in its order (all of them for None)."""
+    if limit is None or len(cloud) <= limit:
+        return cloud
+    return cloud.select(np.linspace(0, len(cloud) - 1, limit).round().astype(np.int64))
+
+
 def farthest_point_indices(points: np.ndarray, n: int, rng: np.random.Generator | None = None) -> np.ndarray:
     """Indices of `n` points by farthest point sampling (seeded start point)."""
     count = len(points)

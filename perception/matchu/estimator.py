@@ -21,7 +21,7 @@ from perception.matchu.pose import (
     principal_flips,
     verify,
 )
-from perception.pointcloud import Cloud
+from perception.pointcloud import Cloud, evenly_spaced
 from perception.types import PoseEstimate, Target
 from sim.observation import Observation
 
@@ -43,17 +43,13 @@ PRESETS = {
 
 @dataclass(frozen=True)
 class PreparedModel:
-    """A CAD model as MatchU sees it: its resampled cloud P and the network's encoding of P."""
+    """A CAD model as MatchU sees it: its resampled cloud P, the network's encoding of P, and the turns
+    its pose is tried under (principal-axis flips; the shape's own symmetries, identity first)."""
 
     inputs: CloudInputs
     encoding: dict[str, torch.Tensor]
-
-
-def evenly_spaced(cloud: Cloud, limit: int | None) -> Cloud:
-    """At most `limit` points of the cloud, evenly spaced in its order (all of them for None)."""
-    if limit is None or len(cloud) <= limit:
-        return cloud
-    return cloud.select(np.linspace(0, len(cloud) - 1, limit).round().astype(np.int64))
+    flips: np.ndarray  # (3, 4, 4)
+    turns: np.ndarray  # (K, 4, 4); the identity alone without symmetry turns
 
 
 class MatchUEstimator:
@@ -84,7 +80,6 @@ class MatchUEstimator:
         )
         self.name = f"{preset}{suffix}{custom}"
         self._models: dict[tuple[str, str], PreparedModel] = {}
-        self._turns: dict[str, np.ndarray] = {}
 
     @classmethod
     def from_network(cls, net, input_config, preset: str = "matchu-fast", seed: int = 0) -> MatchUEstimator:
@@ -94,21 +89,29 @@ class MatchUEstimator:
         estimator.net, estimator.input_config, estimator.meta = net, input_config, {}
         estimator.seed, estimator.name = seed, preset
         estimator._models = {}
-        estimator._turns = {}
         return estimator
 
     def _prepared_model(self, target: Target) -> PreparedModel:
-        """The CAD cloud P and the network's encoding of it, computed once per model (a robot knows its
-        parts before it sees them) and reused for every observation."""
+        """The CAD cloud P, the network's encoding of it and the model's turns, computed once per model
+        (a robot knows its parts before it sees them) and reused for every observation."""
         # Geometry and texture: ketchup, green_ketchup and blue_ketchup share a mesh, not their colours.
-        key = (target.model.mesh_hash, target.model.name)
+        model = target.model
+        key = (model.mesh_hash, model.name)
         if key not in self._models:
             rng = np.random.default_rng([self.seed, 7])
-            points = model_cloud(target.model, self.input_config.n_points * 2, rng)
-            inputs = cloud_inputs(points, self.input_config, rng)
+            inputs = cloud_inputs(
+                model_cloud(model, self.input_config.n_points * 2, rng), self.input_config, rng
+            )
             with torch.no_grad():
-                model_batch = collate_cloud(inputs, target.model.diameter)
-                self._models[key] = PreparedModel(inputs, self.net.encode_model(model_batch))
+                encoding = self.net.encode_model(collate_cloud(inputs, model.diameter))
+            turns = np.eye(4)[None]
+            if self.pose_config.symmetry_turns:
+                from objects.symmetry import geometric_symmetry_transforms
+
+                turns = geometric_symmetry_transforms(
+                    model.vertices, model.faces, model.mesh_hash, self.pose_config.symmetry_steps
+                )
+            self._models[key] = PreparedModel(inputs, encoding, principal_flips(inputs.points), turns)
         return self._models[key]
 
     def estimate(self, obs: Observation, target: Target) -> PoseEstimate | None:
@@ -175,24 +178,11 @@ class MatchUEstimator:
             # A can or a box nearly the same at both ends: its flip is no symmetry of the mesh, so no turn
             # proposes it. Turned end for end about each principal axis and refined, the best of the three
             # competes with the pose (after the symmetry turns: a flipped can's label may need one too).
-            flipped = (refined(best @ flip) for flip in principal_flips(inputs.model.points))
+            flipped = (refined(best @ flip) for flip in prepared.flips)
             options.append(max(((c, score_of(c)) for c in flipped), key=lambda option: option[1]))
         if self.pose_config.symmetry_turns:
-            turns = self._symmetries(target)
-            options = [best_symmetry_turn(pose, s, turns, score_of) for pose, s in options]
+            options = [best_symmetry_turn(pose, s, prepared.turns, score_of) for pose, s in options]
         best, score = max(options, key=lambda option: option[1])  # the first on a tie: unflipped
         return PoseEstimate(
             T_cam_obj=best, score=float(score), runtime=time.perf_counter() - start, hypotheses=scored
         )
-
-    def _symmetries(self, target: Target) -> np.ndarray:
-        """The model's geometric symmetry transforms, identity first (detected once per mesh, cached)."""
-        key = target.model.mesh_hash
-        if key not in self._turns:
-            from objects.symmetry import geometric_symmetry_transforms
-
-            model = target.model
-            self._turns[key] = geometric_symmetry_transforms(
-                model.vertices, model.faces, model.mesh_hash, self.pose_config.symmetry_steps
-            )
-        return self._turns[key]

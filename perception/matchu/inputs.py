@@ -124,7 +124,6 @@ def prepare_inputs(
     model: ObjectModel,
     config: InputConfig,
     rng: np.random.Generator,
-    model_points: Cloud | None = None,
     model_inputs: CloudInputs | None = None,
 ) -> MatchUInputs | None:
     """Inputs for one target, or None when the mask holds too little depth. `model_inputs` (the CAD
@@ -134,9 +133,7 @@ def prepare_inputs(
     if len(scene) < 32:
         return None
     if model_inputs is None:
-        if model_points is None:
-            model_points = model_cloud(model, config.n_points * 2, rng)
-        model_inputs = cloud_inputs(model_points, config, rng)
+        model_inputs = cloud_inputs(model_cloud(model, config.n_points * 2, rng), config, rng)
     crop, crop_K = crop_around_mask(obs.rgb, mask, obs.K, config.crop_size)
     return MatchUInputs(
         model=model_inputs,
