@@ -269,6 +269,45 @@ def grasp_slides(
     return slides
 
 
+FLAT_CONTACT_DEG = 4.0  # surface normals this close to the contact's are one flat face under a pad
+
+
+def faces_flat_toward_palm(
+    model: ObjectModel,
+    poses: np.ndarray,
+    widths: np.ndarray,
+    distances: np.ndarray,
+    scene: object | None = None,
+) -> np.ndarray:
+    """(N,) whether both contacts of each grasp (T_obj_tcp) lie on faces that stay flat `distances` (m)
+    farther toward the palm: there the surface is within 1.5 mm of the contact's plane and its normal
+    within FLAT_CONTACT_DEG of the contact's. A pad moved back so far that the contacts sit near its
+    tip still presses a flat face over its length; on a curved surface (a can, a capsule) it presses
+    with its end on the slope above the widest line, and the part rolls out as the lift goes (traced:
+    the normal leaned 13 deg, then 60)."""
+    import open3d as o3d
+
+    if len(poses) == 0:
+        return np.zeros(0, dtype=bool)
+    scene = scene if scene is not None else _raycasting_scene(model)
+    closing, approach, centre = poses[:, :3, 1], poses[:, :3, 2], poses[:, :3, 3]
+    directions = np.concatenate([closing, -closing])
+    normals = []
+    for moved in (centre, centre - approach * distances[:, None]):
+        starts = np.concatenate(
+            [moved - closing * (widths[:, None] / 2 + 0.005), moved + closing * (widths[:, None] / 2 + 0.005)]
+        )
+        rays = o3d.core.Tensor(np.hstack([starts, directions]).astype(np.float32))
+        hits = scene.cast_rays(rays)
+        t_hit = hits["t_hit"].numpy().reshape(2, -1)
+        on_surface = np.all(np.abs(t_hit - 0.005) < 0.0015, axis=0)
+        normals.append((hits["primitive_normals"].numpy().astype(np.float64).reshape(2, -1, 3), on_surface))
+    (at_contact, _), (farther, on_surface) = normals
+    cos_flat = np.cos(np.radians(FLAT_CONTACT_DEG))
+    same = np.abs(np.sum(at_contact * farther, axis=2)) >= cos_flat  # (2, N): both sides
+    return on_surface & np.all(same, axis=0)
+
+
 # Approach directions in the object frame that grasps are balanced over: the 6 faces and 8 corners of a
 # cube. Without the balance the best-scored grasps can all come from one side, and an object resting on
 # that side has no grasp from above.

@@ -25,6 +25,8 @@ class HandGeometry:
     finger_thickness: float = 0.012  # along y, outside the opening: the finger's core
     finger_length: float = 0.046  # along z, from the fingertip back to the palm (37 mm behind the TCP)
     tip_beyond_tcp: float = 0.009  # fingertips reach this far past the TCP along z (Menagerie pads: 8 mm)
+    # The pads reach this far past the TCP along z (Menagerie: 36-53 mm along the finger, TCP at 45 mm).
+    pad_tip_beyond_tcp: float = 0.008
     # The finger's hull outside the opening: this thick along its whole length, and `knuckle_thickness`
     # from the palm to `knuckle_front` behind the TCP (it widens from 16 mm 10 mm behind the TCP to 26 mm
     # 25 mm behind it).

@@ -35,13 +35,15 @@ def assert_pick_rate(
     bin: str = "tray",
     gripper: str = "parallel",
     push: bool = True,
+    pass_over: bool = True,
 ) -> dict:
     """Run a seeded pick campaign with `estimator` (a registry name or 'package.module:Class') and fail
     with the rate reached, its confidence interval, the failure reasons and the run folder when the
     grasp success rate is below `min_rate`. `segmenter` finds the objects ("learned": from the camera;
     "gt": the renderer's masks, ground truth); `catalogue` bins your own parts instead of `split`'s;
     `bin` is "tray" or "tote", `gripper` "parallel" or "suction"; `push`: push a target no grasp reaches
-    (parallel jaw; pushes are not pick attempts).
+    (parallel jaw; pushes are not pick attempts); `pass_over`: pick another detection a grasp reaches
+    before pushing or refusing the chosen one.
     Returns the estimator's summary."""
     from tasks.campaign import CampaignConfig, run_campaign
 
@@ -61,6 +63,7 @@ def assert_pick_rate(
         bin=bin,
         gripper=gripper,
         push=push,
+        pass_over=pass_over,
     )
     result = run_campaign(config, folder, workers=workers, progress=False)
     summary = result.summary["estimators"][spec]

@@ -76,3 +76,25 @@ def test_a_flat_box_wider_than_the_hand_is_rarely_graspable_from_above(box_file)
     tall = load_mesh_file(box_file((50, 60, 140)), units="mm", name="tall")
     assert top_grasp_probability(flat) < 0.5
     assert top_grasp_probability(tall) > 0.9
+
+
+def test_a_face_is_flat_toward_the_palm_on_a_box_and_not_across_a_can(box_file, tmp_path):
+    """A grasp moved back so far that its contacts sit near the pads' tip is kept on a flat face (a
+    box's side, a can along its axis) and not across a can, where the pads' ends would press the
+    slope above its widest line."""
+    import trimesh
+
+    from objects.grasps import faces_flat_toward_palm
+
+    box = load_mesh_file(box_file((40, 60, 80)), units="mm")
+    path = tmp_path / "can.obj"
+    trimesh.creation.cylinder(radius=34.0, height=100.0, sections=96).export(path)  # axis along z
+    can = load_mesh_file(path, units="mm")
+    across = np.eye(4)  # closing along y across the can's diameter, approach along x (its side)
+    across[:3, :3] = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]).T
+    along = np.eye(4)  # the same closing axis, approach along the can's axis (z)
+    three_mm, far = np.array([0.003]), np.array([0.007])
+    assert faces_flat_toward_palm(box, np.eye(4)[None], np.array([0.06]), three_mm)[0]
+    assert faces_flat_toward_palm(box, np.eye(4)[None], np.array([0.06]), far)[0]
+    assert faces_flat_toward_palm(can, along[None], np.array([0.068]), far)[0]
+    assert not faces_flat_toward_palm(can, across[None], np.array([0.068]), three_mm)[0]

@@ -52,6 +52,13 @@ def add_arguments(parser: argparse.ArgumentParser, defaults: dict | None = None)
         "into free space first (a 'pushed' row, counted apart from pick attempts)",
     )
     parser.add_argument(
+        "--no-pass-over",
+        action="store_true",
+        help="act on the chosen target even when no grasp reaches it (push or refuse it) instead of "
+        "first picking another detection a grasp reaches (by default a cell plans its parts before it "
+        "moves; a row's 'passed_over' lists the detections left)",
+    )
+    parser.add_argument(
         "--catalogue",
         default=None,
         help="bins of your own parts instead of --split: a folder of meshes, a .toml/.json catalogue "
@@ -142,6 +149,7 @@ def config_from_args(args: argparse.Namespace) -> CampaignConfig:
         bin=args.bin,
         gripper=args.gripper,
         push=not getattr(args, "no_push", False),
+        pass_over=not getattr(args, "no_pass_over", False),
     )
 
 

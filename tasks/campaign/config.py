@@ -26,7 +26,9 @@ class CampaignConfig:
     bop:DIR) instead of the split's objects. `bin`: "tray" (default) or "tote" (sim.config.BIN_PRESETS).
     `gripper`: "parallel" (default) or "suction". `push`: with the parallel jaw, a target no grasp
     reaches is pushed into free space (a `pushed` row, counted apart from pick attempts) instead of
-    being refused.
+    being refused. `pass_over`: when no grasp reaches the chosen target, the other detections are
+    planned for (highest first) and the first one a grasp reaches is picked instead (a row's
+    `passed_over` lists the detections left); the target is pushed or refused only when none has one.
     """
 
     estimators: tuple[str, ...]
@@ -44,6 +46,7 @@ class CampaignConfig:
     bin: str = "tray"  # the bin preset: "tray" or "tote"
     gripper: str = "parallel"  # "parallel" (the Franka hand) or "suction" (a 22 mm cup)
     push: bool = True  # parallel jaw: push a target no grasp reaches into free space
+    pass_over: bool = True  # pick another detection a grasp reaches before pushing or refusing one
     attempt_timeout: float = 120.0  # s for estimation and for planning of one attempt; 0 = no limit
 
     def __post_init__(self) -> None:
@@ -81,7 +84,8 @@ class CampaignConfig:
         if unknown:
             raise CampaignError(f"unknown campaign settings {sorted(unknown)}")
         names = data.get("object_names")
-        data = {"push": False, **data}  # a run folder from before pushes existed ran without them
+        # run folders from before pushes and passing over existed ran without them
+        data = {"push": False, "pass_over": False, **data}
         return cls(
             **{
                 **data,

@@ -40,6 +40,7 @@ def _environment(config: CampaignConfig, estimator: str) -> Any:
         config.bin,
         config.gripper,
         config.push,
+        config.pass_over,
     )
     if key not in _envs:
         name, options = parse_spec(estimator)
@@ -60,6 +61,7 @@ def _environment(config: CampaignConfig, estimator: str) -> Any:
             bin=config.bin,
             gripper=config.gripper,
             push=config.push,
+            pass_over=config.pass_over,
         )
     return _envs[key]
 
@@ -71,6 +73,10 @@ def close_environments() -> None:
 
 def safe_name(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "-", text).strip("-")
+
+
+# info entries a row does not copy as they are: the grasp (abridged below), and what the row says otherwise
+_NOT_IN_ROWS = ("grasp", "attempt", "estimator", "detection_index", "passed_over_indices")
 
 
 def _row(config: CampaignConfig, estimator: str, episode: int, attempt: int, **fields: Any) -> dict:
@@ -138,11 +144,12 @@ def _run(config: CampaignConfig, estimator: str, episode: int, out: Path | None,
             break
         else:
             index = choose_detection(observation["depth"], observation["segmentation"], candidates, memory)
-        mask = detections[index].mask if detections else None
-        first_try = mask is None or memory.tries(mask) == 0
         seen = unwrapped.last_observation
         poses_before = {i: unwrapped.scene.object_pose(i) for i in remaining}
         observation, _, terminated, truncated, info = env.step(index)
+        acted = info.get("detection_index", index)  # another detection when the target was passed over
+        mask = detections[acted].mask if detections else None
+        first_try = mask is None or memory.tries(mask) == 0
         row = _row(
             config,
             estimator,
@@ -152,7 +159,7 @@ def _run(config: CampaignConfig, estimator: str, episode: int, out: Path | None,
             first_try=first_try,
             objects_in_bin=len(remaining),
             estimator_name=info.get("estimator"),
-            **{k: v for k, v in info.items() if k not in ("grasp", "attempt", "estimator")},
+            **{k: v for k, v in info.items() if k not in _NOT_IN_ROWS},
         )
         if info.get("grasp"):
             row["grasp"] = {k: info["grasp"][k] for k in ("width", "opening", "score", "clearance", "index")}
@@ -165,11 +172,11 @@ def _run(config: CampaignConfig, estimator: str, episode: int, out: Path | None,
         rows.append(row)
         if mask is None:
             break
-        memory.record(
-            mask,
-            bool(info.get("bin_unchanged", Reason(info["reason"]).leaves_bin_unchanged)),
-            observation["depth"],
-        )
+        unchanged = bool(info.get("bin_unchanged", Reason(info["reason"]).leaves_bin_unchanged))
+        memory.record(mask, unchanged, observation["depth"])
+        if unchanged:  # the detections planned for and left had nothing either: not asked again until
+            for k in info.get("passed_over_indices", []):  # the bin changes near them
+                memory.record(detections[k].mask, True, observation["depth"])
         if terminated or truncated:
             break
 

@@ -127,6 +127,8 @@ def summarize_estimator(actions: list[dict]) -> dict:
         "median_translation_mm": median([r["pose_errors"]["translation_mm"] for r in estimated]),
         # attempts on a real object whose segment was identified as that object
         "pushes": len(actions) - attempts,
+        # detections planned for and left for another a grasp reached (not attempts; see pass_over)
+        "passed_over": sum(len(r.get("passed_over") or []) for r in actions),
         "bin_picking": bin_picking_figures(actions),
         "identification_rate": sum(bool(r.get("identity_correct")) for r in identified) / len(identified)
         if identified
@@ -257,7 +259,14 @@ def write_summary(folder: Path, summary: dict) -> None:
         f"per {bin_words(c)} from {objects_source(c)}, at most {c['max_attempts'] or 2 * c['objects']} attempts per "
         "episode. Success rates count every pick attempt (refusals included; a push, made when no grasp "
         "reached the target, is no pick attempt: pushes are counted apart); AR and ADD(-S)-0.1d are over the "
-        "same attempts (no estimate scores 0).\n\n"
+        "same attempts (no estimate scores 0)."
+        + (
+            " A target no grasp reaches is passed over for another detection a grasp reaches before it is "
+            "pushed or refused (the rows' `passed_over`)."
+            if c.get("pass_over")
+            else ""
+        )
+        + "\n\n"
     )
     (folder / SUMMARY_MD).write_text(
         header + table(summary) + "\n\nBin picking:\n\n" + field_table(summary) + "\n"

@@ -22,7 +22,7 @@ from tasks.grasping.ik import ArmIK
 from tasks.grasping.limits import DEFAULT_ATTEMPT_TIMEOUT
 from tasks.grasping.outcome import Reason
 from tasks.grasping.planner import PLANNER_MODES, GraspPlanner, PlannerConfig
-from tasks.grasping.policy import FailedGrasp, GraspMemory, PastPush, PushMemory
+from tasks.grasping.policy import FailedGrasp, GraspMemory, PastPush, PushMemory, highest_first
 from tasks.grasping.push import PushPlanner
 from tasks.grasping.suction_planner import make_planner
 
@@ -78,6 +78,11 @@ class BinPickEnv(SceneEnv):
     other objects' true geometry: ground truth, an upper bound); `info["planner"]` says which. `push`
     (parallel jaw): a target no grasp reaches is pushed into free space instead (`reason` "pushed",
     reward 0, `info["push"]` the push; it counts toward `max_attempts`); False: `no_reachable_grasp`.
+    `pass_over`: when no grasp reaches the chosen detection, the other detections are planned for, highest
+    first, and the first a grasp reaches is picked instead (a cell plans its parts before it moves);
+    when none has one, the first of them all that a push helps is pushed; only then is the target
+    refused. `info["detection_index"]` is the detection acted on, `info["passed_over"]` those planned
+    for and left, with their pose errors (`info["passed_over_indices"]`: their indices). False: the chosen detection only.
     `attempt_timeout` limits estimation and planning of each attempt (then `reason` is `timeout`); in one
     process the limit is a SIGALRM timer, kept only when the environment steps in the main thread.
 
@@ -94,6 +99,7 @@ class BinPickEnv(SceneEnv):
     | max_attempts | 2 x num_objects | yes |
     | planner | "sensed" | yes |
     | push | True (parallel jaw only) | yes |
+    | pass_over | True | yes |
     | attempt_timeout | 120 s (0: none) | no |
     | depth_noise | True | no |
     | pickable_only | True | no |
@@ -115,6 +121,7 @@ class BinPickEnv(SceneEnv):
         max_attempts: int | None = None,
         planner: str = "sensed",
         push: bool = True,
+        pass_over: bool = True,
         attempt_timeout: float = DEFAULT_ATTEMPT_TIMEOUT,
         depth_noise: bool = True,
         pickable_only: bool = True,
@@ -139,6 +146,7 @@ class BinPickEnv(SceneEnv):
             "max_attempts": max_attempts,
             "planner": planner,
             "push": bool(push),
+            "pass_over": bool(pass_over),
         }
         _check_planner(planner)
         self.depth_noise = depth_noise
@@ -249,6 +257,7 @@ class BinPickEnv(SceneEnv):
             pusher=pusher,
         )
         self._attempts = 0
+        self._pass_over = bool(settings["pass_over"])
         self._grasp_memory = GraspMemory()
         self._push_memory = PushMemory()
         self.last_estimate = None  # T_cam_obj the last attempt's grasp was planned from
@@ -263,6 +272,18 @@ class BinPickEnv(SceneEnv):
             "uses_ground_truth": bool(getattr(estimator, "uses_ground_truth", False)),
         }
         return observation, info
+
+    def _alternatives(self, index: int) -> list[tuple[Detection, list[FailedGrasp], list[PastPush]]]:
+        """The other detections, highest first, each with the grasps that already failed on it and the
+        pushes that did not move it."""
+        obs = self.last_observation
+        labels = label_image(self.detections, obs.mask.shape)
+        others = [k + 1 for k in range(len(self.detections)) if k != index]
+        order = [label - 1 for label in highest_first(obs.depth, labels, others)]
+        return [
+            (d, self._grasp_memory.avoid(d.mask), self._push_memory.still(d.mask))
+            for d in (self.detections[k] for k in order)
+        ]
 
     def remaining(self) -> list[int]:
         """Instance ids still in the bin."""
@@ -289,14 +310,16 @@ class BinPickEnv(SceneEnv):
             info = {"is_success": False, "reason": str(reason), "detail": detail, "attempt": self._attempts}
             truncated = self._attempts >= self._max_attempts
             return self._observe(), 0.0, False, truncated, {**info, **segmenter_info}
-        detection = self.detections[index]
+        target = self.detections[index]
         segmenter_runtime = self.segmenter_runtime
         report = self._attempt.run(
-            detection,
+            target,
             self.last_observation,
-            avoid=self._grasp_memory.avoid(detection.mask),
-            avoid_pushes=self._push_memory.still(detection.mask),
+            avoid=self._grasp_memory.avoid(target.mask),
+            avoid_pushes=self._push_memory.still(target.mask),
+            alternatives=self._alternatives(index) if self._pass_over else (),
         )
+        detection = report.detection or target
         if report.push is not None:
             made = PastPush(tuple(report.push["direction"]), bool(report.push["on_top"]))
             self._push_memory.record(detection.mask, made)
@@ -314,6 +337,10 @@ class BinPickEnv(SceneEnv):
             if detection.name in names:
                 self._believed.pop(names.index(detection.name))
         self.last_estimate = report.T_cam_obj_est
+        acted = next(k for k, d in enumerate(self.detections) if d is detection)
+        left = [
+            next(k for k, d in enumerate(self.detections) if d is o) for o in report.passed_over_detections
+        ]
         observation = self._observe()
         terminated = not self.remaining()
         truncated = not terminated and self._attempts >= self._max_attempts
@@ -324,12 +351,16 @@ class BinPickEnv(SceneEnv):
             "planner": self.planner_mode,
             "bin": self.scene.config.bin.name,
             "gripper": self.scene.config.gripper,
+            "detection_index": acted,  # the detection acted on (another than `action` when passed over)
+            "passed_over_indices": left,  # the detections planned for and left
         }
         if self.wall_clock_metrics:
             info["segmenter_runtime"] = segmenter_runtime
         else:
             info.pop("estimator_runtime")
             info.pop("wall_time")
+            for entry in info["passed_over"]:
+                entry.pop("estimator_runtime")
         return observation, float(report.is_success), terminated, truncated, info
 
 

@@ -19,9 +19,9 @@ from sim.scene import BinScene
 from tasks.grasping.controller import PickController
 from tasks.grasping.limits import DEFAULT_ATTEMPT_TIMEOUT, AttemptTimeout, phase
 from tasks.grasping.outcome import Outcome, Reason
-from tasks.grasping.planner import GraspPlanner
+from tasks.grasping.planner import GraspPlanner, PlanResult
 from tasks.grasping.policy import FailedGrasp, PastPush
-from tasks.grasping.push import PushPlanner
+from tasks.grasping.push import Push, PushPlanner
 
 
 @dataclass
@@ -52,6 +52,10 @@ class AttemptReport:
     wall_time: float = 0.0
     T_cam_obj_est: np.ndarray | None = None
     uses_ground_truth: bool = False  # the estimator was given the true pose (an oracle)
+    detection: Detection | None = None  # the detection acted on (the target, or the one picked instead)
+    # detections planned for and left: no grasp reached them (see PickAttempt.run); their rows' entries
+    passed_over: list[dict] = field(default_factory=list)
+    passed_over_detections: list[Detection] = field(default_factory=list)
 
     @property
     def is_success(self) -> bool:
@@ -80,6 +84,7 @@ class AttemptReport:
             "timings": dict(self.timings),
             "lift_height": self.lift_height,
             "wall_time": self.wall_time,
+            "passed_over": [dict(entry) for entry in self.passed_over],
         }
 
 
@@ -100,6 +105,56 @@ def covered_instance(detection: Detection, capture: Capture, in_play: set[int]) 
     instance_id = int(counts.argmax())
     truth = capture.truth.mask == instance_id
     return instance_id, float(counts[instance_id] / np.count_nonzero(truth | detection.mask))
+
+
+@dataclass
+class _Planned:
+    """A detection estimated and planned for, before anything moves: its report so far, the estimate
+    and the plan, or (`ended`) the report of an attempt that ended before a plan (timeout, no estimate)."""
+
+    detection: Detection
+    report: AttemptReport
+    instance_id: int | None
+    start: float  # perf_counter when the attempt began
+    T_world_obj_est: np.ndarray | None = None
+    plan: PlanResult | None = None
+    ended: AttemptReport | None = None
+    avoid_pushes: Sequence[PastPush] = ()  # pushes that did not move this part
+
+    def finish(self, reason: Reason, detail: str) -> AttemptReport:
+        """The attempt's reason; a wrong identity is named first, whatever happened after it."""
+        report = self.report
+        report.bin_unchanged = reason.leaves_bin_unchanged
+        if self.instance_id is not None and not report.identity_correct:
+            what = "lifted it" if reason.is_success else f"then {reason}" + (f": {detail}" if detail else "")
+            reason, detail = (
+                Reason.WRONG_IDENTITY,
+                f"identified as {report.identified}, it is {report.object_name}; {what}",
+            )
+        report.reason, report.detail = reason, detail
+        report.wall_time = time.perf_counter() - self.start
+        return report
+
+    def end(self, reason: Reason, detail: str) -> _Planned:
+        self.ended = self.finish(reason, detail)
+        return self
+
+    def passed_over_entry(self) -> dict:
+        """What a campaign row records of a detection planned for and left for another."""
+        report = self.report
+        if self.ended is not None:
+            reason, detail = str(self.ended.reason), self.ended.detail
+        else:
+            reason, detail = str(Reason.NO_REACHABLE_GRASP), self.plan.detail if self.plan else ""
+        return {
+            "instance_id": report.instance_id,
+            "object": report.object_name,
+            "identified": report.identified,
+            "reason": reason,
+            "detail": detail,
+            "pose_errors": dict(report.pose_errors),
+            "estimator_runtime": report.estimator_runtime,
+        }
 
 
 class PickAttempt:
@@ -137,10 +192,46 @@ class PickAttempt:
         obs: Capture,
         avoid: Sequence[FailedGrasp] = (),
         avoid_pushes: Sequence[PastPush] = (),
+        alternatives: Sequence[tuple[Detection, Sequence[FailedGrasp], Sequence[PastPush]]] = (),
     ) -> AttemptReport:
         """One attempt on `detection` in the frame `obs`; `avoid` holds grasps that already failed on
-        this segment and `avoid_pushes` pushes that did not move it, which are not chosen again."""
+        this segment and `avoid_pushes` pushes that did not move it, which are not chosen again.
+        `alternatives` (other detections, each with its `avoid` and `avoid_pushes`, in the order to try
+        them): when no grasp reaches `detection`, the first of them a grasp reaches is picked instead, as
+        a cell plans its parts before it moves; when none has one, the first of them all that a push
+        helps is pushed; only then is `detection` refused. `AttemptReport.passed_over` lists the
+        detections planned for and left."""
         start = time.perf_counter()
+        first = self._plan(detection, obs, avoid, start)
+        if first.ended is not None:
+            return first.ended
+        first.avoid_pushes = avoid_pushes
+        planned = [first]
+        if first.plan.grasp is None:
+            for other, other_avoid, other_pushes in alternatives:
+                candidate = self._plan(other, obs, other_avoid, start)
+                candidate.avoid_pushes = other_pushes
+                planned.append(candidate)
+                if candidate.ended is None and candidate.plan.grasp is not None:
+                    break
+        if planned[-1].ended is None and planned[-1].plan.grasp is not None:
+            acted = planned[-1]
+            report = self._execute(acted)
+        else:  # no grasp reaches any of them
+            acted, report = self._push_or_refuse(
+                [p for p in planned if p.ended is None], obs, len(planned) - 1
+            )
+        report.detection = acted.detection
+        left = [p for p in planned if p is not acted]
+        report.passed_over = [p.passed_over_entry() for p in left]
+        report.passed_over_detections = [p.detection for p in left]
+        report.wall_time = time.perf_counter() - start
+        return report
+
+    def _plan(
+        self, detection: Detection, obs: Capture, avoid: Sequence[FailedGrasp], start: float
+    ) -> _Planned:
+        """Estimate the pose of `detection` and plan a grasp on it (nothing moves yet)."""
         in_play = {i.instance_id for i in self.scene.instances if self.scene.in_play(i.instance_id)}
         instance_id, iou = covered_instance(detection, obs, in_play)
         true_name = self.scene.object_models[instance_id - 1].name if instance_id else ""
@@ -160,22 +251,7 @@ class PickAttempt:
             mask_iou=float(iou),
             uses_ground_truth=uses_ground_truth(self.estimator),
         )
-
-        def finish(reason: Reason, detail: str) -> AttemptReport:
-            """The attempt's reason; a wrong identity is named first, whatever happened after it."""
-            report.bin_unchanged = reason.leaves_bin_unchanged
-            if instance_id is not None and not report.identity_correct:
-                what = (
-                    "lifted it" if reason.is_success else f"then {reason}" + (f": {detail}" if detail else "")
-                )
-                reason, detail = (
-                    Reason.WRONG_IDENTITY,
-                    f"identified as {model.name}, it is {true_name}; {what}",
-                )
-            report.reason, report.detail = reason, detail
-            report.wall_time = time.perf_counter() - start
-            return report
-
+        planned = _Planned(detection, report, instance_id, start)
         # estimate_target hands the true pose to oracles only
         target = Target(instance_id or 0, detection.mask, model, T_cam_obj_true=T_cam_obj_true)
         try:
@@ -183,10 +259,10 @@ class PickAttempt:
                 estimate, elapsed, why = estimate_target(self.estimator, obs, target)
         except AttemptTimeout as timeout:
             report.estimator_runtime = time.perf_counter() - start
-            return finish(Reason.TIMEOUT, str(timeout))
+            return planned.end(Reason.TIMEOUT, str(timeout))
         report.estimator_runtime = elapsed
         if estimate is None:
-            return finish(Reason.NO_ESTIMATE, why or "")
+            return planned.end(Reason.NO_ESTIMATE, why or "")
         report.estimator_runtime = float(estimate.runtime)
         report.T_cam_obj_est = estimate.T_cam_obj
         if instance_id is not None and report.identity_correct:
@@ -194,11 +270,11 @@ class PickAttempt:
                 estimate.T_cam_obj, T_cam_obj_true, self._context(instance_id), obs.K, obs.depth
             )
             report.pose_errors = errors.as_dict()
-        T_world_obj_est = obs.T_world_cam @ estimate.T_cam_obj
+        planned.T_world_obj_est = obs.T_world_cam @ estimate.T_cam_obj
         try:
             with phase("plan", self.timeout):
-                plan = self.planner.plan(
-                    T_world_obj_est,
+                planned.plan = self.planner.plan(
+                    planned.T_world_obj_est,
                     model,
                     instance_id,
                     observation=obs.observation,
@@ -206,46 +282,62 @@ class PickAttempt:
                     avoid=avoid,
                 )
         except AttemptTimeout as timeout:
-            return finish(Reason.TIMEOUT, str(timeout))
-        if plan.grasp is None:
-            if self.pusher is None:
-                return finish(Reason.NO_REACHABLE_GRASP, plan.detail)
-            return self._push(
-                T_world_obj_est, detection, obs, instance_id, plan.detail, report, finish, avoid_pushes
-            )
-        report.grasp = plan.grasp.as_dict()
+            return planned.end(Reason.TIMEOUT, str(timeout))
+        return planned
+
+    def _execute(self, planned: _Planned) -> AttemptReport:
+        """Execute the planned grasp."""
+        report, instance_id, grasp = planned.report, planned.instance_id, planned.plan.grasp
+        report.grasp = grasp.as_dict()
         with phase("execute", 0):  # simulated: bounded by the controller's phase time limits
-            outcome: Outcome = self.controller.execute(plan.grasp, instance_id)
+            outcome: Outcome = self.controller.execute(grasp, instance_id)
         report.grasp_outcome = str(outcome.reason)
         report.timings, report.lift_height = outcome.timings, outcome.lift_height
         if outcome.success and instance_id is not None:
             self.scene.remove_object(instance_id)
         self.controller.go_home()
-        return finish(outcome.reason, outcome.detail)
+        return planned.finish(outcome.reason, outcome.detail)
 
-    def _push(self, T_world_obj_est, detection, obs, instance_id, why_no_grasp, report, finish, avoid_pushes):
-        """Push the target into free space (or say why not, after why no grasp reached it)."""
-        try:
-            with phase("plan", self.timeout):
-                planned = self.pusher.plan(
-                    T_world_obj_est,
-                    detection.model,
-                    instance_id,
-                    obs.observation,
-                    detection.mask,
-                    avoid=avoid_pushes,
-                )
-        except AttemptTimeout as timeout:
-            return finish(Reason.TIMEOUT, str(timeout))
-        if not planned.ok:
-            return finish(Reason.NO_REACHABLE_GRASP, f"{why_no_grasp}; no push either: {planned.detail}")
+    def _push_or_refuse(
+        self, planned: list[_Planned], obs: Capture, others: int
+    ) -> tuple[_Planned, AttemptReport]:
+        """Push the first of `planned` (the target first, then the alternatives planned, none of which a
+        grasp reaches) that a push helps; or refuse the target, saying why."""
+        target = planned[0]
+        detail = target.plan.detail
+        if others:
+            detail += f"; no grasp reaches any of the {others} other detections either"
+        if self.pusher is None:
+            return target, target.finish(Reason.NO_REACHABLE_GRASP, detail)
+        why_not = ""
+        for candidate in planned:
+            try:
+                with phase("plan", self.timeout):
+                    pushed = self.pusher.plan(
+                        candidate.T_world_obj_est,
+                        candidate.detection.model,
+                        candidate.instance_id,
+                        obs.observation,
+                        candidate.detection.mask,
+                        avoid=candidate.avoid_pushes,
+                    )
+            except AttemptTimeout as timeout:
+                return candidate, candidate.finish(Reason.TIMEOUT, str(timeout))
+            if pushed.ok:
+                return candidate, self._execute_push(candidate, pushed.push)
+            why_not = why_not or pushed.detail
+        return target, target.finish(Reason.NO_REACHABLE_GRASP, f"{detail}; no push either: {why_not}")
+
+    def _execute_push(self, planned: _Planned, push: Push) -> AttemptReport:
+        """Push the part into free space as planned."""
+        report, instance_id = planned.report, planned.instance_id
         before = self.scene.object_pose(instance_id)[:3, 3] if instance_id is not None else None
         with phase("execute", 0):
-            outcome = self.controller.push(planned.push)
-        report.push = planned.push.as_dict()
+            outcome = self.controller.push(push)
+        report.push = push.as_dict()
         if before is not None:  # evaluation only: how far the object really went
             moved = self.scene.object_pose(instance_id)[:3, 3] - before
             report.push["object_moved_mm"] = round(float(np.linalg.norm(moved[:2])) * 1000, 1)
         report.timings = outcome.timings
         self.controller.go_home()
-        return finish(outcome.reason, outcome.detail)
+        return planned.finish(outcome.reason, outcome.detail)

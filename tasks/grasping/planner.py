@@ -19,7 +19,7 @@ from functools import lru_cache
 import mujoco
 import numpy as np
 
-from objects.grasps import grasp_slides
+from objects.grasps import faces_flat_toward_palm, grasp_slides
 from objects.model import ObjectModel
 from sim.builder import STATIC_GEOMS
 from sim.observation import Observation
@@ -109,6 +109,10 @@ class PlannerConfig:
     # A grasp's contacts need the object's surface to go on this far toward the palm (its slide): nearer
     # an edge the pads squeeze the edge and ride over it (a standing mug's rim, 2 mm below its top).
     min_slide: float = 0.004
+    # A shallower variant keeps the contacts at least this far inside the pads' tip end (the Franka pads
+    # reach 8 mm past the TCP), unless the faces under the pads stay flat toward the palm: a pad whose
+    # end presses a curved surface past its widest line squeezes the part out (traced on a capsule).
+    pad_margin: float = 0.003
     min_turn_deg: float = 5.0  # grasps closer than this to their most upright turn are not turned
     depth_penalty: float = 10.0  # score lost per metre of shallower grasp
     # What the hand is checked against besides the known workcell (tray, table): "sensed" = the depth
@@ -338,9 +342,17 @@ class GraspPlanner:
             T_obj_tcp = np.einsum("ij,njk->nik", np.linalg.inv(T_world_obj), base[turned])
             slides[turned] = grasp_slides(model, T_obj_tcp, grasps.widths[index[turned]])
         reach = np.where(slides >= self.config.min_slide - 1e-9, slides + 1e-9, -1.0)
+        tip_room = PANDA.hand.pad_tip_beyond_tcp - self.config.pad_margin
+        T_obj_base = np.einsum("ij,njk->nik", np.linalg.inv(T_world_obj), base)
         variants, indices, flags, depths = [], [], [], []
         for offset in self.config.depth_offsets:
             keep = offset <= reach
+            if offset > tip_room + 1e-9 and keep.any():  # contacts near the pads' tip: flat faces only
+                kept = np.nonzero(keep)[0]
+                flat = faces_flat_toward_palm(
+                    model, T_obj_base[kept], grasps.widths[index[kept]], np.full(len(kept), offset - tip_room)
+                )
+                keep[kept[~flat]] = False
             shifted = base[keep].copy()
             shifted[:, :3, 3] -= shifted[:, :3, 2] * offset
             variants.append(shifted)

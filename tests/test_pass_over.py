@@ -1,0 +1,100 @@
+"""A target no grasp reaches is passed over for another part a grasp reaches, before it is pushed."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+import tasks  # noqa: F401  (registers the environments)
+from tasks.campaign.summary import summarize_estimator
+from tasks.grasping.planner import PlanResult
+
+
+def _decline(env, instance: int) -> None:
+    """Make the planner find no grasp on one part (as for a part wedged against a wall)."""
+    planner = env.unwrapped._attempt.planner
+    plan = planner.plan
+
+    def declining(T_world_obj, model, instance_id, *args, **kwargs):
+        if instance_id == instance:
+            return PlanResult(None).fail("declined by the test")
+        return plan(T_world_obj, model, instance_id, *args, **kwargs)
+
+    planner.plan = declining
+
+
+def _env(pass_over: bool):
+    return gym.make(
+        "binpick/BinPick-v0",
+        num_objects=3,
+        estimator="oracle",
+        segmenter="gt",
+        depth_noise=False,
+        push=False,
+        pass_over=pass_over,
+    )
+
+
+def test_a_target_no_grasp_reaches_is_passed_over_for_one_a_grasp_reaches():
+    env = _env(pass_over=True)
+    env.reset(seed=5)
+    target = env.unwrapped.detections[0]
+    _decline(env, target.instance_id)
+    _, _, _, _, info = env.step(0)
+    assert info["detection_index"] != 0
+    assert info["instance_id"] != target.instance_id
+    assert info["reason"] != "no_reachable_grasp", info["detail"]
+    assert info["grasp"] is not None  # a grasp was made on another part
+    assert [entry["instance_id"] for entry in info["passed_over"]] == [target.instance_id]
+    left = info["passed_over"][0]
+    assert left["reason"] == "no_reachable_grasp" and "declined by the test" in left["detail"]
+    assert left["pose_errors"]["ar"] == 1.0  # its estimate is recorded (the oracle's: exact)
+    env.close()
+
+
+def test_without_passing_over_or_with_nothing_else_graspable_the_target_is_refused():
+    env = _env(pass_over=False)
+    env.reset(seed=5)
+    target = env.unwrapped.detections[0]
+    _decline(env, target.instance_id)
+    _, _, _, _, info = env.step(0)
+    assert info["detection_index"] == 0 and info["reason"] == "no_reachable_grasp"
+    assert info["passed_over"] == []
+    env.close()
+
+    env = _env(pass_over=True)
+    env.reset(seed=5)
+    for detection in env.unwrapped.detections:
+        _decline(env, detection.instance_id)
+    _, _, _, _, info = env.step(0)
+    assert info["detection_index"] == 0 and info["reason"] == "no_reachable_grasp"
+    assert len(info["passed_over"]) == 2 and "2 other detections" in info["detail"]
+    env.close()
+
+
+def test_passed_over_detections_are_counted_in_the_summary_and_are_no_attempts():
+    rows = [
+        {
+            "episode": 0,
+            "attempt": 1,
+            "objects_in_bin": 2,
+            "reason": "success",
+            "is_success": True,
+            "grasp_outcome": "success",
+            "pose_errors": {"ar": 1.0, "add_01d": True, "rotation_deg": 0.0, "translation_mm": 0.0},
+            "passed_over": [{"instance_id": 2, "reason": "no_reachable_grasp"}],
+        },
+        {
+            "episode": 0,
+            "attempt": 2,
+            "objects_in_bin": 1,
+            "reason": "success",
+            "is_success": True,
+            "grasp_outcome": "success",
+            "pose_errors": {"ar": 1.0, "add_01d": True, "rotation_deg": 0.0, "translation_mm": 0.0},
+            "passed_over": [],
+        },
+    ]
+    summary = summarize_estimator(rows)
+    assert summary["attempts"] == 2 and summary["passed_over"] == 1
+    assert np.isclose(summary["success_rate"], 1.0)
