@@ -98,3 +98,18 @@ def test_passed_over_detections_are_counted_in_the_summary_and_are_no_attempts()
     summary = summarize_estimator(rows)
     assert summary["attempts"] == 2 and summary["passed_over"] == 1
     assert np.isclose(summary["success_rate"], 1.0)
+
+
+def test_a_campaign_ends_an_episode_once_nothing_in_view_has_a_grasp(tmp_path, monkeypatch):
+    """Every detection planned for and none with a grasp (nor a push): one refusal, not one per part."""
+    from tasks.campaign import CampaignConfig, run_campaign
+    from tasks.grasping.planner import GraspPlanner
+
+    monkeypatch.setattr(GraspPlanner, "plan", lambda self, *args, **kwargs: PlanResult(None).fail("no room"))
+    config = CampaignConfig(
+        estimators=("oracle",), episodes=1, seed=5, objects=3, segmenter="gt", push=False, overlay_episodes=0
+    )
+    result = run_campaign(config, tmp_path / "run", workers=0, progress=False)
+    summary = result.summary["estimators"]["oracle"]
+    assert summary["attempts"] == 1 and summary["reasons"] == {"no_reachable_grasp": 1}
+    assert summary["passed_over"] == 2

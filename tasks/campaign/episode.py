@@ -174,9 +174,9 @@ def _run(config: CampaignConfig, estimator: str, episode: int, out: Path | None,
             break
         unchanged = bool(info.get("bin_unchanged", Reason(info["reason"]).leaves_bin_unchanged))
         memory.record(mask, unchanged, observation["depth"])
-        if unchanged:  # the detections planned for and left had nothing either: not asked again until
-            for k in info.get("passed_over_indices", []):  # the bin changes near them
-                memory.record(detections[k].mask, True, observation["depth"])
+        if info["reason"] == str(Reason.NO_REACHABLE_GRASP):  # every detection planned for had nothing
+            for k in info.get("passed_over_indices", []):  # either: not asked again until the bin
+                memory.record(detections[k].mask, True, observation["depth"])  # changes near them
         if terminated or truncated:
             break
 
