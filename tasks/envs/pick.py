@@ -337,10 +337,9 @@ class BinPickEnv(SceneEnv):
             if detection.name in names:
                 self._believed.pop(names.index(detection.name))
         self.last_estimate = report.T_cam_obj_est
-        acted = next(k for k, d in enumerate(self.detections) if d is detection)
-        left = [
-            next(k for k, d in enumerate(self.detections) if d is o) for o in report.passed_over_detections
-        ]
+        index_of = {id(d): k for k, d in enumerate(self.detections)}
+        acted = index_of[id(detection)]
+        left = [index_of[id(d)] for d in report.passed_over_detections]
         observation = self._observe()
         terminated = not self.remaining()
         truncated = not terminated and self._attempts >= self._max_attempts
