@@ -68,7 +68,7 @@ def write_report(folder: Path, summary: dict, rows_by_estimator: dict[str, list[
     parts.append("</table>")
     parts.append(
         "<table><tr><th>estimator</th><th>clearance</th><th>attempts / removed object (pushes)</th>"
-        "<th>success per executed grasp</th><th>longest failure run</th><th>picks / h (simulated motion)</th>"
+        "<th>passed over</th><th>success per executed grasp</th><th>longest failure run</th><th>picks / h (simulated motion)</th>"
         "<th>picks / h (wall, perception included)</th><th>identification</th></tr>"
     )
     for name, s in summary["estimators"].items():
@@ -77,6 +77,7 @@ def write_report(folder: Path, summary: dict, rows_by_estimator: dict[str, list[
         parts.append(
             f"<tr><td><code>{html.escape(name)}</code>{mark}</td><td>{_pct(f.get('clearance_rate'))}</td>"
             f"<td>{_num(f.get('attempts_per_removed_object'), 2)} ({f.get('pushes', 0)})</td>"
+            f"<td>{s.get('passed_over', 0)}</td>"
             f"<td>{_pct(f.get('success_per_executed_grasp'))} ({f.get('executed_grasps', 0)})</td>"
             f"<td>{f.get('longest_failure_run', '-')}</td><td>{_num(f.get('picks_per_hour_simulated'), 0)}</td>"
             f"<td>{_num(s['timing'].get('picks_per_hour_wall'), 0)}</td><td>{_pct(s.get('identification_rate'))}</td></tr>"

@@ -219,15 +219,17 @@ def table(summary: dict) -> str:
 def field_table(summary: dict) -> str:
     """The bin-picking figures as a Markdown table (summary.md and report.html)."""
     lines = [
-        "| estimator | clearance | attempts / removed object (pushes) | success per executed grasp | longest "
-        "failure run | picks / h (simulated motion) | picks / h (wall, perception included) | identification |",
-        "|---|---|---|---|---|---|---|---|",
+        "| estimator | clearance | attempts / removed object (pushes) | passed over | success per executed grasp "
+        "| longest failure run | picks / h (simulated motion) | picks / h (wall, perception included) "
+        "| identification |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for name, s in summary["estimators"].items():
         f = s.get("bin_picking", {})
         lines.append(
             f"| {display_name(name, s)} | {_pct(f.get('clearance_rate'))} | {_num(f.get('attempts_per_removed_object'), 2)} "
-            f"({f.get('pushes', 0)}) | {_pct(f.get('success_per_executed_grasp'))} ({f.get('executed_grasps', 0)}) "
+            f"({f.get('pushes', 0)}) | {s.get('passed_over', 0)} "
+            f"| {_pct(f.get('success_per_executed_grasp'))} ({f.get('executed_grasps', 0)}) "
             f"| {f.get('longest_failure_run', '-')} "
             f"| {_num(f.get('picks_per_hour_simulated'), 0)} | {_num(s['timing'].get('picks_per_hour_wall'), 0)} "
             f"| {_pct(s.get('identification_rate'))} |"
