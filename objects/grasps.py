@@ -243,28 +243,36 @@ def _raycasting_scene(model: ObjectModel) -> object:
     return _RAYCAST_SCENES[model.mesh_hash]
 
 
+CONTACT_RAY_START = 0.005  # m outside each contact where the rays along the closing axis start
+CONTACT_TOLERANCE = 0.0015  # m: a ray hitting this close to where the contact would be is on the surface
+
+
+def _contact_rays(scene: object, centres: np.ndarray, closing: np.ndarray, widths: np.ndarray) -> tuple:
+    """Rays from CONTACT_RAY_START outside both contacts of grasps centred at `centres`, along the closing
+    axis: ((N,) whether both hit within CONTACT_TOLERANCE of the contacts, (2, N, 3) the hit normals)."""
+    import open3d as o3d
+
+    offset = closing * (widths[:, None] / 2 + CONTACT_RAY_START)
+    starts = np.concatenate([centres - offset, centres + offset])
+    rays = o3d.core.Tensor(np.hstack([starts, np.concatenate([closing, -closing])]).astype(np.float32))
+    hits = scene.cast_rays(rays)
+    t_hit = hits["t_hit"].numpy().reshape(2, -1)
+    on_surface = np.all(np.abs(t_hit - CONTACT_RAY_START) < CONTACT_TOLERANCE, axis=0)
+    return on_surface, hits["primitive_normals"].numpy().astype(np.float64).reshape(2, -1, 3)
+
+
 def grasp_slides(
     model: ObjectModel, poses: np.ndarray, widths: np.ndarray, scene: object | None = None
 ) -> np.ndarray:
     """How far each grasp (T_obj_tcp) can move back along its approach, in SLIDE_STEP steps up to
     MAX_SLIDE, with both contacts still on the surface (a ray from 5 mm outside each contact, along the
     closing axis, hits within 1.5 mm of it)."""
-    import open3d as o3d
-
     scene = scene if scene is not None else _raycasting_scene(model)
-
     closing, approach, centre = poses[:, :3, 1], poses[:, :3, 2], poses[:, :3, 3]
     slides = np.zeros(len(poses))
     still = np.ones(len(poses), dtype=bool)
     for step in np.arange(SLIDE_STEP, MAX_SLIDE + 1e-9, SLIDE_STEP):
-        moved = centre - approach * step
-        starts = np.concatenate(
-            [moved - closing * (widths[:, None] / 2 + 0.005), moved + closing * (widths[:, None] / 2 + 0.005)]
-        )
-        directions = np.concatenate([closing, -closing])
-        rays = o3d.core.Tensor(np.hstack([starts, directions]).astype(np.float32))
-        t_hit = scene.cast_rays(rays)["t_hit"].numpy().reshape(2, -1)
-        still &= np.all(np.abs(t_hit - 0.005) < 0.0015, axis=0)
+        still &= _contact_rays(scene, centre - approach * step, closing, widths)[0]
         slides[still] = step
     return slides
 
@@ -285,26 +293,13 @@ def faces_flat_toward_palm(
     tip still presses a flat face over its length; on a curved surface (a can, a capsule) it presses
     with its end on the slope above the widest line, and the part rolls out as the lift goes (traced:
     the normal leaned 13 deg, then 60)."""
-    import open3d as o3d
-
     if len(poses) == 0:
         return np.zeros(0, dtype=bool)
     scene = scene if scene is not None else _raycasting_scene(model)
     closing, approach, centre = poses[:, :3, 1], poses[:, :3, 2], poses[:, :3, 3]
-    directions = np.concatenate([closing, -closing])
-    normals = []
-    for moved in (centre, centre - approach * distances[:, None]):
-        starts = np.concatenate(
-            [moved - closing * (widths[:, None] / 2 + 0.005), moved + closing * (widths[:, None] / 2 + 0.005)]
-        )
-        rays = o3d.core.Tensor(np.hstack([starts, directions]).astype(np.float32))
-        hits = scene.cast_rays(rays)
-        t_hit = hits["t_hit"].numpy().reshape(2, -1)
-        on_surface = np.all(np.abs(t_hit - 0.005) < 0.0015, axis=0)
-        normals.append((hits["primitive_normals"].numpy().astype(np.float64).reshape(2, -1, 3), on_surface))
-    (at_contact, _), (farther, on_surface) = normals
-    cos_flat = np.cos(np.radians(FLAT_CONTACT_DEG))
-    same = np.abs(np.sum(at_contact * farther, axis=2)) >= cos_flat  # (2, N): both sides
+    _, at_contact = _contact_rays(scene, centre, closing, widths)
+    on_surface, farther = _contact_rays(scene, centre - approach * distances[:, None], closing, widths)
+    same = np.abs(np.sum(at_contact * farther, axis=2)) >= np.cos(np.radians(FLAT_CONTACT_DEG))
     return on_surface & np.all(same, axis=0)
 
 
