@@ -35,12 +35,17 @@ def _env(pass_over: bool):
     )
 
 
-def test_a_target_no_grasp_reaches_is_passed_over_for_one_a_grasp_reaches():
-    env = _env(pass_over=True)
+def _step_with_first_declined(pass_over: bool):
+    """Step on detection 0 of seed 5's bin with no grasp on its part: (env, its detection, info)."""
+    env = _env(pass_over)
     env.reset(seed=5)
     target = env.unwrapped.detections[0]
     _decline(env, target.instance_id)
-    _, _, _, _, info = env.step(0)
+    return env, target, env.step(0)[4]
+
+
+def test_a_target_no_grasp_reaches_is_passed_over_for_one_a_grasp_reaches():
+    env, target, info = _step_with_first_declined(pass_over=True)
     assert info["detection_index"] != 0
     assert info["instance_id"] != target.instance_id
     assert info["reason"] != "no_reachable_grasp", info["detail"]
@@ -53,11 +58,7 @@ def test_a_target_no_grasp_reaches_is_passed_over_for_one_a_grasp_reaches():
 
 
 def test_without_passing_over_or_with_nothing_else_graspable_the_target_is_refused():
-    env = _env(pass_over=False)
-    env.reset(seed=5)
-    target = env.unwrapped.detections[0]
-    _decline(env, target.instance_id)
-    _, _, _, _, info = env.step(0)
+    env, _, info = _step_with_first_declined(pass_over=False)
     assert info["detection_index"] == 0 and info["reason"] == "no_reachable_grasp"
     assert info["passed_over"] == []
     env.close()

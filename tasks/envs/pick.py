@@ -203,10 +203,11 @@ class BinPickEnv(SceneEnv):
         found = segmenters.segment_frame(self._active_segmenter, obs, self._catalogue())
         self.segmenter_runtime = time.perf_counter() - start
         self.detections = found[:MAX_OBJECTS]
+        self._labels = label_image(self.detections, obs.mask.shape)
         return {
             "rgb": obs.rgb,
             "depth": obs.depth,
-            "segmentation": label_image(self.detections, obs.mask.shape),
+            "segmentation": self._labels.copy(),  # the agent's own copy
         }
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
@@ -276,10 +277,8 @@ class BinPickEnv(SceneEnv):
     def _alternatives(self, index: int) -> list[tuple[Detection, list[FailedGrasp], list[PastPush]]]:
         """The other detections, highest first, each with the grasps that already failed on it and the
         pushes that did not move it."""
-        obs = self.last_observation
-        labels = label_image(self.detections, obs.mask.shape)
         others = [k + 1 for k in range(len(self.detections)) if k != index]
-        order = [label - 1 for label in highest_first(obs.depth, labels, others)]
+        order = [label - 1 for label in highest_first(self.last_observation.depth, self._labels, others)]
         return [
             (d, self._grasp_memory.avoid(d.mask), self._push_memory.still(d.mask))
             for d in (self.detections[k] for k in order)
