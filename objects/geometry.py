@@ -76,6 +76,41 @@ def sample_texture(texture: np.ndarray, uv: np.ndarray) -> np.ndarray:
     return (top * (1 - fy) + bottom * fy)[:, :3]
 
 
+def seen_from_outside(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    points: np.ndarray,
+    normals: np.ndarray,
+    rng: np.random.Generator,
+    directions: int = 64,
+    max_tilt_deg: float = 70.0,
+) -> np.ndarray:
+    """Which surface `points` a camera outside the mesh could see: a ray from the point in one of
+    `directions` random directions, within `max_tilt_deg` of the point's normal (either side), leaves the
+    mesh without meeting it again. A book's pages, a bottle's inner wall: surfaces a CAD model holds that
+    no depth image shows (a page seen edge-on through the gap between two others covers no pixel)."""
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3d.core.Tensor(np.asarray(vertices, dtype=np.float32)),
+        o3d.core.Tensor(np.asarray(faces, dtype=np.uint32)),
+    )
+    rays = rng.normal(size=(directions, 3))
+    rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+    seen = np.zeros(len(points), dtype=bool)
+    # Off the point's own triangle, and off a face lying on it (a label on a cover), on the ray's side.
+    offset = 1e-4 * float(np.ptp(vertices, axis=0).max())
+    min_cos = np.cos(np.radians(max_tilt_deg))
+    for ray in rays:
+        cos = normals @ ray
+        origins = points + (ray + np.sign(cos)[:, None] * normals) * offset
+        cast = np.hstack([origins, np.broadcast_to(ray, origins.shape)]).astype(np.float32)
+        escapes = ~np.isfinite(scene.cast_rays(o3d.core.Tensor(cast))["t_hit"].numpy())
+        seen |= escapes & (np.abs(cos) >= min_cos)
+    return seen
+
+
 def sample_surface(
     vertices: np.ndarray,
     faces: np.ndarray,

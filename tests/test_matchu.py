@@ -302,6 +302,7 @@ def test_a_pose_floating_in_front_of_the_seen_surface_is_caught_and_moved_back_o
     inputs = SimpleNamespace(
         model=SimpleNamespace(points=np.asarray(points), normals=plate.face_normals[faces]),
         diameter=float(np.linalg.norm(plate.extents)),
+        surface=None,
     )
     # the camera looks down +z at the plate's top face (its -z face, 0.59 m away), the table 0.61 m away
     K = np.array([[600.0, 0, 160], [0, 600.0, 120], [0, 0, 1]])
@@ -390,7 +391,11 @@ def test_verification_scores_the_seen_pose_above_one_beside_it():
     depth = np.where(on_plate, 0.59, 0.61)
     seen = np.stack([x[on_plate] * 0.59, y[on_plate] * 0.59, np.full(on_plate.sum(), 0.59)], axis=1)
     inputs = SimpleNamespace(
-        model=model, scene_full=Cloud(seen), diameter=float(np.linalg.norm(plate.extents))
+        model=model,
+        scene_full=Cloud(seen),
+        diameter=float(np.linalg.norm(plate.extents)),
+        surface=None,
+        surface_tree=None,
     )
     obs = SimpleNamespace(K=K, depth=depth, rgb=np.full((240, 320, 3), 128, np.uint8))
     beside = truth.copy()
@@ -398,6 +403,22 @@ def test_verification_scores_the_seen_pose_above_one_beside_it():
     right = verify(truth, inputs, obs, on_plate, PoseConfig())
     assert right > 0.8
     assert verify(beside, inputs, obs, on_plate, PoseConfig()) < 0.8 * right
+
+    # With 256 model points (13 mm apart on the plate) many seen points lie farther than the 3.9 mm
+    # threshold from any of them at the right pose; against dense surface samples none do.
+    from scipy.spatial import cKDTree
+
+    inputs.model = cloud_inputs(
+        Cloud(points, plate.face_normals[faces], np.full((len(points), 3), 0.5)),
+        InputConfig(n_points=256, n_superpoints=32),
+        rng,
+    )
+    sparse = verify(truth, inputs, obs, on_plate, PoseConfig())
+    inputs.surface = Cloud(points, plate.face_normals[faces], np.full((len(points), 3), 0.5))
+    inputs.surface_tree = cKDTree(points)
+    dense = verify(truth, inputs, obs, on_plate, PoseConfig())
+    assert sparse < 0.8 < dense
+    assert verify(beside, inputs, obs, on_plate, PoseConfig()) < 0.8 * dense
 
 
 def test_a_turn_by_the_shapes_symmetry_puts_the_coloured_face_back_where_it_was_seen():
@@ -427,7 +448,11 @@ def test_a_turn_by_the_shapes_symmetry_puts_the_coloured_face_back_where_it_was_
     rgb = np.full((240, 320, 3), 128, np.uint8)
     rgb[on_plate] = (red * 255).astype(np.uint8)
     inputs = SimpleNamespace(
-        model=model, scene_full=Cloud(seen), diameter=float(np.linalg.norm(plate.extents))
+        model=model,
+        scene_full=Cloud(seen),
+        diameter=float(np.linalg.norm(plate.extents)),
+        surface=None,
+        surface_tree=None,
     )
     obs = SimpleNamespace(K=K, depth=np.where(on_plate, 0.59, 0.61), rgb=rgb)
     config = PoseConfig()

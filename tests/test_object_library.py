@@ -153,6 +153,49 @@ def test_sampling_is_deterministic_for_a_seed():
     np.testing.assert_array_equal(a.colors, b.colors)
 
 
+def test_the_visible_surface_leaves_out_what_no_camera_outside_sees(tmp_path, monkeypatch):
+    """A closed box holding a card inside (a book's pages, a CAD model's inner parts): the visible
+    surface is the box's, none of the card's; a bowl's inside, open to the camera, stays in."""
+    import trimesh
+
+    from objects import cache
+    from objects.model import ObjectModel
+
+    monkeypatch.setenv(cache.CACHE_ENV, str(tmp_path / "cache"))
+    box = trimesh.creation.box((0.06, 0.08, 0.03))
+    card = trimesh.creation.box((0.04, 0.06, 0.002))
+    bowl = trimesh.creation.annulus(0.03, 0.04, 0.03)  # a pipe: its inner wall is seen down its bore
+    for parts, inside in (([box, card], card), ([bowl], None)):
+        mesh = trimesh.util.concatenate(parts)
+        faces = np.asarray(mesh.faces)
+        model = ObjectModel(
+            name="boxed",
+            source="test",
+            vertices=np.asarray(mesh.vertices),
+            faces=faces,
+            face_uvs=np.zeros((len(faces), 3, 2), np.float32),
+            texture=np.full((4, 4, 3), 128, np.uint8),
+        )
+        surface = model.visible_surface
+        assert len(surface.points) == 16384
+        np.testing.assert_array_equal(
+            surface.points,
+            ObjectModel(
+                **{
+                    k: getattr(model, k)
+                    for k in ("name", "source", "vertices", "faces", "face_uvs", "texture")
+                }
+            ).visible_surface.points,
+        )  # seeded by content: the same samples on every load
+        if inside is not None:
+            assert not np.any(np.all(np.abs(surface.points) < np.array([0.0201, 0.0301, 0.0011]), axis=1))
+            everything = model.sample_surface(4000, np.random.default_rng(0))
+            assert np.mean(np.all(np.abs(everything.points) < [0.0201, 0.0301, 0.0011], axis=1)) > 0.15
+        else:
+            radius = np.linalg.norm(surface.points[:, :2], axis=1)
+            assert np.mean(radius < 0.0301) > 0.3  # the inner wall
+
+
 def test_textured_sample_colours_come_from_the_texture():
     model = next(procedural_object(s) for s in range(50) if procedural_object(s).metadata["textured"])
     palette = np.unique(model.texture.reshape(-1, 3), axis=0) / 255.0

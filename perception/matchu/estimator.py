@@ -7,6 +7,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
+from scipy.spatial import cKDTree
 
 from perception.baselines.common import refine_icp
 from perception.matchu.batch import collate, collate_cloud
@@ -27,17 +28,31 @@ from sim.observation import Observation
 
 PRESETS = {
     # The flips: AR 0.726 against 0.638 without them on the near-symmetric validation parts (two seeds),
-    # +0.01-0.02 on the other validation exports; on 2,048 observed points it stays under 0.5 s a part
-    # (README, MatchU).
+    # +0.01-0.02 on the other validation exports; on 2,048 observed points it stays under 0.5 s a part.
+    # Verified and refined against 4,096 visible-surface samples: pooled validation AR (230 targets,
+    # seeds 0 / 1) 0.830 / 0.842 against 0.723 / 0.757 on the network's 1,024 points (README, MatchU).
     "matchu": PoseConfig(
-        hypotheses=20, icp=True, symmetry_turns=True, principal_flips=True, max_observed_points=2048
+        hypotheses=20,
+        icp=True,
+        symmetry_turns=True,
+        principal_flips=True,
+        max_observed_points=2048,
+        surface_points=4096,
     ),
-    # Five short RANSACs, ICP and the symmetry turns on 512 of the observed points: on the validation
-    # bins (150 targets, 3 seeds) AR 0.703 against PPF's 0.598, in about FPFH's time per part.
+    # Five short RANSACs, ICP and the symmetry turns on 512 of the observed points, verified against
+    # 2,048 visible-surface samples: pooled validation AR 0.732 / 0.696 (seeds 0 / 1) against 0.662 on
+    # the network's points, in about FPFH's time per part.
     "matchu-fast": PoseConfig(
-        hypotheses=5, ransac_iterations=100, icp=True, symmetry_turns=True, max_observed_points=512
+        hypotheses=5,
+        ransac_iterations=100,
+        icp=True,
+        symmetry_turns=True,
+        max_observed_points=512,
+        surface_points=2048,
     ),
-    "matchu-accurate": PoseConfig(hypotheses=64, icp=True, symmetry_turns=True, principal_flips=True),
+    "matchu-accurate": PoseConfig(
+        hypotheses=64, icp=True, symmetry_turns=True, principal_flips=True, surface_points=8192
+    ),
 }
 
 
@@ -50,17 +65,21 @@ class PreparedModel:
     encoding: dict[str, torch.Tensor]
     flips: np.ndarray  # (3, 4, 4)
     turns: np.ndarray  # (K, 4, 4); the identity alone without symmetry turns
+    surface: Cloud | None  # visible-surface samples for verification and ICP (`surface_points`)
+    surface_tree: cKDTree | None  # of all the visible-surface samples, for verification's 3D term
 
 
 class MatchUEstimator:
-    """MatchU: network correspondences, hypotheses by RANSAC, 3D + RGB + free-space verification,
-    optional ICP; a pose whose visible surface floats in front of what the camera saw is also tried moved
-    back onto it, turned end for end about its principal axes (`matchu`, `matchu-accurate`) and by each
-    of the shape's own symmetries, where only the colours tell the turns apart. The CAD model's cloud and
-    its encoding by the network are computed once per model.
+    """MatchU: network correspondences, hypotheses by RANSAC, 3D + RGB + free-space verification against
+    dense samples of the model's visible surface, optional ICP onto them; a pose whose visible surface
+    floats in front of what the camera saw is also tried moved back onto it, turned end for end about
+    its principal axes (`matchu`, `matchu-accurate`) and by each of the shape's own symmetries, where
+    only the colours tell the turns apart. The CAD model's cloud, its
+    encoding by the network and its visible-surface samples are computed once per model.
 
     Options override the preset: hypotheses, icp, kappa, ransac_iterations, symmetry_turns,
-    symmetry_steps, principal_flips, max_observed_points, checkpoint (path), seed.
+    symmetry_steps, principal_flips, max_observed_points, surface_points (0: verify against the network's
+    model points), checkpoint (path), seed.
     The RGB ablation is a checkpoint trained without RGB (`NetworkConfig(rgb=False)`), not an option.
     """
 
@@ -111,7 +130,15 @@ class MatchUEstimator:
                 turns = geometric_symmetry_transforms(
                     model.vertices, model.faces, model.mesh_hash, self.pose_config.symmetry_steps
                 )
-            self._models[key] = PreparedModel(inputs, encoding, principal_flips(inputs.points), turns)
+            surface, surface_tree = None, None
+            if self.pose_config.surface_points:
+                dense = model.visible_surface
+                n = self.pose_config.surface_points
+                surface = Cloud(dense.points[:n], dense.normals[:n], dense.colors[:n])
+                surface_tree = cKDTree(dense.points)
+            self._models[key] = PreparedModel(
+                inputs, encoding, principal_flips(inputs.points), turns, surface, surface_tree
+            )
         return self._models[key]
 
     def estimate(self, obs: Observation, target: Target) -> PoseEstimate | None:
@@ -124,6 +151,7 @@ class MatchUEstimator:
         if inputs is None:
             return None
         inputs.scene_full = evenly_spaced(inputs.scene_full, self.pose_config.max_observed_points)
+        inputs.surface, inputs.surface_tree = prepared.surface, prepared.surface_tree
         with torch.no_grad():
             batch = collate([inputs])
             outputs = self.net(batch, prepared.encoding)
@@ -149,7 +177,9 @@ class MatchUEstimator:
                 key=lambda h: -h[1],
             )
         best, score = scored[0]
-        model_cloud_ = Cloud(inputs.model.points, inputs.model.normals)
+        model_cloud_ = prepared.surface
+        if model_cloud_ is None:
+            model_cloud_ = Cloud(inputs.model.points, inputs.model.normals)
 
         def refined(pose: np.ndarray) -> np.ndarray:
             if not self.pose_config.icp:

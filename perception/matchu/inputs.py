@@ -59,6 +59,10 @@ class MatchUInputs:
     crop_K: np.ndarray  # (3, 3) intrinsics of the crop
     diameter: float
     scene_full: Cloud  # all lifted points (for hypothesis verification)
+    # The model's visible surface (`ObjectModel.visible_surface`, model frame) that verification projects
+    # and a KD-tree of its dense samples that it measures 3D agreement against; None: `model` for both.
+    surface: Cloud | None = None
+    surface_tree: cKDTree | None = None
 
 
 def cloud_inputs(cloud: Cloud, config: InputConfig, rng: np.random.Generator) -> CloudInputs:

@@ -9,9 +9,10 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from perception.matchu.inputs import MatchUInputs
+from perception.matchu.inputs import CloudInputs, MatchUInputs
 from perception.matchu.losses import fine_patches, fine_scores
 from perception.matchu.sinkhorn import log_sinkhorn_dustbin
+from perception.pointcloud import Cloud
 
 
 @dataclass(frozen=True)
@@ -40,6 +41,11 @@ class PoseConfig:
     # The chosen pose is also tried turned 180 deg about each principal axis of the model (and refined):
     # the flips of near-symmetric parts that are no exact symmetry of the mesh (`principal_flips`).
     principal_flips: bool = False
+    # Verification and ICP compare the posed model with the first this many of the model's dense
+    # visible-surface samples (`ObjectModel.visible_surface`), its 3D term with all of them; 0: with the
+    # network's 1,024 model points, whose spacing alone puts half of a right pose's observed points
+    # beyond the 3D threshold on a 10 cm ramekin.
+    surface_points: int = 0
 
 
 MIN_CORRESPONDENCES = 12
@@ -141,10 +147,15 @@ def ransac(
     return poses[best], int(mask.sum())
 
 
+def _verified_surface(inputs: MatchUInputs) -> Cloud | CloudInputs:
+    """The model points verification projects: the visible-surface samples where there are some."""
+    return inputs.model if inputs.surface is None else inputs.surface
+
+
 def _facing_pixels(pose: np.ndarray, inputs: MatchUInputs, obs, shape: tuple[int, int]):
     """The posed model's camera-facing points that project into the image: (pixel u, v; depth z;
-    their index among the model's points)."""
-    model = inputs.model
+    their index among the verified surface's points)."""
+    model = _verified_surface(inputs)
     posed = model.points @ pose[:3, :3].T + pose[:3, 3]
     normals = model.normals @ pose[:3, :3].T
     facing = np.nonzero(np.sum(normals * posed, axis=1) < 0)[0]
@@ -183,17 +194,18 @@ def verify(pose: np.ndarray, inputs: MatchUInputs, obs, mask: np.ndarray, config
     """3D agreement of the observed points with the posed model, times RGB agreement of the projected
     model colours with the image inside the mask, times the share of the model's visible surface that
     the camera did not see through (`free_space_violation`)."""
-    model = inputs.model
     diameter = inputs.diameter
     # Distances from the observed points to the posed model, measured in the model's frame (rigid
-    # motions keep them) so that one tree of the model serves every hypothesis.
+    # motions keep them) so that one tree of the model serves every hypothesis. Only whether a model
+    # point lies within the threshold matters: the bound prunes the tree's search.
     observed_in_model = (inputs.scene_full.points - pose[:3, 3]) @ pose[:3, :3]
-    distance, _ = model.tree.query(observed_in_model, k=1)
-    agreement_3d = float(np.mean(distance < config.verify_threshold * diameter))
+    tree = inputs.model.tree if inputs.surface_tree is None else inputs.surface_tree
+    distance, _ = tree.query(observed_in_model, k=1, distance_upper_bound=config.verify_threshold * diameter)
+    agreement_3d = float(np.mean(np.isfinite(distance)))
     uv, z, index = _facing_pixels(pose, inputs, obs, mask.shape)
     if not len(uv):
         return 0.0
-    colors = model.colors[index]
+    colors = _verified_surface(inputs).colors[index]
     in_mask = mask[uv[:, 1], uv[:, 0]]
     depth = obs.depth[uv[:, 1], uv[:, 0]]
     depth_tolerance = 2 * config.verify_threshold * diameter  # the seen surface, and free space

@@ -1,0 +1,43 @@
+"""A part's visible surface, sampled densely once and cached on disk: what pose verification compares
+a posed model with (MatchU's 3D, colour and free-space terms and its ICP)."""
+
+from __future__ import annotations
+
+import hashlib
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from objects.model import ObjectModel, SurfaceSample
+
+VISIBLE_SURFACE_POINTS = 16384
+VISIBLE_SURFACE_VERSION = 1  # bump when the sampling changes what it returns
+
+
+def appearance_key(model: ObjectModel) -> str:
+    """Content hash of the geometry and the texture as mapped onto it (ketchup and green_ketchup share
+    a mesh, not their colours)."""
+    digest = hashlib.sha256(model.mesh_hash.encode())
+    digest.update(np.ascontiguousarray(model.face_uvs, dtype=np.float32).tobytes())
+    digest.update(np.ascontiguousarray(model.texture, dtype=np.uint8).tobytes())
+    return digest.hexdigest()[:40]
+
+
+def visible_surface(model: ObjectModel, n: int = VISIBLE_SURFACE_POINTS) -> SurfaceSample:
+    """`n` area-uniform samples (points, normals, colours) of the surface a camera outside the part can
+    see, in random order (any first k of them are a uniform sample too); seeded by the content, so every
+    machine draws the same ones. A CAD model's inside (a book's pages) is left out: no depth image shows
+    it, and a verification that counts it rewards poses that put observed points on it."""
+    from objects import cache
+    from objects.model import SurfaceSample
+
+    key = f"{appearance_key(model)}-{n}-{VISIBLE_SURFACE_VERSION}"
+
+    def compute() -> dict[str, np.ndarray]:
+        rng = np.random.default_rng(int(model.mesh_hash[:12], 16))
+        sample = model.sample_surface(n, rng, outside_only=True)
+        return {"points": sample.points, "normals": sample.normals, "colors": sample.colors}
+
+    data = cache.cached("surface", key, compute)
+    return SurfaceSample(points=data["points"], normals=data["normals"], colors=data["colors"])
