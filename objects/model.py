@@ -101,7 +101,10 @@ class ObjectModel:
             if outside_only:
                 seen = geometry.seen_from_outside(self.vertices, self.faces, points, normals, rng)
                 points, normals, colors = points[seen], normals[seen], colors[seen]
-                draw = int(np.ceil((n - have - len(points)) * draw / max(len(points), 1) * 1.2))
+                # enough for what is missing at the share seen so far, at most 16 n (a part seen from
+                # almost nowhere ends with fewer than n)
+                missing = n - have - len(points)
+                draw = int(min(np.ceil(missing * draw / max(len(points), 1) * 1.2), 16 * n))
             kept.append((points, normals, colors))
             have += len(points)
             if have >= n:
