@@ -74,8 +74,8 @@ class MatchUEstimator:
     dense samples of the model's visible surface, optional ICP onto them; a pose whose visible surface
     floats in front of what the camera saw is also tried moved back onto it, turned end for end about
     its principal axes (`matchu`, `matchu-accurate`) and by each of the shape's own symmetries, where
-    only the colours tell the turns apart. The CAD model's cloud, its
-    encoding by the network and its visible-surface samples are computed once per model.
+    only the colours tell the turns apart. The CAD model's cloud, its encoding by the network and its
+    visible-surface samples are computed once per model.
 
     Options override the preset: hypotheses, icp, kappa, ransac_iterations, symmetry_turns,
     symmetry_steps, principal_flips, max_observed_points, surface_points (0: verify against the network's
