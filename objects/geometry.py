@@ -76,31 +76,42 @@ def sample_texture(texture: np.ndarray, uv: np.ndarray) -> np.ndarray:
     return (top * (1 - fy) + bottom * fy)[:, :3]
 
 
+_RAYCASTING_SCENES: dict[str, object] = {}
+
+
+def raycasting_scene(vertices: np.ndarray, faces: np.ndarray, key: str) -> object:
+    """An open3d (Embree) ray-casting scene of a mesh, built once per `key` (its content hash)."""
+    import open3d as o3d
+
+    if key not in _RAYCASTING_SCENES:
+        scene = o3d.t.geometry.RaycastingScene()
+        scene.add_triangles(np.asarray(vertices, dtype=np.float32), np.asarray(faces, dtype=np.uint32))
+        _RAYCASTING_SCENES[key] = scene
+    return _RAYCASTING_SCENES[key]
+
+
 def seen_from_outside(
-    vertices: np.ndarray,
-    faces: np.ndarray,
+    scene: object,
+    size: float,
     points: np.ndarray,
     normals: np.ndarray,
     rng: np.random.Generator,
     directions: int = 64,
     max_tilt_deg: float = 70.0,
 ) -> np.ndarray:
-    """Which surface `points` a camera outside the mesh could see: a ray from the point in one of
-    `directions` random directions, within `max_tilt_deg` of the point's normal (either side), leaves the
-    mesh without meeting it again. A book's pages, a bottle's inner wall: surfaces a CAD model holds that
-    no depth image shows (a page seen edge-on through the gap between two others covers no pixel)."""
+    """Which surface `points` of the mesh in `scene` (`raycasting_scene`; `size` its largest extent) a
+    camera outside it could see:
+    a ray from the point in one of `directions` random directions, within `max_tilt_deg` of the point's
+    normal (either side), leaves the mesh without meeting it again. A book's pages, a bottle's inner
+    wall: surfaces a CAD model holds that no depth image shows (a page seen edge-on through the gap
+    between two others covers no pixel)."""
     import open3d as o3d
 
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(
-        o3d.core.Tensor(np.asarray(vertices, dtype=np.float32)),
-        o3d.core.Tensor(np.asarray(faces, dtype=np.uint32)),
-    )
     rays = rng.normal(size=(directions, 3))
     rays /= np.linalg.norm(rays, axis=1, keepdims=True)
     seen = np.zeros(len(points), dtype=bool)
     # Off the point's own triangle, and off a face lying on it (a label on a cover), on the ray's side.
-    offset = 1e-4 * float(np.ptp(vertices, axis=0).max())
+    offset = 1e-4 * size
     min_cos = np.cos(np.radians(max_tilt_deg))
     for ray in rays:
         cos = normals @ ray

@@ -230,17 +230,8 @@ def sample_antipodal_grasps(
     return GraspSet(poses=poses[chosen], widths=widths[chosen], scores=score[chosen], slides=slides)
 
 
-_RAYCAST_SCENES: dict[str, object] = {}
-
-
 def _raycasting_scene(model: ObjectModel) -> object:
-    import open3d as o3d
-
-    if model.mesh_hash not in _RAYCAST_SCENES:
-        scene = o3d.t.geometry.RaycastingScene()
-        scene.add_triangles(model.vertices.astype(np.float32), model.faces.astype(np.uint32))
-        _RAYCAST_SCENES[model.mesh_hash] = scene
-    return _RAYCAST_SCENES[model.mesh_hash]
+    return geometry.raycasting_scene(model.vertices, model.faces, model.mesh_hash)
 
 
 CONTACT_RAY_START = 0.005  # m outside each contact where the rays along the closing axis start

@@ -87,29 +87,12 @@ class ObjectModel:
         norm = np.linalg.norm(acc, axis=1, keepdims=True)
         return np.divide(acc, norm, out=np.zeros_like(acc), where=norm > 0)
 
-    def sample_surface(self, n: int, rng: np.random.Generator, outside_only: bool = False) -> SurfaceSample:
-        """`n` area-uniform surface points with normals and texture colours, drawn from `rng`;
-        `outside_only`: of the surface a camera outside the part can see (`geometry.seen_from_outside`),
-        drawn until there are `n` of them (up to four rounds: fewer where nearly all of it is inside)."""
-        kept: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-        have, draw = 0, n
-        for _ in range(4 if outside_only else 1):
-            points, normals, colors = geometry.sample_surface(
-                self.vertices, self.faces, draw, rng, self.face_uvs, self.texture
-            )
-            assert colors is not None
-            if outside_only:
-                seen = geometry.seen_from_outside(self.vertices, self.faces, points, normals, rng)
-                points, normals, colors = points[seen], normals[seen], colors[seen]
-                # enough for what is missing at the share seen so far, at most 16 n (a part seen from
-                # almost nowhere ends with fewer than n)
-                missing = n - have - len(points)
-                draw = int(min(np.ceil(missing * draw / max(len(points), 1) * 1.2), 16 * n))
-            kept.append((points, normals, colors))
-            have += len(points)
-            if have >= n:
-                break
-        points, normals, colors = (np.concatenate(column)[:n] for column in zip(*kept, strict=True))
+    def sample_surface(self, n: int, rng: np.random.Generator) -> SurfaceSample:
+        """`n` area-uniform surface points with normals and texture colours, drawn from `rng`."""
+        points, normals, colors = geometry.sample_surface(
+            self.vertices, self.faces, n, rng, self.face_uvs, self.texture
+        )
+        assert colors is not None
         return SurfaceSample(points=points, normals=normals, colors=colors)
 
     def to_trimesh(self) -> trimesh.Trimesh:

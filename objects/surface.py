@@ -24,6 +24,30 @@ def appearance_key(model: ObjectModel) -> str:
     return digest.hexdigest()[:40]
 
 
+def _sample_outside(
+    model: ObjectModel, n: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Area-uniform samples kept where `seen_from_outside`, drawn until there are `n` (up to four
+    rounds, each at most 16 n: a part seen from almost nowhere ends with fewer)."""
+    from objects import geometry
+
+    scene = geometry.raycasting_scene(model.vertices, model.faces, model.mesh_hash)
+    size = float(np.ptp(model.vertices, axis=0).max())
+    kept: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    have, draw = 0, n
+    for _ in range(4):
+        sample = model.sample_surface(draw, rng)
+        seen = geometry.seen_from_outside(scene, size, sample.points, sample.normals, rng)
+        kept.append((sample.points[seen], sample.normals[seen], sample.colors[seen]))
+        have += int(seen.sum())
+        if have >= n:
+            break
+        # enough for what is missing at the share seen so far
+        draw = int(min(np.ceil((n - have) * draw / max(int(seen.sum()), 1) * 1.2), 16 * n))
+    points, normals, colors = (np.concatenate(column)[:n] for column in zip(*kept, strict=True))
+    return points, normals, colors
+
+
 def visible_surface(model: ObjectModel, n: int = VISIBLE_SURFACE_POINTS) -> SurfaceSample:
     """`n` area-uniform samples (points, normals, colours) of the surface a camera outside the part can
     see, in random order (any first k of them are a uniform sample too); seeded by the content, so every
@@ -36,8 +60,8 @@ def visible_surface(model: ObjectModel, n: int = VISIBLE_SURFACE_POINTS) -> Surf
 
     def compute() -> dict[str, np.ndarray]:
         rng = np.random.default_rng(int(model.mesh_hash[:12], 16))
-        sample = model.sample_surface(n, rng, outside_only=True)
-        return {"points": sample.points, "normals": sample.normals, "colors": sample.colors}
+        points, normals, colors = _sample_outside(model, n, rng)
+        return {"points": points, "normals": normals, "colors": colors}
 
     data = cache.cached("surface", key, compute)
     return SurfaceSample(points=data["points"], normals=data["normals"], colors=data["colors"])
