@@ -8,7 +8,7 @@ setup:
 	@bash scripts/setup.sh
 
 demo: setup
-	@$(PY) -m tasks.cli demo
+	@$(PY) -m binpick.tasks.cli demo
 
 test: setup
 	@$(PY) -m pytest -q
@@ -17,7 +17,7 @@ lint: setup
 	@.venv/bin/ruff check .
 
 bench: setup
-	@$(PY) -m tasks.cli bench --out runs/bench.json
+	@$(PY) -m binpick.tasks.cli bench --out runs/bench.json
 	@$(PY) scripts/bench_objects.py
 	@$(PY) scripts/bench_sim.py
 

@@ -29,8 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from objects.errors import CatalogueError, ObjectLoadError
-from objects.model import ContinuousSymmetry, ObjectModel
+from binpick.objects.errors import CatalogueError, ObjectLoadError
+from binpick.objects.model import ContinuousSymmetry, ObjectModel
 
 BOP_PREFIX = "bop:"
 CATALOGUE_SUFFIXES = (".toml", ".json")
@@ -116,7 +116,7 @@ def is_catalogue_spec(spec: str) -> bool:
 def load_catalogue(spec: str) -> Catalogue:
     """The catalogue a path names: `bop:DIR` (a BOP dataset's models/), a folder of mesh files, or a
     `.toml` / `.json` catalogue file. Memoised per process (campaign workers each read it once)."""
-    from objects.mesh_io import SUPPORTED_SUFFIXES
+    from binpick.objects.mesh_io import SUPPORTED_SUFFIXES
 
     if spec.startswith(BOP_PREFIX):
         return _bop_catalogue(Path(spec[len(BOP_PREFIX) :]))
@@ -258,9 +258,9 @@ def bop_symmetries(info: dict) -> tuple[np.ndarray, tuple[ContinuousSymmetry, ..
 def build_model(entry: CatalogueEntry, source: str) -> ObjectModel:
     """The part as an ObjectModel: the mesh in metres (BOP models keep their own frame, so that their
     symmetries stay valid; others are centred on their bounding box), colour, symmetries and mass."""
-    from objects import texture as tex
-    from objects.mesh_io import DEFAULT_DENSITY, hull_mass, load_mesh_file
-    from objects.symmetry import detect_symmetries
+    from binpick.objects import texture as tex
+    from binpick.objects.mesh_io import DEFAULT_DENSITY, hull_mass, load_mesh_file
+    from binpick.objects.symmetry import detect_symmetries
 
     try:
         model = load_mesh_file(
@@ -306,8 +306,8 @@ def refuse_held_out_parts(spec: str, purpose: str) -> None:
     """Refuse a catalogue for training (`purpose`, e.g. "MatchU training") when one of its parts is a
     test- or validation-split scan of the shipped library, by name or by shape (the same mesh under
     another name, file format or unit): a network must never train on what it is evaluated on."""
-    from objects.geometry import same_shape
-    from objects.library import load_object, split_names
+    from binpick.objects.geometry import same_shape
+    from binpick.objects.library import load_object, split_names
 
     catalogue = load_catalogue(spec)
     held_out = {

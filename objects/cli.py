@@ -8,7 +8,7 @@ import sys
 
 from tqdm import tqdm
 
-from objects.errors import ObjectLoadError
+from binpick.objects.errors import ObjectLoadError
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -63,10 +63,10 @@ def _row(model, split: str) -> dict:
 
 
 def run_list(args: argparse.Namespace) -> int:
-    from objects.library import load_object, split_names, split_of
+    from binpick.objects.library import load_object, split_names, split_of
 
     if args.catalogue:
-        from objects.catalogue import load_catalogue
+        from binpick.objects.catalogue import load_catalogue
 
         catalogue = load_catalogue(args.catalogue)
         names = catalogue.names
@@ -99,7 +99,7 @@ def run_list(args: argparse.Namespace) -> int:
 
 
 def run_check(args: argparse.Namespace) -> int:
-    from objects.mesh_io import load_mesh_file
+    from binpick.objects.mesh_io import load_mesh_file
 
     if args.catalogue:
         return _check_catalogue(args)
@@ -118,8 +118,8 @@ def run_check(args: argparse.Namespace) -> int:
 
 def _check_catalogue(args: argparse.Namespace) -> int:
     """Every part with the same rules as a single mesh; exit 2 naming each part that fails."""
-    from objects.catalogue import load_catalogue
-    from objects.errors import CatalogueError
+    from binpick.objects.catalogue import load_catalogue
+    from binpick.objects.errors import CatalogueError
 
     try:
         catalogue = load_catalogue(args.catalogue)
@@ -164,7 +164,7 @@ def _check_summary(model, no_grasps: bool) -> dict:
 
 
 def run_splits(args: argparse.Namespace) -> int:
-    from objects.library import SPLITS_FILE, build_split_file
+    from binpick.objects.library import SPLITS_FILE, build_split_file
 
     data = build_split_file()
     text = json.dumps(data, indent=2) + "\n"

@@ -9,10 +9,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 import trimesh
 
-from objects import cache
+from binpick.objects import cache
 
 if TYPE_CHECKING:
-    from objects.model import ObjectModel
+    from binpick.objects.model import ObjectModel
 
 logger = logging.getLogger(__name__)
 

@@ -15,11 +15,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from objects import cache, geometry
-from sim.panda import HULL_BOXES, PANDA_HAND, HandGeometry, hand_boxes
+from binpick.objects import cache, geometry
+from binpick.sim.panda import HULL_BOXES, PANDA_HAND, HandGeometry, hand_boxes
 
 if TYPE_CHECKING:
-    from objects.model import ObjectModel
+    from binpick.objects.model import ObjectModel
 
 GRASP_VERSION = "antipodal-v9"
 MIN_GRASPS = 100  # below this, sample harder

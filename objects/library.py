@@ -18,15 +18,15 @@ from pathlib import Path
 
 import numpy as np
 
-from objects.errors import ObjectLoadError, UnknownObjectError
-from objects.model import ObjectModel
-from objects.procedural import (
+from binpick.objects.errors import ObjectLoadError, UnknownObjectError
+from binpick.objects.model import ObjectModel
+from binpick.objects.procedural import (
     NEAR_SYMMETRIC_BASE,
     parse_procedural_name,
     procedural_name,
     procedural_object,
 )
-from objects.shipped import load_shipped, shipped_objects
+from binpick.objects.shipped import load_shipped, shipped_objects
 
 SPLITS_FILE = Path(__file__).with_name("splits.json")
 SPLITS = ("train", "val", "test")
@@ -139,7 +139,7 @@ def oriented_extents(model: ObjectModel) -> np.ndarray:
     """Sorted side lengths of the minimum-volume oriented bounding box."""
     import trimesh
 
-    from objects.geometry import hull_vertices
+    from binpick.objects.geometry import hull_vertices
 
     hull = trimesh.points.PointCloud(hull_vertices(model.vertices))
     return np.sort(np.asarray(hull.bounding_box_oriented.primitive.extents))
@@ -159,7 +159,7 @@ def fit_reason(model: ObjectModel) -> str | None:
 
 def build_split_file() -> dict:
     """Recompute splits.json from the installed assets: HOPE -> test, other fitting objects -> train."""
-    from objects.grasps import top_grasp_probability
+    from binpick.objects.grasps import top_grasp_probability
 
     test, train, val, excluded, not_pickable = [], [], [], {}, {}
     for name, entry in shipped_objects().items():

@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from objects import texture as tex
-from objects.errors import ObjectLoadError
-from objects.model import ObjectModel
+from binpick.objects import texture as tex
+from binpick.objects.errors import ObjectLoadError
+from binpick.objects.model import ObjectModel
 
 logger = logging.getLogger(__name__)
 

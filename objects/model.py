@@ -8,12 +8,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from objects import geometry
+from binpick.objects import geometry
 
 if TYPE_CHECKING:
     import trimesh
 
-    from objects.grasps import GraspSet
+    from binpick.objects.grasps import GraspSet
 
 
 @dataclass(frozen=True)
@@ -108,7 +108,7 @@ class ObjectModel:
         Follows BOP: every combination of a discretised continuous rotation with each discrete
         symmetry (and the identity).
         """
-        from objects.symmetry import symmetry_transforms
+        from binpick.objects.symmetry import symmetry_transforms
 
         return symmetry_transforms(self.symmetries_discrete, self.symmetries_continuous, continuous_steps)
 
@@ -116,14 +116,14 @@ class ObjectModel:
     @cached_property
     def collision_parts(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """Convex parts (vertices, faces) approximating the object, for physics."""
-        from objects.collision import collision_parts
+        from binpick.objects.collision import collision_parts
 
         return collision_parts(self)
 
     @cached_property
     def grasps(self) -> GraspSet:
         """Parallel-jaw antipodal grasps for the Panda hand, in the object frame."""
-        from objects.grasps import object_grasps
+        from binpick.objects.grasps import object_grasps
 
         return object_grasps(self)
 
@@ -131,14 +131,14 @@ class ObjectModel:
     def visible_surface(self) -> SurfaceSample:
         """Dense samples of the surface a camera can see (`objects.surface.visible_surface`), for pose
         verification."""
-        from objects.surface import visible_surface
+        from binpick.objects.surface import visible_surface
 
         return visible_surface(self)
 
     @property
     def graspable(self) -> bool:
         """Whether the hand has enough distinct ways to hold it (a handful of edge grasps is not enough)."""
-        from objects.grasps import MIN_GRASPS_GRASPABLE
+        from binpick.objects.grasps import MIN_GRASPS_GRASPABLE
 
         return len(self.grasps) >= MIN_GRASPS_GRASPABLE
 

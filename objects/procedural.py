@@ -16,10 +16,10 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from objects import texture as tex
-from objects.mesh_io import model_from_part
-from objects.model import ContinuousSymmetry, ObjectModel
-from objects.symmetry import rotation_about
+from binpick.objects import texture as tex
+from binpick.objects.mesh_io import model_from_part
+from binpick.objects.model import ContinuousSymmetry, ObjectModel
+from binpick.objects.symmetry import rotation_about
 
 PREFIX = "proc-"
 KINDS = ("box", "cylinder", "capsule", "superquadric", "extrusion")

@@ -17,10 +17,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sim.panda import SUCTION, SuctionCupSpec
+from binpick.sim.panda import SUCTION, SuctionCupSpec
 
 if TYPE_CHECKING:
-    from objects.model import ObjectModel
+    from binpick.objects.model import ObjectModel
 
 GRAVITY = 9.81
 SUCTION_VERSION = 3  # bump when the annotation below changes what it finds
@@ -196,7 +196,7 @@ def object_suction_grasps(model: ObjectModel) -> SuctionSet:
     """Cached suction grasps of `model`, seeded by its mesh hash (every machine computes the same set)."""
     import hashlib
 
-    from objects import cache
+    from binpick.objects import cache
 
     cup = hashlib.sha256(repr(SUCTION).encode()).hexdigest()[:12]  # another cup, another annotation
     key = f"{model.mesh_hash}-{SUCTION_VERSION}-{cup}-{model.mass:.4f}"

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from objects.model import ObjectModel, SurfaceSample
+    from binpick.objects.model import ObjectModel, SurfaceSample
 
 VISIBLE_SURFACE_POINTS = 16384
 VISIBLE_SURFACE_VERSION = 1  # bump when the sampling changes what it returns
@@ -29,7 +29,7 @@ def _sample_outside(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Area-uniform samples kept where `seen_from_outside`, drawn until there are `n` (up to four
     rounds, each at most 16 n: a part seen from almost nowhere ends with fewer)."""
-    from objects import geometry
+    from binpick.objects import geometry
 
     scene = geometry.raycasting_scene(model.vertices, model.faces, model.mesh_hash)
     size = float(np.ptp(model.vertices, axis=0).max())
@@ -53,8 +53,8 @@ def visible_surface(model: ObjectModel, n: int = VISIBLE_SURFACE_POINTS) -> Surf
     see, in random order (any first k of them are a uniform sample too); seeded by the content, so every
     machine draws the same ones. A CAD model's inside (a book's pages) is left out: no depth image shows
     it, and a verification that counts it rewards poses that put observed points on it."""
-    from objects import cache
-    from objects.model import SurfaceSample
+    from binpick.objects import cache
+    from binpick.objects.model import SurfaceSample
 
     key = f"{appearance_key(model)}-{n}-{VISIBLE_SURFACE_VERSION}"
 

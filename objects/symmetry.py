@@ -9,7 +9,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 if TYPE_CHECKING:
-    from objects.model import ContinuousSymmetry
+    from binpick.objects.model import ContinuousSymmetry
 
 
 def rotation_about(axis: Sequence[float], angle: float, offset: Sequence[float] = (0, 0, 0)) -> np.ndarray:
@@ -83,8 +83,8 @@ def detect_symmetries(
     symmetry is not seen here (what a grasp cares about)."""
     from scipy.spatial import cKDTree
 
-    from objects import geometry
-    from objects.model import ContinuousSymmetry
+    from binpick.objects import geometry
+    from binpick.objects.model import ContinuousSymmetry
 
     rng = np.random.default_rng(seed)
     reference, _, _ = geometry.sample_surface(vertices, faces, 20000, rng)
@@ -160,8 +160,8 @@ def geometric_symmetry_transforms(
     """The shape's own symmetries (`detect_symmetries`) as (K, 4, 4) transforms, identity first, continuous
     axes in `continuous_steps` steps; cached on disk by mesh content (detection takes 0.7-2.5 s an
     object)."""
-    from objects import cache
-    from objects.model import ContinuousSymmetry
+    from binpick.objects import cache
+    from binpick.objects.model import ContinuousSymmetry
 
     def compute() -> dict[str, np.ndarray]:
         discrete, continuous = detect_symmetries(vertices, faces)

@@ -59,9 +59,9 @@ def add_parsers(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run_estimate(args: argparse.Namespace) -> int:
-    from perception.estimator import EstimatorError, create
-    from perception.runner import failures_path, run_on_dataset, write_results
-    from sim.bop import BopDataset
+    from binpick.perception.estimator import EstimatorError, create
+    from binpick.perception.runner import failures_path, run_on_dataset, write_results
+    from binpick.sim.bop import BopDataset
 
     try:
         estimator = create(args.estimator, **_parse_options(args.option))
@@ -71,7 +71,7 @@ def run_estimate(args: argparse.Namespace) -> int:
         return 2
     segmenter = None
     if args.segmenter != "gt":
-        from perception.segmentation.segmenter import create as create_segmenter
+        from binpick.perception.segmentation.segmenter import create as create_segmenter
 
         segmenter = create_segmenter(args.segmenter)
     results = run_on_dataset(estimator, dataset, limit=args.limit, segmenter=segmenter)
@@ -83,9 +83,9 @@ def run_estimate(args: argparse.Namespace) -> int:
 
 
 def run_score(args: argparse.Namespace) -> int:
-    from perception.runner import read_results
-    from perception.scoring import format_report, score_results
-    from sim.bop import BopDataset
+    from binpick.perception.runner import read_results
+    from binpick.perception.scoring import format_report, score_results
+    from binpick.sim.bop import BopDataset
 
     try:
         dataset = BopDataset(args.dataset, split=args.split)

@@ -1,6 +1,6 @@
 """Errors raised by the estimators, their registry and their checkpoints."""
 
-from objects.errors import BinpickError
+from binpick.objects.errors import BinpickError
 
 
 class EstimatorError(BinpickError, ValueError):

@@ -7,9 +7,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
-from perception.errors import EstimatorError
-from perception.types import PoseEstimate, Target
-from sim.observation import Observation
+from binpick.perception.errors import EstimatorError
+from binpick.perception.types import PoseEstimate, Target
+from binpick.sim.observation import Observation
 
 __all__ = [
     "BUILTIN_ESTIMATORS",
@@ -53,15 +53,15 @@ class EstimatorSpec:
 
 # The built-in estimators, by entry point: nothing is imported until one is built.
 BUILTIN_ESTIMATORS: dict[str, EstimatorSpec] = {
-    "matchu": EstimatorSpec("perception.matchu.estimator:MatchUEstimator", {"preset": "matchu"}),
-    "matchu-fast": EstimatorSpec("perception.matchu.estimator:MatchUEstimator", {"preset": "matchu-fast"}),
+    "matchu": EstimatorSpec("binpick.perception.matchu.estimator:MatchUEstimator", {"preset": "matchu"}),
+    "matchu-fast": EstimatorSpec("binpick.perception.matchu.estimator:MatchUEstimator", {"preset": "matchu-fast"}),
     "matchu-accurate": EstimatorSpec(
-        "perception.matchu.estimator:MatchUEstimator", {"preset": "matchu-accurate"}
+        "binpick.perception.matchu.estimator:MatchUEstimator", {"preset": "matchu-accurate"}
     ),
-    "ppf": EstimatorSpec("perception.baselines.ppf:PPFEstimator"),
-    "fpfh": EstimatorSpec("perception.baselines.fpfh:FPFHEstimator"),
-    "oracle": EstimatorSpec("perception.baselines.oracle:OracleEstimator"),
-    "oracle-noisy": EstimatorSpec("perception.baselines.oracle:NoisyOracleEstimator"),
+    "ppf": EstimatorSpec("binpick.perception.baselines.ppf:PPFEstimator"),
+    "fpfh": EstimatorSpec("binpick.perception.baselines.fpfh:FPFHEstimator"),
+    "oracle": EstimatorSpec("binpick.perception.baselines.oracle:OracleEstimator"),
+    "oracle-noisy": EstimatorSpec("binpick.perception.baselines.oracle:NoisyOracleEstimator"),
 }
 _REGISTRY: dict[str, EstimatorSpec] = dict(BUILTIN_ESTIMATORS)
 

@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
-from objects.model import ObjectModel
-from sim.camera import project
+from binpick.objects.model import ObjectModel
+from binpick.sim.camera import project
 
 MSSD_THRESHOLDS = np.arange(0.05, 0.51, 0.05)  # x diameter
 MSPD_THRESHOLDS = np.arange(5, 51, 5, dtype=np.float64)  # pixels at 640 px width
@@ -227,7 +227,7 @@ class ErrorContext:
     def for_model(cls, model: ObjectModel, max_points: int = 1000, geometric: bool = False) -> ErrorContext:
         """The context of one object; `geometric` also detects the shape's own symmetries (cached on disk)
         for a second rotation error."""
-        from objects.symmetry import geometric_symmetry_transforms
+        from binpick.objects.symmetry import geometric_symmetry_transforms
 
         vertices = model.vertices
         if len(vertices) > max_points:

@@ -8,8 +8,8 @@ import numpy as np
 import open3d as o3d
 from scipy.spatial import cKDTree
 
-from sim.camera import backproject
-from sim.observation import Observation
+from binpick.sim.camera import backproject
+from binpick.sim.observation import Observation
 
 
 @dataclass

@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from perception.estimator import PoseEstimator
-from perception.types import PoseEstimate, Target
-from sim.observation import Capture, Observation, sensor_view
+from binpick.perception.estimator import PoseEstimator
+from binpick.perception.types import PoseEstimate, Target
+from binpick.sim.observation import Capture, Observation, sensor_view
 
 MIN_VISIB_FRACT = 0.1  # BOP19: targets are instances with at least 10 % visible
 
@@ -131,7 +131,7 @@ def _result(ids: tuple, estimate: PoseEstimate | None, elapsed: float, reason: s
 
 
 def _run_on_detections(estimator, segmenter, dataset, obs, truths, scene_id: int, im_id: int):
-    from perception.segmentation.segmenter import segment_frame
+    from binpick.perception.segmentation.segmenter import segment_frame
 
     ids_by_name = {name: obj_id for obj_id, name in dataset.names.items()}
     catalogue = []

@@ -8,8 +8,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from tqdm import tqdm
 
-from perception.metrics import ErrorContext, PoseErrors, pose_errors, recall_scores
-from perception.runner import MIN_VISIB_FRACT, ResultRow
+from binpick.perception.metrics import ErrorContext, PoseErrors, pose_errors, recall_scores
+from binpick.perception.runner import MIN_VISIB_FRACT, ResultRow
 
 
 @dataclass

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from objects.model import ObjectModel
+from binpick.objects.model import ObjectModel
 
 __all__ = ["PoseEstimate", "Target"]  # the observation is `sim.Observation`
 

@@ -31,12 +31,12 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("runs/bench_est"))
     args = parser.parse_args()
 
-    from perception import create
-    from perception.estimator import parse_spec
-    from perception.runner import read_results, run_on_dataset, write_results
-    from perception.scoring import score_results
-    from sim import SceneConfig
-    from sim.bop import BopDataset, export_dataset
+    from binpick.perception import create
+    from binpick.perception.estimator import parse_spec
+    from binpick.perception.runner import read_results, run_on_dataset, write_results
+    from binpick.perception.scoring import score_results
+    from binpick.sim import SceneConfig
+    from binpick.sim.bop import BopDataset, export_dataset
 
     root = args.out / f"{args.split}_s{args.seed}_n{args.scenes}_k{args.objects}"
     if not (root / "models" / "models_info.json").exists():
@@ -50,7 +50,7 @@ def main() -> None:
     dataset = BopDataset(root)
     segmenter = None
     if args.segmenter != "gt":
-        from perception.segmentation.segmenter import create as create_segmenter
+        from binpick.perception.segmentation.segmenter import create as create_segmenter
 
         segmenter = create_segmenter(args.segmenter)
     reports = {}

@@ -38,8 +38,8 @@ NOISY = "oracle-noisy?rotation_deg=8&translation_mm=8"
 
 
 def fault_campaign(out: Path, timeout: float, episodes: int) -> dict:
-    from tasks.campaign import CampaignConfig, run_campaign
-    from tasks.campaign.store import read_rows
+    from binpick.tasks.campaign import CampaignConfig, run_campaign
+    from binpick.tasks.campaign.store import read_rows
 
     config = CampaignConfig(
         estimators=("oracle", *FAULTS),
@@ -77,7 +77,7 @@ def _eval(out: Path, extra: list[str]) -> subprocess.Popen:
     args = ["eval", "--estimators", f"oracle,{NOISY}", "--episodes", "4", "--objects", "2", "--workers", "2"]
     env = {**os.environ, "PYTHONPATH": f"{TESTS}{os.pathsep}{ROOT}"}
     return subprocess.Popen(
-        [sys.executable, "-m", "tasks.cli", *args, "--no-progress", "--out", str(out), *extra],
+        [sys.executable, "-m", "binpick.tasks.cli", *args, "--no-progress", "--out", str(out), *extra],
         cwd=ROOT,
         env=env,
         stdout=subprocess.DEVNULL,
@@ -86,7 +86,7 @@ def _eval(out: Path, extra: list[str]) -> subprocess.Popen:
 
 
 def kill_and_resume(out: Path) -> dict:
-    from tasks.campaign.store import read_rows
+    from binpick.tasks.campaign.store import read_rows
 
     killed, clean = out / "killed", out / "clean"
     process = _eval(killed, [])

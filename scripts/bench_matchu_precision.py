@@ -26,11 +26,11 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
 
-    from perception.matchu.batch import collate
-    from perception.matchu.data import DataConfig, render_scene_samples
-    from perception.matchu.inputs import InputConfig
-    from perception.matchu.network import MatchUNet, NetworkConfig
-    from perception.matchu.train import TrainConfig, TrainState, train_step
+    from binpick.perception.matchu.batch import collate
+    from binpick.perception.matchu.data import DataConfig, render_scene_samples
+    from binpick.perception.matchu.inputs import InputConfig
+    from binpick.perception.matchu.network import MatchUNet, NetworkConfig
+    from binpick.perception.matchu.train import TrainConfig, TrainState, train_step
 
     samples = [
         s

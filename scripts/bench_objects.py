@@ -21,7 +21,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
     os.environ["BINPICK_CACHE_DIR"] = tempfile.mkdtemp(prefix="binpick-bench-")
-    from objects import library
+    from binpick.objects import library
 
     print(f"{'object':16s} {'faces':>7s} {'parts':>5s} {'grasps':>6s} {'cold s':>7s} {'cached s':>8s}")
     cold_all, warm_all = [], []

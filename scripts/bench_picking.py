@@ -49,8 +49,7 @@ def main() -> None:
 
     import gymnasium as gym
 
-    import tasks  # noqa: F401
-    from tasks.grasping.policy import AttemptMemory, highest_first
+    from binpick.tasks.grasping.policy import AttemptMemory, highest_first
 
     runs = []
     if args.estimator:

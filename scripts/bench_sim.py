@@ -21,7 +21,7 @@ def main() -> None:
 
     import mujoco
 
-    from sim import BinScene, SceneConfig  # before mujoco: sim selects the headless GL backend
+    from binpick.sim import BinScene, SceneConfig  # before mujoco: sim selects the headless GL backend
 
     config = SceneConfig(num_objects=args.objects, split="test")
     BinScene(config, seed=0).close()  # warm the object caches

@@ -19,7 +19,7 @@ import numpy as np
 
 def trace_moves(controller, records: list[dict]) -> None:
     """Wrap this controller's `move` so each guarded move appends its tracking figures to `records`."""
-    from tasks.grasping.ik import pose_error
+    from binpick.tasks.grasping.ik import pose_error
 
     move, tick = controller.move, controller.tick
 
@@ -80,9 +80,8 @@ def main() -> None:
     import gymnasium as gym
     from tqdm import tqdm
 
-    import tasks  # noqa: F401
-    from tasks.grasping.planner import PlannerConfig
-    from tasks.grasping.policy import AttemptMemory, choose_detection
+    from binpick.tasks.grasping.planner import PlannerConfig
+    from binpick.tasks.grasping.policy import AttemptMemory, choose_detection
 
     env = gym.make(
         "binpick/BinPick-v0", split=args.split, num_objects=args.objects, estimator="oracle", segmenter="gt"

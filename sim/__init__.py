@@ -1,11 +1,7 @@
 """Simulated bins: MuJoCo scenes with the Panda and dropped objects, RGB-D rendering, BOP export."""
 
-import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported; a user's choice wins
-
-from sim.camera import CameraIntrinsics
-from sim.config import (
+from binpick.sim.camera import CameraIntrinsics
+from binpick.sim.config import (
     BinConfig,
     CameraConfig,
     DepthNoiseConfig,
@@ -13,9 +9,9 @@ from sim.config import (
     SceneConfig,
     SettleConfig,
 )
-from sim.errors import RenderError, SceneError
-from sim.observation import Capture, GroundTruth, ObjectInstance, Observation
-from sim.scene import BinScene
+from binpick.sim.errors import RenderError, SceneError
+from binpick.sim.observation import Capture, GroundTruth, ObjectInstance, Observation
+from binpick.sim.scene import BinScene
 
 __all__ = [
     "BinConfig",

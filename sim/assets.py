@@ -6,7 +6,7 @@ import importlib.util
 from functools import cache
 from pathlib import Path
 
-from sim.errors import SceneError
+from binpick.sim.errors import SceneError
 
 ROBOT_PACKAGE = "envpool_assets_mujoco_large"
 PANDA_SUBDIR = Path("mujoco/playground/assets/mujoco_menagerie/franka_emika_panda")

@@ -20,12 +20,12 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from objects.library import split_names
-from objects.mesh_io import load_mesh_file
-from objects.model import ObjectModel
-from sim.config import SceneConfig
-from sim.observation import Capture, GroundTruth, Observation
-from sim.ply import write_textured_ply
+from binpick.objects.library import split_names
+from binpick.objects.mesh_io import load_mesh_file
+from binpick.objects.model import ObjectModel
+from binpick.sim.config import SceneConfig
+from binpick.sim.observation import Capture, GroundTruth, Observation
+from binpick.sim.ply import write_textured_ply
 
 DEPTH_SCALE = 0.1  # depth PNG unit: 0.1 mm, up to 6.5 m
 NAMES_FILE = "models_names.json"
@@ -205,13 +205,13 @@ def export_dataset(
 
     A scene that cannot be built is skipped and reported; the others are written.
     """
-    from sim.errors import SceneError
-    from sim.scene import BinScene
+    from binpick.sim.errors import SceneError
+    from binpick.sim.scene import BinScene
 
     root = Path(root)
     config = replace(config or SceneConfig(), split=split)
     if config.catalogue is not None:  # a user's catalogue: ids by its order
-        from objects.catalogue import load_catalogue
+        from binpick.objects.catalogue import load_catalogue
 
         ids = {name: i + 1 for i, name in enumerate(load_catalogue(config.catalogue).names)}
     else:
@@ -284,7 +284,7 @@ class BopDataset:
         model = load_mesh_file(
             self.model_path(obj_id), units="mm", name=self.names.get(obj_id), recentre=False
         )
-        from objects.catalogue import bop_symmetries
+        from binpick.objects.catalogue import bop_symmetries
 
         model.symmetries_discrete, model.symmetries_continuous = bop_symmetries(
             self.models_info.get(obj_id, {})

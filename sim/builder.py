@@ -12,11 +12,11 @@ import mujoco
 import numpy as np
 import trimesh
 
-from objects.model import ObjectModel
-from sim import assets
-from sim.camera import look_at, mujoco_quat
-from sim.config import BinConfig, RandomizationConfig, SceneConfig
-from sim.panda import PANDA, SUCTION, hand_boxes, tcp_offset
+from binpick.objects.model import ObjectModel
+from binpick.sim import assets
+from binpick.sim.camera import look_at, mujoco_quat
+from binpick.sim.config import BinConfig, RandomizationConfig, SceneConfig
+from binpick.sim.panda import PANDA, SUCTION, hand_boxes, tcp_offset
 
 SCENERY_GROUP = 0
 OBJECT_VISUAL_GROUP = 2
@@ -81,7 +81,7 @@ def _jitter_pose(T: np.ndarray, rng: np.random.Generator, dr: RandomizationConfi
 
 
 def _add_scenery(spec: mujoco.MjSpec, config: SceneConfig, rng: np.random.Generator) -> None:
-    from objects.procedural import random_texture
+    from binpick.objects.procedural import random_texture
 
     dr = config.randomization
     world = spec.worldbody

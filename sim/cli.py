@@ -8,7 +8,7 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from sim.config import BIN_PRESETS, BinConfig, SceneConfig
+from binpick.sim.config import BIN_PRESETS, BinConfig, SceneConfig
 
 
 def add_parsers(subparsers: argparse._SubParsersAction) -> None:
@@ -53,7 +53,7 @@ def add_parsers(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _config(args: argparse.Namespace) -> SceneConfig:
-    from sim.config import RandomizationConfig
+    from binpick.sim.config import RandomizationConfig
 
     config = SceneConfig(
         num_objects=args.objects, split=args.split, catalogue=args.catalogue, bin=BinConfig.preset(args.bin)
@@ -66,8 +66,8 @@ def _config(args: argparse.Namespace) -> SceneConfig:
 
 
 def run_scene(args: argparse.Namespace) -> int:
-    from sim.export import write_scene_files
-    from sim.scene import BinScene
+    from binpick.sim.export import write_scene_files
+    from binpick.sim.scene import BinScene
 
     config = _config(args)
     with BinScene(config, seed=args.seed) as scene:
@@ -79,7 +79,7 @@ def run_scene(args: argparse.Namespace) -> int:
 
 
 def run_dataset(args: argparse.Namespace) -> int:
-    from sim.bop import export_dataset
+    from binpick.sim.bop import export_dataset
 
     summary = export_dataset(
         args.out,

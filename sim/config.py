@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from sim.camera import CameraIntrinsics
+from binpick.sim.camera import CameraIntrinsics
 
 GRIPPERS = ("parallel", "suction")  # the Panda's end effectors: the Franka hand, or a suction tool
 MAX_OBJECTS = 30  # per bin: dense bins of small parts; the pick environments' action space has this size

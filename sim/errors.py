@@ -1,6 +1,6 @@
 """Errors raised while building, simulating or rendering scenes."""
 
-from objects.errors import BinpickError
+from binpick.objects.errors import BinpickError
 
 
 class SceneError(BinpickError, RuntimeError):

@@ -9,10 +9,10 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
-from sim.observation import Capture
+from binpick.sim.observation import Capture
 
 if TYPE_CHECKING:
-    from sim.scene import BinScene
+    from binpick.sim.scene import BinScene
 
 
 def colorize_depth(depth: np.ndarray) -> np.ndarray:

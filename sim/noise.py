@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from sim.config import DepthNoiseConfig
+from binpick.sim.config import DepthNoiseConfig
 
 
 def surface_cosines(depth: np.ndarray, K: np.ndarray) -> np.ndarray:

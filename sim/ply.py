@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from objects.geometry import sample_texture
-from objects.model import ObjectModel
+from binpick.objects.geometry import sample_texture
+from binpick.objects.model import ObjectModel
 
 
 def write_textured_ply(model: ObjectModel, path: Path, scale: float = 1000.0) -> Path:

@@ -11,7 +11,7 @@ import os
 import mujoco
 import numpy as np
 
-from sim.errors import RenderError
+from binpick.sim.errors import RenderError
 
 GL_HELP = (
     "MuJoCo could not start an off-screen OpenGL context (MUJOCO_GL={backend!r}): {error}\n"

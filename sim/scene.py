@@ -10,16 +10,16 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from objects.library import load_object, split_names
-from objects.model import ObjectModel
-from sim.builder import OBJECT_VISUAL_GROUP, OVERHEAD, build_spec
-from sim.camera import pose_from_mujoco
-from sim.config import DepthNoiseConfig, SceneConfig
-from sim.errors import SceneError
-from sim.noise import apply_depth_noise
-from sim.observation import Capture, GroundTruth, ObjectInstance, Observation
-from sim.panda import PANDA
-from sim.render import Renderer
+from binpick.objects.library import load_object, split_names
+from binpick.objects.model import ObjectModel
+from binpick.sim.builder import OBJECT_VISUAL_GROUP, OVERHEAD, build_spec
+from binpick.sim.camera import pose_from_mujoco
+from binpick.sim.config import DepthNoiseConfig, SceneConfig
+from binpick.sim.errors import SceneError
+from binpick.sim.noise import apply_depth_noise
+from binpick.sim.observation import Capture, GroundTruth, ObjectInstance, Observation
+from binpick.sim.panda import PANDA
+from binpick.sim.render import Renderer
 
 logger = logging.getLogger(__name__)
 PARK_Z = -5.0  # where objects wait while others are rendered alone
@@ -31,7 +31,7 @@ def choose_objects(config: SceneConfig, rng: np.random.Generator) -> list[str]:
     if config.object_names is not None:
         return list(config.object_names)
     if config.catalogue is not None:
-        from objects.catalogue import load_catalogue
+        from binpick.objects.catalogue import load_catalogue
 
         return load_catalogue(config.catalogue).draw(config.num_objects, rng)
     pool = split_names(config.split, n_procedural=config.n_procedural, pickable_only=config.pickable_only)
@@ -43,7 +43,7 @@ def choose_objects(config: SceneConfig, rng: np.random.Generator) -> list[str]:
 def object_model(config: SceneConfig, name: str) -> ObjectModel:
     """The object of that name: from the configured catalogue, else the shipped library."""
     if config.catalogue is not None:
-        from objects.catalogue import load_catalogue
+        from binpick.objects.catalogue import load_catalogue
 
         return load_catalogue(config.catalogue).model(name)
     return load_object(name)

@@ -47,7 +47,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _stats(values: list[float]) -> dict:
-    from tasks.campaign.summary import median, percentile
+    from binpick.tasks.campaign.summary import median, percentile
 
     return {"median_s": median(values), "p90_s": percentile(values, 0.9), "n": len(values)}
 
@@ -77,7 +77,7 @@ def machine() -> dict:
 
 def measure_sim(scenes: int, objects: int, seed: int, catalogue: str | None = None) -> tuple[dict, list]:
     """Build + settle and capture times; returns the captured scenes' targets for the estimators."""
-    from sim import BinScene, SceneConfig
+    from binpick.sim import BinScene, SceneConfig
 
     builds, captures, targets = [], [], []
     for index in range(scenes):
@@ -104,10 +104,10 @@ def measure_sim(scenes: int, objects: int, seed: int, catalogue: str | None = No
 
 
 def measure_estimator(spec: str, targets: list) -> dict:
-    from perception.estimator import create, parse_spec
-    from perception.metrics import ErrorContext, pose_errors, recall_scores
-    from perception.runner import estimate_target
-    from perception.types import Target
+    from binpick.perception.estimator import create, parse_spec
+    from binpick.perception.metrics import ErrorContext, pose_errors, recall_scores
+    from binpick.perception.runner import estimate_target
+    from binpick.perception.types import Target
 
     name, options = parse_spec(spec)
     estimator = create(name, **options)
@@ -129,8 +129,8 @@ def measure_estimator(spec: str, targets: list) -> dict:
 def measure_picks(attempts: int, seed: int, planner: str = "sensed", segmenter: str = "learned") -> dict:
     """Wall time of pick attempts with the oracle in the loop, episodes as a campaign runs them, and the
     segmenter's time per frame."""
-    from tasks.campaign import CampaignConfig
-    from tasks.campaign.episode import close_environments, run_episode
+    from binpick.tasks.campaign import CampaignConfig
+    from binpick.tasks.campaign.episode import close_environments, run_episode
 
     config = CampaignConfig(
         estimators=("oracle",), seed=seed, objects=3, overlay_episodes=0, planner=planner, segmenter=segmenter

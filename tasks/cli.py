@@ -9,13 +9,13 @@ from collections.abc import Sequence
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from objects import cli as objects_cli
-    from perception import cli as perception_cli
-    from perception.matchu import cli as matchu_cli
-    from perception.segmentation import cli as segmentation_cli
-    from sim import cli as sim_cli
-    from tasks import bench, demo, tolerance
-    from tasks.campaign import cli as campaign_cli
+    from binpick.objects import cli as objects_cli
+    from binpick.perception import cli as perception_cli
+    from binpick.perception.matchu import cli as matchu_cli
+    from binpick.perception.segmentation import cli as segmentation_cli
+    from binpick.sim import cli as sim_cli
+    from binpick.tasks import bench, demo, tolerance
+    from binpick.tasks.campaign import cli as campaign_cli
 
     parser = argparse.ArgumentParser(
         prog="binpick",
@@ -43,7 +43,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(
         level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s"
     )
-    from objects.errors import BinpickError
+    from binpick.objects.errors import BinpickError
 
     try:
         return int(args.func(args) or 0)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    from tasks.campaign.cli import add_arguments
+    from binpick.tasks.campaign.cli import add_arguments
 
     parser = subparsers.add_parser(
         "demo",
@@ -30,10 +30,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
-    import tasks  # noqa: F401
-    from sim.export import write_scene_files
-    from tasks.campaign.cli import config_from_args, run_and_report
-    from tasks.campaign.config import CONFIG_FILE
+    from binpick.sim.export import write_scene_files
+    from binpick.tasks.campaign.cli import config_from_args, run_and_report
+    from binpick.tasks.campaign.config import CONFIG_FILE
 
     start = time.perf_counter()
     config = config_from_args(args)

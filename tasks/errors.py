@@ -1,6 +1,6 @@
 """Errors raised by picking and campaigns."""
 
-from objects.errors import BinpickError
+from binpick.objects.errors import BinpickError
 
 
 class CampaignError(BinpickError, RuntimeError):

@@ -23,7 +23,7 @@ def binpick_scene() -> Iterator[Callable[..., Any]]:
     made = []
 
     def make(seed: int = 0, objects: int = 3, split: str = "test", **config: Any) -> Any:
-        from sim import BinScene, SceneConfig
+        from binpick.sim import BinScene, SceneConfig
 
         scene = BinScene(SceneConfig(num_objects=objects, split=split, **config), seed=seed)
         made.append(scene)
@@ -43,8 +43,6 @@ def binpick_env() -> Iterator[Callable[..., Any]]:
     def make(estimator: str = "oracle", objects: int = 3, **kwargs: Any) -> Any:
         import gymnasium as gym
 
-        import tasks  # noqa: F401
-
         env = gym.make("binpick/BinPick-v0", estimator=estimator, num_objects=objects, **kwargs)
         made.append(env)
         return env
@@ -59,7 +57,7 @@ def assert_pick_rate(tmp_path: Path) -> Callable[..., dict]:
     """`assert_pick_rate(estimator, min_rate, episodes=3, seed=0, objects=3, ...)`: a seeded pick
     campaign in a run folder under the test's tmp_path; fails with the rate reached, the failure
     reasons and the folder (see tasks.testing.assert_pick_rate)."""
-    from tasks.testing import assert_pick_rate as check
+    from binpick.tasks.testing import assert_pick_rate as check
 
     def run(estimator: str, min_rate: float, **kwargs: Any) -> dict:
         kwargs.setdefault("out", tmp_path / "pick-rate")

@@ -45,7 +45,7 @@ def assert_pick_rate(
     (parallel jaw; pushes are not pick attempts); `pass_over`: pick another detection a grasp reaches
     before pushing or refusing the chosen one.
     Returns the estimator's summary."""
-    from tasks.campaign import CampaignConfig, run_campaign
+    from binpick.tasks.campaign import CampaignConfig, run_campaign
 
     spec = estimator_spec(estimator, options)
     folder = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="binpick-pick-rate-"))

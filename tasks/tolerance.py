@@ -76,7 +76,7 @@ def tolerated(rates: list[tuple[Level, dict]], target: float) -> dict:
 
 def sweep_part(part: str, args: argparse.Namespace, sweep: list[Level]) -> dict:
     """One part's campaign over every level (all levels see the same bins)."""
-    from tasks.campaign import CampaignConfig, run_campaign
+    from binpick.tasks.campaign import CampaignConfig, run_campaign
 
     specs = list(dict.fromkeys(level.spec for level in sweep))
     config = CampaignConfig(
@@ -120,10 +120,10 @@ def _parts(args: argparse.Namespace) -> list[str]:
     if args.parts:
         return [p.strip() for p in args.parts.split(",") if p.strip()]
     if args.catalogue:
-        from objects.catalogue import load_catalogue
+        from binpick.objects.catalogue import load_catalogue
 
         return load_catalogue(args.catalogue).names
-    from objects.library import split_names
+    from binpick.objects.library import split_names
 
     return split_names(args.split, pickable_only=True)
 
@@ -220,7 +220,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tasks.errors import CampaignError
+    from binpick.tasks.errors import CampaignError
 
     args.axes = tuple(a.strip() for a in args.axes.split(",") if a.strip())
     unknown = set(args.axes) - set(AXES)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from perception.types import PoseEstimate
+from binpick.perception.types import PoseEstimate
 
 
 class Raises:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from perception.segmentation.types import Detection
+from binpick.perception.segmentation.types import Detection
 
 
 class Raises:

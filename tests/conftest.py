@@ -31,7 +31,7 @@ def box_file(tmp_path: Path):
 @pytest.fixture(scope="session")
 def clean_scene():
     """A settled 5-object test-split scene with the noise model off (session-wide, read-only)."""
-    from sim import BinScene, SceneConfig
+    from binpick.sim import BinScene, SceneConfig
 
     scene = BinScene(SceneConfig(num_objects=5, split="test", depth_noise=None), seed=3)
     yield scene

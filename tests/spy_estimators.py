@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from perception.types import PoseEstimate
+from binpick.perception.types import PoseEstimate
 
 GROUND_TRUTH_NAMES = ("mask", "ids", "names", "full_masks", "truth", "instances", "poses", "T_world_obj")
 

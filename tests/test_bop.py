@@ -9,8 +9,8 @@ import sys
 import numpy as np
 import pytest
 
-from sim import BinScene, SceneConfig
-from sim.bop import DEPTH_SCALE, BopDataset, export_dataset
+from binpick.sim import BinScene, SceneConfig
+from binpick.sim.bop import DEPTH_SCALE, BopDataset, export_dataset
 
 
 @pytest.fixture(scope="module")
@@ -69,8 +69,8 @@ def test_round_trip(exported):
 
 
 def test_symmetries_survive_the_round_trip(tmp_path):
-    from objects.procedural import procedural_object
-    from sim.bop import write_models
+    from binpick.objects.procedural import procedural_object
+    from binpick.sim.bop import write_models
 
     model = next(
         procedural_object(s)
@@ -90,7 +90,7 @@ def test_dataset_cli(tmp_path):
         [
             sys.executable,
             "-m",
-            "tasks.cli",
+            "binpick.tasks.cli",
             "dataset",
             "--split",
             "test",
@@ -113,7 +113,7 @@ def test_dataset_cli(tmp_path):
 
 def test_scene_cli(tmp_path):
     out = subprocess.run(
-        [sys.executable, "-m", "tasks.cli", "scene", "--seed", "2", "--objects", "3", "--out", str(tmp_path)],
+        [sys.executable, "-m", "binpick.tasks.cli", "scene", "--seed", "2", "--objects", "3", "--out", str(tmp_path)],
         capture_output=True,
         text=True,
         check=True,
@@ -127,10 +127,10 @@ def test_scene_cli(tmp_path):
 def test_estimates_on_the_learned_segmenter_are_scored_as_bop_results(exported, tmp_path):
     """`binpick estimate --segmenter learned`: each detection is estimated as the object it was identified
     as, and scored by BOP's matching; the oracle's pose of what it covers bounds what masks cost."""
-    from perception.estimator import create
-    from perception.runner import run_on_dataset
-    from perception.scoring import score_results
-    from perception.segmentation.segmenter import create as create_segmenter
+    from binpick.perception.estimator import create
+    from binpick.perception.runner import run_on_dataset
+    from binpick.perception.scoring import score_results
+    from binpick.perception.segmentation.segmenter import create as create_segmenter
 
     root, _, _ = exported
     dataset = BopDataset(root)

@@ -6,14 +6,14 @@ import mujoco
 import numpy as np
 import pytest
 
-from sim.builder import STATIC_GEOMS
-from sim.panda import PANDA, hand_boxes
-from tasks.grasping.ik import ArmIK
+from binpick.sim.builder import STATIC_GEOMS
+from binpick.sim.panda import PANDA, hand_boxes
+from binpick.tasks.grasping.ik import ArmIK
 
 
 @pytest.fixture(scope="module")
 def scene():
-    from sim import BinScene, SceneConfig
+    from binpick.sim import BinScene, SceneConfig
 
     built = BinScene(SceneConfig(num_objects=2, split="test", depth_noise=None), seed=1)
     yield built
@@ -58,7 +58,7 @@ def test_the_hand_proxy_bounds_the_fingers_collision_geometry(half_gap):
     """Every vertex of the Menagerie fingers' collision geometry lies inside the proxy's boxes (tip,
     knuckle, palm) at the same finger gap: the planner's clearance is the clearance of the real hand (a
     proxy finger 12 mm thick let a closed hand pushing beside a wall touch it with the finger's root)."""
-    from sim import assets
+    from binpick.sim import assets
 
     model = mujoco.MjModel.from_xml_path(str(assets.panda_mjcf()))
     data = mujoco.MjData(model)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim.camera import CameraIntrinsics, backproject, look_at, mujoco_quat, pose_from_mujoco, project
+from binpick.sim.camera import CameraIntrinsics, backproject, look_at, mujoco_quat, pose_from_mujoco, project
 
 
 def test_intrinsics_match_the_spec():
@@ -71,7 +71,7 @@ def test_backprojection_inverts_projection():
 def test_optional_hand_camera_looks_along_the_approach():
     from dataclasses import replace
 
-    from sim import BinScene, SceneConfig
+    from binpick.sim import BinScene, SceneConfig
 
     config = replace(SceneConfig(num_objects=2, depth_noise=None), hand_camera=True)
     with BinScene(config, seed=1) as scene:

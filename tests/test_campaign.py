@@ -14,11 +14,11 @@ from pathlib import Path
 
 import pytest
 
-from tasks.campaign import CampaignConfig, CampaignError, run_campaign
-from tasks.campaign.episode import WALL_CLOCK_FIELDS
-from tasks.campaign.store import complete_episodes, read_rows
-from tasks.campaign.summary import wilson_interval
-from tasks.grasping.outcome import Reason
+from binpick.tasks.campaign import CampaignConfig, CampaignError, run_campaign
+from binpick.tasks.campaign.episode import WALL_CLOCK_FIELDS
+from binpick.tasks.campaign.store import complete_episodes, read_rows
+from binpick.tasks.campaign.summary import wilson_interval
+from binpick.tasks.grasping.outcome import Reason
 
 EPISODE_ERROR = str(Reason.EPISODE_ERROR)
 
@@ -171,7 +171,7 @@ def test_ray_backend_matches_the_process_backend(tmp_path):
 def test_resume_after_a_hard_kill_gives_the_same_summary(tmp_path):
     args = ["--estimators", f"oracle,{NOISY}", "--episodes", "3", "--objects", "2", "--workers", "1"]
     args += ["--overlay-episodes", "0", "--no-progress"]
-    command = [sys.executable, "-m", "tasks.cli", "eval", *args]
+    command = [sys.executable, "-m", "binpick.tasks.cli", "eval", *args]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     killed = tmp_path / "killed"
     process = subprocess.Popen([*command, "--out", str(killed)], cwd=ROOT, env=env, stdout=subprocess.DEVNULL)
@@ -215,7 +215,7 @@ def test_an_episode_that_kills_its_worker_is_recorded_and_the_run_goes_on(tmp_pa
 
 
 def test_bin_picking_figures_of_known_rows():
-    from tasks.campaign.summary import bin_picking_figures
+    from binpick.tasks.campaign.summary import bin_picking_figures
 
     def row(episode, attempt, reason, outcome="", objects=3, seconds=0.0):
         return {

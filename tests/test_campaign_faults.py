@@ -12,9 +12,8 @@ from pathlib import Path
 import gymnasium as gym
 import pytest
 
-import tasks  # noqa: F401
-from tasks.campaign import CampaignConfig, CampaignError, run_campaign
-from tasks.campaign.store import read_rows
+from binpick.tasks.campaign import CampaignConfig, CampaignError, run_campaign
+from binpick.tasks.campaign.store import read_rows
 
 ROOT = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
@@ -26,7 +25,7 @@ def _env() -> dict:
 
 def _binpick(*args: str, **kwargs) -> subprocess.Popen:
     return subprocess.Popen(
-        [sys.executable, "-m", "tasks.cli", *args],
+        [sys.executable, "-m", "binpick.tasks.cli", *args],
         cwd=ROOT,
         env=_env(),
         stdout=subprocess.PIPE,

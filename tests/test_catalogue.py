@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from objects.catalogue import load_catalogue
-from objects.errors import CatalogueError
-from objects.symmetry import detect_symmetries
+from binpick.objects.catalogue import load_catalogue
+from binpick.objects.errors import CatalogueError
+from binpick.objects.symmetry import detect_symmetries
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = str(ROOT / "objects" / "examples" / "parts" / "catalogue.toml")
@@ -120,8 +120,8 @@ def test_a_folder_of_meshes_is_a_catalogue(tmp_path):
 
 
 def test_bop_models_are_a_catalogue(tmp_path):
-    from sim import SceneConfig
-    from sim.bop import export_dataset
+    from binpick.sim import SceneConfig
+    from binpick.sim.bop import export_dataset
 
     export_dataset(
         tmp_path, split="test", n_scenes=1, seed=3, config=SceneConfig(num_objects=2), progress=False
@@ -134,8 +134,8 @@ def test_bop_models_are_a_catalogue(tmp_path):
 
 
 def test_scene_and_campaign_from_the_example_catalogue(tmp_path):
-    from sim import BinScene, SceneConfig
-    from tasks.campaign import CampaignConfig, run_campaign
+    from binpick.sim import BinScene, SceneConfig
+    from binpick.tasks.campaign import CampaignConfig, run_campaign
 
     with BinScene(SceneConfig(num_objects=6, catalogue=EXAMPLE), seed=4) as scene:
         assert {i.name for i in scene.instances} <= set(load_catalogue(EXAMPLE).names)
@@ -152,7 +152,7 @@ def test_scene_and_campaign_from_the_example_catalogue(tmp_path):
 def test_objects_check_and_list_a_catalogue(tmp_path):
     def binpick(*args: str) -> subprocess.CompletedProcess:
         return subprocess.run(
-            [sys.executable, "-m", "tasks.cli", "objects", *args], capture_output=True, text=True, timeout=600
+            [sys.executable, "-m", "binpick.tasks.cli", "objects", *args], capture_output=True, text=True, timeout=600
         )
 
     listed = binpick("list", "--catalogue", EXAMPLE, "--json")
@@ -195,8 +195,8 @@ def test_a_texture_file_is_projected_onto_an_stl_part(tmp_path):
 
 def test_training_refuses_a_catalogue_holding_a_held_out_scan(tmp_path):
     """A test-split scan re-exported as a user's STL in mm, under another name, is still refused."""
-    from objects.catalogue import refuse_held_out_parts
-    from objects.library import load_object, split_names
+    from binpick.objects.catalogue import refuse_held_out_parts
+    from binpick.objects.library import load_object, split_names
 
     held_out = load_object(split_names("test")[0])
     trimesh.Trimesh(held_out.vertices * 1000, held_out.faces, process=False).export(tmp_path / "my_part.stl")
@@ -206,7 +206,7 @@ def test_training_refuses_a_catalogue_holding_a_held_out_scan(tmp_path):
         [
             sys.executable,
             "-m",
-            "tasks.cli",
+            "binpick.tasks.cli",
             "segmenter",
             "train",
             "--out",
@@ -229,11 +229,11 @@ def test_a_dense_bin_of_30_parts_settles_in_the_tray_and_the_planner_works_on_it
     robot would. (Which parts end on top is chaotic: mujoco 4.1 and 4.2 settle this bin differently, and
     in seeds 1-6 of either only 0-4 of the 8 topmost parts had a collision-free grasp, but every bin had
     at least one.)"""
-    from sim import BinScene, SceneConfig
-    from sim.config import MAX_OBJECTS
-    from sim.panda import PANDA
-    from tasks.grasping.ik import ArmIK
-    from tasks.grasping.planner import GraspPlanner
+    from binpick.sim import BinScene, SceneConfig
+    from binpick.sim.config import MAX_OBJECTS
+    from binpick.sim.panda import PANDA
+    from binpick.tasks.grasping.ik import ArmIK
+    from binpick.tasks.grasping.planner import GraspPlanner
 
     assert MAX_OBJECTS >= 30
     with BinScene(SceneConfig(num_objects=30, catalogue=EXAMPLE), seed=1) as scene:

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim.panda import PANDA
-from tasks.grasping.controller import PickController
-from tasks.grasping.ik import ArmIK
-from tasks.grasping.outcome import Reason
-from tasks.grasping.planner import GraspPlanner, PlannerConfig
+from binpick.sim.panda import PANDA
+from binpick.tasks.grasping.controller import PickController
+from binpick.tasks.grasping.ik import ArmIK
+from binpick.tasks.grasping.outcome import Reason
+from binpick.tasks.grasping.planner import GraspPlanner, PlannerConfig
 
 
 class RecordingController(PickController):
@@ -57,8 +57,8 @@ def test_the_planner_accepts_the_way_in_the_controller_can_make(binpick_scene):
     pose: along the controller's path the wrist runs into its limit, 23 mm short above the pre-grasp
     (`ik_failed`); the same grasp with the fingers swapped is fine. A suction pose tilted 18 deg that the
     IK alone ends 1.2 tolerances short of (the arm settles onto it). The verdicts must agree."""
-    from tasks.grasping.motion import ArmDryRun
-    from tasks.grasping.planner import FLIP_ABOUT_APPROACH
+    from binpick.tasks.grasping.motion import ArmDryRun
+    from binpick.tasks.grasping.planner import FLIP_ABOUT_APPROACH
 
     def come_in(scene, ik, goal: np.ndarray) -> tuple[bool, bool, str]:
         pregrasp = goal.copy()
@@ -115,7 +115,7 @@ def test_the_hand_rises_out_of_a_deep_tote_before_it_turns_home(binpick_scene):
     """From low in the tote (where a push ends) the arm goes home without touching the walls: it rises
     above the rim first. (Turning home from there in joint space swept the fingers through the wall and
     left them jammed shut: every later grasp missed.)"""
-    from sim.config import BinConfig
+    from binpick.sim.config import BinConfig
 
     scene = binpick_scene(seed=2, objects=1, bin=BinConfig.preset("tote"), depth_noise=None)
     scene.remove_object(1)
@@ -149,7 +149,7 @@ def test_the_hand_rises_out_of_a_deep_tote_before_it_turns_home(binpick_scene):
 def test_a_part_picked_from_the_tote_is_lifted_out_over_its_rim(binpick_scene):
     """The lift goes up lift_height or out of the bin, whichever is higher: from a 20 cm deep tote the part
     (how far it hangs below the hand known from its estimate) is held above the rim, not inside it."""
-    from sim.config import BinConfig
+    from binpick.sim.config import BinConfig
 
     scene = binpick_scene(
         seed=4, objects=1, pickable_only=True, bin=BinConfig.preset("tote"), depth_noise=None

@@ -11,16 +11,16 @@ import types
 import numpy as np
 import pytest
 
-from perception import EstimatorError, PoseEstimate, Target, available, create
-from perception.metrics import ErrorContext, pose_errors
-from perception.runner import estimate_target, read_results, run_on_dataset, write_results
-from perception.scoring import score_results
-from sim.bop import BopDataset, export_dataset
+from binpick.perception import EstimatorError, PoseEstimate, Target, available, create
+from binpick.perception.metrics import ErrorContext, pose_errors
+from binpick.perception.runner import estimate_target, read_results, run_on_dataset, write_results
+from binpick.perception.scoring import score_results
+from binpick.sim.bop import BopDataset, export_dataset
 
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
-    from sim import SceneConfig
+    from binpick.sim import SceneConfig
 
     root = tmp_path_factory.mktemp("bop_est")
     export_dataset(
@@ -153,7 +153,7 @@ def test_empty_mask_and_missing_depth(dataset):
 def test_missing_model_is_recorded(dataset, tmp_path):
     import shutil
 
-    from perception.segmentation.segmenter import create as create_segmenter
+    from binpick.perception.segmentation.segmenter import create as create_segmenter
 
     copy = tmp_path / "copy"
     shutil.copytree(dataset.root, copy)
@@ -175,7 +175,7 @@ def test_estimate_and_score_cli(dataset, tmp_path):
         [
             sys.executable,
             "-m",
-            "tasks.cli",
+            "binpick.tasks.cli",
             "estimate",
             "--estimator",
             "oracle",
@@ -194,7 +194,7 @@ def test_estimate_and_score_cli(dataset, tmp_path):
         [
             sys.executable,
             "-m",
-            "tasks.cli",
+            "binpick.tasks.cli",
             "score",
             "--dataset",
             str(dataset.root),

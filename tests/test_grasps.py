@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from objects import load_mesh_file, load_object
-from sim.panda import PANDA_HAND
+from binpick.objects import load_mesh_file, load_object
+from binpick.sim.panda import PANDA_HAND
 
 
 @pytest.mark.parametrize("name", ["ketchup", "butter", "proc-0", "proc-9"])
@@ -57,7 +57,7 @@ def test_grasps_cover_every_side_of_a_box(box_file):
 
 
 def test_slides_measure_how_far_a_grasp_can_move_up_a_face(box_file):
-    from objects.grasps import MAX_SLIDE, grasp_slides
+    from binpick.objects.grasps import MAX_SLIDE, grasp_slides
 
     model = load_mesh_file(box_file((40, 60, 80)), units="mm")
     pose = np.eye(4)  # closing along y across the 60 mm side, approach +z (down the 80 mm side)
@@ -70,7 +70,7 @@ def test_slides_measure_how_far_a_grasp_can_move_up_a_face(box_file):
 
 
 def test_a_flat_box_wider_than_the_hand_is_rarely_graspable_from_above(box_file):
-    from objects.grasps import top_grasp_probability
+    from binpick.objects.grasps import top_grasp_probability
 
     flat = load_mesh_file(box_file((90, 120, 25)), units="mm", name="flat")
     tall = load_mesh_file(box_file((50, 60, 140)), units="mm", name="tall")
@@ -84,7 +84,7 @@ def test_a_face_is_flat_toward_the_palm_on_a_box_and_not_across_a_can(box_file, 
     slope above its widest line."""
     import trimesh
 
-    from objects.grasps import faces_flat_toward_palm
+    from binpick.objects.grasps import faces_flat_toward_palm
 
     box = load_mesh_file(box_file((40, 60, 80)), units="mm")
     path = tmp_path / "can.obj"

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from sim.panda import PANDA
-from tasks.grasping.ik import ARM_DOF, ArmIK, robot_model
+from binpick.sim.panda import PANDA
+from binpick.tasks.grasping.ik import ARM_DOF, ArmIK, robot_model
 
 
 def _rotation_error(a: np.ndarray, b: np.ndarray) -> float:

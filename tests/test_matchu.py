@@ -7,18 +7,18 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from perception.matchu.batch import collate
-from perception.matchu.inputs import InputConfig, cloud_inputs, crop_around_mask
-from perception.matchu.losses import LossConfig, matchu_loss
-from perception.matchu.network import MatchUNet, NetworkConfig
-from perception.matchu.sinkhorn import log_sinkhorn_dustbin
-from perception.pointcloud import Cloud
+from binpick.perception.matchu.batch import collate
+from binpick.perception.matchu.inputs import InputConfig, cloud_inputs, crop_around_mask
+from binpick.perception.matchu.losses import LossConfig, matchu_loss
+from binpick.perception.matchu.network import MatchUNet, NetworkConfig
+from binpick.perception.matchu.sinkhorn import log_sinkhorn_dustbin
+from binpick.perception.pointcloud import Cloud
 
 SMALL = InputConfig(n_points=256, n_superpoints=32, k_point=8, k_patch=16, k_fine=8, crop_size=64)
 
 
 def _object_cloud(rng: np.random.Generator, n: int = 600) -> Cloud:
-    from objects.procedural import procedural_object
+    from binpick.objects.procedural import procedural_object
 
     model = procedural_object(2)
     sample = model.sample_surface(n, rng)
@@ -26,7 +26,7 @@ def _object_cloud(rng: np.random.Generator, n: int = 600) -> Cloud:
 
 
 def _inputs(seed: int = 0, pose: np.ndarray | None = None):
-    from perception.matchu.inputs import MatchUInputs
+    from binpick.perception.matchu.inputs import MatchUInputs
 
     rng = np.random.default_rng(seed)
     model = _object_cloud(rng)
@@ -94,8 +94,8 @@ def test_descriptors_are_invariant_to_rigid_motions(net):
 def test_principal_flips_turn_a_tapered_can_end_for_end_about_its_centre():
     """The flips are proper half turns about the centroid, and one of them swaps a tapered can's wide
     and narrow ends (what no symmetry of its mesh does) while keeping its axis."""
-    from objects.procedural import NEAR_SYMMETRIC_BASE, procedural_object
-    from perception.matchu.pose import principal_flips
+    from binpick.objects.procedural import NEAR_SYMMETRIC_BASE, procedural_object
+    from binpick.perception.matchu.pose import principal_flips
 
     can = next(
         m
@@ -182,8 +182,8 @@ def test_crop_intrinsics_map_pixels_into_the_crop():
 def test_texture_variants_of_one_mesh_keep_their_own_colours(binpick_scene):
     """ketchup-shaped objects share a mesh but not a texture: the estimate of one must not depend on
     whether a sibling was estimated first (its coloured model cloud was reused once)."""
-    from perception import create
-    from perception.types import Target
+    from binpick.perception import create
+    from binpick.perception.types import Target
 
     scene = binpick_scene(seed=2, objects=2, object_names=("green_ketchup", "blue_ketchup"), depth_noise=None)
     obs = scene.capture()
@@ -222,7 +222,7 @@ def test_the_geometry_only_network_has_no_image_branch_and_trains():
 
 
 def test_the_loss_uses_the_papers_weights():
-    from perception.matchu.losses import LossConfig
+    from binpick.perception.matchu.losses import LossConfig
 
     config = LossConfig()
     coarse_share = config.lambda_coarse * config.lambda_bridge  # L_P'Q'
@@ -231,7 +231,7 @@ def test_the_loss_uses_the_papers_weights():
 
 
 def test_patch_overlap_is_one_for_a_cloud_against_itself_and_zero_far_away():
-    from perception.matchu.losses import patch_overlap
+    from binpick.perception.matchu.losses import patch_overlap
 
     item, _ = _inputs(seed=2, pose=np.eye(4))
     same = collate([item], [np.eye(4)])
@@ -258,7 +258,7 @@ def test_the_shipped_weights_load_as_the_network_they_were_trained_as(name, fusi
     meta how they were trained (training-split objects only)."""
     from pathlib import Path
 
-    from perception.matchu.checkpoint import load_weights
+    from binpick.perception.matchu.checkpoint import load_weights
 
     path = Path(__file__).resolve().parents[1] / "perception" / "matchu" / "checkpoints" / name
     net, _, meta = load_weights(str(path))
@@ -274,8 +274,8 @@ def test_the_default_weights_and_presets_are_the_best_validated():
     """`matchu` without options loads the LFT weights and turns its pose by the shape's symmetries;
     `matchu-fast` too, with fewer, shorter RANSACs on fewer observed points; `matchu` also tries the
     principal-axis flips, `matchu-fast` does not (README, MatchU: validation figures of each choice)."""
-    from perception.matchu.checkpoint import SHIPPED_CHECKPOINT, load_weights
-    from perception.matchu.estimator import PRESETS
+    from binpick.perception.matchu.checkpoint import SHIPPED_CHECKPOINT, load_weights
+    from binpick.perception.matchu.estimator import PRESETS
 
     net, _, meta = load_weights()
     assert SHIPPED_CHECKPOINT.name == "matchu_lft.pt"
@@ -295,7 +295,7 @@ def test_a_pose_floating_in_front_of_the_seen_surface_is_caught_and_moved_back_o
 
     import trimesh
 
-    from perception.matchu.pose import PoseConfig, free_space_violation, onto_visible_surface
+    from binpick.perception.matchu.pose import PoseConfig, free_space_violation, onto_visible_surface
 
     plate = trimesh.creation.box((0.10, 0.08, 0.02))
     points, faces = trimesh.sample.sample_surface_even(plate, 3000, seed=0)
@@ -329,7 +329,7 @@ def test_ransac_triplets_are_distinct_and_drawn_as_sequential_sampling_by_weight
     exactly 1 - P(it is the one left out), computed here by enumerating the draws."""
     from itertools import permutations
 
-    from perception.matchu.pose import weighted_triplets
+    from binpick.perception.matchu.pose import weighted_triplets
 
     weights = np.array([1.0, 2.0, 3.0, 4.0])
     samples = weighted_triplets(weights, 200_000, np.random.default_rng(0))
@@ -349,7 +349,7 @@ def test_ransac_triplets_are_distinct_and_drawn_as_sequential_sampling_by_weight
 
 def test_ransac_recovers_a_pose_through_outliers():
     """60 % of the correspondences right (1 mm noise), 40 % random: RANSAC finds the pose within 2 mm."""
-    from perception.matchu.pose import ransac
+    from binpick.perception.matchu.pose import ransac
 
     rng = np.random.default_rng(3)
     model = rng.uniform(-0.05, 0.05, (300, 3))
@@ -371,7 +371,7 @@ def test_verification_scores_the_seen_pose_above_one_beside_it():
 
     import trimesh
 
-    from perception.matchu.pose import PoseConfig, verify
+    from binpick.perception.matchu.pose import PoseConfig, verify
 
     plate = trimesh.creation.box((0.10, 0.08, 0.02))
     points, faces = trimesh.sample.sample_surface_even(plate, 3000, seed=0)
@@ -429,8 +429,8 @@ def test_a_turn_by_the_shapes_symmetry_puts_the_coloured_face_back_where_it_was_
 
     import trimesh
 
-    from objects.symmetry import rotation_about
-    from perception.matchu.pose import PoseConfig, best_symmetry_turn, verify
+    from binpick.objects.symmetry import rotation_about
+    from binpick.perception.matchu.pose import PoseConfig, best_symmetry_turn, verify
 
     plate = trimesh.creation.box((0.10, 0.08, 0.02))
     points, faces = trimesh.sample.sample_surface_even(plate, 3000, seed=0)

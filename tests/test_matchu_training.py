@@ -9,7 +9,7 @@ import sys
 import pytest
 import torch
 
-from perception.matchu.train import TrainConfig, train
+from binpick.perception.matchu.train import TrainConfig, train
 
 TINY = {
     "seed": 3,
@@ -30,7 +30,7 @@ def test_train_logs_validates_checkpoints_and_resumes(tmp_path):
     config_path.write_text(json.dumps(TINY))
     out = tmp_path / "run"
     subprocess.run(
-        [sys.executable, "-m", "tasks.cli", "train", "--config", str(config_path), "--out", str(out)],
+        [sys.executable, "-m", "binpick.tasks.cli", "train", "--config", str(config_path), "--out", str(out)],
         check=True,
         capture_output=True,
     )
@@ -59,7 +59,7 @@ def test_training_on_the_test_split_is_refused(tmp_path):
 
 
 def test_auto_precision_is_bf16_only_where_it_pays(monkeypatch):
-    import perception.matchu.train as training
+    import binpick.perception.matchu.train as training
 
     assert training.resolve_precision("fp32", torch.device("cuda")) == "fp32"
     assert training.resolve_precision("auto", torch.device("cuda")) == "bf16"
@@ -72,8 +72,8 @@ def test_auto_precision_is_bf16_only_where_it_pays(monkeypatch):
 
 
 def test_warm_start_copies_what_matches_and_refuses_what_does_not(tmp_path):
-    from perception.matchu.network import MatchUNet, NetworkConfig
-    from perception.matchu.train import warm_start
+    from binpick.perception.matchu.network import MatchUNet, NetworkConfig
+    from binpick.perception.matchu.train import warm_start
 
     older = MatchUNet(NetworkConfig(fusion_layers=1, colors_in_3d=True))
     newer = MatchUNet(NetworkConfig(fusion_layers=2, colors_in_3d=False))

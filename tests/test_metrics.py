@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from objects.model import ContinuousSymmetry
-from objects.symmetry import rotation_about, symmetry_transforms
-from perception.metrics import (
+from binpick.objects.model import ContinuousSymmetry
+from binpick.objects.symmetry import rotation_about, symmetry_transforms
+from binpick.perception.metrics import (
     MSSD_THRESHOLDS,
     PoseErrors,
     add,
@@ -150,9 +150,9 @@ def test_rotation_error_is_reported_against_the_shapes_own_symmetries_too(mesh, 
     and no error against its geometric ones; a rotation no symmetry explains stays an error in both."""
     import trimesh
 
-    from objects.mesh_io import model_from_part
-    from objects.texture import TexturedPart, solid_texture, uniform_uvs
-    from perception.metrics import ErrorContext, pose_errors
+    from binpick.objects.mesh_io import model_from_part
+    from binpick.objects.texture import TexturedPart, solid_texture, uniform_uvs
+    from binpick.perception.metrics import ErrorContext, pose_errors
 
     shape = (
         trimesh.creation.box(extents=(0.12, 0.08, 0.04))

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim.camera import CameraIntrinsics
-from sim.config import DepthNoiseConfig
-from sim.noise import apply_depth_noise, surface_cosines
+from binpick.sim.camera import CameraIntrinsics
+from binpick.sim.config import DepthNoiseConfig
+from binpick.sim.noise import apply_depth_noise, surface_cosines
 
 K = CameraIntrinsics().K
 

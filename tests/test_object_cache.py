@@ -8,8 +8,8 @@ import warnings
 import numpy as np
 import pytest
 
-from objects import cache, collision, grasps
-from objects.procedural import procedural_object
+from binpick.objects import cache, collision, grasps
+from binpick.objects.procedural import procedural_object
 
 
 @pytest.fixture
@@ -91,7 +91,7 @@ def test_decomposition_falls_back_to_the_hull_with_a_warning(tmp_cache, monkeypa
 
 
 def test_concave_objects_get_several_convex_parts(tmp_cache):
-    from objects import load_object
+    from binpick.objects import load_object
 
     bowl = load_object("black_bowl")
     assert len(collision.convex_parts(bowl.vertices, bowl.faces)) > 1
@@ -101,7 +101,7 @@ def test_concave_objects_get_several_convex_parts(tmp_cache):
 
 def test_flat_convex_parts_are_left_out_of_the_collision_model():
     """A decomposition part with coplanar vertices (MuJoCo cannot hull it) never reaches the scene."""
-    from objects.collision import _solid
+    from binpick.objects.collision import _solid
 
     square = np.array([[0, 0, 0], [0.01, 0, 0], [0, 0.01, 0], [0.01, 0.01, 0]], dtype=float)
     tetra = np.array([[0, 0, 0], [0.01, 0, 0], [0, 0.01, 0], [0, 0, 0.01]], dtype=float)

@@ -9,10 +9,10 @@ import sys
 import numpy as np
 import pytest
 
-from objects import load_object, split_names
-from objects.library import build_split_file, split_file, split_of
-from objects.procedural import KINDS, procedural_object
-from objects.shipped import shipped_objects
+from binpick.objects import load_object, split_names
+from binpick.objects.library import build_split_file, split_file, split_of
+from binpick.objects.procedural import KINDS, procedural_object
+from binpick.objects.shipped import shipped_objects
 
 
 def test_test_split_is_the_hope_objects_only():
@@ -49,7 +49,7 @@ def test_near_symmetric_validation_parts_differ_from_their_flip_only_by_their_la
     import trimesh
     from scipy.spatial import cKDTree
 
-    from objects.procedural import NEAR_SYMMETRIC_KINDS
+    from binpick.objects.procedural import NEAR_SYMMETRIC_KINDS
 
     names = split_names("val-near-symmetric")
     assert len(names) == 40 and not set(names) & (set(split_names("val")) | set(split_names("train")))
@@ -103,7 +103,7 @@ def test_mjcf_scale_is_honoured():
 
 
 def test_unknown_object_name():
-    from objects import UnknownObjectError
+    from binpick.objects import UnknownObjectError
 
     with pytest.raises(UnknownObjectError, match="unknown object 'teapot'"):
         load_object("teapot")
@@ -158,8 +158,8 @@ def test_the_visible_surface_leaves_out_what_no_camera_outside_sees(tmp_path, mo
     surface is the box's, none of the card's; a bowl's inside, open to the camera, stays in."""
     import trimesh
 
-    from objects import cache
-    from objects.model import ObjectModel
+    from binpick.objects import cache
+    from binpick.objects.model import ObjectModel
 
     monkeypatch.setenv(cache.CACHE_ENV, str(tmp_path / "cache"))
     box = trimesh.creation.box((0.06, 0.08, 0.03))
@@ -227,7 +227,7 @@ def test_symmetries_follow_bop_conventions():
 
 def test_objects_list_cli_json():
     out = subprocess.run(
-        [sys.executable, "-m", "tasks.cli", "objects", "list", "--split", "test", "--json"],
+        [sys.executable, "-m", "binpick.tasks.cli", "objects", "list", "--split", "test", "--json"],
         check=True,
         capture_output=True,
         text=True,
@@ -247,7 +247,7 @@ def test_objects_list_cli_json():
 
 def test_objects_check_cli(box_file, tmp_path):
     ok = subprocess.run(
-        [sys.executable, "-m", "tasks.cli", "objects", "check", str(box_file((40, 50, 90))), "--units", "mm"],
+        [sys.executable, "-m", "binpick.tasks.cli", "objects", "check", str(box_file((40, 50, 90))), "--units", "mm"],
         capture_output=True,
         text=True,
     )
@@ -257,7 +257,7 @@ def test_objects_check_cli(box_file, tmp_path):
     bad = tmp_path / "bad.obj"
     bad.write_text("v 0 0 0\n")
     failed = subprocess.run(
-        [sys.executable, "-m", "tasks.cli", "objects", "check", str(bad)], capture_output=True, text=True
+        [sys.executable, "-m", "binpick.tasks.cli", "objects", "check", str(bad)], capture_output=True, text=True
     )
     assert failed.returncode == 2
     assert "ObjectLoadError: mesh 'bad.obj' has 0 faces" in failed.stderr

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from objects import ObjectLoadError, load_mesh_file
-from objects.mesh_io import detect_units
+from binpick.objects import ObjectLoadError, load_mesh_file
+from binpick.objects.mesh_io import detect_units
 
 
 def test_declared_millimetres_become_metres(box_file):

@@ -9,8 +9,6 @@ import gymnasium as gym
 import numpy as np
 from spy_estimators import Spy
 
-import tasks  # noqa: F401
-
 SENSOR_FIELDS = ["K", "T_world_cam", "camera", "depth", "rgb"]
 TARGET_FIELDS = ["T_cam_obj_true", "instance_id", "mask", "model", "obj_id"]
 
@@ -35,7 +33,7 @@ def test_the_pick_loop_gives_estimators_sensor_data_only(tmp_path, monkeypatch):
 
 
 def test_a_campaign_worker_gives_estimators_sensor_data_only(tmp_path, monkeypatch):
-    from tasks.campaign import CampaignConfig, run_campaign
+    from binpick.tasks.campaign import CampaignConfig, run_campaign
 
     log = tmp_path / "spy.jsonl"
     monkeypatch.setenv("SPY_LOG", str(log))
@@ -45,9 +43,9 @@ def test_a_campaign_worker_gives_estimators_sensor_data_only(tmp_path, monkeypat
 
 
 def test_bop_estimation_gives_estimators_sensor_data_only(tmp_path, monkeypatch):
-    from perception.runner import run_on_dataset
-    from sim import SceneConfig
-    from sim.bop import BopDataset, export_dataset
+    from binpick.perception.runner import run_on_dataset
+    from binpick.sim import SceneConfig
+    from binpick.sim.bop import BopDataset, export_dataset
 
     log = tmp_path / "spy.jsonl"
     monkeypatch.setenv("SPY_LOG", str(log))
@@ -58,9 +56,9 @@ def test_bop_estimation_gives_estimators_sensor_data_only(tmp_path, monkeypatch)
 
 
 def test_oracles_declare_that_they_need_the_truth(clean_scene):
-    from perception import create
-    from perception.runner import estimate_target
-    from perception.types import Target
+    from binpick.perception import create
+    from binpick.perception.runner import estimate_target
+    from binpick.perception.types import Target
 
     capture = clean_scene.capture()
     oracle = create("oracle")

@@ -5,9 +5,8 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-import tasks  # noqa: F401  (registers the environments)
-from tasks.campaign.summary import summarize_estimator
-from tasks.grasping.planner import PlanResult
+from binpick.tasks.campaign.summary import summarize_estimator
+from binpick.tasks.grasping.planner import PlanResult
 
 
 def _decline(env, instance: int) -> None:
@@ -103,8 +102,8 @@ def test_passed_over_detections_are_counted_in_the_summary_and_are_no_attempts()
 
 def test_a_campaign_ends_an_episode_once_nothing_in_view_has_a_grasp(tmp_path, monkeypatch):
     """Every detection planned for and none with a grasp (nor a push): one refusal, not one per part."""
-    from tasks.campaign import CampaignConfig, run_campaign
-    from tasks.grasping.planner import GraspPlanner
+    from binpick.tasks.campaign import CampaignConfig, run_campaign
+    from binpick.tasks.grasping.planner import GraspPlanner
 
     monkeypatch.setattr(GraspPlanner, "plan", lambda self, *args, **kwargs: PlanResult(None).fail("no room"))
     config = CampaignConfig(

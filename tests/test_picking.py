@@ -6,14 +6,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import tasks  # noqa: F401  (registers binpick/BinPick-v0)
-from tasks.grasping.outcome import Reason
+from binpick.tasks.grasping.outcome import Reason
 
 
 def _pick_all(env: gym.Env, seed: int) -> tuple[int, list[dict]]:
     """Try the detected objects in turn (least-tried first, by the campaigns' policy) until the episode
     ends."""
-    from tasks.grasping.policy import AttemptMemory, choose_detection
+    from binpick.tasks.grasping.policy import AttemptMemory, choose_detection
 
     observation, _ = env.reset(seed=seed)
     memory = AttemptMemory()
@@ -159,7 +158,7 @@ def test_async_vector_env_gives_each_worker_its_own_renderer():
 @pytest.mark.e2e
 def test_matchu_in_the_loop_logs_metrics_that_match_a_recomputation():
     """The shipped MatchU checkpoint drives picks; the reported pose error is recomputed independently."""
-    from perception.metrics import add, mssd, rotation_error_deg
+    from binpick.perception.metrics import add, mssd, rotation_error_deg
 
     env = gym.make(
         "binpick/BinPick-v0",
@@ -238,7 +237,7 @@ def test_record_video(tmp_path):
 def test_a_declined_part_waits_until_the_bin_changes_near_it():
     """A part the planner refused is not asked again after a pick elsewhere in the bin (same refusal,
     one more failed attempt), only once the depth image changed near it (a neighbour gone, a push)."""
-    from tasks.grasping.policy import AttemptMemory
+    from binpick.tasks.grasping.policy import AttemptMemory
 
     rng = np.random.default_rng(0)
     floor = np.full((240, 320), 0.65, np.float32)

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim.panda import PANDA
-from tasks.grasping.ik import ArmIK
-from tasks.grasping.outcome import Reason
-from tasks.grasping.planner import GraspCandidates, GraspPlanner, PlannerConfig
+from binpick.sim.panda import PANDA
+from binpick.tasks.grasping.ik import ArmIK
+from binpick.tasks.grasping.outcome import Reason
+from binpick.tasks.grasping.planner import GraspCandidates, GraspPlanner, PlannerConfig
 
 
 @pytest.fixture
@@ -43,7 +43,7 @@ def test_plan_leaves_the_scene_as_it_was(planner_scene):
 
 
 def test_an_object_with_no_grasps_is_refused_with_a_reason(planner_scene, box_file):
-    from objects import load_mesh_file
+    from binpick.objects import load_mesh_file
 
     scene, planner = planner_scene
     too_wide = load_mesh_file(box_file((150, 150, 150)), units="mm")
@@ -80,7 +80,7 @@ def test_pregrasp_distance_of_the_config_sets_the_proxy_sweep_and_the_grasp(binp
 
 
 def test_the_arm_must_clear_the_tote_not_only_the_hand(binpick_scene):
-    from sim.config import BinConfig
+    from binpick.sim.config import BinConfig
 
     scene = binpick_scene(seed=6, objects=5, pickable_only=True, bin=BinConfig.preset("tote"))
     ik = ArmIK(PANDA.ready)
@@ -110,7 +110,7 @@ def test_the_arm_must_clear_the_tote_not_only_the_hand(binpick_scene):
 def test_a_grasp_that_failed_is_not_chosen_again_where_the_part_moved(planner_scene):
     """The grasp memory avoids a failed grasp by the model's annotation, not only by pose: a miss
     nudges the part, and the same contacts come back centimetres away from where they failed."""
-    from tasks.grasping.policy import FailedGrasp, GraspMemory
+    from binpick.tasks.grasping.policy import FailedGrasp, GraspMemory
 
     scene, planner = planner_scene
     model, T = scene.object_models[0], scene.object_pose(1)

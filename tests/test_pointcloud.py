@@ -4,7 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from perception.pointcloud import Cloud, estimate_normals, farthest_point_indices, knn, voxel_downsample
+from binpick.perception.pointcloud import (
+    Cloud,
+    estimate_normals,
+    farthest_point_indices,
+    knn,
+    voxel_downsample,
+)
 
 
 def test_voxel_downsample_keeps_one_real_point_per_voxel():

@@ -7,17 +7,17 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from objects.model import ObjectModel
-from sim.config import BinConfig
-from sim.panda import PANDA
-from tasks.campaign.summary import summarize_estimator
-from tasks.grasping.controller import PickController
-from tasks.grasping.ik import ArmIK
-from tasks.grasping.outcome import Reason
-from tasks.grasping.planner import GraspPlanner
-from tasks.grasping.policy import PastPush, PushMemory
-from tasks.grasping.push import PushConfig, PushPlanner, _hand_poses
-from tasks.grasping.push_sim import PushSimulator
+from binpick.objects.model import ObjectModel
+from binpick.sim.config import BinConfig
+from binpick.sim.panda import PANDA
+from binpick.tasks.campaign.summary import summarize_estimator
+from binpick.tasks.grasping.controller import PickController
+from binpick.tasks.grasping.ik import ArmIK
+from binpick.tasks.grasping.outcome import Reason
+from binpick.tasks.grasping.planner import GraspPlanner
+from binpick.tasks.grasping.policy import PastPush, PushMemory
+from binpick.tasks.grasping.push import PushConfig, PushPlanner, _hand_poses
+from binpick.tasks.grasping.push_sim import PushSimulator
 
 
 def test_a_planned_push_moves_the_part_where_it_was_planned_to_go(binpick_scene):

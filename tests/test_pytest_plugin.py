@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from tasks.testing import assert_pick_rate, estimator_spec
+from binpick.tasks.testing import assert_pick_rate, estimator_spec
 
 
 def test_failure_message_names_rate_reasons_and_run_folder(tmp_path):

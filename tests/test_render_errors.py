@@ -5,17 +5,17 @@ from __future__ import annotations
 import mujoco
 import pytest
 
-from sim import RenderError
-from sim.render import Renderer
+from binpick.sim import RenderError
+from binpick.sim.render import Renderer
 
 
 def test_no_gl_backend_names_the_packages(monkeypatch):
     def no_gl(*args, **kwargs):
         raise RuntimeError("eglInitialize failed")
 
-    import sim.render
+    from binpick.sim import render
 
-    monkeypatch.setattr(sim.render, "gl_context_class", lambda: no_gl)
+    monkeypatch.setattr(render, "gl_context_class", lambda: no_gl)
     model = mujoco.MjModel.from_xml_string("<mujoco><worldbody><geom size='0.1'/></worldbody></mujoco>")
     with pytest.raises(RenderError) as caught:
         Renderer(model, 64, 48)

@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from sim import BinConfig, BinScene, RandomizationConfig, SceneConfig, SceneError
+from binpick.sim import BinConfig, BinScene, RandomizationConfig, SceneConfig, SceneError
 
 
 def test_world_has_the_robot_bin_and_grasping_solver_settings(clean_scene):
@@ -84,7 +84,7 @@ def test_train_split_scene_with_domain_randomisation():
 
 
 def _test_names() -> set[str]:
-    from objects import split_names
+    from binpick.objects import split_names
 
     return set(split_names("test"))
 
@@ -142,7 +142,7 @@ def test_object_moved_to_puts_the_object_back_exactly(clean_scene):
 def test_the_tote_preset_is_deep_and_its_whole_floor_is_in_view():
     """`tote`: 0.40 x 0.30 x 0.20 m inside; objects rest on its floor below the rim and the overhead
     camera sees every floor corner (no pixel of the floor is hidden by a wall)."""
-    from sim.camera import project
+    from binpick.sim.camera import project
 
     tote = BinConfig.preset("tote")
     assert tote.inner_size == (0.40, 0.30, 0.20) and tote.name == "tote"

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from objects.library import load_object
-from perception.errors import SegmenterError
-from perception.segmentation import segmenter as segmenters
-from perception.segmentation.metrics import average_precision, match_image, summarise
-from perception.segmentation.types import Detection, label_image
+from binpick.objects.library import load_object
+from binpick.perception.errors import SegmenterError
+from binpick.perception.segmentation import segmenter as segmenters
+from binpick.perception.segmentation.metrics import average_precision, match_image, summarise
+from binpick.perception.segmentation.types import Detection, label_image
 
 
 class NothingSegmenter:
@@ -87,9 +87,9 @@ def test_label_image_keeps_the_first_detection_on_overlap():
 
 def test_identification_tells_texture_variants_apart(tmp_path, monkeypatch):
     """ketchup, green_ketchup and blue_ketchup share one mesh: only appearance tells them apart."""
-    from perception.segmentation.descriptor import describe
-    from perception.segmentation.identify import IdentifyConfig, identify
-    from sim import BinScene, SceneConfig
+    from binpick.perception.segmentation.descriptor import describe
+    from binpick.perception.segmentation.identify import IdentifyConfig, identify
+    from binpick.sim import BinScene, SceneConfig
 
     names = ("ketchup", "green_ketchup", "blue_ketchup")
     scene = BinScene(SceneConfig(object_names=names, depth_noise=None), seed=5)
@@ -110,7 +110,7 @@ def test_identification_tells_texture_variants_apart(tmp_path, monkeypatch):
 
 
 def test_templates_are_cached_by_content(tmp_path, monkeypatch):
-    from perception.segmentation import templates
+    from binpick.perception.segmentation import templates
 
     monkeypatch.setenv("BINPICK_CACHE_DIR", str(tmp_path))
     model = load_object("ketchup")
@@ -125,7 +125,7 @@ def test_templates_are_cached_by_content(tmp_path, monkeypatch):
 
 def test_learned_segmenter_finds_unseen_test_objects():
     """The shipped network, trained on training-split objects only, on a bin of test objects."""
-    from perception.segmentation.evaluate import BinSet, score_segmenter
+    from binpick.perception.segmentation.evaluate import BinSet, score_segmenter
 
     scores = score_segmenter(
         segmenters.create("learned"), BinSet("test", scenes=2, objects=4, seed=77), progress=False
@@ -144,7 +144,7 @@ def test_learned_segmenter_gives_an_empty_bin_nothing_and_survives_no_depth(clea
 
 
 def test_an_empty_bin_gives_no_detections():
-    from sim import BinScene, SceneConfig
+    from binpick.sim import BinScene, SceneConfig
 
     with BinScene(SceneConfig(num_objects=2, split="val"), seed=11) as scene:
         for instance in scene.instances:
@@ -156,8 +156,6 @@ def test_an_empty_bin_gives_no_detections():
 @pytest.mark.e2e
 def test_nothing_detected_is_a_named_outcome_not_a_crash():
     import gymnasium as gym
-
-    import tasks  # noqa: F401
 
     env = gym.make("binpick/BinPick-v0", num_objects=2, estimator="oracle", segmenter=NothingSegmenter())
     observation, info = env.reset(seed=1)
@@ -172,8 +170,6 @@ def test_nothing_detected_is_a_named_outcome_not_a_crash():
 def test_a_wrong_identity_is_named_and_the_pose_error_not_scored_against_the_wrong_model():
     import gymnasium as gym
 
-    import tasks  # noqa: F401
-
     env = gym.make("binpick/BinPick-v0", num_objects=3, estimator="ppf", segmenter=LyingSegmenter())
     env.reset(seed=2)
     _, reward, _, _, info = env.step(0)
@@ -184,8 +180,8 @@ def test_a_wrong_identity_is_named_and_the_pose_error_not_scored_against_the_wro
 
 
 def test_broken_segmenter_plugins_are_named_recorded_and_the_campaign_goes_on(tmp_path):
-    from tasks.campaign import CampaignConfig, run_campaign
-    from tasks.campaign.store import read_rows
+    from binpick.tasks.campaign import CampaignConfig, run_campaign
+    from binpick.tasks.campaign.store import read_rows
 
     for spec, expected in (
         ("broken_segmenters:Raises", "segmenter 'raises' raised RuntimeError: weights not found"),
@@ -208,7 +204,7 @@ def test_broken_segmenter_plugins_are_named_recorded_and_the_campaign_goes_on(tm
 
 
 def test_an_unknown_segmenter_fails_at_the_door(tmp_path):
-    from tasks.campaign import CampaignConfig, CampaignError, run_campaign
+    from binpick.tasks.campaign import CampaignConfig, CampaignError, run_campaign
 
     config = CampaignConfig(estimators=("oracle",), episodes=1, objects=1, segmenter="nope")
     with pytest.raises(CampaignError, match="unknown segmenter 'nope'"):
@@ -220,8 +216,8 @@ def test_segmenter_training_data_can_mix_bins_and_names_an_unknown_one():
     """`--bin tray,tote` renders each training scene in one of the two bins, drawn from its seed."""
     from dataclasses import replace
 
-    from perception.segmentation.data import SegDataConfig, render_scene_frames
-    from perception.segmentation.train import SegTrainConfig, check_config
+    from binpick.perception.segmentation.data import SegDataConfig, render_scene_frames
+    from binpick.perception.segmentation.train import SegTrainConfig, check_config
 
     config = SegTrainConfig()
     config.data = replace(SegDataConfig(), bin="tray,box")

@@ -8,18 +8,17 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import tasks  # noqa: F401
-from sim.panda import PANDA
-from tasks.errors import PlanningInputError
-from tasks.grasping.ik import ArmIK
-from tasks.grasping.outcome import Reason
-from tasks.grasping.planner import GraspPlanner, PlannerConfig
-from tasks.grasping.sensed import SensedObstacles
+from binpick.sim.panda import PANDA
+from binpick.tasks.errors import PlanningInputError
+from binpick.tasks.grasping.ik import ArmIK
+from binpick.tasks.grasping.outcome import Reason
+from binpick.tasks.grasping.planner import GraspPlanner, PlannerConfig
+from binpick.tasks.grasping.sensed import SensedObstacles
 
 
 @pytest.fixture(scope="module")
 def bin_scene():
-    from sim import BinScene, SceneConfig
+    from binpick.sim import BinScene, SceneConfig
 
     scene = BinScene(SceneConfig(num_objects=4, split="test", pickable_only=True), seed=0)
     yield scene, scene.capture(noise=True, visibility=False)
@@ -124,7 +123,7 @@ def test_the_environment_and_campaigns_record_the_planner(tmp_path):
     with pytest.raises(ValueError, match="unknown planner"):
         gym.make("binpick/BinPick-v0", planner="psychic")
 
-    from tasks.campaign import CampaignConfig, CampaignError, run_campaign
+    from binpick.tasks.campaign import CampaignConfig, CampaignError, run_campaign
 
     with pytest.raises(CampaignError, match="unknown planner"):
         CampaignConfig(estimators=("oracle",), planner="psychic")

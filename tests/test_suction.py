@@ -7,16 +7,16 @@ import numpy as np
 import pytest
 import trimesh
 
-from objects.suction import hold_margin, raycaster, seals
-from sim.panda import SUCTION
+from binpick.objects.suction import hold_margin, raycaster, seals
+from binpick.sim.panda import SUCTION
 
 DOWN = np.array([0.0, 0.0, -1.0])
 
 
 def _solid_model(mesh: trimesh.Trimesh, name: str):
     """A one-colour ObjectModel of a hand-made mesh."""
-    from objects.mesh_io import model_from_part
-    from objects.texture import TexturedPart, solid_texture, uniform_uvs
+    from binpick.objects.mesh_io import model_from_part
+    from binpick.objects.texture import TexturedPart, solid_texture, uniform_uvs
 
     faces = np.asarray(mesh.faces)
     part = TexturedPart(
@@ -76,9 +76,9 @@ def test_the_vacuum_holds_light_parts_near_their_centre_not_heavy_or_far_ones():
 def test_the_suction_scene_has_the_tool_and_inactive_welds(binpick_scene):
     import mujoco
 
-    from sim.builder import SUCTION_CUP_BODY, SUCTION_WELD_PREFIX
-    from sim.config import BinConfig
-    from sim.panda import PANDA
+    from binpick.sim.builder import SUCTION_CUP_BODY, SUCTION_WELD_PREFIX
+    from binpick.sim.config import BinConfig
+    from binpick.sim.panda import PANDA
 
     scene = binpick_scene(seed=2, objects=2, bin=BinConfig.preset("tote"), gripper="suction")
     model, data = scene.model, scene.data
@@ -97,11 +97,11 @@ def test_the_suction_scene_has_the_tool_and_inactive_welds(binpick_scene):
 
 def test_a_flat_top_part_without_flat_patch_gives_no_reachable_grasp_with_the_reason(binpick_scene):
     """A part with no patch the cup seals on is refused by the planner, with a detail that says so."""
-    from sim.config import BinConfig
-    from sim.panda import PANDA
-    from tasks.grasping.ik import ArmIK
-    from tasks.grasping.planner import PlannerConfig
-    from tasks.grasping.suction_planner import SuctionPlanner
+    from binpick.sim.config import BinConfig
+    from binpick.sim.panda import PANDA
+    from binpick.tasks.grasping.ik import ArmIK
+    from binpick.tasks.grasping.planner import PlannerConfig
+    from binpick.tasks.grasping.suction_planner import SuctionPlanner
 
     model = _solid_model(trimesh.creation.icosphere(3, radius=0.012), "test_marble")
     scene = binpick_scene(seed=2, objects=1, bin=BinConfig.preset("tote"), gripper="suction")
@@ -117,7 +117,7 @@ def test_suction_picks_from_the_tote_with_the_estimated_pose(tmp_path):
     """End to end in the tote: PPF's estimate from the camera, the suction planner on the sensed depth, the
     seal model and the vacuum. The masks are the renderer's (`gt`): the segmenter is trained on tray bins
     only and finds half the objects in the tote (AP50 0.51), which would measure it, not the suction."""
-    from tasks.testing import assert_pick_rate
+    from binpick.tasks.testing import assert_pick_rate
 
     summary = assert_pick_rate(
         "ppf",
@@ -138,8 +138,6 @@ def test_suction_picks_from_the_tote_with_the_estimated_pose(tmp_path):
 def test_the_eef_environment_drives_the_suction_tool():
     import gymnasium as gym
 
-    import tasks  # noqa: F401
-
     env = gym.make("binpick/BinPickEEF-v0", gripper="suction", bin="tote", num_objects=2)
     try:
         obs, _ = env.reset(seed=0)
@@ -157,7 +155,7 @@ def test_grasps_a_wider_lip_seals_on_too_are_marked_robust():
     """A patch whose lip just fits a face seals, but a millimetre off it the lip falls on the next face:
     such grasps are kept (a small face has no other) and marked not robust; planners try robust ones
     first (`SuctionPlannerConfig.robust_weight`)."""
-    from objects.suction import SEAL_MARGIN, sample_suction_grasps
+    from binpick.objects.suction import SEAL_MARGIN, sample_suction_grasps
 
     model = _solid_model(trimesh.creation.box(extents=(0.1, 0.06, 0.04)), "test_brick")
     found = sample_suction_grasps(model, np.random.default_rng(0))

@@ -7,7 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from tasks.tolerance import Level, levels, tolerated
+from binpick.tasks.tolerance import Level, levels, tolerated
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = str(ROOT / "objects" / "examples" / "parts" / "catalogue.toml")
@@ -45,7 +45,7 @@ def test_a_small_sweep_end_to_end(tmp_path):
         [
             sys.executable,
             "-m",
-            "tasks.cli",
+            "binpick.tasks.cli",
             "tolerance",
             "--catalogue",
             EXAMPLE,

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from perception.errors import NoDepthError
-from perception.pointcloud import Cloud, estimate_normals, lift_masked_depth, voxel_downsample
-from perception.types import Target
-from sim.observation import Observation
+from binpick.perception.errors import NoDepthError
+from binpick.perception.pointcloud import Cloud, estimate_normals, lift_masked_depth, voxel_downsample
+from binpick.perception.types import Target
+from binpick.sim.observation import Observation
 
 
 def observed_cloud(obs: Observation, target: Target, voxel: float, min_points: int = 30) -> Cloud:

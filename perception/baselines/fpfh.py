@@ -7,9 +7,9 @@ import time
 import numpy as np
 import open3d as o3d
 
-from perception.baselines.common import NoDepthError, model_cloud, observed_cloud, refine_icp
-from perception.types import PoseEstimate, Target
-from sim.observation import Observation
+from binpick.perception.baselines.common import NoDepthError, model_cloud, observed_cloud, refine_icp
+from binpick.perception.types import PoseEstimate, Target
+from binpick.sim.observation import Observation
 
 o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
 

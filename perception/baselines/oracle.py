@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from perception.types import PoseEstimate, Target
-from sim.observation import Observation
+from binpick.perception.types import PoseEstimate, Target
+from binpick.sim.observation import Observation
 
 
 class OracleEstimator:

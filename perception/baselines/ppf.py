@@ -17,10 +17,10 @@ import numpy as np
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
-from perception.baselines.common import NoDepthError, model_cloud, observed_cloud, refine_icp
-from perception.pointcloud import Cloud
-from perception.types import PoseEstimate, Target
-from sim.observation import Observation
+from binpick.perception.baselines.common import NoDepthError, model_cloud, observed_cloud, refine_icp
+from binpick.perception.pointcloud import Cloud
+from binpick.perception.types import PoseEstimate, Target
+from binpick.sim.observation import Observation
 
 
 def _align_to_x(normals: np.ndarray) -> np.ndarray:

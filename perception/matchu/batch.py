@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from perception.matchu.inputs import CloudInputs, MatchUInputs
+from binpick.perception.matchu.inputs import CloudInputs, MatchUInputs
 
 
 def _cloud(

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import torch
 
-from perception.errors import CheckpointError
-from perception.matchu.inputs import InputConfig
-from perception.matchu.network import MatchUNet, NetworkConfig
+from binpick.perception.errors import CheckpointError
+from binpick.perception.matchu.inputs import InputConfig
+from binpick.perception.matchu.network import MatchUNet, NetworkConfig
 
 # The default weights: the paper's design (Latent Fusion Transformers, a geometry-only 3D branch), the best
 # validated (README, MatchU). `matchu.pt` beside it holds the first design's (v1), kept for comparison.

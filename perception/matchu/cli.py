@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from perception.config_json import add_training_data_arguments, with_training_data_arguments
+from binpick.perception.config_json import add_training_data_arguments, with_training_data_arguments
 
 DEFAULT_CONFIG = Path(__file__).with_name("configs") / "cpu.json"
 
@@ -45,7 +45,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from perception.matchu.train import TrainConfig, render_only, train
+    from binpick.perception.matchu.train import TrainConfig, render_only, train
 
     config = TrainConfig.from_json(args.config)
     if args.steps is not None:

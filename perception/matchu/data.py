@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from perception.matchu.inputs import CloudInputs, InputConfig, MatchUInputs, prepare_inputs
-from perception.pointcloud import Cloud
+from binpick.perception.matchu.inputs import CloudInputs, InputConfig, MatchUInputs, prepare_inputs
+from binpick.perception.pointcloud import Cloud
 
 CLOUD_FIELDS = ("points", "normals", "colors", "knn", "superpoints", "patches", "node")
 INDEX_FIELDS = {"knn", "superpoints", "patches", "node"}
@@ -40,7 +40,7 @@ class Sample:
 
 def render_scene_samples(seed: int, data: DataConfig, inputs: InputConfig) -> list[Sample]:
     """Targets of one randomised training scene, prepared exactly as at inference."""
-    from sim import BinConfig, BinScene, RandomizationConfig, SceneConfig, SceneError
+    from binpick.sim import BinConfig, BinScene, RandomizationConfig, SceneConfig, SceneError
 
     rng = np.random.default_rng([seed, 17])
     config = SceneConfig(

@@ -9,11 +9,11 @@ import numpy as np
 import torch
 from scipy.spatial import cKDTree
 
-from perception.baselines.common import refine_icp
-from perception.matchu.batch import collate, collate_cloud
-from perception.matchu.checkpoint import load_weights
-from perception.matchu.inputs import CloudInputs, cloud_inputs, model_cloud, prepare_inputs
-from perception.matchu.pose import (
+from binpick.perception.baselines.common import refine_icp
+from binpick.perception.matchu.batch import collate, collate_cloud
+from binpick.perception.matchu.checkpoint import load_weights
+from binpick.perception.matchu.inputs import CloudInputs, cloud_inputs, model_cloud, prepare_inputs
+from binpick.perception.matchu.pose import (
     PoseConfig,
     best_symmetry_turn,
     correspondences,
@@ -22,9 +22,9 @@ from perception.matchu.pose import (
     principal_flips,
     verify,
 )
-from perception.pointcloud import Cloud, evenly_spaced
-from perception.types import PoseEstimate, Target
-from sim.observation import Observation
+from binpick.perception.pointcloud import Cloud, evenly_spaced
+from binpick.perception.types import PoseEstimate, Target
+from binpick.sim.observation import Observation
 
 PRESETS = {
     # The flips: AR 0.726 against 0.638 without them on the near-symmetric validation parts (two seeds),
@@ -125,7 +125,7 @@ class MatchUEstimator:
                 encoding = self.net.encode_model(collate_cloud(inputs, model.diameter))
             turns = np.eye(4)[None]
             if self.pose_config.symmetry_turns:
-                from objects.symmetry import geometric_symmetry_transforms
+                from binpick.objects.symmetry import geometric_symmetry_transforms
 
                 turns = geometric_symmetry_transforms(
                     model.vertices, model.faces, model.mesh_hash, self.pose_config.symmetry_steps

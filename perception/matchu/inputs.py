@@ -14,8 +14,8 @@ import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
-from objects.model import ObjectModel
-from perception.pointcloud import Cloud, estimate_normals, farthest_point_indices, lift_masked_depth
+from binpick.objects.model import ObjectModel
+from binpick.perception.pointcloud import Cloud, estimate_normals, farthest_point_indices, lift_masked_depth
 
 CROP_SIZE = 128
 CROP_MARGIN = 1.2

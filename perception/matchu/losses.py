@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import torch
 from torch.nn import functional as F
 
-from perception.matchu.network import gather
-from perception.matchu.sinkhorn import log_sinkhorn_dustbin
+from binpick.perception.matchu.network import gather
+from binpick.perception.matchu.sinkhorn import log_sinkhorn_dustbin
 
 
 @dataclass(frozen=True)

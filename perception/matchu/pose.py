@@ -9,10 +9,10 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from perception.matchu.inputs import CloudInputs, MatchUInputs
-from perception.matchu.losses import fine_patches, fine_scores
-from perception.matchu.sinkhorn import log_sinkhorn_dustbin
-from perception.pointcloud import Cloud
+from binpick.perception.matchu.inputs import CloudInputs, MatchUInputs
+from binpick.perception.matchu.losses import fine_patches, fine_scores
+from binpick.perception.matchu.sinkhorn import log_sinkhorn_dustbin
+from binpick.perception.pointcloud import Cloud
 
 
 @dataclass(frozen=True)
@@ -237,7 +237,7 @@ def best_symmetry_turn(
 def principal_flips(points: np.ndarray) -> np.ndarray:
     """(3, 4, 4) turns by 180 deg about the principal axes of `points` (model frame), through their
     centroid: end for end, upside down and over, the flips a near-symmetric can or box hides."""
-    from objects.symmetry import rotation_about
+    from binpick.objects.symmetry import rotation_about
 
     centre = points.mean(axis=0)
     _, _, axes = np.linalg.svd(points - centre, full_matrices=False)

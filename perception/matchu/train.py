@@ -13,12 +13,12 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from perception.matchu.batch import collate
-from perception.matchu.checkpoint import save_weights
-from perception.matchu.data import DataConfig, Sample, load_shards, render_shards
-from perception.matchu.inputs import InputConfig
-from perception.matchu.losses import LossConfig, matchu_loss
-from perception.matchu.network import MatchUNet, NetworkConfig
+from binpick.perception.matchu.batch import collate
+from binpick.perception.matchu.checkpoint import save_weights
+from binpick.perception.matchu.data import DataConfig, Sample, load_shards, render_shards
+from binpick.perception.matchu.inputs import InputConfig
+from binpick.perception.matchu.losses import LossConfig, matchu_loss
+from binpick.perception.matchu.network import MatchUNet, NetworkConfig
 
 VALIDATION_SEED_BASE = 900_000  # validation scenes: validation-split objects, seeds never used for training
 PRECISIONS = ("auto", "fp32", "bf16")
@@ -53,7 +53,7 @@ class TrainConfig:
 
     @classmethod
     def from_json(cls, path: Path) -> TrainConfig:
-        from perception.config_json import config_from_json
+        from binpick.perception.config_json import config_from_json
 
         return config_from_json(
             cls,
@@ -69,8 +69,8 @@ def validation_export(out: Path, config: TrainConfig) -> Path | None:
     """A small BOP export of validation-split scenes, for the full AR during validation."""
     if config.val_bop_scenes <= 0:
         return None
-    from sim import SceneConfig
-    from sim.bop import export_dataset
+    from binpick.sim import SceneConfig
+    from binpick.sim.bop import export_dataset
 
     root = out / "cache" / f"val_bop_{config.val_split}"
     if not (root / "models" / "models_info.json").exists():
@@ -91,10 +91,10 @@ VALIDATION_PRESETS = {"matchu-fast": "val_ar", "matchu": "val_ar_matchu"}  # pre
 
 def validation_ar(net: MatchUNet, config: TrainConfig, root: Path) -> dict[str, float]:
     """BOP AR and ADD(-S)-0.1d of `matchu-fast` and `matchu` with the network being trained."""
-    from perception.matchu.estimator import MatchUEstimator
-    from perception.runner import run_on_dataset
-    from perception.scoring import score_results
-    from sim.bop import BopDataset
+    from binpick.perception.matchu.estimator import MatchUEstimator
+    from binpick.perception.runner import run_on_dataset
+    from binpick.perception.scoring import score_results
+    from binpick.sim.bop import BopDataset
 
     dataset = BopDataset(root)
     result = {}
@@ -112,8 +112,8 @@ def validate(
 ) -> dict[str, float]:
     """Mean losses and fine-match inlier ratio on validation-split scenes, AR_MSSD of one-hypothesis poses
     on their samples, and the full BOP AR of `matchu-fast` and `matchu` on a validation BOP export."""
-    from perception.matchu.pose import PoseConfig, correspondences, hypotheses
-    from perception.metrics import MSSD_THRESHOLDS
+    from binpick.perception.matchu.pose import PoseConfig, correspondences, hypotheses
+    from binpick.perception.metrics import MSSD_THRESHOLDS
 
     net.eval()
     totals: dict[str, float] = {}
@@ -209,7 +209,7 @@ def shard_paths(out: Path, seeds: range) -> list[Path]:
 
 
 def check_no_test_objects(samples: list[Sample]) -> None:
-    from objects import split_names
+    from binpick.objects import split_names
 
     held_out = set(split_names("test")) | set(split_names("val"))
     leaked = {s.name for s in samples} & held_out
@@ -271,11 +271,11 @@ def check_config(config: TrainConfig) -> None:
         raise ValueError(f"validation uses the 'val' split (or 'train'), not '{config.val_split}'")
     if config.precision not in PRECISIONS:
         raise ValueError(f"unknown precision '{config.precision}'; expected one of {PRECISIONS}")
-    from sim.config import BinConfig
+    from binpick.sim.config import BinConfig
 
     BinConfig.preset(config.data.bin)  # a ValueError names the presets
     if config.data.catalogue is not None:
-        from objects.catalogue import refuse_held_out_parts
+        from binpick.objects.catalogue import refuse_held_out_parts
 
         refuse_held_out_parts(config.data.catalogue, "MatchU training")
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from perception.config_json import add_training_data_arguments, with_training_data_arguments
+from binpick.perception.config_json import add_training_data_arguments, with_training_data_arguments
 
 DEFAULT_CONFIG = Path(__file__).with_name("configs") / "cpu.json"
 
@@ -55,7 +55,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run_train(args: argparse.Namespace) -> int:
-    from perception.segmentation.train import SegTrainConfig, render_only, train
+    from binpick.perception.segmentation.train import SegTrainConfig, render_only, train
 
     config = SegTrainConfig.from_json(args.config)
     if args.steps is not None:
@@ -73,8 +73,8 @@ def run_train(args: argparse.Namespace) -> int:
 def run_score(args: argparse.Namespace) -> int:
     import json
 
-    from perception.segmentation.evaluate import BinSet, score_segmenter
-    from perception.segmentation.segmenter import create
+    from binpick.perception.segmentation.evaluate import BinSet, score_segmenter
+    from binpick.perception.segmentation.segmenter import create
 
     bins = BinSet(args.split, args.scenes, args.objects, args.seed, args.bin)
     results = {}

@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from perception.segmentation.inputs import downsample
-from sim.config import MAX_OBJECTS
+from binpick.perception.segmentation.inputs import downsample
+from binpick.sim.config import MAX_OBJECTS
 
 
 @dataclass(frozen=True)
@@ -59,7 +59,7 @@ def _frame(capture, stride: int, visibility: bool) -> Frame:
 def render_scene_frames(seed: int, config: SegDataConfig, visibility: bool = False) -> list[Frame]:
     """The frames of one randomised scene (none if the scene could not be built); with `visibility`,
     each instance's visible fraction too (validation: BOP's 10 % floor)."""
-    from sim import BinConfig, BinScene, RandomizationConfig, SceneConfig, SceneError
+    from binpick.sim import BinConfig, BinScene, RandomizationConfig, SceneConfig, SceneError
 
     if config.split == "test":
         raise ValueError("the segmenter never trains on the test split")

@@ -11,8 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 from tqdm import tqdm
 
-from perception.segmentation.metrics import match_image, summarise
-from perception.segmentation.segmenter import Segmenter, segment_frame
+from binpick.perception.segmentation.metrics import match_image, summarise
+from binpick.perception.segmentation.segmenter import Segmenter, segment_frame
 
 MIN_VISIB_FRACT = 0.1
 
@@ -31,7 +31,7 @@ class BinSet:
 
 def score_segmenter(segmenter: Segmenter, bins: BinSet, progress: bool = True) -> dict:
     """Figures of one segmenter on the bins (the catalogue of each bin is its manifest)."""
-    from sim import BinConfig, BinScene, SceneConfig
+    from binpick.sim import BinConfig, BinScene, SceneConfig
 
     matches, identity_hits, seconds = [], [], []
     for k in tqdm(range(bins.scenes), desc=f"segmenter {segmenter.name}", unit="bin", disable=not progress):

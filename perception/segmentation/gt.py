@@ -7,10 +7,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from objects.model import ObjectModel
-from perception.errors import SegmenterError
-from perception.segmentation.types import Detection
-from sim.observation import GroundTruth, Observation
+from binpick.objects.model import ObjectModel
+from binpick.perception.errors import SegmenterError
+from binpick.perception.segmentation.types import Detection
+from binpick.sim.observation import GroundTruth, Observation
 
 MIN_PIXELS = 1
 

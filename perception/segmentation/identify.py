@@ -10,9 +10,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from objects.model import ObjectModel
-from perception.segmentation.descriptor import SegmentDescriptor
-from perception.segmentation.templates import Templates, templates_for
+from binpick.objects.model import ObjectModel
+from binpick.perception.segmentation.descriptor import SegmentDescriptor
+from binpick.perception.segmentation.templates import Templates, templates_for
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from sim.observation import Observation
+from binpick.sim.observation import Observation
 
 CHANNELS = 8  # rgb 3, relative depth 1, valid 1, normals 3
 DEPTH_SCALE = 0.1  # metres of relative depth per unit of input

@@ -11,15 +11,15 @@ import cv2
 import numpy as np
 import torch
 
-from objects.model import ObjectModel
-from perception.errors import SegmenterError
-from perception.segmentation.descriptor import describe
-from perception.segmentation.grouping import GroupingConfig, group
-from perception.segmentation.identify import IdentifyConfig, identify
-from perception.segmentation.inputs import downsample, network_input
-from perception.segmentation.network import SegNet, SegNetConfig
-from perception.segmentation.types import Detection
-from sim.observation import Observation
+from binpick.objects.model import ObjectModel
+from binpick.perception.errors import SegmenterError
+from binpick.perception.segmentation.descriptor import describe
+from binpick.perception.segmentation.grouping import GroupingConfig, group
+from binpick.perception.segmentation.identify import IdentifyConfig, identify
+from binpick.perception.segmentation.inputs import downsample, network_input
+from binpick.perception.segmentation.network import SegNet, SegNetConfig
+from binpick.perception.segmentation.types import Detection
+from binpick.sim.observation import Observation
 
 DEFAULT_CHECKPOINT = Path(__file__).with_name("checkpoints") / "segmenter.pt"
 MIN_DEPTH_PIXELS = 20  # a segment with fewer valid depth readings cannot be estimated: dropped
@@ -107,7 +107,7 @@ class LearnedSegmenter:
 
     def prepare(self, catalogue: Sequence[ObjectModel]) -> None:
         """Build (or read from the cache) every catalogue object's templates ahead of the first frame."""
-        from perception.segmentation.templates import templates_for
+        from binpick.perception.segmentation.templates import templates_for
 
         for model in {m.name: m for m in catalogue}.values():
             templates_for(model)

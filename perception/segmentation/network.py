@@ -17,7 +17,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from perception.segmentation.inputs import CHANNELS
+from binpick.perception.segmentation.inputs import CHANNELS
 
 OFFSET_SCALE = 32.0  # pixels per unit of the offset head's output
 

@@ -11,10 +11,10 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol, runtime_checkable
 
-from objects.model import ObjectModel
-from perception.errors import SegmenterError
-from perception.segmentation.types import Detection
-from sim.observation import Capture, GroundTruth, Observation, sensor_view
+from binpick.objects.model import ObjectModel
+from binpick.perception.errors import SegmenterError
+from binpick.perception.segmentation.types import Detection
+from binpick.sim.observation import Capture, GroundTruth, Observation, sensor_view
 
 __all__ = [
     "BUILTIN_SEGMENTERS",
@@ -44,8 +44,8 @@ class Segmenter(Protocol):
 
 DEFAULT_SEGMENTER = "learned"
 BUILTIN_SEGMENTERS: dict[str, str] = {
-    "learned": "perception.segmentation.learned:LearnedSegmenter",
-    "gt": "perception.segmentation.gt:GroundTruthSegmenter",
+    "learned": "binpick.perception.segmentation.learned:LearnedSegmenter",
+    "gt": "binpick.perception.segmentation.gt:GroundTruthSegmenter",
 }
 _REGISTRY: dict[str, str | Callable[..., Segmenter]] = dict(BUILTIN_SEGMENTERS)
 
@@ -69,7 +69,7 @@ def create(spec: str | Segmenter, **options: Any) -> Segmenter:
     if not isinstance(spec, str):
         segmenter = spec
     else:
-        from perception.estimator import _from_import_path, parse_spec
+        from binpick.perception.estimator import _from_import_path, parse_spec
 
         name, parsed = parse_spec(spec)
         options = {**parsed, **options}

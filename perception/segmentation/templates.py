@@ -10,9 +10,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from objects import cache
-from objects.model import ObjectModel
-from perception.segmentation.descriptor import DESCRIPTOR_VERSION, SegmentDescriptor, describe
+from binpick.objects import cache
+from binpick.objects.model import ObjectModel
+from binpick.perception.segmentation.descriptor import DESCRIPTOR_VERSION, SegmentDescriptor, describe
 
 N_VIEWS = 48
 TEMPLATE_SEED = 7
@@ -45,9 +45,9 @@ def render_views(model: ObjectModel, n_views: int = N_VIEWS) -> list[SegmentDesc
     """Render the object alone, centred under the overhead camera, in `n_views` seeded orientations."""
     import mujoco
 
-    from sim.builder import OBJECT_VISUAL_GROUP, OVERHEAD, build_spec
-    from sim.config import SceneConfig
-    from sim.render import Renderer
+    from binpick.sim.builder import OBJECT_VISUAL_GROUP, OVERHEAD, build_spec
+    from binpick.sim.config import SceneConfig
+    from binpick.sim.render import Renderer
 
     config = SceneConfig(with_robot=False, depth_noise=None)
     built = build_spec(config, [model], np.random.default_rng(TEMPLATE_SEED))

@@ -14,11 +14,11 @@ import torch
 from torch.nn import functional as F
 from tqdm import tqdm
 
-from perception.segmentation.data import Frame, SegDataConfig, load_frames, render_shards, shard_path
-from perception.segmentation.grouping import GroupingConfig, group
-from perception.segmentation.inputs import network_input
-from perception.segmentation.metrics import match_image, summarise
-from perception.segmentation.network import SegNet, SegNetConfig
+from binpick.perception.segmentation.data import Frame, SegDataConfig, load_frames, render_shards, shard_path
+from binpick.perception.segmentation.grouping import GroupingConfig, group
+from binpick.perception.segmentation.inputs import network_input
+from binpick.perception.segmentation.metrics import match_image, summarise
+from binpick.perception.segmentation.network import SegNet, SegNetConfig
 
 VALIDATION_SEED_BASE = 950_000  # validation bins: validation-split objects, seeds never used for training
 CENTRE_SIGMA = 4.0  # pixels at network resolution
@@ -51,7 +51,7 @@ class SegTrainConfig:
 
     @classmethod
     def from_json(cls, path: Path) -> SegTrainConfig:
-        from perception.config_json import config_from_json
+        from binpick.perception.config_json import config_from_json
 
         return config_from_json(
             cls, path, {"network": SegNetConfig, "data": SegDataConfig, "grouping": GroupingConfig}
@@ -192,11 +192,11 @@ def check_config(config: SegTrainConfig) -> None:
     """Refuse settings that would train or select models on test (or held-out) objects."""
     if config.data.split == "test" or config.val_split == "test":
         raise ValueError("the segmenter never trains or selects models on the test split")
-    from sim.config import BinConfig
+    from binpick.sim.config import BinConfig
 
     BinConfig.presets(config.data.bin)  # a ValueError names the presets
     if config.data.catalogue is not None:
-        from objects.catalogue import refuse_held_out_parts
+        from binpick.objects.catalogue import refuse_held_out_parts
 
         refuse_held_out_parts(config.data.catalogue, "segmenter training")
 

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from objects.model import ObjectModel
+from binpick.objects.model import ObjectModel
 
 
 @dataclass

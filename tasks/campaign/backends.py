@@ -9,8 +9,8 @@ from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
 from pathlib import Path
 
-from tasks.campaign.config import CampaignConfig, CampaignError
-from tasks.campaign.episode import close_environments, crash_rows, run_episode
+from binpick.tasks.campaign.config import CampaignConfig, CampaignError
+from binpick.tasks.campaign.episode import close_environments, crash_rows, run_episode
 
 Task = tuple[str, int]  # (estimator, episode)
 BACKENDS = ("process", "ray")
@@ -38,8 +38,8 @@ def _init_worker(parent: int | None = None, heartbeat: str | None = None) -> Non
         die_with_parent(parent)
     if heartbeat is not None:
         global _heartbeat
-        from tasks.campaign.watchdog import Heartbeat
-        from tasks.grasping.limits import set_phase_listener
+        from binpick.tasks.campaign.watchdog import Heartbeat
+        from binpick.tasks.grasping.limits import set_phase_listener
 
         _heartbeat = Heartbeat(Path(heartbeat))
         set_phase_listener(_heartbeat.phase)
@@ -97,7 +97,7 @@ def run_serial(config: CampaignConfig, tasks: list[Task], out: Path) -> Iterator
 def _pool(workers: int, out: Path) -> ProcessPoolExecutor:
     import multiprocessing
 
-    from tasks.campaign.watchdog import clear
+    from binpick.tasks.campaign.watchdog import clear
 
     clear(out)
     context = multiprocessing.get_context("spawn")
@@ -171,7 +171,7 @@ def _watch(futures: dict, config: CampaignConfig, out: Path, hung: dict[Task, st
     noting their tasks in `hung`."""
     from concurrent.futures import FIRST_COMPLETED, wait
 
-    from tasks.campaign.watchdog import overdue
+    from binpick.tasks.campaign.watchdog import overdue
 
     waiting = set(futures)
     while waiting:
@@ -232,7 +232,7 @@ def run_ray(
             ray.init(address=address, log_to_driver=False)
         else:
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-    from tasks.campaign.watchdog import clear, overdue
+    from binpick.tasks.campaign.watchdog import clear, overdue
 
     clear(out)
     env_vars = dict(SINGLE_THREADED)

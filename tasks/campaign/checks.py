@@ -6,23 +6,23 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from tasks.campaign.config import CampaignConfig
-from tasks.errors import CampaignError
+from binpick.tasks.campaign.config import CampaignConfig
+from binpick.tasks.errors import CampaignError
 
 
 def check_campaign(config: CampaignConfig, out: Path) -> None:
     """Resolve and build each estimator and the segmenter once, check counts and the split, and that `out` can be
     written; raise CampaignError with what is wrong and what is expected."""
-    from objects.library import SPLITS
-    from perception.errors import EstimatorError
-    from perception.estimator import create, parse_spec
-    from sim.config import MAX_OBJECTS
+    from binpick.objects.library import SPLITS
+    from binpick.perception.errors import EstimatorError
+    from binpick.perception.estimator import create, parse_spec
+    from binpick.sim.config import MAX_OBJECTS
 
     if config.split not in SPLITS:
         raise CampaignError(f"unknown split '{config.split}'; expected one of {SPLITS}")
     if config.catalogue is not None:
-        from objects.catalogue import load_catalogue
-        from objects.errors import CatalogueError
+        from binpick.objects.catalogue import load_catalogue
+        from binpick.objects.errors import CatalogueError
 
         try:
             catalogue = load_catalogue(config.catalogue)
@@ -30,11 +30,11 @@ def check_campaign(config: CampaignConfig, out: Path) -> None:
                 _ = catalogue.model(name).collision_parts
         except CatalogueError as error:
             raise CampaignError(str(error)) from None
-    from sim.config import BIN_PRESETS
+    from binpick.sim.config import BIN_PRESETS
 
     if config.bin not in BIN_PRESETS:
         raise CampaignError(f"unknown bin '{config.bin}'; expected one of {sorted(BIN_PRESETS)}")
-    from sim.config import GRIPPERS
+    from binpick.sim.config import GRIPPERS
 
     if config.gripper not in GRIPPERS:
         raise CampaignError(f"unknown gripper '{config.gripper}'; expected one of {GRIPPERS}")
@@ -53,9 +53,9 @@ def check_campaign(config: CampaignConfig, out: Path) -> None:
                 f"estimator '{spec}' cannot be built: {type(error).__name__}: {error}"
             ) from None
     if config.object_names:
-        from objects.errors import BinpickError
-        from sim.config import SceneConfig
-        from sim.scene import object_model
+        from binpick.objects.errors import BinpickError
+        from binpick.sim.config import SceneConfig
+        from binpick.sim.scene import object_model
 
         scene_config = SceneConfig(object_names=config.object_names, catalogue=config.catalogue)
         for name in sorted(set(config.object_names)):
@@ -63,8 +63,8 @@ def check_campaign(config: CampaignConfig, out: Path) -> None:
                 object_model(scene_config, name)
             except BinpickError as error:
                 raise CampaignError(f"object_names: {error}") from None
-    from perception.errors import SegmenterError
-    from perception.segmentation.segmenter import create as create_segmenter
+    from binpick.perception.errors import SegmenterError
+    from binpick.perception.segmentation.segmenter import create as create_segmenter
 
     try:
         create_segmenter(config.segmenter)

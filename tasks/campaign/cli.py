@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from tasks.campaign.config import CampaignConfig
+    from binpick.tasks.campaign.config import CampaignConfig
 
 
 def add_arguments(parser: argparse.ArgumentParser, defaults: dict | None = None) -> None:
@@ -129,7 +129,7 @@ def parse_object_names(text: str | None) -> tuple[str, ...] | None:
 
 
 def config_from_args(args: argparse.Namespace) -> CampaignConfig:
-    from tasks.campaign.config import CampaignConfig
+    from binpick.tasks.campaign.config import CampaignConfig
 
     object_names = parse_object_names(getattr(args, "object_names", None))
     return CampaignConfig(
@@ -159,9 +159,9 @@ def run_and_report(config: CampaignConfig, args: argparse.Namespace, resume: boo
     import shlex
     import sys
 
-    from tasks.campaign import CampaignError, run_campaign
-    from tasks.campaign.summary import table
-    from tasks.errors import CampaignInterrupted
+    from binpick.tasks.campaign import CampaignError, run_campaign
+    from binpick.tasks.campaign.summary import table
+    from binpick.tasks.errors import CampaignInterrupted
 
     try:
         result = run_campaign(

@@ -6,7 +6,7 @@ import json
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
-from tasks.errors import CampaignError
+from binpick.tasks.errors import CampaignError
 
 CONFIG_FILE = "config.json"
 __all__ = ["CONFIG_FILE", "CampaignConfig", "CampaignError"]

@@ -11,8 +11,8 @@ from typing import Any
 
 import numpy as np
 
-from tasks.campaign.config import CampaignConfig
-from tasks.grasping.outcome import Reason
+from binpick.tasks.campaign.config import CampaignConfig
+from binpick.tasks.grasping.outcome import Reason
 
 # Row fields that depend on the machine's speed, not on the seed: left out when comparing runs.
 WALL_CLOCK_FIELDS = ("estimator_runtime", "wall_time", "segmenter_runtime")
@@ -23,8 +23,7 @@ _envs: dict[tuple, Any] = {}  # per worker process: one environment (and rendere
 def _environment(config: CampaignConfig, estimator: str) -> Any:
     import gymnasium as gym
 
-    import tasks  # noqa: F401
-    from perception.estimator import parse_spec
+    from binpick.perception.estimator import parse_spec
 
     key = (
         estimator,
@@ -126,7 +125,7 @@ def crash_rows(config: CampaignConfig, task: tuple[str, int], detail: str) -> li
 
 
 def _run(config: CampaignConfig, estimator: str, episode: int, out: Path | None, rows: list[dict]) -> None:
-    from tasks.grasping.policy import AttemptMemory, choose_detection
+    from binpick.tasks.grasping.policy import AttemptMemory, choose_detection
 
     env = _environment(config, estimator)
     observation, reset_info = env.reset(seed=config.seed + episode)
@@ -191,7 +190,7 @@ def _save_overlay(
     T_true: np.ndarray,
     env: Any,
 ) -> str:
-    from tasks.campaign.overlay import draw_overlay
+    from binpick.tasks.campaign.overlay import draw_overlay
 
     model = env.scene.object_models[instance - 1]
     relative = Path("overlays") / f"{safe_name(estimator)}_ep{episode:03d}_a{attempt:02d}.png"

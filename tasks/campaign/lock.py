@@ -8,7 +8,7 @@ import fcntl
 import os
 from pathlib import Path
 
-from tasks.errors import CampaignError
+from binpick.tasks.errors import CampaignError
 
 LOCK_FILE = ".lock"
 

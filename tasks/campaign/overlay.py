@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from objects.model import ObjectModel
+from binpick.objects.model import ObjectModel
 
 TRUE_COLOUR = (0, 220, 0)
 ESTIMATE_COLOUR = (255, 0, 255)

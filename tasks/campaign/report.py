@@ -6,8 +6,8 @@ from __future__ import annotations
 import html
 from pathlib import Path
 
-from tasks.campaign.plots import PLOT_FILES
-from tasks.campaign.summary import (
+from binpick.tasks.campaign.plots import PLOT_FILES
+from binpick.tasks.campaign.summary import (
     GROUND_TRUTH_MARK,
     _num,
     _pct,

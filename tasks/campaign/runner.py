@@ -12,16 +12,16 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from tasks.campaign.backends import BACKENDS, run_processes, run_ray, run_serial
-from tasks.campaign.checks import check_campaign
-from tasks.campaign.config import CONFIG_FILE, CampaignConfig, CampaignError
-from tasks.campaign.lock import RunLock
-from tasks.campaign.plots import write_plots
-from tasks.campaign.report import write_report
-from tasks.campaign.store import EpisodeLog, complete_episodes, read_rows
-from tasks.campaign.summary import is_push, summarize, write_summary
-from tasks.campaign.watchdog import HEARTBEAT_DIR
-from tasks.errors import CampaignInterrupted
+from binpick.tasks.campaign.backends import BACKENDS, run_processes, run_ray, run_serial
+from binpick.tasks.campaign.checks import check_campaign
+from binpick.tasks.campaign.config import CONFIG_FILE, CampaignConfig, CampaignError
+from binpick.tasks.campaign.lock import RunLock
+from binpick.tasks.campaign.plots import write_plots
+from binpick.tasks.campaign.report import write_report
+from binpick.tasks.campaign.store import EpisodeLog, complete_episodes, read_rows
+from binpick.tasks.campaign.summary import is_push, summarize, write_summary
+from binpick.tasks.campaign.watchdog import HEARTBEAT_DIR
+from binpick.tasks.errors import CampaignInterrupted
 
 
 @dataclass

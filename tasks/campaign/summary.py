@@ -9,8 +9,8 @@ import statistics
 from collections import Counter
 from pathlib import Path
 
-from tasks.campaign.config import CampaignConfig
-from tasks.grasping.outcome import Reason
+from binpick.tasks.campaign.config import CampaignConfig
+from binpick.tasks.grasping.outcome import Reason
 
 SUMMARY_JSON, SUMMARY_MD = "summary.json", "summary.md"
 
@@ -246,7 +246,7 @@ def objects_source(config: dict) -> str:
 
 def bin_words(config: dict) -> str:
     """The bin, in words: its preset and inner size."""
-    from sim.config import BinConfig
+    from binpick.sim.config import BinConfig
 
     name = config.get("bin", "tray")
     x, y, z = BinConfig.preset(name).inner_size

@@ -1,2 +1,3 @@
-"""The Gymnasium environments (registered by `import tasks`): `binpick/BinPick-v0` (one step = one pick
-attempt with an estimator in the loop) and `binpick/BinPickEEF-v0` (end-effector delta actions)."""
+"""The Gymnasium environments (registered by `import binpick`): `binpick/BinPick-v0` (one
+step = one pick attempt with an estimator in the loop) and `binpick/BinPickEEF-v0` (end-effector delta
+actions)."""

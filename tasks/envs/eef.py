@@ -11,17 +11,17 @@ import numpy as np
 from gymnasium import spaces
 from scipy.spatial.transform import Rotation
 
-from sim.config import BinConfig, SceneConfig
-from sim.panda import PANDA
-from sim.scene import BinScene
-from tasks.envs.pick import SceneEnv, camera_spaces, check_settings
-from tasks.grasping.controller import (
+from binpick.sim.config import BinConfig, SceneConfig
+from binpick.sim.panda import PANDA
+from binpick.sim.scene import BinScene
+from binpick.tasks.envs.pick import SceneEnv, camera_spaces, check_settings
+from binpick.tasks.grasping.controller import (
     ControllerConfig,
     PickController,
     SimulationUnstable,
 )
-from tasks.grasping.gripper import SuctionCup
-from tasks.grasping.ik import ArmIK
+from binpick.tasks.grasping.gripper import SuctionCup
+from binpick.tasks.grasping.ik import ArmIK
 
 MAX_STEP_TRANSLATION = 0.02  # m per step at |action| = 1
 MAX_STEP_ROTATION = 0.15  # rad per step at |action| = 1

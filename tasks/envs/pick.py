@@ -9,22 +9,22 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from perception.estimator import create
-from perception.segmentation import segmenter as segmenters
-from perception.segmentation.types import Detection, label_image
-from sim.builder import VIEWER
-from sim.config import MAX_OBJECTS, BinConfig, SceneConfig
-from sim.panda import PANDA
-from sim.scene import BinScene
-from tasks.grasping.attempt import PickAttempt
-from tasks.grasping.controller import PickController
-from tasks.grasping.ik import ArmIK
-from tasks.grasping.limits import DEFAULT_ATTEMPT_TIMEOUT
-from tasks.grasping.outcome import Reason
-from tasks.grasping.planner import PLANNER_MODES, GraspPlanner, PlannerConfig
-from tasks.grasping.policy import FailedGrasp, GraspMemory, PastPush, PushMemory, highest_first
-from tasks.grasping.push import PushPlanner
-from tasks.grasping.suction_planner import make_planner
+from binpick.perception.estimator import create
+from binpick.perception.segmentation import segmenter as segmenters
+from binpick.perception.segmentation.types import Detection, label_image
+from binpick.sim.builder import VIEWER
+from binpick.sim.config import MAX_OBJECTS, BinConfig, SceneConfig
+from binpick.sim.panda import PANDA
+from binpick.sim.scene import BinScene
+from binpick.tasks.grasping.attempt import PickAttempt
+from binpick.tasks.grasping.controller import PickController
+from binpick.tasks.grasping.ik import ArmIK
+from binpick.tasks.grasping.limits import DEFAULT_ATTEMPT_TIMEOUT
+from binpick.tasks.grasping.outcome import Reason
+from binpick.tasks.grasping.planner import PLANNER_MODES, GraspPlanner, PlannerConfig
+from binpick.tasks.grasping.policy import FailedGrasp, GraspMemory, PastPush, PushMemory, highest_first
+from binpick.tasks.grasping.push import PushPlanner
+from binpick.tasks.grasping.suction_planner import make_planner
 
 
 def camera_spaces() -> dict[str, spaces.Box]:
@@ -370,16 +370,16 @@ def _check_planner(mode: str) -> str:
 
 def check_settings(settings: dict) -> None:
     """Clear errors for settings the scene or the episode cannot use (at gym.make and at reset)."""
-    from objects.library import SPLITS
+    from binpick.objects.library import SPLITS
 
     if settings["split"] not in SPLITS:
         raise ValueError(f"unknown split '{settings['split']}'; expected one of {SPLITS}")
     if settings.get("catalogue") is not None:
-        from objects.catalogue import load_catalogue
+        from binpick.objects.catalogue import load_catalogue
 
         load_catalogue(str(settings["catalogue"]))  # a CatalogueError (a ValueError) names what is wrong
     BinConfig.preset(settings.get("bin", "tray"))  # a ValueError names the presets
-    from sim.config import GRIPPERS
+    from binpick.sim.config import GRIPPERS
 
     if settings.get("gripper", "parallel") not in GRIPPERS:
         raise ValueError(f"unknown gripper '{settings['gripper']}'; expected one of {GRIPPERS}")

@@ -1,12 +1,12 @@
 """Grasping: plan a grasp from an estimated pose, solve IK, execute it with a gripper, name the outcome."""
 
-from tasks.grasping.attempt import AttemptReport, PickAttempt
-from tasks.grasping.controller import ControllerConfig, PickController
-from tasks.grasping.gripper import Gripper, ParallelJaw
-from tasks.grasping.ik import ArmIK
-from tasks.grasping.outcome import Outcome, Reason
-from tasks.grasping.planner import Grasp, GraspCandidates, GraspPlanner, PlannerConfig, PlanResult
-from tasks.grasping.policy import highest_first
+from binpick.tasks.grasping.attempt import AttemptReport, PickAttempt
+from binpick.tasks.grasping.controller import ControllerConfig, PickController
+from binpick.tasks.grasping.gripper import Gripper, ParallelJaw
+from binpick.tasks.grasping.ik import ArmIK
+from binpick.tasks.grasping.outcome import Outcome, Reason
+from binpick.tasks.grasping.planner import Grasp, GraspCandidates, GraspPlanner, PlannerConfig, PlanResult
+from binpick.tasks.grasping.policy import highest_first
 
 __all__ = [
     "ArmIK",

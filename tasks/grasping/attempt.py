@@ -9,19 +9,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from perception.estimator import PoseEstimator
-from perception.metrics import ErrorContext, pose_errors
-from perception.runner import estimate_target, uses_ground_truth
-from perception.segmentation.types import Detection
-from perception.types import Target
-from sim.observation import Capture
-from sim.scene import BinScene
-from tasks.grasping.controller import PickController
-from tasks.grasping.limits import DEFAULT_ATTEMPT_TIMEOUT, AttemptTimeout, phase
-from tasks.grasping.outcome import Outcome, Reason
-from tasks.grasping.planner import GraspPlanner, PlanResult
-from tasks.grasping.policy import FailedGrasp, PastPush
-from tasks.grasping.push import Push, PushPlanner
+from binpick.perception.estimator import PoseEstimator
+from binpick.perception.metrics import ErrorContext, pose_errors
+from binpick.perception.runner import estimate_target, uses_ground_truth
+from binpick.perception.segmentation.types import Detection
+from binpick.perception.types import Target
+from binpick.sim.observation import Capture
+from binpick.sim.scene import BinScene
+from binpick.tasks.grasping.controller import PickController
+from binpick.tasks.grasping.limits import DEFAULT_ATTEMPT_TIMEOUT, AttemptTimeout, phase
+from binpick.tasks.grasping.outcome import Outcome, Reason
+from binpick.tasks.grasping.planner import GraspPlanner, PlanResult
+from binpick.tasks.grasping.policy import FailedGrasp, PastPush
+from binpick.tasks.grasping.push import Push, PushPlanner
 
 
 @dataclass

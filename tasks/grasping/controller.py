@@ -10,16 +10,16 @@ import time
 import mujoco
 import numpy as np
 
-from sim.builder import STATIC_GEOMS
-from sim.panda import PANDA
-from sim.scene import BinScene
-from tasks.errors import SimulationUnstable
-from tasks.grasping.gripper import Gripper, SuctionCup, make_gripper
-from tasks.grasping.ik import ARM_DOF, ArmIK, pose_error
-from tasks.grasping.motion import ControllerConfig, cartesian_waypoints
-from tasks.grasping.outcome import Outcome, Reason
-from tasks.grasping.planner import Grasp
-from tasks.grasping.push import Push
+from binpick.sim.builder import STATIC_GEOMS
+from binpick.sim.panda import PANDA
+from binpick.sim.scene import BinScene
+from binpick.tasks.errors import SimulationUnstable
+from binpick.tasks.grasping.gripper import Gripper, SuctionCup, make_gripper
+from binpick.tasks.grasping.ik import ARM_DOF, ArmIK, pose_error
+from binpick.tasks.grasping.motion import ControllerConfig, cartesian_waypoints
+from binpick.tasks.grasping.outcome import Outcome, Reason
+from binpick.tasks.grasping.planner import Grasp
+from binpick.tasks.grasping.push import Push
 
 
 class PickController:

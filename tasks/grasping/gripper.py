@@ -12,8 +12,8 @@ from typing import Protocol
 import mujoco
 import numpy as np
 
-from sim.panda import PANDA, SUCTION
-from sim.scene import BinScene
+from binpick.sim.panda import PANDA, SUCTION
+from binpick.sim.scene import BinScene
 
 
 class Gripper(Protocol):
@@ -96,7 +96,7 @@ class SuctionCup:
     closed_command = PANDA.gripper_closed
 
     def __init__(self, scene: BinScene) -> None:
-        from sim.builder import SUCTION_CUP_BODY, SUCTION_LIP_GEOM, SUCTION_WELD_PREFIX
+        from binpick.sim.builder import SUCTION_CUP_BODY, SUCTION_LIP_GEOM, SUCTION_WELD_PREFIX
 
         model = scene.model
         self.scene = scene
@@ -141,7 +141,7 @@ class SuctionCup:
 
     def seal(self, instance_id: int):
         """The seal the lip makes on this instance where the TCP is now (the part's true surface)."""
-        from objects.suction import raycaster, seals
+        from binpick.objects.suction import raycaster, seals
 
         model = self.scene.object_models[instance_id - 1]
         if model.name not in self._raycasters:

@@ -9,8 +9,8 @@ import mink
 import mujoco
 import numpy as np
 
-from sim import assets
-from sim.panda import PANDA, tcp_offset
+from binpick.sim import assets
+from binpick.sim.panda import PANDA, tcp_offset
 
 ARM_DOF = PANDA.arm_dof  # the first ARM_DOF joints of the model are the arm's
 TCP_SITE = PANDA.tcp_site

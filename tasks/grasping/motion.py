@@ -18,8 +18,8 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from sim.panda import PANDA
-from tasks.grasping.ik import ARM_DOF, TCP_SITE, ArmIK, pose_error, robot_model
+from binpick.sim.panda import PANDA
+from binpick.tasks.grasping.ik import ARM_DOF, TCP_SITE, ArmIK, pose_error, robot_model
 
 
 @dataclass(frozen=True)

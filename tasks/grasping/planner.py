@@ -19,18 +19,18 @@ from functools import lru_cache
 import mujoco
 import numpy as np
 
-from objects.grasps import faces_flat_toward_palm, grasp_slides
-from objects.model import ObjectModel
-from sim.builder import STATIC_GEOMS
-from sim.observation import Observation
-from sim.panda import FINGER_BOXES, HULL_BOXES, PALM_BOX, PANDA, hand_boxes
-from sim.scene import BinScene
-from tasks.errors import PlanningInputError
-from tasks.grasping.ik import ArmIK
-from tasks.grasping.motion import ArmDryRun
-from tasks.grasping.outcome import Reason
-from tasks.grasping.policy import FailedGrasp, failed_indices
-from tasks.grasping.sensed import NoSensorData, SensedConfig, SensedObstacles
+from binpick.objects.grasps import faces_flat_toward_palm, grasp_slides
+from binpick.objects.model import ObjectModel
+from binpick.sim.builder import STATIC_GEOMS
+from binpick.sim.observation import Observation
+from binpick.sim.panda import FINGER_BOXES, HULL_BOXES, PALM_BOX, PANDA, hand_boxes
+from binpick.sim.scene import BinScene
+from binpick.tasks.errors import PlanningInputError
+from binpick.tasks.grasping.ik import ArmIK
+from binpick.tasks.grasping.motion import ArmDryRun
+from binpick.tasks.grasping.outcome import Reason
+from binpick.tasks.grasping.policy import FailedGrasp, failed_indices
+from binpick.tasks.grasping.sensed import NoSensorData, SensedConfig, SensedObstacles
 
 FLIP_ABOUT_APPROACH = np.diag([-1.0, -1.0, 1.0, 1.0])  # the same grasp with the fingers swapped
 

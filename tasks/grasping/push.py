@@ -23,13 +23,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from objects.model import ObjectModel
-from sim.observation import Observation
-from sim.panda import PANDA
-from tasks.grasping.planner import GraspPlanner, at_estimate, sensed_obstacles
-from tasks.grasping.policy import PastPush
-from tasks.grasping.push_sim import PushSimulator, translated
-from tasks.grasping.sensed import NoSensorData, SensedObstacles, surface_samples
+from binpick.objects.model import ObjectModel
+from binpick.sim.observation import Observation
+from binpick.sim.panda import PANDA
+from binpick.tasks.grasping.planner import GraspPlanner, at_estimate, sensed_obstacles
+from binpick.tasks.grasping.policy import PastPush
+from binpick.tasks.grasping.push_sim import PushSimulator, translated
+from binpick.tasks.grasping.sensed import NoSensorData, SensedObstacles, surface_samples
 
 
 @dataclass(frozen=True)

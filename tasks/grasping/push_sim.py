@@ -15,17 +15,17 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from objects.model import ObjectModel
-from sim.builder import (
+from binpick.objects.model import ObjectModel
+from binpick.sim.builder import (
     add_bin,
     add_collision_geoms,
     add_collision_mesh_assets,
     collision_part_masses,
     set_physics_options,
 )
-from sim.config import BinConfig
-from sim.panda import PANDA
-from tasks.grasping.planner import _near
+from binpick.sim.config import BinConfig
+from binpick.sim.panda import PANDA
+from binpick.tasks.grasping.planner import _near
 
 PUSHED = "pushed"
 FINGERS = "fingers"

@@ -16,10 +16,10 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from objects.model import ObjectModel
-from sim.config import BinConfig
-from sim.observation import Observation
-from tasks.errors import PlanningInputError
+from binpick.objects.model import ObjectModel
+from binpick.sim.config import BinConfig
+from binpick.sim.observation import Observation
+from binpick.tasks.errors import PlanningInputError
 
 
 @dataclass(frozen=True)

@@ -15,13 +15,13 @@ from functools import lru_cache
 import mujoco
 import numpy as np
 
-from objects.model import ObjectModel
-from objects.suction import object_suction_grasps
-from sim.observation import Observation
-from sim.panda import PANDA, SUCTION
-from sim.scene import BinScene
-from tasks.grasping.ik import ArmIK
-from tasks.grasping.planner import (
+from binpick.objects.model import ObjectModel
+from binpick.objects.suction import object_suction_grasps
+from binpick.sim.observation import Observation
+from binpick.sim.panda import PANDA, SUCTION
+from binpick.sim.scene import BinScene
+from binpick.tasks.grasping.ik import ArmIK
+from binpick.tasks.grasping.planner import (
     Grasp,
     GraspPlanner,
     PlannerConfig,
@@ -32,8 +32,8 @@ from tasks.grasping.planner import (
     reachable,
     sensed_obstacles,
 )
-from tasks.grasping.policy import FailedGrasp, failed_indices
-from tasks.grasping.sensed import NoSensorData, SensedObstacles
+from binpick.tasks.grasping.policy import FailedGrasp, failed_indices
+from binpick.tasks.grasping.sensed import NoSensorData, SensedObstacles
 
 HAND_DEPTH = 0.066  # m: the hand's body from its flange to the fingers' base, along its z
 LIP_MARGIN = 0.004  # m around the lip in the proxy (room for pose error)
