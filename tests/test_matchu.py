@@ -470,3 +470,77 @@ def test_a_turn_by_the_shapes_symmetry_puts_the_coloured_face_back_where_it_was_
     # a pose already right stays as it is
     kept, _ = best_symmetry_turn(truth, score(truth), turns, score)
     assert kept[:3, 2] @ truth[:3, 2] > 0.99
+
+
+def test_point_pair_features_of_a_hand_made_pair():
+    """Two points 0.03 apart along x, normals at 60 deg to the line and to each other: the distance
+    over the radius, then three true cosines."""
+    from binpick.perception.matchu.network import point_pair_features
+
+    p_ref = torch.tensor([[[0.0, 0.0, 0.0]]], dtype=torch.float64)
+    n_ref = torch.tensor([[[0.5, np.sqrt(3) / 2, 0.0]]], dtype=torch.float64)  # cos(n1, d) = 0.5
+    p_nb = torch.tensor([[[[0.03, 0.0, 0.0]]]], dtype=torch.float64)
+    n_nb = torch.tensor([[[[-1.0, 0.0, 0.0]]]], dtype=torch.float64)  # cos(n2, d) = -1, cos(n1, n2) = -0.5
+    features = point_pair_features(p_ref, n_ref, p_nb, n_nb, radius=0.05)
+    np.testing.assert_allclose(features.reshape(4).numpy(), [0.6, 0.5, -1.0, -0.5], atol=1e-12)
+    coincident = point_pair_features(p_ref, n_ref, p_ref.unsqueeze(2), n_ref.unsqueeze(2), radius=0.05)
+    np.testing.assert_allclose(coincident.reshape(4).numpy(), [0.0, 0.0, 0.0, 1.0], atol=1e-12)
+
+
+@pytest.mark.parametrize("fusion", ["lft", "v1"])
+def test_weights_trained_on_scaled_ppf_cosines_compute_the_same_function_after_adoption(fusion, monkeypatch):
+    """A network trained before the cosine fix (angle terms times the radius) gives the same
+    descriptors on the fixed features once `adopt_scaled_ppf` rescales its PPF input weights."""
+    import binpick.perception.matchu.network as network
+    from binpick.perception.matchu.checkpoint import adopt_scaled_ppf
+
+    torch.manual_seed(3)
+    config = NetworkConfig(
+        d_point=32, d_model=64, d_fine=32, heads=4, fusion=fusion, colors_in_3d=fusion == "v1"
+    )
+    net = MatchUNet(config).double().eval()
+    batch = _double([_inputs(seed=2)[0]])
+    fixed = network.point_pair_features
+
+    def scaled(p_ref, n_ref, p_nb, n_nb, radius):  # the features as they were computed before the fix
+        features = fixed(p_ref, n_ref, p_nb, n_nb, radius)
+        return torch.cat([features[..., :1], features[..., 1:3] * radius, features[..., 3:]], dim=-1)
+
+    with torch.no_grad():
+        monkeypatch.setattr(network, "point_pair_features", scaled)
+        before = net(batch)
+        monkeypatch.setattr(network, "point_pair_features", fixed)
+        assert adopt_scaled_ppf(net) == (6 if fusion == "lft" else 3)
+        after = net(batch)
+    for key in ("p_coarse", "q_coarse", "p_fine", "q_fine"):
+        torch.testing.assert_close(after[key], before[key], rtol=1e-9, atol=1e-9)
+
+
+def test_weights_files_say_their_ppf_features_and_old_files_are_carried_over(tmp_path):
+    from binpick.perception.matchu.checkpoint import (
+        PPF_FEATURES,
+        PPF_FEATURES_KEY,
+        load_weights,
+        save_weights,
+    )
+
+    torch.manual_seed(4)
+    net = MatchUNet(NetworkConfig(d_point=32, d_model=64, d_fine=32, heads=4))
+    path = save_weights(tmp_path / "new.pt", net, SMALL, {})
+    assert torch.load(path, weights_only=False)[PPF_FEATURES_KEY] == PPF_FEATURES
+    loaded, _, _ = load_weights(path)
+    weight = "point_encoder.ppf_mlp.0.weight"
+    torch.testing.assert_close(loaded.state_dict()[weight], net.state_dict()[weight])
+    old = torch.load(path, weights_only=False)
+    del old[PPF_FEATURES_KEY]
+    torch.save(old, tmp_path / "old.pt")
+    carried, _, _ = load_weights(tmp_path / "old.pt")
+    expected = net.state_dict()[weight].clone()
+    expected[:, 1:3] *= network_point_radius()
+    torch.testing.assert_close(carried.state_dict()[weight], expected)
+
+
+def network_point_radius() -> float:
+    from binpick.perception.matchu.network import POINT_RADIUS
+
+    return POINT_RADIUS

@@ -62,14 +62,15 @@ def point_pair_features(
     p_ref: torch.Tensor, n_ref: torch.Tensor, p_nb: torch.Tensor, n_nb: torch.Tensor, radius: float
 ) -> torch.Tensor:
     """PPF (|d| / radius, cos(n1, d), cos(n2, d), cos(n1, n2)) of references (B, M, 3) against
-    neighbours (B, M, K, 3); `radius` brings the distance term to order one."""
+    neighbours (B, M, K, 3); `radius` brings the distance term to order one, the three cosines are
+    true cosines (the angle terms of a coincident pair are 0)."""
     d = p_nb - p_ref.unsqueeze(2)
-    length = d.norm(dim=-1, keepdim=True) / radius
-    unit = d / length.clamp_min(1e-8)
+    distance = d.norm(dim=-1, keepdim=True)
+    unit = d / distance.clamp_min(1e-12)
     n1 = n_ref.unsqueeze(2).expand_as(n_nb)
     return torch.cat(
         [
-            length,
+            distance / radius,
             (n1 * unit).sum(-1, keepdim=True),
             (n_nb * unit).sum(-1, keepdim=True),
             (n1 * n_nb).sum(-1, keepdim=True),
@@ -80,6 +81,18 @@ def point_pair_features(
 
 POINT_RADIUS = 0.05  # typical neighbour distance at 1024 points on a unit-diameter object
 PATCH_RADIUS = 0.15  # typical patch extent
+
+
+class PPFEmbedding(nn.Sequential):
+    """An MLP (no norm) fed point-pair features computed at `radius` (`point_pair_features`).
+
+    The radius is kept so that weights trained before the cosine fix (which entered cos(n1, d) and
+    cos(n2, d) multiplied by the radius) can be carried over exactly (`checkpoint.adopt_scaled_ppf`).
+    """
+
+    def __init__(self, radius: float, *sizes: int) -> None:
+        super().__init__(*mlp(4, *sizes, norm=False))
+        self.radius = radius
 
 
 def mlp(*sizes: int, norm: bool = True) -> nn.Sequential:
@@ -118,7 +131,7 @@ class LocalAttention(nn.Module):
         self.heads = heads
         self.q = nn.Linear(d, d)
         self.kv = nn.Linear(d_point, 2 * d)
-        self.pos = mlp(4, d // 2, 2 * d, norm=False)
+        self.pos = PPFEmbedding(PATCH_RADIUS, d // 2, 2 * d)
         self.out = nn.Linear(d, d)
         self.norm1, self.norm2 = nn.LayerNorm(d), nn.LayerNorm(d)
         self.ffn = mlp(d, 2 * d, d)
@@ -141,7 +154,7 @@ class PointEncoder(nn.Module):
 
     def __init__(self, config: NetworkConfig) -> None:
         super().__init__()
-        self.ppf_mlp = mlp(4, 32, config.d_point, norm=False)
+        self.ppf_mlp = PPFEmbedding(POINT_RADIUS, 32, config.d_point)
         self.ppf_norm = CloudNorm(config.d_point)
         self.colors = config.colors_in_3d
         self.point_mlp = mlp(config.d_point + (3 if self.colors else 0), config.d_point, config.d_point)
@@ -310,7 +323,7 @@ class SuperpointPosition(nn.Module):
     def __init__(self, d: int, neighbours: int) -> None:
         super().__init__()
         self.neighbours = neighbours
-        self.embed = mlp(4, d // 2, d, norm=False)
+        self.embed = PPFEmbedding(PATCH_RADIUS, d // 2, d)
 
     def forward(self, ppf: torch.Tensor) -> torch.Tensor:
         distance = ppf[..., 0]
@@ -326,7 +339,7 @@ class PairedGlobalTransformer(nn.Module):
 
     def __init__(self, d: int, heads: int, layers: int) -> None:
         super().__init__()
-        self.ppf_bias = mlp(4, 16, heads, norm=False)
+        self.ppf_bias = PPFEmbedding(PATCH_RADIUS, 16, heads)
         self.self_layers = nn.ModuleList([Attention(d, heads) for _ in range(layers)])
         self.cross_layers = nn.ModuleList([Attention(d, heads) for _ in range(layers)])
 

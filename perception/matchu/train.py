@@ -14,7 +14,12 @@ import torch
 from tqdm import tqdm
 
 from binpick.perception.matchu.batch import collate
-from binpick.perception.matchu.checkpoint import save_weights
+from binpick.perception.matchu.checkpoint import (
+    PPF_FEATURES,
+    PPF_FEATURES_KEY,
+    adopt_scaled_ppf,
+    save_weights,
+)
 from binpick.perception.matchu.data import DataConfig, Sample, load_shards, render_shards
 from binpick.perception.matchu.inputs import InputConfig
 from binpick.perception.matchu.losses import LossConfig, matchu_loss
@@ -302,6 +307,8 @@ def load_state(config: TrainConfig, out: Path, init_weights: Path | None, device
     if checkpoint_path.exists():
         saved = torch.load(checkpoint_path, map_location=device, weights_only=False)
         net.load_state_dict(saved["network"])
+        if saved.get(PPF_FEATURES_KEY) != PPF_FEATURES:
+            adopt_scaled_ppf(net)  # the optimiser's moments for those columns are kept as they were
         optimiser.load_state_dict(saved["optimiser"])
         state.step, state.seen, state.wall = saved["step"], saved["samples"], saved["wall"]
         state.best = saved.get("best", -1.0)
@@ -309,6 +316,8 @@ def load_state(config: TrainConfig, out: Path, init_weights: Path | None, device
     elif init_weights is not None:
         initial = torch.load(init_weights, map_location=device, weights_only=False)
         copied, total = warm_start(net, initial["state_dict"], init_weights)
+        if initial.get(PPF_FEATURES_KEY) != PPF_FEATURES:
+            adopt_scaled_ppf(net)
         state.initialised_from = f"{init_weights}: {copied} of {total} tensors"
         if copied == total:  # the same network: training goes on, and so do its counters
             state.seen = int(initial.get("meta", {}).get("samples_seen", 0))
@@ -350,6 +359,7 @@ def save_state(
             "wall": state.wall,
             "best": state.best,
             "initialised_from": state.initialised_from,
+            PPF_FEATURES_KEY: PPF_FEATURES,
         },
         checkpoint_path.with_suffix(".tmp"),
     )
