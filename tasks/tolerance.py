@@ -199,7 +199,7 @@ def _pct(x: float | None) -> str:
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "tolerance",
-        help="per part: the largest pose error at which grasp success stays >= 90 % (rotation, translation, both)",
+        help="per part: the largest pose error at which grasp success stays >= 90 %% (rotation, translation, both)",
         description=__doc__,
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
