@@ -5,8 +5,8 @@ from one, and every other part of the testbed takes the `ObjectModel`s it gives.
 A catalogue file lists one table per part (TOML `[[object]]`, or a JSON list under "objects"):
 
     [[object]]
-    name = "bracket"          # unique; defaults to the mesh file's stem
-    mesh = "bracket.stl"      # relative to the catalogue file
+    name = "bracket"          # unique: letters, digits, _ - . (no leading dot); defaults to the file's stem
+    mesh = "bracket.stl"      # relative to the catalogue file, inside its folder
     units = "mm"              # "m", "cm" or "mm"; detected from the size when left out
     color = [180, 185, 190]   # RGB 0-255 for a mesh without texture (default: its own colour, or grey)
     texture = "label.png"     # or an image file, projected onto each side of the part's bounding box
@@ -16,11 +16,18 @@ A catalogue file lists one table per part (TOML `[[object]]`, or a JSON list und
     density = 2700            # kg/m^3 over the convex hull (or mass = 0.12 in kg)
     copies = 4                # exactly this many in every bin (optional) ...
     weight = 1.0              # ... or the relative weight of random draws (default 1)
+
+Mesh and texture files must lie inside the catalogue's folder (symbolic links resolved); set
+BINPICK_CATALOGUE_FILES=anywhere to allow absolute paths and files outside it. A part's name becomes
+a folder name (`binpick tolerance`), so it is a safe file name.
 """
 
 from __future__ import annotations
 
 import json
+import math
+import os
+import re
 import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -33,6 +40,8 @@ from binpick.objects.errors import CatalogueError, ObjectLoadError
 from binpick.objects.model import ContinuousSymmetry, ObjectModel
 
 BOP_PREFIX = "bop:"
+SAFE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.\-]{0,99}")
+FILES_ANYWHERE_VARIABLE = "BINPICK_CATALOGUE_FILES"  # "anywhere": files outside the catalogue's folder
 CATALOGUE_SUFFIXES = (".toml", ".json")
 _KNOWN_KEYS = {
     "name",
@@ -131,7 +140,15 @@ def load_catalogue(spec: str) -> Catalogue:
             raise CatalogueError(
                 f"catalogue folder '{spec}' holds no mesh files ({', '.join(SUPPORTED_SUFFIXES)})"
             )
-        return _checked(spec, [CatalogueEntry(p.stem, p) for p in meshes])
+        return _checked(
+            spec,
+            [
+                CatalogueEntry(
+                    p.stem, _contained(Path(p.name), path, f"catalogue '{spec}', part '{p.stem}'", "mesh")
+                )
+                for p in meshes
+            ],
+        )
     try:
         raw = (
             tomllib.loads(path.read_text())
@@ -152,6 +169,8 @@ def _entry(item: object, index: int, folder: Path, spec: str) -> CatalogueEntry:
     where = f"catalogue '{spec}', entry {index + 1}"
     if not isinstance(item, dict) or "mesh" not in item:
         raise CatalogueError(f'{where}: expected a table with at least `mesh = "file.stl"`, got {item!r}')
+    if not isinstance(item["mesh"], str):
+        raise CatalogueError(f"{where}: mesh must be a file name, got {item['mesh']!r}")
     unknown = set(item) - _KNOWN_KEYS
     name = str(item.get("name") or Path(item["mesh"]).stem)
     where = f"catalogue '{spec}', part '{name}'"
@@ -170,7 +189,9 @@ def _entry(item: object, index: int, folder: Path, spec: str) -> CatalogueEntry:
     if texture is not None and color is not None:
         raise CatalogueError(f"{where}: give a color or a texture, not both")
     if texture is not None:
-        texture = Path(texture) if Path(texture).is_absolute() else folder / texture
+        if not isinstance(texture, str):
+            raise CatalogueError(f"{where}: texture must be an image file name, got {texture!r}")
+        texture = _contained(Path(texture), folder, where, "texture")
         if not texture.is_file():
             raise CatalogueError(f"{where}: texture file '{texture}' does not exist")
     symmetries = item.get("symmetries", "none")
@@ -178,20 +199,22 @@ def _entry(item: object, index: int, folder: Path, spec: str) -> CatalogueEntry:
         raise CatalogueError(
             f'{where}: symmetries must be "none", "auto" or a BOP-style table, got {symmetries!r}'
         )
+    if isinstance(symmetries, dict):
+        _check_symmetry_table(symmetries, where)
     copies = item.get("copies")
-    if copies is not None and (not isinstance(copies, int) or copies < 0):
+    if copies is not None and (isinstance(copies, bool) or not isinstance(copies, int) or copies < 0):
         raise CatalogueError(f"{where}: copies must be a whole number >= 0, got {copies!r}")
     weight = item.get("weight", 1.0)
-    if not isinstance(weight, int | float) or weight < 0:
-        raise CatalogueError(f"{where}: weight must be a number >= 0, got {weight!r}")
+    if not _is_number(weight) or weight < 0:
+        raise CatalogueError(f"{where}: weight must be a finite number >= 0, got {weight!r}")
     for key in ("density", "mass"):
         value = item.get(key)
-        if value is not None and (not isinstance(value, int | float) or value <= 0):
-            raise CatalogueError(f"{where}: {key} must be a positive number, got {value!r}")
-    mesh = Path(item["mesh"])
+        if value is not None and (not _is_number(value) or value <= 0):
+            raise CatalogueError(f"{where}: {key} must be a finite positive number, got {value!r}")
+    mesh = _contained(Path(item["mesh"]), folder, where, "mesh")
     return CatalogueEntry(
         name=name,
-        mesh=mesh if mesh.is_absolute() else folder / mesh,
+        mesh=mesh,
         units=item.get("units"),
         color=tuple(color) if color else None,
         texture=texture,
@@ -203,9 +226,72 @@ def _entry(item: object, index: int, folder: Path, spec: str) -> CatalogueEntry:
     )
 
 
+def _is_number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _contained(path: Path, folder: Path, where: str, what: str) -> Path:
+    """`path` (relative to the catalogue's folder) as a file inside that folder, symbolic links
+    resolved; anywhere when the user set BINPICK_CATALOGUE_FILES=anywhere."""
+    full = path if path.is_absolute() else folder / path
+    if os.environ.get(FILES_ANYWHERE_VARIABLE, "").strip().lower() == "anywhere":
+        return full
+    base = folder.resolve()
+    if path.is_absolute() or not full.resolve().is_relative_to(base):
+        raise CatalogueError(
+            f"{where}: {what} file '{path}' lies outside the catalogue's folder {base} (an absolute path, "
+            f"'..' or a symbolic link out of it); set {FILES_ANYWHERE_VARIABLE}=anywhere to allow that"
+        )
+    return full
+
+
+def _check_symmetry_table(table: dict, where: str) -> None:
+    """A BOP-style symmetry table: `discrete` 4x4 transforms (16 numbers, mm), `continuous` axes."""
+    unknown = set(table) - {"discrete", "continuous"}
+    if unknown:
+        raise CatalogueError(
+            f"{where}: symmetries table has unknown keys {sorted(unknown)}; expected discrete, continuous"
+        )
+    discrete, continuous = table.get("discrete", []), table.get("continuous", [])
+    if not isinstance(discrete, list) or not all(
+        isinstance(t, list) and len(t) == 16 and all(_is_number(v) for v in t) for t in discrete
+    ):
+        raise CatalogueError(
+            f"{where}: symmetries.discrete must be a list of 4x4 transforms, 16 finite numbers each"
+        )
+    for transform in discrete:
+        rotation = np.asarray(transform, dtype=np.float64).reshape(4, 4)[:3, :3]
+        if not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-3) or np.linalg.det(rotation) < 0:
+            raise CatalogueError(
+                f"{where}: symmetries.discrete holds a transform whose rotation is not a rotation"
+            )
+    if not isinstance(continuous, list):
+        raise CatalogueError(f"{where}: symmetries.continuous must be a list of {{axis, offset}} tables")
+    for axis_table in continuous:
+        axis = axis_table.get("axis") if isinstance(axis_table, dict) else None
+        offset = axis_table.get("offset", [0, 0, 0]) if isinstance(axis_table, dict) else None
+        if not (
+            isinstance(axis, list)
+            and isinstance(offset, list)
+            and len(axis) == len(offset) == 3
+            and all(_is_number(v) for v in (*axis, *offset))
+            and np.linalg.norm(axis) > 1e-9
+            and set(axis_table) <= {"axis", "offset"}
+        ):
+            raise CatalogueError(
+                f"{where}: symmetries.continuous entries are {{axis = [x, y, z], offset = [x, y, z]}} "
+                f"(finite numbers, a non-zero axis), got {axis_table!r}"
+            )
+
+
 def _checked(spec: str, entries: Sequence[CatalogueEntry]) -> Catalogue:
     by_name: dict[str, CatalogueEntry] = {}
     for entry in entries:
+        if not SAFE_NAME.fullmatch(entry.name):
+            raise CatalogueError(
+                f"catalogue '{spec}': part name '{entry.name}' is not a safe name (letters, digits, _ - . up "
+                "to 100 characters, not starting with a dot; it names folders); rename the part or its file"
+            )
         if entry.name in by_name:
             raise CatalogueError(
                 f"catalogue '{spec}': the name '{entry.name}' is used twice; names must be unique"

@@ -12,10 +12,18 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 
 from binpick.objects.errors import BinpickError
 from binpick.perception.errors import CheckpointError
+
+# numpy scalars (a float64 score kept in a checkpoint's counters) rebuild numbers only: allowed.
+NUMPY_SCALARS = [
+    np._core.multiarray.scalar,
+    np.dtype,
+    *(type(np.dtype(t)) for t in ("f4", "f8", "i4", "i8", "b1")),
+]
 
 
 def read_checkpoint(
@@ -46,14 +54,23 @@ def read_checkpoint(
     if not path.is_file():
         raise error(f"no {what} at {path}")
     try:
-        data = torch.load(path, map_location=device, weights_only=True)
-    except pickle.UnpicklingError as refused:
+        with torch.serialization.safe_globals(NUMPY_SCALARS):
+            data = torch.load(path, map_location=device, weights_only=True)
+    except pickle.UnpicklingError as unpickling:
+        text = str(unpickling)
+        reason = next((line.strip() for line in text.splitlines() if "GLOBAL" in line), None)
+        if reason is None:  # no forbidden object named: bytes that are no pickle torch can read
+            raise error(
+                f"{path} is not a readable {what} file (corrupt, truncated or another format)"
+            ) from None
         raise error(
             f"{path}: refused to load as {what}: it holds objects other than tensors and plain containers, "
-            f"which could run code when loaded ({str(refused).splitlines()[-1][:200]})"
-        ) from refused
+            f"which could run code when loaded ({reason})"
+        ) from None
     except (RuntimeError, EOFError, OSError, ValueError, zipfile.BadZipFile, UnicodeDecodeError) as broken:
-        raise error(f"{path} is not a readable {what} file (corrupt, truncated or another format): {broken}") from broken
+        raise error(
+            f"{path} is not a readable {what} file (corrupt, truncated or another format): {broken}"
+        ) from broken
     if not isinstance(data, dict):
         raise error(f"{path} is not {what}: it holds a {type(data).__name__}, not a dictionary of entries")
     missing = [key for key in keys if key not in data]

@@ -27,18 +27,46 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
+DEMO_MARKER = ".binpick-demo"  # written into the folder a demo runs in: only such a folder is emptied
+
+
+def clear_previous_demo(out: Path) -> None:
+    """Empty `out` for a fresh demo, but only when an earlier demo wrote it, and under the run lock.
+
+    Raises:
+        CampaignError: `out` holds files no demo wrote (another command's run, the user's files), or a
+            campaign is writing it now.
+    """
+    from binpick.tasks.campaign.lock import LOCK_FILE, RunLock
+    from binpick.tasks.errors import CampaignError
+
+    if not out.exists() or (out.is_dir() and not any(out.iterdir())):
+        return
+    if not out.is_dir() or not (out / DEMO_MARKER).is_file():
+        raise CampaignError(
+            f"{out} holds files that `binpick demo` did not write; the demo empties only its own folder: "
+            "pass another --out, or remove that folder yourself"
+        )
+    with RunLock(out):
+        for child in out.iterdir():
+            if child.name == LOCK_FILE:
+                continue
+            if child.is_dir() and not child.is_symlink():
+                shutil.rmtree(child)
+            else:
+                child.unlink()
+
+
 def run(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
     from binpick.sim.export import write_scene_files
     from binpick.tasks.campaign.cli import config_from_args, run_and_report
-    from binpick.tasks.campaign.config import CONFIG_FILE
-
     start = time.perf_counter()
     config = config_from_args(args)
-    if (args.out / CONFIG_FILE).exists():  # a previous demo: start afresh
-        shutil.rmtree(args.out)
+    clear_previous_demo(args.out)
     args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / DEMO_MARKER).write_text("a binpick demo run folder: the next `binpick demo` empties it\n")
     env = gym.make(
         "binpick/BinPick-v0",
         split=config.split,

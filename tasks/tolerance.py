@@ -117,8 +117,19 @@ def sweep_part(part: str, args: argparse.Namespace, sweep: list[Level]) -> dict:
 
 
 def _parts(args: argparse.Namespace) -> list[str]:
+    """The parts to sweep; each names its campaign's folder under --out, so each is a safe name."""
+    from binpick.objects.catalogue import SAFE_NAME
+    from binpick.tasks.errors import CampaignError
+
     if args.parts:
-        return [p.strip() for p in args.parts.split(",") if p.strip()]
+        parts = [p.strip() for p in args.parts.split(",") if p.strip()]
+        unsafe = [p for p in parts if not SAFE_NAME.fullmatch(p)]
+        if unsafe:
+            raise CampaignError(
+                f"--parts {unsafe}: a part name is letters, digits, _ - . (not starting with a dot); each "
+                "names a folder under --out"
+            )
+        return parts
     if args.catalogue:
         from binpick.objects.catalogue import load_catalogue
 

@@ -257,3 +257,67 @@ def test_a_dense_bin_of_30_parts_settles_in_the_tray_and_the_planner_works_on_it
                 break
             details.append(f"{instance.name}: {plan.detail}")
         assert plan.ok, details
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ('[[object]]\nname = "../x"\nmesh = "a.stl"\n', "part name '../x' is not a safe name"),
+        ('[[object]]\nname = "/x"\nmesh = "a.stl"\n', "part name '/x' is not a safe name"),
+        ('[[object]]\nname = ".hidden"\nmesh = "a.stl"\n', "part name '.hidden' is not a safe name"),
+        ('[[object]]\nname = "a b"\nmesh = "a.stl"\n', "part name 'a b' is not a safe name"),
+        ('[[object]]\nmesh = "../outside.stl"\n', "part 'outside': mesh file '../outside.stl' lies outside"),
+        ('[[object]]\nmesh = "link.stl"\n', "part 'link': mesh file 'link.stl' lies outside"),
+        ('[[object]]\nmesh = "a.stl"\ntexture = "../label.png"\n', "texture file '../label.png' lies outside"),
+        ('[[object]]\nmesh = "a.stl"\nmass = nan\n', "part 'a': mass must be a finite positive number"),
+        ('[[object]]\nmesh = "a.stl"\ndensity = inf\n', "part 'a': density must be a finite positive number"),
+        ('[[object]]\nmesh = "a.stl"\nweight = nan\n', "part 'a': weight must be a finite number"),
+        ('[[object]]\nmesh = "a.stl"\ncopies = true\n', "part 'a': copies must be a whole number"),
+        ('[[object]]\nmesh = 5\n', "mesh must be a file name"),
+        ('[[object]]\nmesh = "a.stl"\nsymmetries = {turns = 2}\n', r"symmetries table has unknown keys \['turns'\]"),
+        ('[[object]]\nmesh = "a.stl"\nsymmetries = {discrete = [[1, 2, 3]]}\n', "16 finite numbers each"),
+        (
+            '[[object]]\nmesh = "a.stl"\nsymmetries = {discrete = [[2,0,0,0, 0,1,0,0, 0,0,1,0, 0,0,0,1]]}\n',
+            "rotation is not a rotation",
+        ),
+        (
+            '[[object]]\nmesh = "a.stl"\nsymmetries = {continuous = [{axis = [0, 0, 0]}]}\n',
+            "a non-zero axis",
+        ),
+        ('[[object]]\nmesh = "a.stl"\nsymmetries = {continuous = [5]}\n', "continuous entries are"),
+    ],
+)
+def test_hostile_catalogue_entries_are_refused_with_the_entry_named(tmp_path, text, message):
+    folder = tmp_path / "parts"
+    folder.mkdir()
+    _box(folder, "a")
+    _box(tmp_path, "outside")
+    (tmp_path / "label.png").write_bytes(b"")
+    (folder / "link.stl").symlink_to(tmp_path / "outside.stl")
+    with pytest.raises(CatalogueError, match=message):
+        load_catalogue(_write(folder, text))
+
+
+def test_files_outside_the_catalogue_folder_load_when_the_user_allows_it(tmp_path, monkeypatch):
+    folder = tmp_path / "parts"
+    folder.mkdir()
+    _box(tmp_path, "outside")
+    text = f'[[object]]\nmesh = "{tmp_path / "outside.stl"}"\nunits = "mm"\n'
+    with pytest.raises(CatalogueError, match="lies outside the catalogue's folder"):
+        load_catalogue(_write(folder, text))
+    monkeypatch.setenv("BINPICK_CATALOGUE_FILES", "anywhere")
+    load_catalogue.cache_clear()
+    assert load_catalogue(_write(folder, text, "other.toml")).names == ["outside"]
+
+
+def test_a_folder_catalogue_refuses_a_link_out_of_it_and_an_unsafe_file_name(tmp_path):
+    folder = tmp_path / "parts"
+    folder.mkdir()
+    _box(tmp_path, "outside")
+    (folder / "link.stl").symlink_to(tmp_path / "outside.stl")
+    with pytest.raises(CatalogueError, match=r"mesh file 'link\.stl' lies outside"):
+        load_catalogue(str(folder))
+    (folder / "link.stl").unlink()
+    _box(folder, "my part")
+    with pytest.raises(CatalogueError, match="part name 'my part' is not a safe name"):
+        load_catalogue.cache_clear() or load_catalogue(str(folder))

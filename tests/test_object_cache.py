@@ -53,6 +53,12 @@ def test_corrupt_entry_is_recomputed(tmp_cache):
     assert len(model.collision_parts) >= 1
 
 
+def test_a_truncated_entry_is_recomputed(tmp_cache):
+    path = cache.store("truncated", "key", {"x": np.arange(1000.0)})
+    path.write_bytes(path.read_bytes()[:300])  # a zip whose end is missing
+    assert cache.load("truncated", "key") is None
+
+
 def _writer(args):
     root, value = args
     import os

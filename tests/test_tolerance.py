@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from binpick.tasks.tolerance import Level, levels, tolerated
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -75,3 +77,16 @@ def test_a_small_sweep_end_to_end(tmp_path):
     assert [lv["rotation_deg"] for lv in answer["levels"]] == [0.0, 30.0]
     assert (out / "tolerance.png").stat().st_size > 1000 and "pin" in (out / "report.html").read_text()
     assert "| pin |" in result.stdout
+
+
+@pytest.mark.parametrize("part", ["../outside", "/tmp/x", ".hidden"])
+def test_a_part_name_that_would_leave_the_out_folder_is_refused(tmp_path, part):
+    out = tmp_path / "tol"
+    result = subprocess.run(
+        [sys.executable, "-m", "binpick.tasks.cli", "tolerance", "--parts", part, "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert result.returncode == 2 and "a part name is letters, digits" in result.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["tol"] or not any(tmp_path.iterdir())

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import torch
 
+from binpick.perception.checkpoint_file import read_checkpoint
 from binpick.perception.errors import CheckpointError
 from binpick.perception.matchu.inputs import InputConfig
 from binpick.perception.matchu.network import MatchUNet, NetworkConfig, PPFEmbedding
@@ -66,7 +67,8 @@ def load_weights(path: str | Path | None = None, device: str = "cpu") -> tuple[M
     """A saved network, its input configuration and its metadata (the shipped weights by default).
 
     Raises:
-        CheckpointError: no file at `path`.
+        CheckpointError: no file at `path`, or one that is not MatchU weights (corrupt, truncated,
+            another network, or holding anything but tensors and plain containers).
     """
     path = Path(path) if path is not None else SHIPPED_CHECKPOINT
     if not path.exists():
@@ -74,14 +76,20 @@ def load_weights(path: str | Path | None = None, device: str = "cpu") -> tuple[M
             f"no MatchU checkpoint at {path}; train one with `binpick train --config "
             "perception/matchu/configs/cpu.json --out runs/matchu` or pass checkpoint=PATH"
         )
-    data = torch.load(path, map_location=device, weights_only=False)
+    data = read_checkpoint(path, "MatchU weights", keys=("network", "inputs", "state_dict"), device=device)
     stored = dict(data["network"])
     if "fusion" not in stored:  # written before the paper's fusion: the first shipped design
         stored.update(fusion="v1", colors_in_3d=True)
-    network_config = NetworkConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in stored.items()})
-    net = MatchUNet(network_config)
-    net.load_state_dict(data["state_dict"])
+    try:
+        network_config = NetworkConfig(
+            **{k: tuple(v) if isinstance(v, list) else v for k, v in stored.items()}
+        )
+        inputs = InputConfig(**data["inputs"])
+        net = MatchUNet(network_config)
+        net.load_state_dict(data["state_dict"])
+    except (TypeError, ValueError, RuntimeError) as error:
+        raise CheckpointError(f"{path} does not hold weights of a MatchU network: {error}") from error
     if data.get(PPF_FEATURES_KEY) != PPF_FEATURES:
         adopt_scaled_ppf(net)
     net.eval()
-    return net.to(device), InputConfig(**data["inputs"]), data.get("meta", {})
+    return net.to(device), inputs, data.get("meta", {})

@@ -13,6 +13,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from binpick.perception.checkpoint_file import read_checkpoint
 from binpick.perception.matchu.batch import collate
 from binpick.perception.matchu.checkpoint import (
     PPF_FEATURES,
@@ -305,7 +306,9 @@ def load_state(config: TrainConfig, out: Path, init_weights: Path | None, device
     state = TrainState(net, optimiser)
     checkpoint_path = out / "checkpoint.pt"
     if checkpoint_path.exists():
-        saved = torch.load(checkpoint_path, map_location=device, weights_only=False)
+        saved = read_checkpoint(
+            checkpoint_path, "MatchU training checkpoint", ("network", "optimiser"), device=device
+        )
         net.load_state_dict(saved["network"])
         if saved.get(PPF_FEATURES_KEY) != PPF_FEATURES:
             adopt_scaled_ppf(net)  # the optimiser's moments for those columns are kept as they were
@@ -314,7 +317,7 @@ def load_state(config: TrainConfig, out: Path, init_weights: Path | None, device
         state.best = saved.get("best", -1.0)
         state.initialised_from = saved.get("initialised_from", "")
     elif init_weights is not None:
-        initial = torch.load(init_weights, map_location=device, weights_only=False)
+        initial = read_checkpoint(init_weights, "MatchU weights", ("state_dict",), device=device)
         copied, total = warm_start(net, initial["state_dict"], init_weights)
         if initial.get(PPF_FEATURES_KEY) != PPF_FEATURES:
             adopt_scaled_ppf(net)
@@ -354,10 +357,10 @@ def save_state(
         {
             "network": state.net.state_dict(),
             "optimiser": state.optimiser.state_dict(),
-            "step": state.step,
-            "samples": state.seen,
-            "wall": state.wall,
-            "best": state.best,
+            "step": int(state.step),
+            "samples": int(state.seen),
+            "wall": float(state.wall),
+            "best": float(state.best),  # plain numbers: the file loads with weights_only
             "initialised_from": state.initialised_from,
             PPF_FEATURES_KEY: PPF_FEATURES,
         },

@@ -12,6 +12,7 @@ import numpy as np
 import torch
 
 from binpick.objects.model import ObjectModel
+from binpick.perception.checkpoint_file import read_checkpoint
 from binpick.perception.errors import SegmenterError
 from binpick.perception.segmentation.descriptor import describe
 from binpick.perception.segmentation.grouping import GroupingConfig, group
@@ -32,8 +33,8 @@ def load_network(path: Path) -> tuple[SegNet, GroupingConfig, int]:
             f"no segmenter checkpoint at {path}; train one with `binpick segmenter train --out RUN` and "
             "pass checkpoint=RUN/best.pt"
         )
+    payload = read_checkpoint(path, "segmenter checkpoint", ("network", "state_dict"), error=SegmenterError)
     try:
-        payload = torch.load(path, map_location="cpu", weights_only=False)
         network = dict(payload["network"])
         network["widths"] = tuple(network["widths"])
         net = SegNet(SegNetConfig(**network))

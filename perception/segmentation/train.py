@@ -14,6 +14,7 @@ import torch
 from torch.nn import functional as F
 from tqdm import tqdm
 
+from binpick.perception.checkpoint_file import read_checkpoint
 from binpick.perception.segmentation.data import Frame, SegDataConfig, load_frames, render_shards, shard_path
 from binpick.perception.segmentation.grouping import GroupingConfig, group
 from binpick.perception.segmentation.inputs import network_input
@@ -225,14 +226,16 @@ def train(config: SegTrainConfig, out: Path, init_weights: Path | None = None) -
     step, best, elapsed_before = 0, -1.0, 0.0
     resume = out / "checkpoint.pt"
     if resume.exists():
-        state = torch.load(resume, weights_only=False)
+        state = read_checkpoint(
+            resume, "segmenter training checkpoint", ("state_dict", "optimiser", "schedule")
+        )
         net.load_state_dict(state["state_dict"])
         optimiser.load_state_dict(state["optimiser"])
         schedule.load_state_dict(state["schedule"])
         step, best, elapsed_before = state["step"], state["best"], state["elapsed"]
         rng = np.random.default_rng([config.seed, step])
     elif init_weights is not None:
-        initial = torch.load(init_weights, map_location="cpu", weights_only=False)
+        initial = read_checkpoint(init_weights, "segmenter checkpoint", ("network", "state_dict"))
         if initial.get("network") != asdict(net.config):
             raise ValueError(
                 f"{init_weights}: its network {initial.get('network')} is not this config's "
