@@ -59,6 +59,9 @@ BUILTIN_ESTIMATORS: dict[str, EstimatorSpec] = {
         "binpick.perception.matchu.estimator:MatchUEstimator", {"preset": "matchu-accurate"}
     ),
     "ppf": EstimatorSpec("binpick.perception.baselines.ppf:PPFEstimator"),
+    # PPF's hypotheses through MatchU's pose step: the baseline every claim about MatchU's network is
+    # measured against.
+    "ppf-verified": EstimatorSpec("binpick.perception.matchu.estimator:PPFVerifiedEstimator"),
     "fpfh": EstimatorSpec("binpick.perception.baselines.fpfh:FPFHEstimator"),
     "oracle": EstimatorSpec("binpick.perception.baselines.oracle:OracleEstimator"),
     "oracle-noisy": EstimatorSpec("binpick.perception.baselines.oracle:NoisyOracleEstimator"),

@@ -101,6 +101,25 @@ def test_baselines_find_poses_and_are_deterministic(dataset, name):
     assert first.runtime > 0
 
 
+def test_ppf_verified_puts_ppfs_hypotheses_through_matchus_pose_step(dataset):
+    """`ppf-verified`, the fair baseline for MatchU's network: its hypotheses are exactly PPF's
+    clusters (before PPF's own ICP), ranked by MatchU's verification; deterministic."""
+    obs, truths = dataset.load(0, 0)
+    truth = max(truths, key=lambda t: t.visib_fract)
+    target = Target(
+        truth.instance_id, obs.mask == truth.instance_id, dataset.model(truth.obj_id), truth.obj_id
+    )
+    estimator = create("ppf-verified")
+    assert estimator.name == "ppf-verified"
+    first, second = estimator.estimate(obs, target), create("ppf-verified").estimate(obs, target)
+    np.testing.assert_allclose(first.T_cam_obj, second.T_cam_obj, atol=1e-9)
+    clusters = [pose for pose, _ in create("ppf", icp=False).estimate(obs, target).hypotheses]
+    assert len(first.hypotheses) == len(clusters)
+    assert all(any(np.allclose(pose, c) for c in clusters) for pose, _ in first.hypotheses)
+    scores = [score for _, score in first.hypotheses]
+    assert scores == sorted(scores, reverse=True) and first.score >= scores[0]
+
+
 def test_ppf_beats_chance_on_rendered_scenes(dataset):
     results = list(run_on_dataset(create("ppf"), dataset, progress=False))
     rows = [r.as_row() for r in results if r.estimated]

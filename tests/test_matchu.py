@@ -364,6 +364,40 @@ def test_ransac_recovers_a_pose_through_outliers():
     assert np.degrees(Rotation.from_matrix(pose[:3, :3] @ truth[:3, :3].T).magnitude()) < 1.0
 
 
+def test_distinct_hypotheses_keep_a_second_pose_that_halves_lose():
+    """60 % of the matches agree with one pose and 40 % with another (the two ends of a near-symmetric
+    part): the distinct sampling returns both among its hypotheses, pairwise distinct; today's
+    halves find the first pose every time."""
+    from dataclasses import replace
+
+    from binpick.perception.matchu.pose import PoseConfig, hypotheses
+
+    rng = np.random.default_rng(5)
+    model = rng.uniform(-0.05, 0.05, (300, 3))
+    first, second = np.eye(4), np.eye(4)
+    first[:3, 3] = second[:3, 3] = [0.0, 0.0, 0.5]
+    second[:3, :3] = Rotation.from_euler("z", 180, degrees=True).as_matrix()
+    scene = model @ first[:3, :3].T + first[:3, 3]
+    scene[180:] = model[180:] @ second[:3, :3].T + second[:3, 3]
+    scene += rng.normal(0, 0.0005, scene.shape)
+
+    def found(poses, pose):
+        return any(
+            np.degrees(Rotation.from_matrix(p[:3, :3] @ pose[:3, :3].T).magnitude()) < 2 for p in poses
+        )
+
+    config = PoseConfig(hypotheses=5, ransac_iterations=100, inlier_threshold=0.05)
+    halves = hypotheses(model, scene, np.ones(300), 0.1, config, np.random.default_rng(0))
+    assert found(halves, first) and not found(halves, second)
+    distinct = hypotheses(model, scene, np.ones(300), 0.1, replace(config, sampling="distinct"), rng)
+    assert found(distinct[:2], first) and found(distinct[:2], second)
+    for a in range(len(distinct)):
+        for b in range(a):
+            angle = np.degrees(Rotation.from_matrix(distinct[a][:3, :3] @ distinct[b][:3, :3].T).magnitude())
+            offset = np.linalg.norm(distinct[a][:3, 3] - distinct[b][:3, 3])
+            assert angle > 15 or offset > 0.01
+
+
 def test_verification_scores_the_seen_pose_above_one_beside_it():
     """A plate seen from above: its true pose agrees with the observed points (measured in the model's
     frame against one KD-tree) far better than the same pose 3 cm to the side."""

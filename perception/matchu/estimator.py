@@ -12,7 +12,13 @@ from scipy.spatial import cKDTree
 from binpick.perception.baselines.common import refine_icp
 from binpick.perception.matchu.batch import collate, collate_cloud
 from binpick.perception.matchu.checkpoint import load_weights
-from binpick.perception.matchu.inputs import CloudInputs, cloud_inputs, model_cloud, prepare_inputs
+from binpick.perception.matchu.inputs import (
+    CloudInputs,
+    MatchUInputs,
+    cloud_inputs,
+    model_cloud,
+    prepare_inputs,
+)
 from binpick.perception.matchu.pose import (
     PoseConfig,
     best_symmetry_turn,
@@ -152,6 +158,20 @@ class MatchUEstimator:
             return None
         inputs.scene_full = evenly_spaced(inputs.scene_full, self.pose_config.max_observed_points)
         inputs.surface, inputs.surface_tree = prepared.surface, prepared.surface_tree
+        poses = self.propose(obs, target, inputs, prepared, rng)
+        if not poses:
+            return None
+        return self.choose(poses, inputs, prepared, obs, target, start)
+
+    def propose(
+        self,
+        obs: Observation,
+        target: Target,
+        inputs: MatchUInputs,
+        prepared: PreparedModel,
+        rng: np.random.Generator,
+    ) -> list[np.ndarray]:
+        """The pose hypotheses: the network's correspondences, then RANSAC (`pose.hypotheses`)."""
         with torch.no_grad():
             batch = collate([inputs])
             outputs = self.net(batch, prepared.encoding)
@@ -165,10 +185,22 @@ class MatchUEstimator:
                 self.pose_config.matching_temperature,
             )
         if len(model_idx) < 3:
-            return None
+            return []
         model_pts = inputs.model.points[model_idx]
         scene_pts = inputs.scene.points[scene_idx]
-        poses = hypotheses(model_pts, scene_pts, weights, inputs.diameter, self.pose_config, rng)
+        return hypotheses(model_pts, scene_pts, weights, inputs.diameter, self.pose_config, rng)
+
+    def choose(
+        self,
+        poses: list[np.ndarray],
+        inputs: MatchUInputs,
+        prepared: PreparedModel,
+        obs: Observation,
+        target: Target,
+        start: float,
+    ) -> PoseEstimate:
+        """MatchU's pose step on any hypotheses: verification, ICP, the free-space move, the flips and
+        the symmetry turns; the best verified pose."""
         if len(poses) == 1:
             scored = [(poses[0], verify(poses[0], inputs, obs, target.mask, self.pose_config))]
         else:
@@ -216,3 +248,37 @@ class MatchUEstimator:
         return PoseEstimate(
             T_cam_obj=best, score=float(score), runtime=time.perf_counter() - start, hypotheses=scored
         )
+
+
+class PPFVerifiedEstimator(MatchUEstimator):
+    """The fair baseline for MatchU's network: PPF's clustered hypotheses (Drost voting, no ICP of its
+    own) put through MatchU's pose step, so that a comparison with `matchu` measures the network's
+    hypotheses alone. Options: candidates (PPF's clusters kept, default 5), the PPF options
+    voxel_fraction, angle_bins, reference_fraction, alpha_bins, and MatchU's pose-step options."""
+
+    def __init__(
+        self,
+        preset: str = "matchu",
+        checkpoint: str | None = None,
+        seed: int = 0,
+        candidates: int = 5,
+        ppf: dict | None = None,
+        **overrides: object,
+    ) -> None:
+        from binpick.perception.baselines.ppf import PPFEstimator
+
+        super().__init__(preset=preset, checkpoint=checkpoint, seed=seed, **overrides)
+        self.ppf = PPFEstimator(icp=False, candidates=candidates, seed=seed, **(ppf or {}))
+        self.name = "ppf-verified" + self.name[len(preset) :]
+
+    def propose(
+        self,
+        obs: Observation,
+        target: Target,
+        inputs: MatchUInputs,
+        prepared: PreparedModel,
+        rng: np.random.Generator,
+    ) -> list[np.ndarray]:
+        """PPF's hypotheses, best voted first."""
+        estimate = self.ppf.estimate(obs, target)
+        return [] if estimate is None else [pose for pose, _ in estimate.hypotheses]

@@ -22,6 +22,13 @@ class PoseConfig:
     matching_temperature: float = 0.1
     hypotheses: int = 20
     ransac_iterations: int = 200
+    # How the hypotheses are drawn: "halves" (each the best RANSAC on a random half of the matches) or
+    # "distinct" (the top poses over all hypotheses x ransac_iterations minimal samples that differ from
+    # each other by `distinct_rotation_deg` or `distinct_translation` of the diameter: non-maximum
+    # suppression in pose space, `distinct_hypotheses`).
+    sampling: str = "halves"
+    distinct_rotation_deg: float = 15.0
+    distinct_translation: float = 0.1
     inlier_threshold: float = 0.05  # fraction of the diameter
     min_confidence: float = 0.05
     verify_threshold: float = 0.03  # fraction of the diameter, 3D agreement
@@ -259,6 +266,70 @@ def onto_visible_surface(
     return moved
 
 
+def _inlier_scores(
+    poses: np.ndarray, source: np.ndarray, target: np.ndarray, weights: np.ndarray, threshold: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(weighted inlier score per pose, inlier masks) of `poses` (K, 4, 4), in chunks of bounded memory."""
+    scores, masks = [], []
+    chunk = max(1, 2_000_000 // max(len(source), 1))
+    for first in range(0, len(poses), chunk):
+        part = poses[first : first + chunk]
+        moved = np.einsum("kij,nj->kni", part[:, :3, :3], source) + part[:, None, :3, 3]
+        inliers = np.linalg.norm(moved - target[None], axis=-1) < threshold
+        scores.append((inliers * weights[None]).sum(-1))
+        masks.append(inliers)
+    return np.concatenate(scores), np.concatenate(masks)
+
+
+def distinct_hypotheses(
+    model_pts: np.ndarray,
+    scene_pts: np.ndarray,
+    weights: np.ndarray,
+    diameter: float,
+    config: PoseConfig,
+    rng: np.random.Generator,
+) -> list[np.ndarray]:
+    """Up to `config.hypotheses` distinct poses: Kabsch fits of hypotheses x ransac_iterations weighted
+    minimal samples over all the matches, ranked by weighted inliers, kept greedily when no kept pose
+    is within both `distinct_rotation_deg` and `distinct_translation` x diameter of them (non-maximum
+    suppression in pose space), each refit on its inliers."""
+    if len(model_pts) < 3:
+        return [np.eye(4)]
+    threshold = config.inlier_threshold * diameter
+    samples = weighted_triplets(weights, config.hypotheses * config.ransac_iterations, rng)
+    poses = kabsch(model_pts[samples], scene_pts[samples])
+    scores, inliers = _inlier_scores(poses, model_pts, scene_pts, weights, threshold)
+    order = np.argsort(-scores, kind="stable")
+    kept = _distinct(poses[order], config, diameter, config.hypotheses)
+    refit = []
+    for index in order[kept]:
+        mask = inliers[index]
+        refit.append(
+            kabsch(model_pts[mask], scene_pts[mask], weights[mask]) if mask.sum() >= 3 else poses[index]
+        )
+    # two samples of one pose may meet once refit on their inliers: keep the first
+    return [refit[k] for k in _distinct(np.array(refit), config, diameter, len(refit))]
+
+
+def _distinct(poses: np.ndarray, config: PoseConfig, diameter: float, limit: int) -> list[int]:
+    """Indices of `poses` (best first), greedily, skipping any within both the rotation and the
+    translation limit of one already kept; at most `limit`."""
+    cos_limit = np.cos(np.radians(config.distinct_rotation_deg))
+    kept: list[int] = []
+    for index in range(len(poses)):
+        if len(kept) == limit:
+            break
+        if kept:
+            others = poses[kept]
+            # cos of the relative rotation angle: (trace(R_a^T R_b) - 1) / 2
+            cos_angle = (np.einsum("kij,ij->k", others[:, :3, :3], poses[index, :3, :3]) - 1) / 2
+            offset = np.linalg.norm(others[:, :3, 3] - poses[index, :3, 3], axis=1)
+            if np.any((offset < config.distinct_translation * diameter) & (cos_angle > cos_limit)):
+                continue
+        kept.append(index)
+    return kept
+
+
 def hypotheses(
     model_pts: np.ndarray,
     scene_pts: np.ndarray,
@@ -267,7 +338,10 @@ def hypotheses(
     config: PoseConfig,
     rng: np.random.Generator,
 ) -> list[np.ndarray]:
-    """`config.hypotheses` poses, each RANSAC on a random half of the correspondences (all for one)."""
+    """`config.hypotheses` poses, each RANSAC on a random half of the correspondences (all for one), or
+    with `config.sampling == "distinct"` the distinct best of all minimal samples (`distinct_hypotheses`)."""
+    if config.sampling == "distinct":
+        return distinct_hypotheses(model_pts, scene_pts, weights, diameter, config, rng)
     poses = []
     for h in range(config.hypotheses):
         if config.hypotheses == 1 or len(model_pts) < 12:
