@@ -6,7 +6,7 @@ import hashlib
 
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
-from scipy.spatial.distance import pdist
+from scipy.spatial.distance import cdist, pdist
 
 
 def mesh_hash(vertices: np.ndarray, faces: np.ndarray) -> str:
@@ -43,7 +43,11 @@ def diameter(vertices: np.ndarray) -> float:
     points = hull_vertices(np.asarray(vertices, dtype=np.float64))
     if len(points) < 2:
         return 0.0
-    return float(pdist(points).max())
+    if len(points) <= 4096:
+        return float(pdist(points).max())
+    # many hull vertices (a fine scan): the same maximum, in blocks of rows of bounded memory
+    rows = max(1, 4_000_000 // len(points))
+    return float(max(cdist(points[i : i + rows], points).max() for i in range(0, len(points), rows)))
 
 
 def face_areas_normals(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

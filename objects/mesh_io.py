@@ -7,6 +7,9 @@ silently, and a size that fits no unit is an error.
 from __future__ import annotations
 
 import logging
+import os
+import re
+import struct
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +27,56 @@ UNIT_SCALE = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 MIN_EXTENT_M = 0.01
 MAX_EXTENT_M = 0.5
 DEFAULT_DENSITY = 300.0  # kg/m^3 over the convex hull volume: light household goods
+# The most faces a part's mesh may have (the largest shipped scan has about 18,000): a bigger mesh is
+# refused before it is read, as far as its header tells (binary STL, PLY), else by its file size, and
+# after reading. BINPICK_MAX_MESH_FACES raises (or lowers) the limit.
+DEFAULT_MAX_FACES = 500_000
+MAX_FACES_VARIABLE = "BINPICK_MAX_MESH_FACES"
+BYTES_PER_FACE_AT_MOST = 1024  # more than any mesh format spends per face, its vertices included
+
+
+def max_faces() -> int:
+    """The face limit in force: BINPICK_MAX_MESH_FACES, else DEFAULT_MAX_FACES."""
+    text = os.environ.get(MAX_FACES_VARIABLE, "").strip()
+    if not text:
+        return DEFAULT_MAX_FACES
+    try:
+        limit = int(text)
+    except ValueError:
+        raise ObjectLoadError(f"{MAX_FACES_VARIABLE}={text!r} is not a whole number of faces") from None
+    if limit < 1:
+        raise ObjectLoadError(f"{MAX_FACES_VARIABLE}={text!r} must be at least 1")
+    return limit
+
+
+def declared_faces(path: Path) -> int | None:
+    """The face count a mesh file's header declares (binary STL, PLY), without reading the rest."""
+    suffix = path.suffix.lower()
+    with open(path, "rb") as handle:
+        head = handle.read(4096)
+    if suffix == ".stl" and not head.lstrip().lower().startswith(b"solid") and len(head) >= 84:
+        return int(struct.unpack("<I", head[80:84])[0])
+    if suffix == ".ply":
+        match = re.search(rb"element\s+face\s+(\d+)", head)
+        return int(match.group(1)) if match else None
+    return None
+
+
+def check_size(path: Path) -> None:
+    """Raise ObjectLoadError for a mesh file with more faces than the limit, before it is read."""
+    limit = max_faces()
+    declared = declared_faces(path)
+    if declared is not None and declared > limit:
+        raise ObjectLoadError(
+            f"mesh file '{path.name}' declares {declared:,} faces, more than the limit of {limit:,}; "
+            f"simplify it (e.g. trimesh's simplify_quadric_decimation) or raise {MAX_FACES_VARIABLE}"
+        )
+    size = path.stat().st_size
+    if size > limit * BYTES_PER_FACE_AT_MOST:
+        raise ObjectLoadError(
+            f"mesh file '{path.name}' is {size / 1e6:,.0f} MB, more than a mesh of {limit:,} faces can be; "
+            f"simplify it or raise {MAX_FACES_VARIABLE}"
+        )
 
 
 def detect_units(max_extent: float) -> str:
@@ -160,11 +213,18 @@ def load_mesh_file(
         )
     if units is not None and units not in UNIT_SCALE:
         raise ObjectLoadError(f"units '{units}' unknown; use one of {sorted(UNIT_SCALE)}")
+    check_size(path)
     try:
         loaded = trimesh.load(path, process=False)
     except Exception as error:
         raise ObjectLoadError(f"mesh file '{path.name}' could not be read: {error}") from error
     meshes = _as_single_mesh(loaded, path)
+    faces = sum(len(m.faces) for m in meshes)
+    if faces > max_faces():
+        raise ObjectLoadError(
+            f"mesh '{path.name}' has {faces:,} faces, more than the limit of {max_faces():,}; simplify it or "
+            f"raise {MAX_FACES_VARIABLE}"
+        )
     parts = [_textured_part(m) for m in meshes if len(m.faces) > 0]
     if not parts:
         raise ObjectLoadError(f"mesh '{path.name}' has 0 faces")

@@ -128,3 +128,44 @@ def test_vertex_colours_are_baked_into_the_texture(tmp_path):
     blue = (sample.colors[:, 2] > 0.9) & (sample.colors[:, 0] < 0.1)
     assert red.mean() > 0.3 and blue.mean() > 0.3
     assert (red | blue).mean() > 0.97
+
+
+def test_a_mesh_declaring_ten_million_faces_is_refused_before_it_is_read(box_file):
+    path = box_file(suffix=".stl")
+    data = bytearray(path.read_bytes())
+    assert not data.lstrip().lower().startswith(b"solid")  # trimesh writes binary STL
+    data[80:84] = (10_000_000).to_bytes(4, "little")  # the header claims 10 M triangles
+    path.write_bytes(bytes(data))
+    with pytest.raises(ObjectLoadError, match="declares 10,000,000 faces, more than the limit of 500,000"):
+        load_mesh_file(path, units="mm")
+
+
+@pytest.mark.parametrize("suffix", [".stl", ".obj", ".ply"])
+def test_the_face_limit_can_be_changed_and_holds_for_every_format(box_file, monkeypatch, suffix):
+    path = box_file(suffix=suffix)
+    monkeypatch.setenv("BINPICK_MAX_MESH_FACES", "10")  # a box has 12
+    with pytest.raises(ObjectLoadError, match="more than the limit of 10; simplify it"):
+        load_mesh_file(path, units="mm")
+    monkeypatch.setenv("BINPICK_MAX_MESH_FACES", "12")
+    assert len(load_mesh_file(path, units="mm").faces) == 12
+    monkeypatch.setenv("BINPICK_MAX_MESH_FACES", "many")
+    with pytest.raises(ObjectLoadError, match="is not a whole number"):
+        load_mesh_file(path, units="mm")
+
+
+def test_a_huge_file_is_refused_by_its_size(tmp_path, monkeypatch):
+    path = tmp_path / "huge.obj"
+    path.write_bytes(b"# padding\n" * 2000)  # 20 kB: more than 10 faces can take
+    monkeypatch.setenv("BINPICK_MAX_MESH_FACES", "10")
+    with pytest.raises(ObjectLoadError, match="more than a mesh of 10 faces can be"):
+        load_mesh_file(path, units="mm")
+
+
+def test_the_diameter_of_many_hull_vertices_is_exact_in_bounded_memory():
+    from scipy.spatial.distance import pdist
+
+    from binpick.objects.geometry import diameter
+
+    points = np.random.default_rng(0).normal(size=(6000, 3))
+    points /= np.linalg.norm(points, axis=1, keepdims=True)  # every point on the hull
+    assert diameter(points) == pytest.approx(float(pdist(points).max()), rel=1e-12)
