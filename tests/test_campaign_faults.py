@@ -20,7 +20,7 @@ TESTS = Path(__file__).resolve().parent
 
 
 def _env() -> dict:
-    return {**os.environ, "PYTHONPATH": f"{TESTS}{os.pathsep}{ROOT}"}
+    return {**os.environ, "PYTHONPATH": str(TESTS)}  # the broken estimators; binpick is installed
 
 
 def _binpick(*args: str, **kwargs) -> subprocess.Popen:
@@ -136,6 +136,22 @@ def test_a_second_writer_is_refused_and_writes_nothing(tmp_path):
     rows = read_rows(out / "episodes.jsonl")
     keys = [(r["estimator"], r["episode"], r["attempt"]) for r in rows]
     assert len(keys) == len(set(keys)) and {r["episode"] for r in rows} == {0, 1, 2}
+
+
+def test_a_log_without_its_config_is_never_emptied_and_a_resume_keeps_the_config(tmp_path):
+    out = tmp_path / "run"
+    config = CampaignConfig(estimators=("oracle",), episodes=1, objects=1, overlay_episodes=0)
+    run_campaign(config, out, workers=0, progress=False)
+    log = (out / "episodes.jsonl").read_bytes()
+    written = (out / "config.json").stat()
+    run_campaign(config, out, workers=0, resume=True, progress=False)  # nothing left to run
+    assert (out / "config.json").stat().st_mtime_ns == written.st_mtime_ns
+    assert (out / "episodes.jsonl").read_bytes() == log
+    (out / "config.json").unlink()  # lost, e.g. by hand
+    with pytest.raises(CampaignError, match="already holds a campaign's episodes; pass --resume"):
+        run_campaign(config, out, workers=0, progress=False)
+    assert (out / "episodes.jsonl").read_bytes() == log
+    assert not [p.name for p in out.iterdir() if p.name.endswith(".tmp")]
 
 
 @pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM])

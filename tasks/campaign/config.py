@@ -6,6 +6,7 @@ import json
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
+from binpick.tasks.campaign.atomic import write_text_atomically
 from binpick.tasks.errors import CampaignError
 
 CONFIG_FILE = "config.json"
@@ -95,7 +96,7 @@ class CampaignConfig:
         )
 
     def write(self, folder: Path) -> None:
-        (folder / CONFIG_FILE).write_text(json.dumps(self.as_dict(), indent=1) + "\n")
+        write_text_atomically(folder / CONFIG_FILE, json.dumps(self.as_dict(), indent=1) + "\n")
 
     @classmethod
     def read(cls, folder: Path) -> CampaignConfig:

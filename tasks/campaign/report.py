@@ -6,6 +6,7 @@ from __future__ import annotations
 import html
 from pathlib import Path
 
+from binpick.tasks.campaign.atomic import write_text_atomically
 from binpick.tasks.campaign.plots import PLOT_FILES
 from binpick.tasks.campaign.summary import (
     GROUND_TRUTH_MARK,
@@ -110,5 +111,5 @@ def write_report(folder: Path, summary: dict, rows_by_estimator: dict[str, list[
         parts.append("</div>")
     parts.append("</body></html>")
     path = folder / REPORT_FILE
-    path.write_text("\n".join(parts))
+    write_text_atomically(path, "\n".join(parts))
     return path

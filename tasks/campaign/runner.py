@@ -36,22 +36,24 @@ def _prepare(config: CampaignConfig, out: Path, resume: bool) -> dict[tuple[str,
     """Create or check the run folder; returns the episodes already complete in it."""
     out.mkdir(parents=True, exist_ok=True)
     log = EpisodeLog(out)
+    if not resume and log.path.exists() and log.path.stat().st_size > 0:
+        raise CampaignError(
+            f"{out} already holds a campaign's episodes; pass --resume to continue it, or choose another --out"
+        )
+    previous = None
     if (out / CONFIG_FILE).exists():
         try:
             previous = CampaignConfig.read(out)
         except (ValueError, KeyError, TypeError) as error:
             raise CampaignError(f"{out / CONFIG_FILE} is not a campaign config ({error})") from error
-        if not resume and log.path.exists() and log.path.stat().st_size > 0:
-            raise CampaignError(
-                f"{out} already holds a campaign; pass --resume to continue it, or choose another --out"
-            )
         if resume and previous != config:
             changes = "; ".join(previous.differences(config))
             raise CampaignError(
                 f"cannot resume {out}: it was started with other settings ({changes}). Resume with the "
                 "original settings, or start the new campaign in another --out"
             )
-    config.write(out)
+    if previous != config:  # a resume of the same settings leaves config.json as it is
+        config.write(out)
     done = complete_episodes(read_rows(log.path)) if resume else {}
     log.keep_only(done)  # drops the lines of episodes cut short (they run again)
     return done

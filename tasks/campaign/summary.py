@@ -9,6 +9,7 @@ import statistics
 from collections import Counter
 from pathlib import Path
 
+from binpick.tasks.campaign.atomic import write_text_atomically
 from binpick.tasks.campaign.config import CampaignConfig
 from binpick.tasks.grasping.outcome import Reason
 
@@ -254,7 +255,7 @@ def bin_words(config: dict) -> str:
 
 
 def write_summary(folder: Path, summary: dict) -> None:
-    (folder / SUMMARY_JSON).write_text(json.dumps(summary, indent=1) + "\n")
+    write_text_atomically(folder / SUMMARY_JSON, json.dumps(summary, indent=1) + "\n")
     c = summary["config"]
     header = (
         f"# Campaign summary\n\n{c['episodes']} episodes per estimator, seed {c['seed']}, {c['objects']} objects "
@@ -270,6 +271,6 @@ def write_summary(folder: Path, summary: dict) -> None:
         )
         + "\n\n"
     )
-    (folder / SUMMARY_MD).write_text(
-        header + table(summary) + "\n\nBin picking:\n\n" + field_table(summary) + "\n"
+    write_text_atomically(
+        folder / SUMMARY_MD, header + table(summary) + "\n\nBin picking:\n\n" + field_table(summary) + "\n"
     )
