@@ -7,7 +7,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import time
 from pathlib import Path
 
@@ -53,24 +52,14 @@ def _stats(values: list[float]) -> dict:
 
 
 def machine() -> dict:
-    import mujoco
+    """The run's provenance (`binpick.tasks.provenance`) with the GPU and the GL backend."""
     import torch
 
-    cpu = platform.processor() or "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    from binpick.tasks.provenance import provenance
+
     return {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
+        **provenance(),
         "gpu": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
-        "python": platform.python_version(),
-        "mujoco": mujoco.__version__,
-        "torch": torch.__version__,
         "gl": os.environ.get("MUJOCO_GL", "egl"),
     }
 
@@ -191,7 +180,8 @@ def table(result: dict) -> str:
     """The bench as a Markdown table with ratios against fpfh (latency: x times fpfh's median)."""
     m = result["machine"]
     lines = [
-        f"Machine: {m['cpu']}, {m['cores']} cores, GPU: {m['gpu'] or 'none'}, MuJoCo {m['mujoco']}, torch {m['torch']}",
+        f"Machine: {m['cpu']} ({m.get('isa', '?')}), {m['cores']} cores, GPU: {m['gpu'] or 'none'}, "
+        f"MuJoCo {m['packages']['mujoco']}, torch {m['packages']['torch']}",
         "",
     ]
     lines += [

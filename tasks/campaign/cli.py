@@ -114,6 +114,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     )
     add_arguments(parser)
     parser.add_argument("--resume", action="store_true", help="continue the campaign in --out")
+    parser.add_argument(
+        "--other-environment",
+        action="store_true",
+        help="with --resume: continue even on another CPU level or other package versions than the run "
+        "started with (rows may then differ; provenance.json records both)",
+    )
     parser.set_defaults(func=run)
 
 
@@ -172,6 +178,7 @@ def run_and_report(config: CampaignConfig, args: argparse.Namespace, resume: boo
             resume=resume,
             progress=not args.no_progress,
             ray_address=args.ray_address,
+            other_environment=getattr(args, "other_environment", False),
         )
     except CampaignInterrupted as error:
         print(f"\n{error}")

@@ -15,6 +15,7 @@ from binpick.tasks.campaign.summary import (
     bin_words,
     objects_source,
     planner_note,
+    provenance_note,
     segmenter_note,
 )
 
@@ -46,6 +47,7 @@ def write_report(folder: Path, summary: dict, rows_by_estimator: dict[str, list[
         "<a href='episodes.jsonl'>episodes.jsonl</a>, figures: <a href='summary.json'>summary.json</a>.</p>",
         f"<p><b>{html.escape(planner_note(summary))}</b></p>",
         f"<p><b>{html.escape(segmenter_note(summary))}</b></p>",
+        f"<p class='provenance'>{html.escape(provenance_note(summary))}</p>",
         "<table><tr><th>estimator</th><th>grasp success</th><th>95 % CI</th><th>attempts</th><th>AR</th>"
         "<th>ADD(-S)-0.1d</th><th>median rot err (declared / shape symmetries)</th><th>median trans err</th>"
         "<th>median latency</th>"

@@ -3,6 +3,7 @@ summary.json / summary.md, plots, overlays and report.html. Resumable after any 
 
 from __future__ import annotations
 
+import json
 import shutil
 import signal
 from collections import defaultdict
@@ -12,6 +13,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from binpick.tasks.campaign.atomic import write_text_atomically
 from binpick.tasks.campaign.backends import BACKENDS, run_processes, run_ray, run_serial
 from binpick.tasks.campaign.checks import check_campaign
 from binpick.tasks.campaign.config import CONFIG_FILE, CampaignConfig, CampaignError
@@ -22,6 +24,7 @@ from binpick.tasks.campaign.store import EpisodeLog, complete_episodes, read_row
 from binpick.tasks.campaign.summary import is_push, summarize, write_summary
 from binpick.tasks.campaign.watchdog import HEARTBEAT_DIR
 from binpick.tasks.errors import CampaignInterrupted
+from binpick.tasks.provenance import PROVENANCE_FILE, environment_differences, provenance
 
 
 @dataclass
@@ -32,8 +35,11 @@ class CampaignResult:
     episodes_run: int  # by this call (a resumed run skips the finished ones)
 
 
-def _prepare(config: CampaignConfig, out: Path, resume: bool) -> dict[tuple[str, int], list[dict]]:
-    """Create or check the run folder; returns the episodes already complete in it."""
+def _prepare(
+    config: CampaignConfig, out: Path, resume: bool, other_environment: bool = False
+) -> dict[tuple[str, int], list[dict]]:
+    """Create or check the run folder (its settings, and on resume its environment); returns the
+    episodes already complete in it."""
     out.mkdir(parents=True, exist_ok=True)
     log = EpisodeLog(out)
     if not resume and log.path.exists() and log.path.stat().st_size > 0:
@@ -52,11 +58,32 @@ def _prepare(config: CampaignConfig, out: Path, resume: bool) -> dict[tuple[str,
                 f"cannot resume {out}: it was started with other settings ({changes}). Resume with the "
                 "original settings, or start the new campaign in another --out"
             )
+    _record_provenance(out, resume, other_environment)
     if previous != config:  # a resume of the same settings leaves config.json as it is
         config.write(out)
     done = complete_episodes(read_rows(log.path)) if resume else {}
     log.keep_only(done)  # drops the lines of episodes cut short (they run again)
     return done
+
+
+def _record_provenance(out: Path, resume: bool, other_environment: bool) -> None:
+    """Write provenance.json for a new run; on resume, refuse another environment (CPU level, package
+    versions, binpick) unless `other_environment`, and then record it beside the first."""
+    path = out / PROVENANCE_FILE
+    now = provenance()
+    if not (resume and path.exists()):
+        write_text_atomically(path, json.dumps({"first": now, "resumed": []}, indent=1) + "\n")
+        return
+    record = json.loads(path.read_text())
+    changes = environment_differences(record["first"], now)
+    if changes and not other_environment:
+        raise CampaignError(
+            f"cannot resume {out} here: its rows so far came from another environment ({'; '.join(changes)}); "
+            "rows may differ between machines, so resume where it started, or pass --other-environment to "
+            "resume anyway (recorded in provenance.json)"
+        )
+    record["resumed"].append(now)
+    write_text_atomically(path, json.dumps(record, indent=1) + "\n")
 
 
 def run_campaign(
@@ -67,6 +94,7 @@ def run_campaign(
     resume: bool = False,
     progress: bool = True,
     ray_address: str | None = None,
+    other_environment: bool = False,
 ) -> CampaignResult:
     """Run every (estimator, episode) not yet complete in `out`, then write the summary and report.
     Episodes run in `workers` spawned processes with single-threaded maths (1 worker included: the
@@ -74,13 +102,14 @@ def run_campaign(
 
     Every setting is checked first (CampaignError, nothing written); one campaign at a time writes a
     run folder (a second gets CampaignError with the holder's pid); SIGINT or SIGTERM stops it within
-    seconds with the finished episodes kept (CampaignInterrupted: `resume=True` continues it)."""
+    seconds with the finished episodes kept (CampaignInterrupted: `resume=True` continues it, in the
+    same environment unless `other_environment`: provenance.json records where each part ran)."""
     if backend not in BACKENDS:
         raise CampaignError(f"unknown backend '{backend}'; use one of {BACKENDS}")
     out = Path(out)
     check_campaign(config, out)
     with RunLock(out):
-        return _run_locked(config, out, workers, backend, resume, progress, ray_address)
+        return _run_locked(config, out, workers, backend, resume, progress, ray_address, other_environment)
 
 
 def _run_locked(
@@ -91,8 +120,9 @@ def _run_locked(
     resume: bool,
     progress: bool,
     ray_address: str | None,
+    other_environment: bool,
 ) -> CampaignResult:
-    done = _prepare(config, out, resume)
+    done = _prepare(config, out, resume, other_environment)
     tasks = [
         (estimator, episode)
         for episode in range(config.episodes)
@@ -139,6 +169,8 @@ def finish(
 ) -> CampaignResult:
     """Summary, plots and report from the complete episodes."""
     summary = summarize(config, done)
+    if (out / PROVENANCE_FILE).exists():
+        summary["provenance"] = json.loads((out / PROVENANCE_FILE).read_text())
     write_summary(out, summary)
     rows_by_estimator: dict[str, list[dict]] = defaultdict(list)
     for (estimator, _), rows in sorted(done.items()):

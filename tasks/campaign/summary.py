@@ -254,6 +254,21 @@ def bin_words(config: dict) -> str:
     return f"{name} ({x:.2f} x {y:.2f} x {z:.2f} m inside), {config.get('gripper', 'parallel')} gripper"
 
 
+def provenance_note(summary: dict) -> str:
+    """Where the figures came from (provenance.json): the first run's environment, and each resume's."""
+    from binpick.tasks.provenance import describe
+
+    record = summary.get("provenance")
+    if not record:
+        return "Provenance: not recorded (a run folder from before provenance.json)."
+    resumed = record.get("resumed", [])
+    return (
+        "Provenance: "
+        + describe(record["first"])
+        + (f"; resumed {len(resumed)} time(s), last: " + describe(resumed[-1]) if resumed else "")
+    )
+
+
 def write_summary(folder: Path, summary: dict) -> None:
     write_text_atomically(folder / SUMMARY_JSON, json.dumps(summary, indent=1) + "\n")
     c = summary["config"]
@@ -269,6 +284,8 @@ def write_summary(folder: Path, summary: dict) -> None:
             if c.get("pass_over")
             else ""
         )
+        + "\n\n"
+        + provenance_note(summary)
         + "\n\n"
     )
     write_text_atomically(
