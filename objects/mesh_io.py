@@ -74,7 +74,7 @@ def check_size(path: Path) -> None:
     size = path.stat().st_size
     if size > limit * BYTES_PER_FACE_AT_MOST:
         raise ObjectLoadError(
-            f"mesh file '{path.name}' is {size / 1e6:,.0f} MB, more than a mesh of {limit:,} faces can be; "
+            f"mesh file '{path.name}' is {size:,} bytes, more than a mesh of {limit:,} faces can be; "
             f"simplify it or raise {MAX_FACES_VARIABLE}"
         )
 

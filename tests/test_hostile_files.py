@@ -118,3 +118,28 @@ def test_the_command_line_names_a_bad_checkpoint_and_exits_2(tmp_path):
 
 def test_checkpoint_errors_are_binpick_errors():
     assert issubclass(CheckpointError, BinpickError) and issubclass(SegmenterError, BinpickError)
+
+
+FAST_SUBSET = (
+    "symlink out",
+    "mass nan",
+    "symmetry axis",
+    "10 M faces declared",
+    "pickled code",
+    "log without config",
+)
+
+
+def test_the_hostile_input_benchmark_passes_on_a_fast_subset(tmp_path):
+    """scripts/bench_hostile.py (every case there: BENCHMARKS.md), one or two cases of each kind."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("bench_hostile", ROOT / "scripts" / "bench_hostile.py")
+    bench = importlib.util.module_from_spec(spec)
+    sys.modules["bench_hostile"] = bench  # its dataclasses look their module up
+    spec.loader.exec_module(bench)
+    cases = {case.name: case for case in bench.cases()}
+    assert len(cases) >= 40
+    for name in FAST_SUBSET:
+        result = bench.run_case(cases[name], tmp_path / "cases")
+        assert all(result["checks"].values()), result

@@ -88,7 +88,8 @@ def load_weights(path: str | Path | None = None, device: str = "cpu") -> tuple[M
         net = MatchUNet(network_config)
         net.load_state_dict(data["state_dict"])
     except (TypeError, ValueError, RuntimeError) as error:
-        raise CheckpointError(f"{path} does not hold weights of a MatchU network: {error}") from error
+        reason = " ".join(str(error).split())[:300]  # torch's message spans lines
+        raise CheckpointError(f"{path} does not hold weights of a MatchU network: {reason}") from error
     if data.get(PPF_FEATURES_KEY) != PPF_FEATURES:
         adopt_scaled_ppf(net)
     net.eval()

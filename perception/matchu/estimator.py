@@ -149,6 +149,20 @@ class MatchUEstimator:
 
     def estimate(self, obs: Observation, target: Target) -> PoseEstimate | None:
         start = time.perf_counter()
+        prepared_inputs = self.prepare(obs, target)
+        if prepared_inputs is None:
+            return None
+        inputs, prepared, rng = prepared_inputs
+        poses = self.propose(obs, target, inputs, prepared, rng)
+        if not poses:
+            return None
+        return self.choose(poses, inputs, prepared, obs, target, start)
+
+    def prepare(
+        self, obs: Observation, target: Target
+    ) -> tuple[MatchUInputs, PreparedModel, np.random.Generator] | None:
+        """The network's inputs for one target (None without usable depth in its mask), the prepared
+        model and the target's random generator."""
         rng = np.random.default_rng([self.seed, target.instance_id])
         prepared = self._prepared_model(target)
         inputs = prepare_inputs(
@@ -158,20 +172,12 @@ class MatchUEstimator:
             return None
         inputs.scene_full = evenly_spaced(inputs.scene_full, self.pose_config.max_observed_points)
         inputs.surface, inputs.surface_tree = prepared.surface, prepared.surface_tree
-        poses = self.propose(obs, target, inputs, prepared, rng)
-        if not poses:
-            return None
-        return self.choose(poses, inputs, prepared, obs, target, start)
+        return inputs, prepared, rng
 
-    def propose(
-        self,
-        obs: Observation,
-        target: Target,
-        inputs: MatchUInputs,
-        prepared: PreparedModel,
-        rng: np.random.Generator,
-    ) -> list[np.ndarray]:
-        """The pose hypotheses: the network's correspondences, then RANSAC (`pose.hypotheses`)."""
+    def matches(
+        self, inputs: MatchUInputs, prepared: PreparedModel
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The network's fine correspondences: model points, observed points (camera frame), weights."""
         with torch.no_grad():
             batch = collate([inputs])
             outputs = self.net(batch, prepared.encoding)
@@ -184,10 +190,20 @@ class MatchUEstimator:
                 self.pose_config.min_confidence,
                 self.pose_config.matching_temperature,
             )
-        if len(model_idx) < 3:
+        return inputs.model.points[model_idx], inputs.scene.points[scene_idx], np.asarray(weights)
+
+    def propose(
+        self,
+        obs: Observation,
+        target: Target,
+        inputs: MatchUInputs,
+        prepared: PreparedModel,
+        rng: np.random.Generator,
+    ) -> list[np.ndarray]:
+        """The pose hypotheses: the network's correspondences, then RANSAC (`pose.hypotheses`)."""
+        model_pts, scene_pts, weights = self.matches(inputs, prepared)
+        if len(model_pts) < 3:
             return []
-        model_pts = inputs.model.points[model_idx]
-        scene_pts = inputs.scene.points[scene_idx]
         return hypotheses(model_pts, scene_pts, weights, inputs.diameter, self.pose_config, rng)
 
     def choose(

@@ -40,7 +40,8 @@ def load_network(path: Path) -> tuple[SegNet, GroupingConfig, int]:
         net = SegNet(SegNetConfig(**network))
         net.load_state_dict(payload["state_dict"])
     except (KeyError, RuntimeError, TypeError, ValueError) as error:
-        raise SegmenterError(f"{path} is not a segmenter checkpoint: {error}") from error
+        reason = " ".join(str(error).split())[:300]  # torch's message spans lines
+        raise SegmenterError(f"{path} is not a segmenter checkpoint: {reason}") from error
     net.eval()
     return net, GroupingConfig(**payload.get("grouping", {})), int(payload.get("stride", 2))
 
