@@ -321,7 +321,15 @@ def load_state(config: TrainConfig, out: Path, init_weights: Path | None, device
         copied, total = warm_start(net, initial["state_dict"], init_weights)
         if initial.get(PPF_FEATURES_KEY) != PPF_FEATURES:
             adopt_scaled_ppf(net)
-        state.initialised_from = f"{init_weights}: {copied} of {total} tensors"
+        state.initialised_from = (
+            f"{init_weights}: {copied} of {total} tensors; optimiser and learning-rate schedule started "
+            f"afresh (step 0 of {config.steps})"
+        )
+        print(
+            f"warm start: the weights of {init_weights}; the optimiser (AdamW moments) and the cosine "
+            f"schedule start afresh: {config.learning_rate:g} at step 0, down to 0 at step {config.steps} "
+            "(a resume of this run's checkpoint.pt keeps both)"
+        )
         if copied == total:  # the same network: training goes on, and so do its counters
             state.seen = int(initial.get("meta", {}).get("samples_seen", 0))
             state.wall = float(initial.get("meta", {}).get("train_wall_s", 0.0))
