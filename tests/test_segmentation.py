@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -132,6 +134,60 @@ def test_learned_segmenter_finds_unseen_test_objects():
     )
     assert scores["ap50"] >= 0.6 and scores["mean_iou"] >= 0.7, scores
     assert scores["identification"] >= 0.75, scores
+
+
+class SwapsIdentities:
+    """The renderer's masks, each identified as the next part of the catalogue: every identity wrong."""
+
+    name = "swaps"
+    uses_ground_truth = True
+
+    def segment(self, obs, catalogue, truth=None):
+        from binpick.perception.segmentation.gt import GroundTruthSegmenter
+
+        found = GroundTruthSegmenter().segment(obs, catalogue, truth)
+        names = sorted({m.name for m in catalogue})
+        by_name = {m.name: m for m in catalogue}
+        turned = {name: by_name[names[(k + 1) % len(names)]] for k, name in enumerate(names)}
+        return [replace(d, model=turned[d.model.name]) for d in found]
+
+
+def test_the_segmenter_is_scored_on_a_users_parts_and_names_its_confusions(tmp_path):
+    """`binpick segmenter score --catalogue --object-names` on the example parts: the renderer's
+    identities are all right; a segmenter that swaps them is scored 0 with each confusion named."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from binpick.perception.segmentation.evaluate import BinSet, score_segmenter
+
+    example = str(Path(__file__).resolve().parents[1] / "objects" / "examples" / "parts" / "catalogue.toml")
+    out = tmp_path / "scores.json"
+    command = [sys.executable, "-m", "binpick.tasks.cli", "segmenter", "score", "--segmenters", "gt"]
+    options = [
+        "--catalogue",
+        example,
+        "--object-names",
+        "pin,pin,flange",
+        "--scenes",
+        "1",
+        "--json",
+        str(out),
+    ]
+    result = subprocess.run([*command, *options], capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr
+    scores = json.loads(out.read_text())["gt"]
+    assert scores["identification"] == 1.0 and scores["confusions"] == []
+    assert scores["bins"]["object_names"] == ["pin", "pin", "flange"]
+    bins = BinSet(
+        "test", scenes=1, objects=3, seed=4000, catalogue=example, object_names=("pin", "pin", "flange")
+    )
+    swapped = score_segmenter(SwapsIdentities(), bins, progress=False)
+    assert swapped["identification"] == 0.0
+    taken = {(c["object"], c["identified_as"]): c["count"] for c in swapped["confusions"]}
+    # the scene's catalogue is its own parts, flange and pin: each is taken for the other
+    assert taken == {("pin", "flange"): 2, ("flange", "pin"): 1}, taken
 
 
 def test_learned_segmenter_gives_an_empty_bin_nothing_and_survives_no_depth(clean_scene):

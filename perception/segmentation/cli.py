@@ -50,6 +50,16 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     score.add_argument("--objects", type=int, default=5, help="objects per bin")
     score.add_argument("--seed", type=int, default=4000, help="seed of the first bin")
     score.add_argument("--bin", default="tray", help="the bin preset: tray or tote")
+    score.add_argument(
+        "--catalogue",
+        default=None,
+        help="score on bins of your own parts (a mesh folder, .toml/.json or bop:DIR)",
+    )
+    score.add_argument(
+        "--object-names",
+        default=None,
+        help="comma-separated: exactly these parts in every bin, copies by repeating a name (e.g. pin,pin,pin)",
+    )
     score.add_argument("--json", type=Path, default=None, help="also write the figures here")
     score.set_defaults(func=run_score)
 
@@ -76,7 +86,16 @@ def run_score(args: argparse.Namespace) -> int:
     from binpick.perception.segmentation.evaluate import BinSet, score_segmenter
     from binpick.perception.segmentation.segmenter import create
 
-    bins = BinSet(args.split, args.scenes, args.objects, args.seed, args.bin)
+    names = tuple(n.strip() for n in args.object_names.split(",") if n.strip()) if args.object_names else None
+    bins = BinSet(
+        args.split,
+        args.scenes,
+        len(names) if names else args.objects,
+        args.seed,
+        args.bin,
+        catalogue=args.catalogue,
+        object_names=names,
+    )
     results = {}
     print("| segmenter | AP50 | mean IoU | recall | identification | median s/frame |")
     print("|---|---|---|---|---|---|")
@@ -90,6 +109,10 @@ def run_score(args: argparse.Namespace) -> int:
             f"{r['identification']:.3f} | {r['median_frame_s']:.3f} |",
             flush=True,
         )
+    for spec, r in results.items():
+        if r["confusions"]:
+            taken = ", ".join(f"{c['object']} as {c['identified_as']} x{c['count']}" for c in r["confusions"])
+            print(f"\n{spec} took {taken}")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(results, indent=1))

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import statistics
 import time
+from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,6 +28,8 @@ class BinSet:
     objects: int = 5
     seed: int = 4000
     bin: str = "tray"  # the bin preset (sim.config.BIN_PRESETS)
+    catalogue: str | None = None  # a user's parts (objects.catalogue) instead of `split`
+    object_names: tuple[str, ...] | None = None  # exactly these objects in every bin (copies repeat a name)
 
 
 def score_segmenter(segmenter: Segmenter, bins: BinSet, progress: bool = True) -> dict:
@@ -34,9 +37,15 @@ def score_segmenter(segmenter: Segmenter, bins: BinSet, progress: bool = True) -
     from binpick.sim import BinConfig, BinScene, SceneConfig
 
     matches, identity_hits, seconds = [], [], []
+    confusions: Counter[tuple[str, str]] = Counter()  # (true name, identified as) of wrong identities
     for k in tqdm(range(bins.scenes), desc=f"segmenter {segmenter.name}", unit="bin", disable=not progress):
         config = SceneConfig(
-            num_objects=bins.objects, split=bins.split, pickable_only=True, bin=BinConfig.preset(bins.bin)
+            num_objects=bins.objects,
+            split=bins.split,
+            pickable_only=True,
+            bin=BinConfig.preset(bins.bin),
+            catalogue=bins.catalogue,
+            object_names=bins.object_names,
         )
         with BinScene(config, seed=bins.seed + k) as scene:
             capture = scene.capture()
@@ -56,6 +65,8 @@ def score_segmenter(segmenter: Segmenter, bins: BinSet, progress: bool = True) -
             for d, tp, instance in zip(detections, match.true_positive, match.matched_gt, strict=True):
                 if tp:
                     identity_hits.append(d.name == capture.names[int(instance)])
+                    if d.name != capture.names[int(instance)]:
+                        confusions[(capture.names[int(instance)], d.name)] += 1
     scores = summarise(matches, identity_hits).as_dict()
     scores.update(
         {
@@ -64,6 +75,10 @@ def score_segmenter(segmenter: Segmenter, bins: BinSet, progress: bool = True) -
             "median_frame_s": statistics.median(seconds),
             "p90_frame_s": float(np.percentile(seconds, 90)),
             "bins": vars(bins),
+            "confusions": [
+                {"object": true, "identified_as": taken, "count": count}
+                for (true, taken), count in confusions.most_common()
+            ],
         }
     )
     return scores
