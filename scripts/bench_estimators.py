@@ -35,19 +35,10 @@ def main() -> None:
     from binpick.perception.estimator import parse_spec
     from binpick.perception.runner import read_results, run_on_dataset, write_results
     from binpick.perception.scoring import score_results
-    from binpick.sim import SceneConfig
-    from binpick.sim.bop import BopDataset, export_dataset
+    from binpick.sim.bop import held_out_export
 
-    root = args.out / f"{args.split}_s{args.seed}_n{args.scenes}_k{args.objects}"
-    if not (root / "models" / "models_info.json").exists():
-        export_dataset(
-            root,
-            split=args.split,
-            n_scenes=args.scenes,
-            seed=args.seed,
-            config=SceneConfig(num_objects=args.objects, split=args.split),
-        )
-    dataset = BopDataset(root)
+    dataset = held_out_export(args.out, args.split, args.scenes, args.seed, args.objects)
+    root = dataset.root
     segmenter = None
     if args.segmenter != "gt":
         from binpick.perception.segmentation.segmenter import create as create_segmenter

@@ -48,20 +48,11 @@ def main() -> None:
     from binpick.perception.estimator import parse_spec
     from binpick.perception.matchu.estimator import MatchUEstimator, PPFVerifiedEstimator
     from binpick.perception.metrics import ErrorContext
-    from binpick.sim import SceneConfig
-    from binpick.sim.bop import BopDataset, export_dataset
+    from binpick.sim.bop import held_out_export
     from binpick.tasks.provenance import provenance
 
-    root = args.out / f"{args.split}_s{args.seed}_n{args.scenes}_k{args.objects}"
-    if not (root / "models" / "models_info.json").exists():
-        export_dataset(
-            root,
-            split=args.split,
-            n_scenes=args.scenes,
-            seed=args.seed,
-            config=SceneConfig(num_objects=args.objects, split=args.split),
-        )
-    dataset = BopDataset(root)
+    dataset = held_out_export(args.out, args.split, args.scenes, args.seed, args.objects)
+    root = dataset.root
     contexts: dict[int, ErrorContext] = {}
     figures = {}
     for spec in args.estimators.split(","):

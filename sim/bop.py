@@ -363,3 +363,18 @@ class BopDataset:
             mask=mask, ids=np.unique(mask[mask > 0]), names={t.instance_id: t.name for t in truths}
         )
         return Capture(observation, truth), truths
+
+
+def held_out_export(folder: str | Path, split: str, scenes: int, seed: int, objects: int) -> BopDataset:
+    """The benchmarks' held-out export of `scenes` bins of `objects` objects of `split` from `seed`,
+    rendered into `folder/{split}_s{seed}_n{scenes}_k{objects}` the first time and read back after."""
+    root = Path(folder) / f"{split}_s{seed}_n{scenes}_k{objects}"
+    if not (root / "models" / "models_info.json").exists():
+        export_dataset(
+            root,
+            split=split,
+            n_scenes=scenes,
+            seed=seed,
+            config=SceneConfig(num_objects=objects, split=split),
+        )
+    return BopDataset(root)
