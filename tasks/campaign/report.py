@@ -69,6 +69,12 @@ def write_report(folder: Path, summary: dict, rows_by_estimator: dict[str, list[
             f"<td>{_num(s['timing']['p90_latency_s'], 2)} s</td><td>{reasons}</td></tr>"
         )
     parts.append("</table>")
+    if summary.get("comparisons"):
+        parts.append(
+            "<p>Paired comparisons of grasp success over the same bins (95 % bootstrap interval):</p><ul>"
+        )
+        parts += [f"<li>{html.escape(c['sentence'])}</li>" for c in summary["comparisons"]]
+        parts.append("</ul>")
     parts.append(
         "<table><tr><th>estimator</th><th>clearance</th><th>attempts / removed object (pushes)</th>"
         "<th>passed over</th><th>success per executed grasp</th><th>longest failure run</th><th>picks / h (simulated motion)</th>"

@@ -148,16 +148,32 @@ def summarize_estimator(actions: list[dict]) -> dict:
 
 
 def summarize(config: CampaignConfig, episodes: dict[tuple[str, int], list[dict]]) -> dict:
-    per_estimator = {}
+    from binpick.tasks.campaign.compare import compare_estimators
+
+    per_estimator, rows_by_estimator = {}, {}
     for estimator in config.estimators:
         rows = [row for (name, _), group in sorted(episodes.items()) if name == estimator for row in group]
         per_estimator[estimator] = summarize_estimator(rows)
+        rows_by_estimator[estimator] = rows
     return {
         "config": config.as_dict(),
         "planner": config.planner,
         "segmenter": config.segmenter,
         "estimators": per_estimator,
+        # every pair over the bins both saw (binpick compare RUN --baseline NAME for one baseline)
+        "comparisons": [c.as_dict() for c in compare_estimators(rows_by_estimator)],
     }
+
+
+def comparison_lines(summary: dict) -> str:
+    """The paired comparisons as Markdown bullets ("" with fewer than two estimators)."""
+    comparisons = summary.get("comparisons") or []
+    if not comparisons:
+        return ""
+    return (
+        "\n\nPaired comparisons of grasp success over the same bins (95 % bootstrap interval over bins):\n\n"
+        + "\n".join(f"- {c['sentence']}" for c in comparisons)
+    )
 
 
 GROUND_TRUTH_MARK = " (ground truth)"
@@ -289,5 +305,11 @@ def write_summary(folder: Path, summary: dict) -> None:
         + "\n\n"
     )
     write_text_atomically(
-        folder / SUMMARY_MD, header + table(summary) + "\n\nBin picking:\n\n" + field_table(summary) + "\n"
+        folder / SUMMARY_MD,
+        header
+        + table(summary)
+        + comparison_lines(summary)
+        + "\n\nBin picking:\n\n"
+        + field_table(summary)
+        + "\n",
     )
