@@ -19,3 +19,30 @@ class WrongShape:
 
     def segment(self, obs, catalogue):
         return [Detection(np.ones((10, 10), bool), catalogue[0])]
+
+
+class Sleeps:
+    """Hangs in Python on every frame (a camera driver that never answers)."""
+
+    name = "sleeps"
+
+    def segment(self, obs, catalogue):
+        import time
+
+        time.sleep(3600)
+
+
+class HangsInPrepare:
+    """Hangs building its templates, where no signal reaches it: only the watchdog ends it."""
+
+    name = "hangs-in-prepare"
+
+    def prepare(self, catalogue):
+        import signal
+        import time
+
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM})
+        time.sleep(3600)
+
+    def segment(self, obs, catalogue):
+        return []

@@ -14,6 +14,7 @@ import pytest
 
 from binpick.tasks.campaign import CampaignConfig, CampaignError, run_campaign
 from binpick.tasks.campaign.store import read_rows
+from binpick.tasks.grasping.limits import AttemptTimeout
 
 ROOT = Path(__file__).resolve().parents[1]
 TESTS = Path(__file__).resolve().parent
@@ -98,6 +99,46 @@ def test_a_worker_stuck_beyond_the_limit_is_killed_and_replaced(tmp_path):
     assert len(hung) == 2 and all(r["reason"] == "episode_error" for r in hung)
     assert "stuck in 'estimate'" in hung[0]["detail"] and "killed and replaced" in hung[0]["detail"]
     assert result.summary["estimators"]["oracle"]["episodes"] == 2
+
+
+def test_the_environment_keeps_its_attempt_timeout_for_a_hung_segmenter():
+    env = gym.make(
+        "binpick/BinPick-v0",
+        estimator="oracle",
+        num_objects=1,
+        segmenter="broken_segmenters:Sleeps",
+        attempt_timeout=1,
+    )
+    start = time.time()
+    with pytest.raises(AttemptTimeout, match="segment ran past the 1 s attempt time limit"):
+        env.reset(seed=0)
+    assert time.time() - start < 60
+    env.close()
+
+
+def test_hung_segmenters_are_recorded_and_the_campaign_finishes(tmp_path):
+    """In Python (the in-process limit) and where no signal reaches (the watchdog kills the worker)."""
+    config = CampaignConfig(
+        estimators=("oracle",), episodes=1, objects=1, max_attempts=1, attempt_timeout=1, overlay_episodes=0,
+        segmenter="broken_segmenters:Sleeps",
+    )  # fmt: skip
+    run_campaign(config, tmp_path / "sleeps", workers=1, progress=False)
+    (row,) = read_rows(tmp_path / "sleeps" / "episodes.jsonl")
+    assert row["reason"] == "episode_error" and "segment ran past the 1 s attempt time limit" in row["detail"]
+    hangs = CampaignConfig(
+        estimators=("oracle",), episodes=1, objects=1, max_attempts=1, attempt_timeout=1, overlay_episodes=0,
+        segmenter="broken_segmenters:HangsInPrepare",
+    )  # fmt: skip
+    run_campaign(hangs, tmp_path / "hangs", workers=1, progress=False)
+    (row,) = read_rows(tmp_path / "hangs" / "episodes.jsonl")
+    assert row["reason"] == "episode_error" and "stuck in 'templates'" in row["detail"], row
+
+
+def test_assert_pick_rate_passes_its_attempt_timeout_on():
+    from binpick.tasks.testing import assert_pick_rate
+
+    with pytest.raises(AssertionError, match="timeout 1"):
+        assert_pick_rate("broken_estimators:Sleeps", min_rate=0.5, episodes=1, objects=1, attempt_timeout=1)
 
 
 def test_workers_die_with_a_killed_campaign(tmp_path):

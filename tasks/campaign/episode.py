@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from binpick.tasks.campaign.config import CampaignConfig
+from binpick.tasks.grasping.limits import AttemptTimeout
 from binpick.tasks.grasping.outcome import Reason
 
 # Row fields that depend on the machine's speed, not on the seed: left out when comparing runs.
@@ -97,7 +98,7 @@ def run_episode(config: CampaignConfig, estimator: str, episode: int, out: Path 
     rows: list[dict] = []
     try:
         _run(config, estimator, episode, out, rows)
-    except Exception as error:  # a crashing estimator or simulation is recorded and the run goes on
+    except (Exception, AttemptTimeout) as error:  # a crash or a hung phase is recorded, the run goes on
         rows.append(
             _row(
                 config,

@@ -13,8 +13,12 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from binpick.tasks.grasping.limits import phase_limit
+
 HEARTBEAT_DIR = ".workers"
-WATCHED_PHASES = ("estimate", "plan")  # the phases the attempt time limit covers
+# the phases the attempt time limit covers: user plug-ins (segmenter, estimator), planning, and the scene's
+# own set-up (building and settling a bin, the segmenter's templates)
+WATCHED_PHASES = ("reset", "templates", "segment", "estimate", "plan")
 
 
 def grace(limit: float) -> float:
@@ -66,7 +70,8 @@ def overdue(folder: Path, limit: float, now: float | None = None) -> list[Beat]:
             beat = Beat(**json.loads(path.read_text()))
         except (OSError, ValueError, TypeError):
             continue  # being replaced, or a worker's leftover: the next poll reads it
-        if beat.phase in WATCHED_PHASES and now - beat.since > limit + grace(limit):
+        allowed = phase_limit(beat.phase, limit)
+        if beat.phase in WATCHED_PHASES and now - beat.since > allowed + grace(allowed):
             late.append(beat)
     return late
 

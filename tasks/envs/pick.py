@@ -19,7 +19,7 @@ from binpick.sim.scene import BinScene
 from binpick.tasks.grasping.attempt import PickAttempt
 from binpick.tasks.grasping.controller import PickController
 from binpick.tasks.grasping.ik import ArmIK
-from binpick.tasks.grasping.limits import DEFAULT_ATTEMPT_TIMEOUT
+from binpick.tasks.grasping.limits import DEFAULT_ATTEMPT_TIMEOUT, phase, phase_limit
 from binpick.tasks.grasping.outcome import Reason
 from binpick.tasks.grasping.planner import PLANNER_MODES, GraspPlanner, PlannerConfig
 from binpick.tasks.grasping.policy import FailedGrasp, GraspMemory, PastPush, PushMemory, highest_first
@@ -83,8 +83,11 @@ class BinPickEnv(SceneEnv):
     when none has one, the first of them all that a push helps is pushed; only then is the target
     refused. `info["detection_index"]` is the detection acted on, `info["passed_over"]` those planned
     for and left, with their pose errors (`info["passed_over_indices"]`: their indices). False: the chosen detection only.
-    `attempt_timeout` limits estimation and planning of each attempt (then `reason` is `timeout`); in one
-    process the limit is a SIGALRM timer, kept only when the environment steps in the main thread.
+    `attempt_timeout` limits estimation and planning of each attempt (then `reason` is `timeout`), and
+    segmenting a frame, and with ten times the limit (at least 30 s) building a bin and the segmenter's
+    templates (then `reset` or `step` raises
+    `AttemptTimeout`, which a campaign records as the episode's error); in one process the limit is a
+    SIGALRM timer, kept only when the environment steps in the main thread.
 
     | argument | default | reset option |
     |---|---|---|
@@ -200,7 +203,8 @@ class BinPickEnv(SceneEnv):
         self.last_observation = self.scene.capture(noise=self.depth_noise, visibility=False)
         obs = self.last_observation
         start = time.perf_counter()
-        found = segmenters.segment_frame(self._active_segmenter, obs, self._catalogue())
+        with phase("segment", self.attempt_timeout):
+            found = segmenters.segment_frame(self._active_segmenter, obs, self._catalogue())
         self.segmenter_runtime = time.perf_counter() - start
         self.detections = found[:MAX_OBJECTS]
         self._labels = label_image(self.detections, obs.mask.shape)
@@ -236,7 +240,8 @@ class BinPickEnv(SceneEnv):
             from dataclasses import replace
 
             config = replace(config, depth_noise=None)
-        self.scene = BinScene(config, seed=scene_seed)
+        with phase("reset", phase_limit("reset", self.attempt_timeout)):
+            self.scene = BinScene(config, seed=scene_seed)
         self._max_attempts = int(settings["max_attempts"] or 2 * config.num_objects)
         ik = ArmIK(PANDA.ready, gripper=config.gripper)
         estimator = self._estimator(settings["estimator"], settings["estimator_options"])
@@ -245,7 +250,8 @@ class BinPickEnv(SceneEnv):
         self._believed = list(self._manifest)
         prepare = getattr(self._active_segmenter, "prepare", None)
         if prepare is not None:  # e.g. the templates of the bin's objects: once per object, cached
-            prepare(self._manifest)
+            with phase("templates", phase_limit("templates", self.attempt_timeout)):
+                prepare(self._manifest)
         self.planner_mode = _check_planner(settings["planner"])
         planner = make_planner(self.scene, ik, PlannerConfig(mode=self.planner_mode))
         pusher = PushPlanner(planner) if settings["push"] and isinstance(planner, GraspPlanner) else None

@@ -15,6 +15,19 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
 DEFAULT_ATTEMPT_TIMEOUT = 120.0  # seconds per phase of an attempt; 0 = no limit
+# Setting up a bin (building and settling it, the segmenter's templates) is heavier than one attempt's
+# phase: it gets SETUP_FACTOR times the attempt limit, and at least SETUP_MIN_S seconds.
+SETUP_PHASES = ("reset", "templates")
+SETUP_FACTOR = 10.0
+SETUP_MIN_S = 30.0
+
+
+def phase_limit(name: str | None, attempt_limit: float) -> float:
+    """The time limit of phase `name` under the attempt time limit (0: none)."""
+    if attempt_limit <= 0 or name not in SETUP_PHASES:
+        return attempt_limit
+    return max(SETUP_MIN_S, SETUP_FACTOR * attempt_limit)
+
 
 PhaseListener = Callable[[str | None], None]
 _listener: PhaseListener | None = None
