@@ -7,8 +7,8 @@ Per estimator, on the ground-truth masks of a held-out export (the same export `
 writes): the share of targets with at least one hypothesis within 0.1 d and within 0.2 d (ADD, the
 smallest over the object's declared symmetries, d its diameter), the hypotheses per target, and for
 the network's estimators the precision of its fine matches (the share whose model point, moved by the
-true pose, lies within 0.05 d of its observed point). `--split val` is for choosing; the test split is
-for final figures only.
+true pose turned by the declared symmetry that fits best, lies within 0.05 d of its observed point).
+`--split val` is for choosing; the test split is for final figures only.
 """
 
 from __future__ import annotations
@@ -27,6 +27,17 @@ def closest_add(
     from binpick.perception.metrics import add
 
     return min(add(pose @ turn, truth, points) for pose in poses for turn in symmetries) if poses else np.inf
+
+
+def fine_precision(model_pts, scene_pts, truth: np.ndarray, context, diameter: float) -> float:
+    """Share of matches whose model point, moved by the true pose turned by the declared symmetry that
+    fits best, lies within 0.05 d of its observed point."""
+    best = 0.0
+    for turn in context.symmetries:
+        pose = truth @ turn
+        moved = model_pts @ pose[:3, :3].T + pose[:3, 3]
+        best = max(best, float(np.mean(np.linalg.norm(moved - scene_pts, axis=1) < 0.05 * diameter)))
+    return best
 
 
 def main() -> None:
@@ -82,10 +93,9 @@ def main() -> None:
                 counts.append(len(poses))
                 if not isinstance(estimator, PPFVerifiedEstimator):
                     model_pts, scene_pts, _ = estimator.matches(inputs, prepared)
-                    if len(model_pts):
-                        moved = model_pts @ truth.T_cam_obj[:3, :3].T + truth.T_cam_obj[:3, 3]
+                    if len(model_pts):  # the best of the declared symmetries: a turned match is no error
                         precisions.append(
-                            float(np.mean(np.linalg.norm(moved - scene_pts, axis=1) < 0.05 * model.diameter))
+                            fine_precision(model_pts, scene_pts, truth.T_cam_obj, context, model.diameter)
                         )
         closest_d = np.array(closest)
         figures[spec] = {
