@@ -46,3 +46,14 @@ class HangsInPrepare:
 
     def segment(self, obs, catalogue):
         return []
+
+
+class OneBox:
+    """One detection, a fixed 20 x 30 pixel box, identified as the catalogue's first part."""
+
+    name = "one-box"
+
+    def segment(self, obs, catalogue):
+        mask = np.zeros(obs.depth.shape, bool)
+        mask[100:120, 200:230] = True
+        return [Detection(mask, catalogue[0])]

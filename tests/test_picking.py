@@ -216,6 +216,20 @@ def test_eef_env_moves_the_hand_by_the_action_and_passes_the_checker():
     check_env(gym.make("binpick/BinPickEEF-v0", num_objects=1, max_steps=3).unwrapped, skip_render_check=True)
 
 
+def test_the_eef_environment_observes_the_segmenters_labels_not_the_renderers():
+    env = gym.make("binpick/BinPickEEF-v0", num_objects=2, max_steps=3, segmenter="broken_segmenters:OneBox")
+    observation, info = env.reset(seed=3)
+    expected = np.zeros(observation["depth"].shape, np.int32)
+    expected[100:120, 200:230] = 1
+    np.testing.assert_array_equal(observation["segmentation"], expected)
+    assert info["segmenter"] == "one-box" and not info["segmenter_uses_ground_truth"]
+    env.close()
+    truth = gym.make("binpick/BinPickEEF-v0", num_objects=2, max_steps=3, segmenter="gt")
+    observation, info = truth.reset(seed=3)
+    assert info["segmenter_uses_ground_truth"] and set(np.unique(observation["segmentation"])) >= {0, 1, 2}
+    truth.close()
+
+
 def test_record_video(tmp_path):
     from gymnasium.wrappers import RecordVideo
 

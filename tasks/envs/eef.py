@@ -11,6 +11,8 @@ import numpy as np
 from gymnasium import spaces
 from scipy.spatial.transform import Rotation
 
+from binpick.perception.segmentation import segmenter as segmenters
+from binpick.perception.segmentation.types import label_image
 from binpick.sim.config import BinConfig, SceneConfig
 from binpick.sim.panda import PANDA
 from binpick.sim.scene import BinScene
@@ -27,13 +29,15 @@ MAX_STEP_TRANSLATION = 0.02  # m per step at |action| = 1
 MAX_STEP_ROTATION = 0.15  # rad per step at |action| = 1
 STEP_TIME = 0.1  # simulated seconds per step
 READY_HEIGHT = 0.30  # TCP height above the bin floor at reset, pointing down
+READY_SIDE_OFFSET = 0.15  # m beyond the bin's side wall at reset (out of the overhead camera's way)
 
 
 class BinPickEEFEnv(SceneEnv):
     """Action: [dx, dy, dz, droll, dpitch, dyaw, gripper] in [-1, 1] (world-frame deltas; gripper > 0
-    opens). Observation: the overhead camera's rgb and depth, the renderer's instance `segmentation`
-    (ground truth: a privileged observation for learning, unlike `BinPick-v0`'s segmenter labels), the
-    TCP pose and the finger gap. Reward 1 when an object is lifted and held; the episode then
+    opens). Observation: the overhead camera's rgb and depth, the `segmentation` labels of the
+    segmenter's detections (0 background, k + 1 where detection k is, as in `BinPick-v0`; `segmenter="gt"`
+    gives the renderer's instance masks instead: ground truth, marked in `info["segmenter_uses_ground_truth"]`),
+    the TCP pose and the finger gap. Reward 1 when an object is lifted and held; the episode then
     terminates. `split` or `catalogue` (a user's parts; also reset options) choose the objects, `bin`
     ("tray" or "tote"; also a reset option) the bin. With `gripper="suction"` the last action switches
     the vacuum (<= 0: on, engaging on a part the lip touches and seals on; > 0: off), `finger_gap` reads 0
@@ -51,8 +55,10 @@ class BinPickEEFEnv(SceneEnv):
         gripper: str = "parallel",
         depth_noise: bool = True,
         render_mode: str | None = None,
+        segmenter: str = segmenters.DEFAULT_SEGMENTER,
     ) -> None:
         self.render_mode = render_mode
+        self.segmenter = segmenters.create(segmenter) if isinstance(segmenter, str) else segmenter
         self.catalogue = catalogue
         self.bin = bin
         self.gripper = gripper
@@ -88,13 +94,14 @@ class BinPickEEFEnv(SceneEnv):
     def _observe(self) -> dict[str, np.ndarray]:
         assert self.scene is not None
         obs = self.scene.capture(noise=self.depth_noise, visibility=False)
+        detections = segmenters.segment_frame(self.segmenter, obs, self.scene.object_models)
         tcp = self.controller.tcp_pose()
         x, y, z, w = Rotation.from_matrix(tcp[:3, :3]).as_quat()
         gap = np.clip([self.controller.finger_gap()], 0.0, 0.1)
         return {
             "rgb": obs.rgb,
             "depth": obs.depth,
-            "segmentation": obs.mask,
+            "segmentation": label_image(detections, obs.depth.shape),
             "tcp_pose": np.array([*tcp[:3, 3], w, x, y, z]),
             "finger_gap": gap,
         }
@@ -118,7 +125,13 @@ class BinPickEEFEnv(SceneEnv):
         self.controller = PickController(self.scene, self.ik, ControllerConfig())
         ready = np.eye(4)
         ready[:3, :3] = np.diag([1.0, -1.0, -1.0])
-        ready[:3, 3] = [*config.bin.center_xy, config.bin.floor_z + READY_HEIGHT]
+        # beside the bin, not between the overhead camera and it (there the hand filled the whole image)
+        x, y = config.bin.center_xy
+        ready[:3, 3] = [
+            x,
+            y + config.bin.inner_size[1] / 2 + READY_SIDE_OFFSET,
+            config.bin.floor_z + READY_HEIGHT,
+        ]
         self.controller.move(ready, 2.0, PANDA.gripper_open)
         self._target_pose = ready
         self._gripper = PANDA.gripper_open
@@ -126,7 +139,15 @@ class BinPickEEFEnv(SceneEnv):
             i.instance_id: float(self.scene.object_pose(i.instance_id)[2, 3]) for i in self.scene.instances
         }
         self._steps = 0
-        return self._observe(), {"objects": {i.instance_id: i.name for i in self.scene.instances}}
+        prepare = getattr(self.segmenter, "prepare", None)
+        if prepare is not None:  # e.g. the templates of the bin's parts
+            prepare(list(self.scene.object_models))
+        info = {
+            "objects": {i.instance_id: i.name for i in self.scene.instances},  # for scoring, not acting
+            "segmenter": self.segmenter.name,
+            "segmenter_uses_ground_truth": segmenters.uses_ground_truth(self.segmenter),
+        }
+        return self._observe(), info
 
     def step(self, action: np.ndarray) -> tuple[dict, float, bool, bool, dict]:
         if self.scene is None:
