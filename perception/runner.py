@@ -54,11 +54,12 @@ def estimate_target(
     estimator: PoseEstimator, obs: Observation | Capture, target: Target
 ) -> tuple[PoseEstimate | None, float, str | None]:
     """Call the estimator safely: (estimate or None, seconds, reason when None). The estimator gets the
-    sensor observation only (never a Capture's ground truth) and the target, whose true pose only an
-    estimator that declares `uses_ground_truth` (an oracle) sees: this is the one door for both."""
+    sensor observation only (never a Capture's ground truth) and the target, whose true pose and true
+    instance id only an estimator that declares `uses_ground_truth` (an oracle) sees: this is the one
+    door for both (any other estimator gets instance_id 0: what the segment covers is the truth's)."""
     obs = sensor_view(obs)
-    if target.T_cam_obj_true is not None and not uses_ground_truth(estimator):
-        target = dataclasses.replace(target, T_cam_obj_true=None)
+    if not uses_ground_truth(estimator):
+        target = dataclasses.replace(target, T_cam_obj_true=None, instance_id=0)
     if not target.mask.any():
         return None, 0.0, "empty mask"
     if not np.any(obs.depth[target.mask] > 0):

@@ -15,8 +15,9 @@ __all__ = ["PoseEstimate", "Target"]  # the observation is `sim.Observation`
 class Target:
     """One object to estimate: its instance mask in the observation and its CAD model.
 
-    `T_cam_obj_true` is filled only for estimators that declare `uses_ground_truth = True` (the oracles);
-    every other estimator sees None.
+    `T_cam_obj_true` and `instance_id` (the true instance the segment covers) are filled only for
+    estimators that declare `uses_ground_truth = True` (the oracles); every other estimator sees None and
+    0. Seed a random generator from the mask and the model instead (`target_seed`).
     """
 
     instance_id: int
@@ -24,6 +25,15 @@ class Target:
     model: ObjectModel
     obj_id: int | None = None
     T_cam_obj_true: np.ndarray | None = None
+
+
+def target_seed(target: Target) -> int:
+    """A seed from what the estimator may see: the mask's pixels and the model's mesh, the same in every
+    process and on every run (the true instance id is not given to estimators)."""
+    import zlib
+
+    key = zlib.crc32(np.packbits(np.asarray(target.mask, dtype=bool)).tobytes())
+    return zlib.crc32(str(target.model.mesh_hash).encode() + target.model.name.encode(), key)
 
 
 @dataclass

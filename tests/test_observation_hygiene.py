@@ -19,7 +19,7 @@ def _check(records: list[dict]) -> None:
         assert record["obs_type"] == "Observation"
         assert record["obs_fields"] == SENSOR_FIELDS and record["leaks"] == []
         assert record["target_fields"] == TARGET_FIELDS and record["mask_dtype"] == "bool"
-        assert not record["truth_pose_given"]
+        assert not record["truth_pose_given"] and not record["instance_id_given"]
 
 
 def test_the_pick_loop_gives_estimators_sensor_data_only(tmp_path, monkeypatch):

@@ -29,7 +29,7 @@ from binpick.perception.matchu.pose import (
     verify,
 )
 from binpick.perception.pointcloud import Cloud, evenly_spaced
-from binpick.perception.types import PoseEstimate, Target
+from binpick.perception.types import PoseEstimate, Target, target_seed
 from binpick.sim.observation import Observation
 
 PRESETS = {
@@ -163,7 +163,7 @@ class MatchUEstimator:
     ) -> tuple[MatchUInputs, PreparedModel, np.random.Generator] | None:
         """The network's inputs for one target (None without usable depth in its mask), the prepared
         model and the target's random generator."""
-        rng = np.random.default_rng([self.seed, target.instance_id])
+        rng = np.random.default_rng([self.seed, target_seed(target)])
         prepared = self._prepared_model(target)
         inputs = prepare_inputs(
             obs, target.mask, target.model, self.input_config, rng, model_inputs=prepared.inputs
