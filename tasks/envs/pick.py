@@ -83,11 +83,11 @@ class BinPickEnv(SceneEnv):
     when none has one, the first of them all that a push helps is pushed; only then is the target
     refused. `info["detection_index"]` is the detection acted on, `info["passed_over"]` those planned
     for and left, with their pose errors (`info["passed_over_indices"]`: their indices). False: the chosen detection only.
-    `attempt_timeout` limits estimation and planning of each attempt (then `reason` is `timeout`), and
-    segmenting a frame, and with ten times the limit (at least 30 s) building a bin and the segmenter's
-    templates (then `reset` or `step` raises
-    `AttemptTimeout`, which a campaign records as the episode's error); in one process the limit is a
-    SIGALRM timer, kept only when the environment steps in the main thread.
+    `attempt_timeout` limits estimation and planning of each attempt (then `reason` is `timeout`) and
+    segmenting a frame; building a bin and the segmenter's templates get ten times the limit, at least
+    30 s (past a limit there, `reset` or `step` raises `AttemptTimeout`, which a campaign records as the
+    episode's error). In one process the limit is a SIGALRM timer, kept only when the environment steps
+    in the main thread.
 
     | argument | default | reset option |
     |---|---|---|
