@@ -373,6 +373,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", type=Path, default=None, help="also write the results here")
     args = parser.parse_args(argv)
     kinds = None if args.only is None else {k.strip() for k in args.only.split(",")}
+    from binpick.tasks.provenance import provenance
+
+    started = provenance()  # taken before the cases run
     root = args.out.resolve() / "cases"
     root.mkdir(parents=True, exist_ok=True)
     results = [run_case(case, root) for case in cases() if kinds is None or case.kind in kinds]
@@ -387,10 +390,8 @@ def main(argv: list[str] | None = None) -> int:
         f"\n{len(results) - misses} of {len(results)} cases as expected; peak memory of a command {peak_mb:.0f} MB"
     )
     if args.json:
-        from binpick.tasks.provenance import provenance
-
         args.json.write_text(
-            json.dumps({"provenance": provenance(), "peak_mb": peak_mb, "cases": results}, indent=1) + "\n"
+            json.dumps({"provenance": started, "peak_mb": peak_mb, "cases": results}, indent=1) + "\n"
         )
     return 1 if misses or peak_mb > MEMORY_LIMIT_MB else 0
 

@@ -62,6 +62,7 @@ def main() -> None:
     from binpick.sim.bop import held_out_export
     from binpick.tasks.provenance import provenance
 
+    started = provenance()  # the code and machine the figures come from, taken before they are measured
     dataset = held_out_export(args.out, args.split, args.scenes, args.seed, args.objects)
     root = dataset.root
     contexts: dict[int, ErrorContext] = {}
@@ -116,7 +117,7 @@ def main() -> None:
         )
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        record = {"provenance": provenance(), "export": str(root), "figures": figures}
+        record = {"provenance": started, "export": str(root), "figures": figures}
         args.json.write_text(json.dumps(record, indent=1) + "\n")
 
 
