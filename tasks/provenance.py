@@ -87,6 +87,18 @@ def _version(package: str) -> str | None:
         return None
 
 
+def _command_line() -> list[str]:
+    """This process's command line, `binpick ...` for the CLI however it was started."""
+    program = Path(sys.argv[0])
+    if (
+        program.name == "binpick"
+        or program.parts[-3:] == ("binpick", "tasks", "cli.py")
+        or (program.name == "cli.py" and program.parent.name == "tasks")
+    ):
+        return ["binpick", *sys.argv[1:]]
+    return [program.name, *sys.argv[1:]]
+
+
 def provenance(command: list[str] | None = None) -> dict:
     """This process's provenance: binpick, the command line, the machine, threads and packages.
 
@@ -105,7 +117,7 @@ def provenance(command: list[str] | None = None) -> dict:
         "commit": commit,
         "dirty": dirty,
         "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-        "command": shlex.join(command if command is not None else [Path(sys.argv[0]).name, *sys.argv[1:]]),
+        "command": shlex.join(command if command is not None else _command_line()),
         "cpu": model,
         "isa": isa_level(flags),
         "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
