@@ -21,7 +21,7 @@ from binpick.sim.panda import HULL_BOXES, PANDA_HAND, HandGeometry, hand_boxes
 if TYPE_CHECKING:
     from binpick.objects.model import ObjectModel
 
-GRASP_VERSION = "antipodal-v9"
+GRASP_VERSION = "antipodal-v10"
 MIN_GRASPS = 100  # below this, sample harder
 MAX_SLIDE = 0.012  # m; see GraspSet.slides
 # Grasps narrower than this must hold on a surface reaching 2 x SLIDE_STEP both ways along the approach
@@ -155,8 +155,8 @@ def _hand_clear_of_object(
     if thin.any():
         flipped = poses[thin].copy()
         flipped[:, :3, 2] *= -1  # forward along the approach
-        deep = (grasp_slides(model, poses[thin], widths[thin], raycaster) >= 2 * SLIDE_STEP) & (
-            grasp_slides(model, flipped, widths[thin], raycaster) >= 2 * SLIDE_STEP
+        deep = (grasp_slides(model, poses[thin], widths[thin], raycaster, 0.0) >= 2 * SLIDE_STEP) & (
+            grasp_slides(model, flipped, widths[thin], raycaster, 0.0) >= 2 * SLIDE_STEP
         )
         free[np.nonzero(thin)[0][~deep]] = False
     return free
@@ -238,9 +238,19 @@ CONTACT_RAY_START = 0.005  # m outside each contact where the rays along the clo
 CONTACT_TOLERANCE = 0.0015  # m: a ray hitting this close to where the contact would be is on the surface
 
 
-def _contact_rays(scene: object, centres: np.ndarray, closing: np.ndarray, widths: np.ndarray) -> tuple:
+# Toward the palm, a convex surface may curve away from the pads by up to this much per metre back (plus
+# CONTACT_TOLERANCE) and still count as under them: flat pads close on a bulge's widest line, wherever
+# along the pad it lies (a 12 mm shaft recedes 1.5 mm 4 mm above its equator). An edge or a rim, where
+# the surface ends, still ends the slide.
+BULGE_SLOPE = 0.6
+
+
+def _contact_rays(
+    scene: object, centres: np.ndarray, closing: np.ndarray, widths: np.ndarray, recede: float = 0.0
+) -> tuple:
     """Rays from CONTACT_RAY_START outside both contacts of grasps centred at `centres`, along the closing
-    axis: ((N,) whether both hit within CONTACT_TOLERANCE of the contacts, (2, N, 3) the hit normals)."""
+    axis: ((N,) whether both hit within CONTACT_TOLERANCE of the contacts, or up to `recede` (m) farther,
+    (2, N, 3) the hit normals)."""
     import open3d as o3d
 
     offset = closing * (widths[:, None] / 2 + CONTACT_RAY_START)
@@ -248,22 +258,28 @@ def _contact_rays(scene: object, centres: np.ndarray, closing: np.ndarray, width
     rays = o3d.core.Tensor(np.hstack([starts, np.concatenate([closing, -closing])]).astype(np.float32))
     hits = scene.cast_rays(rays)
     t_hit = hits["t_hit"].numpy().reshape(2, -1)
-    on_surface = np.all(np.abs(t_hit - CONTACT_RAY_START) < CONTACT_TOLERANCE, axis=0)
+    offset = t_hit - CONTACT_RAY_START
+    on_surface = np.all((offset > -CONTACT_TOLERANCE) & (offset < CONTACT_TOLERANCE + recede), axis=0)
     return on_surface, hits["primitive_normals"].numpy().astype(np.float64).reshape(2, -1, 3)
 
 
 def grasp_slides(
-    model: ObjectModel, poses: np.ndarray, widths: np.ndarray, scene: object | None = None
+    model: ObjectModel,
+    poses: np.ndarray,
+    widths: np.ndarray,
+    scene: object | None = None,
+    bulge_slope: float = BULGE_SLOPE,
 ) -> np.ndarray:
     """How far each grasp (T_obj_tcp) can move back along its approach, in SLIDE_STEP steps up to
     MAX_SLIDE, with both contacts still on the surface (a ray from 5 mm outside each contact, along the
-    closing axis, hits within 1.5 mm of it)."""
+    closing axis, hits within 1.5 mm of it, or up to `bulge_slope` x the step farther: a convex surface
+    curving away under the pads; 0 for a wall that must stay flat)."""
     scene = scene if scene is not None else _raycasting_scene(model)
     closing, approach, centre = poses[:, :3, 1], poses[:, :3, 2], poses[:, :3, 3]
     slides = np.zeros(len(poses))
     still = np.ones(len(poses), dtype=bool)
     for step in np.arange(SLIDE_STEP, MAX_SLIDE + 1e-9, SLIDE_STEP):
-        still &= _contact_rays(scene, centre - approach * step, closing, widths)[0]
+        still &= _contact_rays(scene, centre - approach * step, closing, widths, bulge_slope * step)[0]
         slides[still] = step
     return slides
 

@@ -5,9 +5,10 @@ of radius `cup_radius` around the contact, cast along the approach onto the surf
 the centre and every rim point land on the part, and the lip's points land within `compliance` of one
 another along the approach (the bellows' travel: a plane tilted by atan(compliance / diameter), 15 deg
 for the default cup, still seals; an edge, a corner, a sphere smaller than the cup or a strongly
-curved patch do not). Whether the vacuum then holds the part is a force question
-(`hold_margin`): the cup's pull against the part's weight and lift acceleration, and the moment of the
-weight about the lip when the contact is off the centre of mass.
+curved patch do not). Whether the vacuum then holds the part is a force question, one model for the
+planner and the execution (`load_on_cup`, `hold_margin`): the vacuum's pull against the load's pull,
+the lip's friction against its shear and the lip's tipping against its moment about the lip, both from
+what the vacuum still presses the lip with.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ if TYPE_CHECKING:
     from binpick.objects.model import ObjectModel
 
 GRAVITY = 9.81
-SUCTION_VERSION = 3  # bump when the annotation below changes what it finds
+SUCTION_VERSION = 4  # bump when the annotation below changes what it finds
 CAST_BACK = 0.05  # m behind the lip the rays start from
 # A grasp is robust when a lip this much wider seals too: the cup lands a millimetre or so from where it
 # was planned (the press, the arm's settle), and a lip on the very edge of a face may not seal there
@@ -117,27 +118,117 @@ def seals(
     return results
 
 
-def hold_margin(
+@dataclass(frozen=True)
+class CupLoad:
+    """What the sealed cup carries: the pull along its axis away from the part (tension only: a push is
+    the lip pressing on the part), the shear across the axis (N), and the moment about the lip (N m)."""
+
+    pull: float
+    shear: float
+    moment: float
+
+
+# The planner's load case: the part accelerating at this (m/s^2) in the worst direction, on top of its
+# weight. The controller's smooth-step lift peaks at 6 x 0.15 m / (1.5 s)^2 = 0.4 m/s^2; what the
+# execution's weld carried peaked at up to ~2 m/s^2 equivalent (the arm's settle, the part leaving the
+# floor): `hold_margin` with this and SUCTION.safety_factor is the planning margin over that.
+PLANNING_ACCELERATION = 2.0
+
+
+def load_on_cup(
     mass: float,
-    lever: float,
-    acceleration: float = 2.0,
+    offset: np.ndarray,
+    axis: np.ndarray,
+    acceleration: np.ndarray | None = None,
+) -> CupLoad:
+    """The load on the cup of a part of `mass` hanging from it: `offset` (3,) from the lip's centre to the
+    part's centre of mass, `axis` (3,) the cup's approach (unit, from the cup into the part), and the
+    part's `acceleration` (3,), all in one frame whose z is up (the world's). The cup exerts
+    F = m (a + g) on the part, and the moment (com - lip) x F about the lip."""
+    a = np.zeros(3) if acceleration is None else np.asarray(acceleration, np.float64)
+    force = mass * (a + np.array([0.0, 0.0, GRAVITY]))
+    axis = np.asarray(axis, np.float64) / np.linalg.norm(axis)
+    along = float(force @ axis)
+    return CupLoad(
+        pull=max(-along, 0.0),
+        shear=float(np.linalg.norm(force - along * axis)),
+        moment=float(np.linalg.norm(np.cross(np.asarray(offset, np.float64), force))),
+    )
+
+
+def hold_margin(load: CupLoad, cup: SuctionCupSpec = SUCTION) -> tuple[float, str]:
+    """How many times over the vacuum holds `load`, and which limit binds ("pull", "shear", "moment"):
+    the largest k with k x pull <= F, k x shear <= friction (F - k x pull) and k x moment <= lip radius
+    (F - k x pull), F the vacuum's pull (what the lip keeps pressed on the part resists the shear and
+    the tipping). Below 1 the part drops: the execution (`SuctionCup.update`) lets go exactly there,
+    and the planner wants `cup.safety_factor` under PLANNING_ACCELERATION."""
+    force = cup.vacuum_force
+    factors = {
+        "pull": force / max(load.pull, 1e-12),
+        "shear": cup.friction * force / max(load.shear + cup.friction * load.pull, 1e-12),
+        "moment": cup.cup_radius * force / max(load.moment + cup.cup_radius * load.pull, 1e-12),
+    }
+    binding = min(factors, key=factors.get)
+    return float(factors[binding]), binding
+
+
+def worst_margins(
+    mass: float,
+    offsets: np.ndarray,
+    axes: np.ndarray,
+    acceleration: float = PLANNING_ACCELERATION,
     cup: SuctionCupSpec = SUCTION,
-) -> float:
-    """How many times over the vacuum holds the part hanging from the cup: min of the vacuum's pull against
-    the weight under the lift's `acceleration` (m/s^2) and of the lip's tipping moment, (pull left after the
-    load) x cup radius, against the weight's moment at `lever` (m, from the cup's axis to the centre of
-    mass). Below 1 the part drops."""
-    load = mass * (GRAVITY + acceleration)
-    pull = cup.vacuum_force / max(load, 1e-9)
-    moment = max(cup.vacuum_force - load, 0.0) * cup.cup_radius / max(load * lever, 1e-9)
-    return float(min(pull, moment))
+) -> np.ndarray:
+    """(N,) the smallest `hold_margin` of a part hanging from the cup at each of N grasps (`offsets`
+    (N, 3) from the lip to the centre of mass, `axes` (N, 3) the cup's approach; world frame, z up) over
+    accelerations of magnitude `acceleration` up, sideways (8 directions) and none: the planner's load
+    case, `load_on_cup` and `hold_margin` for every grasp at once."""
+    offsets = np.atleast_2d(np.asarray(offsets, np.float64))
+    axes = np.atleast_2d(np.asarray(axes, np.float64))
+    axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
+    angles = np.arange(8) * (np.pi / 4)
+    directions = np.vstack(
+        [np.zeros(3), [0.0, 0.0, 1.0], np.column_stack([np.cos(angles), np.sin(angles), np.zeros(8)])]
+    )
+    force = mass * (acceleration * directions + np.array([0.0, 0.0, GRAVITY]))  # (D, 3)
+    along = axes @ force.T  # (N, D)
+    pull = np.maximum(-along, 0.0)
+    shear = np.linalg.norm(force[None] - along[..., None] * axes[:, None], axis=2)
+    moment = np.linalg.norm(np.cross(offsets[:, None], force[None]), axis=2)
+    f = cup.vacuum_force
+    factors = np.minimum.reduce(
+        [
+            f / np.maximum(pull, 1e-12),
+            cup.friction * f / np.maximum(shear + cup.friction * pull, 1e-12),
+            cup.cup_radius * f / np.maximum(moment + cup.cup_radius * pull, 1e-12),
+        ]
+    )
+    return factors.min(axis=1)
 
 
 def centre_of_mass(model: ObjectModel) -> np.ndarray:
-    """The centroid of the part's convex hull (uniform density), in its frame."""
+    """The part's centre of mass in its frame: the volume-weighted centroid of its convex collision
+    parts, each of uniform density, as the simulation's body has it (the hull's centroid when the parts
+    are missing or degenerate)."""
     import trimesh
 
+    centres, volumes = [], []
+    for vertices, faces in model.collision_parts:
+        hull = trimesh.Trimesh(vertices, faces, process=False).convex_hull
+        if hull.volume > 1e-12:
+            centres.append(hull.center_mass)
+            volumes.append(hull.volume)
+    if volumes:
+        return np.average(np.array(centres), axis=0, weights=np.array(volumes))
     return np.asarray(trimesh.Trimesh(model.vertices, model.faces, process=False).convex_hull.center_mass)
+
+
+def _cup_down(approach: np.ndarray) -> np.ndarray:
+    """A rotation taking `approach` to straight down (0, 0, -1)."""
+    from scipy.spatial.transform import Rotation
+
+    rotation, _ = Rotation.align_vectors([[0.0, 0.0, -1.0]], [approach])
+    return rotation.as_matrix()
 
 
 @dataclass
@@ -171,9 +262,9 @@ def sample_suction_grasps(
     for i, seal in enumerate(found):
         if not seal.ok:
             continue
-        offset = centre - seal.point
-        lever = float(np.linalg.norm(offset - (offset @ approaches[i]) * approaches[i]))
-        margin = hold_margin(model.mass, lever, cup=cup)
+        # hanging straight below the cup (its approach straight down): the planner checks the tilt
+        offset = _cup_down(approaches[i]) @ (centre - seal.point)
+        margin = float(worst_margins(model.mass, offset, [0.0, 0.0, -1.0], cup=cup)[0])
         if margin < cup.safety_factor:
             continue
         keep.append(i)

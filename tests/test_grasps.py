@@ -69,6 +69,25 @@ def test_slides_measure_how_far_a_grasp_can_move_up_a_face(box_file):
     assert slides[1] == pytest.approx(0.004)  # one 4 mm step, then the contacts leave the face
 
 
+def test_a_grasp_on_a_thin_shaft_slides_over_its_bulge_but_not_off_an_edge(tmp_path):
+    """Flat pads close on a shaft's widest line wherever along the pad it lies: a grasp across a 12 mm
+    shaft lying flat may move back 4 mm (the curve recedes 1.5 mm there), not past its top; measured
+    as a flat wall (no bulge allowed) it could not move at all."""
+    import trimesh
+
+    from binpick.objects.grasps import grasp_slides
+
+    path = tmp_path / "shaft.stl"
+    trimesh.creation.cylinder(radius=6.0, height=60.0, sections=64).export(path)
+    model = load_mesh_file(path, units="mm")
+    across = np.eye(4)  # the shaft's axis is z: close along y, approach along +x onto its equator
+    across[:3, :3] = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+    assert np.allclose(np.cross(across[:3, 0], across[:3, 1]), across[:3, 2])
+    slides = grasp_slides(model, across[None], np.array([0.012]))
+    assert slides[0] == pytest.approx(0.004)
+    assert grasp_slides(model, across[None], np.array([0.012]), bulge_slope=0.0)[0] == 0.0
+
+
 def test_a_flat_box_wider_than_the_hand_is_rarely_graspable_from_above(box_file):
     from binpick.objects.grasps import top_grasp_probability
 

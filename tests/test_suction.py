@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from binpick.objects.suction import hold_margin, raycaster, seals
+from binpick.objects.suction import CupLoad, hold_margin, load_on_cup, raycaster, seals, worst_margins
 from binpick.sim.panda import SUCTION
 
 DOWN = np.array([0.0, 0.0, -1.0])
@@ -66,11 +66,48 @@ def test_an_edge_and_a_narrow_rib_do_not_seal():
     assert not _seal(rib, [0.0, 0.0, 0.025]).ok
 
 
+def _hanging(mass: float, lever: float, tilt_deg: float = 0.0) -> float:
+    """hold_margin of a part hanging at rest from a cup tilted by tilt_deg, its centre of mass `lever`
+    beside the lip."""
+    tilt = np.radians(tilt_deg)
+    axis = np.array([np.sin(tilt), 0.0, -np.cos(tilt)])
+    return hold_margin(load_on_cup(mass, [lever, 0.0, -0.02], axis))[0]
+
+
 def test_the_vacuum_holds_light_parts_near_their_centre_not_heavy_or_far_ones():
-    assert hold_margin(0.1, 0.0) > 10
-    assert hold_margin(5.0, 0.0) < 1  # 5 kg is more than the 30 mm cup pulls
-    assert hold_margin(0.5, 0.0) > hold_margin(0.5, 0.08)  # the weight's moment about the lip
-    assert hold_margin(0.5, 0.08) < 1
+    assert _hanging(0.1, 0.0) > 10
+    assert _hanging(5.0, 0.0) < 1  # 5 kg is more than the 22 mm cup pulls
+    assert _hanging(0.5, 0.0) > _hanging(0.5, 0.08)  # the weight's moment about the lip
+    assert _hanging(0.5, 0.08) < 1
+    assert _hanging(0.5, 0.0, tilt_deg=40) < _hanging(0.5, 0.0)  # a tilted cup carries shear
+
+
+def test_the_margin_is_where_each_limit_is_reached():
+    """hold_margin's factor k is where k x the load meets a limit: the execution drops there."""
+    load = load_on_cup(0.4, [0.03, 0.0, -0.05], [0.2, 0.0, -0.98], [0.0, 0.0, 2.0])
+    k, binding = hold_margin(load)
+    scaled = CupLoad(load.pull * k, load.shear * k, load.moment * k)
+    left = SUCTION.vacuum_force - scaled.pull
+    limits = {
+        "pull": SUCTION.vacuum_force,
+        "shear": SUCTION.friction * left,
+        "moment": SUCTION.cup_radius * left,
+    }
+    assert getattr(scaled, binding) == pytest.approx(limits[binding])
+    for what in limits:
+        assert getattr(scaled, what) <= limits[what] * (1 + 1e-9)
+
+
+def test_the_planners_load_case_is_the_worst_of_its_accelerations():
+    offset, axis = np.array([0.02, 0.01, -0.04]), np.array([0.0, 0.0, -1.0])
+    worst = worst_margins(0.3, offset[None], axis[None])[0]
+    directions = [(0, 0, 0), (0, 0, 1)] + [(np.cos(a), np.sin(a), 0) for a in np.arange(8) * np.pi / 4]
+    one_by_one = [hold_margin(load_on_cup(0.3, offset, axis, 2.0 * np.array(d)))[0] for d in directions]
+    assert worst == pytest.approx(min(one_by_one))
+    assert worst < hold_margin(load_on_cup(0.3, offset, axis))[0]  # at rest it holds more
+    assert worst_margins(0.3, offset[None], axis[None], acceleration=0.0)[0] == pytest.approx(
+        hold_margin(load_on_cup(0.3, offset, axis))[0]
+    )
 
 
 def test_the_suction_scene_has_the_tool_and_inactive_welds(binpick_scene):

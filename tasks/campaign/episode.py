@@ -162,7 +162,11 @@ def _run(config: CampaignConfig, estimator: str, episode: int, out: Path | None,
             **{k: v for k, v in info.items() if k not in _NOT_IN_ROWS},
         )
         if info.get("grasp"):
-            row["grasp"] = {k: info["grasp"][k] for k in ("width", "opening", "score", "clearance", "index")}
+            row["grasp"] = {
+                k: info["grasp"][k]
+                for k in ("width", "opening", "score", "clearance", "index", "hold_margin")
+                if k in info["grasp"]
+            }
         instance = int(info.get("instance_id") or 0)
         if out is not None and episode < config.overlay_episodes and instance in poses_before:
             T_cam_obj_true = np.linalg.inv(seen.T_world_cam) @ poses_before[instance]

@@ -49,6 +49,7 @@ class AttemptReport:
     bin_unchanged: bool = False  # the attempt ended before the fingers closed (whatever the reason says)
     timings: dict[str, float] = field(default_factory=dict)
     lift_height: float = 0.0
+    hold_margin: float | None = None  # suction: the smallest margin the vacuum held the part by
     wall_time: float = 0.0
     T_cam_obj_est: np.ndarray | None = None
     uses_ground_truth: bool = False  # the estimator was given the true pose (an oracle)
@@ -83,6 +84,7 @@ class AttemptReport:
             "bin_unchanged": self.bin_unchanged,
             "timings": dict(self.timings),
             "lift_height": self.lift_height,
+            **({} if self.hold_margin is None else {"hold_margin": self.hold_margin}),
             "wall_time": self.wall_time,
             "passed_over": [dict(entry) for entry in self.passed_over],
         }
@@ -293,6 +295,7 @@ class PickAttempt:
             outcome: Outcome = self.controller.execute(grasp, instance_id)
         report.grasp_outcome = str(outcome.reason)
         report.timings, report.lift_height = outcome.timings, outcome.lift_height
+        report.hold_margin = outcome.hold_margin
         if outcome.success and instance_id is not None:
             self.scene.remove_object(instance_id)
         self.controller.go_home()

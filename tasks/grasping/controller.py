@@ -154,6 +154,8 @@ class PickController:
             failure = Outcome(Reason.SIM_UNSTABLE, detail="the simulation diverged")
         outcome = failure or self._judge(instance_id, rest_heights)
         if suction:
+            if np.isfinite(self.gripper.lowest_margin):
+                outcome.hold_margin = round(float(self.gripper.lowest_margin), 3)
             self.gripper.release()
         outcome.timings, outcome.wall_time = timings, time.perf_counter() - wall
         return outcome

@@ -12,7 +12,7 @@ from typing import Protocol
 import mujoco
 import numpy as np
 
-from binpick.sim.panda import PANDA, SUCTION
+from binpick.sim.panda import PANDA
 from binpick.sim.scene import BinScene
 
 
@@ -84,6 +84,9 @@ class ParallelJaw:
         pass
 
 
+WELD_TORQUE_ROWS_SCALE = 2.0
+
+
 class SuctionCup:
     """The suction tool: a cup whose vacuum is a weld to the part, engaged only when the seal model
     (`objects.suction.seals`, on the part's true surface where the lip actually is) says the lip seals,
@@ -114,6 +117,7 @@ class SuctionCup:
         self._raycasters: dict[str, object] = {}
         self.engaged: int | None = None  # the instance the vacuum holds
         self.dropped: str = ""  # why the vacuum let go, when it did
+        self.lowest_margin = float("inf")  # the smallest hold margin since the vacuum engaged
 
     def command(self, opening: float) -> float:
         return self.closed_command
@@ -175,6 +179,7 @@ class SuctionCup:
         # fighting inflate the load the vacuum sees); it collides again once released.
         model.geom_contype[self._lip] = model.geom_conaffinity[self._lip] = 0
         self.engaged, self.dropped = instance_id, ""
+        self.lowest_margin = float("inf")
 
     def release(self) -> None:
         for weld in self._welds.values():
@@ -196,31 +201,36 @@ class SuctionCup:
         )[0]
         if len(rows) < 6:
             return 0.0, 0.0, 0.0
-        force, moment = data.efc_force[rows[:3]], data.efc_force[rows[3:6]]
+        force = data.efc_force[rows[:3]]
+        # A weld's rotational rows act through half the body's angular velocity (the quaternion error's
+        # Jacobian), so their forces are twice the torque they apply: measured on a 0.5 kg box hanging
+        # 20 and 50 mm off the weld, 0.195 and 0.488 against m g x lever = 0.098 and 0.245 N m.
+        moment = data.efc_force[rows[3:6]] / WELD_TORQUE_ROWS_SCALE
         axis = data.xmat[self._cup].reshape(3, 3)[:, 2]
         pull = float(max(force @ axis, 0.0))
         shear = float(np.linalg.norm(force - (force @ axis) * axis))
         return pull, shear, float(np.linalg.norm(moment))
 
     def update(self) -> None:
-        """Let go when the vacuum's limits are exceeded (pull, shear by the lip's friction, moment)."""
+        """Let go when the load exceeds what the vacuum holds: `objects.suction.hold_margin` below 1, the
+        planner's own model of a hold (pull, shear against the lip's friction, moment about the lip).
+        `lowest_margin` keeps the smallest margin since the vacuum engaged."""
+        from binpick.objects.suction import CupLoad, hold_margin
+
         if self.engaged is None:
             return
-        pull, shear, moment = self.load()
-        force = SUCTION.vacuum_force
-        clamp = max(force - pull, 0.0)  # what still presses the lip onto the part
-        limits = (
-            (pull, force, "pull"),
-            (shear, SUCTION.friction * clamp, "shear"),
-            (moment, clamp * SUCTION.cup_radius, "moment"),
-        )
-        for value, limit, what in limits:
-            if value > limit:
-                self.dropped = (
-                    f"the {what} on the cup ({value:.2f}) exceeded what the vacuum holds ({limit:.2f})"
-                )
-                self.release()
-                return
+        load = CupLoad(*self.load())
+        margin, binding = hold_margin(load)
+        self.lowest_margin = min(self.lowest_margin, margin)
+        if margin < 1.0:
+            value = getattr(load, binding)
+            limit = value * margin
+            unit = "N m" if binding == "moment" else "N"
+            self.dropped = (
+                f"the {binding} on the cup ({value:.2f} {unit}) exceeded what the vacuum holds with this "
+                f"load ({limit:.2f} {unit})"
+            )
+            self.release()
 
 
 def make_gripper(scene: BinScene) -> Gripper:

@@ -73,6 +73,8 @@ class Outcome:
     timings: dict[str, float] = field(default_factory=dict)  # simulated seconds per phase
     wall_time: float = 0.0
     detail: str = ""
+    # suction: the smallest margin the vacuum held the part by, from the seal on (objects.suction)
+    hold_margin: float | None = None
 
     @property
     def success(self) -> bool:

@@ -47,6 +47,7 @@ class Grasp:
     opening: float = PANDA.full_opening  # finger gap for the approach, metres
     pregrasp_distance: float = PANDA.pregrasp_distance  # the straight approach starts this far back
     hang: float = 0.0  # m the part reaches below the TCP at its estimate (the lift takes it past the rim)
+    hold_margin: float | None = None  # suction: how many times over the vacuum holds it (as planned)
 
     @property
     def approach(self) -> np.ndarray:
@@ -67,6 +68,7 @@ class Grasp:
             "clearance": self.clearance,
             "index": self.index,
             "opening": self.opening,
+            **({} if self.hold_margin is None else {"hold_margin": round(self.hold_margin, 3)}),
         }
 
 
@@ -91,6 +93,11 @@ PLANNER_MODES = ("sensed", "privileged")
 class PlannerConfig:
     approach_cone_deg: float = 50.0  # max angle between the approach and straight down
     min_clearance: float = 0.003  # m between the hand proxy and any obstacle
+    # m between the hand and what the parts rest on (the bin's floor, the table): the workcell is known
+    # exactly, so a fingertip grasp of a part lying flat (a pin, a thin plate) may come this close; the
+    # controller settles within a millimetre of its goal (a 3 mm rule refused every grasp of a 12 mm
+    # pin lying in the tray).
+    support_clearance: float = 0.0015
     clearance_cap: float = 0.03  # clearance beyond this earns no extra score
     clearance_weight: float = 0.5
     verticality_weight: float = 0.3
@@ -106,6 +113,9 @@ class PlannerConfig:
     # Shallower variants (m back along the approach), which lift the fingertips off the floor for flat
     # objects: a grasp moves back as far as its contacts stay on the object (GraspSet.slides).
     depth_offsets: tuple[float, ...] = (0.0, 0.004, 0.008, 0.012)
+    # Each grasp also gets its fingertip variant: moved back just far enough that the fingertips clear
+    # the floor by support_clearance plus this, where that is within the offsets above.
+    fingertip_margin: float = 0.0005
     # A grasp's contacts need the object's surface to go on this far toward the palm (its slide): nearer
     # an edge the pads squeeze the edge and ride over it (a standing mug's rim, 2 mm below its top).
     min_slide: float = 0.004
@@ -216,6 +226,9 @@ class GraspPlanner:
         # What objects rest on: the hand must clear it, but distance from it earns no score (a flat
         # object's best grasp has its fingertips just above the floor).
         self._support_geoms = {model.geom(n).id for n in ("table", "bin_floor")}
+        floor = model.geom("bin_floor").id
+        mujoco.mj_kinematics(model, scene.data)
+        self._floor_z = float(scene.data.geom_xpos[floor][2] + model.geom_size[floor][2])
         # The arm's links beyond the shoulder against the bin: a deep tote's rim stops the forearm short
         # of grasps the hand alone reaches. The hand and its fingers are the proxy's business: the
         # proxy has the opening (or the closed fingers) of the motion planned, the model's fingers only
@@ -265,8 +278,8 @@ class GraspPlanner:
         target: list[int] | tuple[int, ...] = (),
     ) -> float:
         """Smallest distance (capped) from the hand proxy at this TCP pose, fingers `opening` apart
-        (default: fully open), to the obstacles. The floor and table must be cleared by min_clearance but
-        do not count toward the clearance; the `target`'s geoms must not touch the fingers' cores or the
+        (default: fully open), to the obstacles. The floor and table must be cleared by support_clearance
+        but do not count toward the clearance; the `target`'s geoms must not touch the fingers' cores or the
         palm and do not count either (a penetration returns its negative distance). The fingers' hull
         boxes are checked against the workcell only (sim.panda.HULL_BOXES)."""
         model, data = self.scene.model, self.scene.data
@@ -286,10 +299,13 @@ class GraspPlanner:
                 if hull and geom not in self._workcell:
                     continue
                 distance = mujoco.mj_geomDistance(model, data, int(proxy), int(geom), cap, fromto)
+                if geom in self._support_geoms:
+                    if distance < self.config.support_clearance:
+                        return min(distance, self.config.min_clearance - 1e-6)
+                    continue
                 if distance < self.config.min_clearance:
                     return distance
-                if geom not in self._support_geoms:
-                    best = min(best, distance)
+                best = min(best, distance)
         return best
 
     def arm_clear(self, q_arm: np.ndarray) -> bool:
@@ -359,6 +375,21 @@ class GraspPlanner:
             indices.append(index[keep])
             flags.append(turned[keep])
             depths.append(np.full(int(keep.sum()), offset))
+        lift = self._fingertip_offsets(base, grasps.widths[index])
+        tip = (lift > 1e-4) & (lift <= reach) & (lift <= max(self.config.depth_offsets) + 1e-9)
+        tip &= np.min(np.abs(lift[:, None] - np.array(self.config.depth_offsets)[None]), axis=1) > 1e-4
+        deep = np.nonzero(tip & (lift > tip_room + 1e-9))[0]
+        if len(deep):  # contacts near the pads' tip: flat faces only
+            flat = faces_flat_toward_palm(
+                model, T_obj_base[deep], grasps.widths[index[deep]], lift[deep] - tip_room
+            )
+            tip[deep[~flat]] = False
+        shifted = base[tip].copy()
+        shifted[:, :3, 3] -= shifted[:, :3, 2] * lift[tip, None]
+        variants.append(shifted)
+        indices.append(index[tip])
+        flags.append(turned[tip])
+        depths.append(lift[tip])
         index, depth = np.concatenate(indices), np.concatenate(depths)
         return GraspCandidates(
             poses=np.concatenate(variants),
@@ -367,6 +398,28 @@ class GraspPlanner:
             index=index,
             turned=np.concatenate(flags),
         )
+
+    def _fingertip_offsets(self, poses: np.ndarray, widths: np.ndarray) -> np.ndarray:
+        """(N,) how far (m) back along its approach each grasp must move for its fingertips, opened for
+        the grasp, to clear the floor by support_clearance plus fingertip_margin (0: they already do;
+        inf: an approach too flat to lift them that way)."""
+        half = np.array([self.opening(w) / 2 for w in widths])
+        boxes = hand_boxes(PANDA.hand, opening=0.0)
+        lowest = np.full(len(poses), np.inf)
+        R_z = poses[:, 2, :3]  # the world z row of each rotation
+        for k in FINGER_BOXES:
+            lo, hi = boxes[k]
+            sign = 1.0 if lo[1] + hi[1] > 0 else -1.0
+            lo_n = np.tile(lo, (len(poses), 1))
+            hi_n = np.tile(hi, (len(poses), 1))
+            lo_n[:, 1] += sign * half
+            hi_n[:, 1] += sign * half
+            low = poses[:, 2, 3] + np.minimum(R_z * lo_n, R_z * hi_n).sum(axis=1)
+            lowest = np.minimum(lowest, low)
+        need = self._floor_z + self.config.support_clearance + self.config.fingertip_margin - lowest
+        down = -poses[:, 2, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(need <= 0, 0.0, np.where(down > 0.2, need / np.maximum(down, 1e-9), np.inf))
 
     def plan(
         self,

@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 
 from binpick.objects.model import ObjectModel
-from binpick.objects.suction import object_suction_grasps
+from binpick.objects.suction import centre_of_mass, object_suction_grasps, worst_margins
 from binpick.sim.observation import Observation
 from binpick.sim.panda import PANDA, SUCTION
 from binpick.sim.scene import BinScene
@@ -56,6 +56,16 @@ class SuctionPlannerConfig:
     # other term together (at most 2.25), so a patch on the edge of a face is the fallback.
     robust_weight: float = 3.0
     max_ik_checks: int = 12
+
+
+_CENTRES: dict[str, np.ndarray] = {}
+
+
+def centre_of_mass_cached(model: ObjectModel) -> np.ndarray:
+    """`objects.suction.centre_of_mass` of a model, once per mesh."""
+    if model.mesh_hash not in _CENTRES:
+        _CENTRES[model.mesh_hash] = centre_of_mass(model)
+    return _CENTRES[model.mesh_hash]
 
 
 def tool_boxes(sweep: float) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -191,9 +201,20 @@ class SuctionPlanner:
         result = PlanResult(None, candidates=len(points), in_cone=len(in_cone))
         if len(in_cone) == 0:
             return result.fail("no sealing patch faces up within the approach cone")
-        base = s.quality_weight * grasps.quality + s.margin_weight * np.minimum(grasps.margins, s.margin_cap)
+        # The hold at the grasp's own tilt, with the execution's model of it (objects.suction): the
+        # annotation assumed the cup straight above the patch.
+        com = R @ centre_of_mass_cached(model) + t
+        margins = np.zeros(len(points))
+        margins[in_cone] = worst_margins(model.mass, com - points[in_cone], approaches[in_cone])
+        held = in_cone[margins[in_cone] >= SUCTION.safety_factor]
+        if len(held) == 0:
+            return result.fail(
+                f"no sealing patch in the cone holds '{model.name}' ({model.mass:.2f} kg) with the planning "
+                f"margin (x{SUCTION.safety_factor:g}; the best holds x{margins[in_cone].max():.2f})"
+            )
+        base = s.quality_weight * grasps.quality + s.margin_weight * np.minimum(margins, s.margin_cap)
         base = base + s.verticality_weight * down + s.robust_weight * grasps.robust
-        chosen = in_cone[np.argsort(-base[in_cone], kind="stable")[: s.max_grasps]]
+        chosen = held[np.argsort(-base[held], kind="stable")[: s.max_grasps]]
         poses = _frames(points[chosen], approaches[chosen], s.turns, self._x_ready)
         owner = np.repeat(chosen, s.turns)
         obstacles = (
@@ -228,6 +249,7 @@ class SuctionPlanner:
                         opening=0.0,
                         pregrasp_distance=c.pregrasp_distance,
                         hang=max(0.0, float(poses[k][2, 3]) - bottom),
+                        hold_margin=float(margins[owner[k]]),
                     )
                     if reachable(self._jaw.arm, grasp, self._jaw.arm_clear):
                         result.grasp = grasp
