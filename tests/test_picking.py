@@ -283,3 +283,22 @@ def test_a_declined_part_waits_until_the_bin_changes_near_it():
     blind.record(refused, True)
     blind.record(far, False)
     assert not blind.declined(refused)
+
+
+def test_a_part_that_keeps_failing_is_set_aside_and_counted():
+    """Grasps that reached a part and failed (dropped, missed) count per part where it lies; at
+    SET_ASIDE_AFTER the part is left for the rest of the bin, and only that part."""
+    from binpick.tasks.grasping.policy import SET_ASIDE_AFTER, AttemptMemory
+
+    stuck, other = np.zeros((60, 80), bool), np.zeros((60, 80), bool)
+    stuck[10:30, 10:30] = True
+    other[10:30, 50:70] = True
+    memory = AttemptMemory()
+    for _ in range(SET_ASIDE_AFTER):
+        assert not memory.set_aside(stuck)
+        memory.record(stuck, False)
+        memory.record_failure(stuck)
+    assert memory.set_aside(stuck) and not memory.set_aside(other)
+    assert memory.set_aside_count == 1
+    memory.record_failure(stuck)  # failing again does not count the part twice
+    assert memory.set_aside_count == 1

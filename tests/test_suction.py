@@ -204,3 +204,14 @@ def test_grasps_a_wider_lip_seals_on_too_are_marked_robust():
     assert np.all(to_edge[robust] >= SUCTION.cup_radius + SEAL_MARGIN - 1e-3)
     assert np.all(to_edge[~robust] < SUCTION.cup_radius + SEAL_MARGIN + 1e-3)
     assert np.all(to_edge >= SUCTION.cup_radius - 1e-3)  # every kept grasp seals with the real lip
+
+
+def test_after_a_drop_the_next_suction_grasp_on_the_part_must_hold_more():
+    from binpick.tasks.grasping.policy import FailedGrasp
+    from binpick.tasks.grasping.suction_planner import DROP_MARGIN_STEP, required_margin
+
+    assert required_margin([], "carton") == SUCTION.safety_factor
+    dropped = FailedGrasp(np.eye(4), 3, "carton", dropped_at=2.0)
+    missed = FailedGrasp(np.eye(4), 4, "carton")
+    assert required_margin([dropped, missed], "carton") == pytest.approx(2.0 * DROP_MARGIN_STEP)
+    assert required_margin([dropped], "bottle") == SUCTION.safety_factor  # another part's drop

@@ -134,7 +134,11 @@ def _run(config: CampaignConfig, estimator: str, episode: int, out: Path | None,
     memory = AttemptMemory()
     while True:
         detections = unwrapped.detections
-        candidates = [k for k, d in enumerate(detections) if not memory.declined(d.mask)]
+        candidates = [
+            k
+            for k, d in enumerate(detections)
+            if not memory.declined(d.mask) and not memory.set_aside(d.mask)
+        ]
         remaining = unwrapped.remaining()  # ground truth: only to know the bin is empty, and for the row
         if not remaining:
             break
@@ -178,6 +182,10 @@ def _run(config: CampaignConfig, estimator: str, episode: int, out: Path | None,
             break
         unchanged = bool(info.get("bin_unchanged", Reason(info["reason"]).leaves_bin_unchanged))
         memory.record(mask, unchanged, observation["depth"])
+        outcome = info.get("grasp_outcome")
+        if outcome and Reason(outcome).failed_at_the_part:
+            memory.record_failure(mask)
+        row["set_aside"] = memory.set_aside_count  # parts set aside in this bin so far
         if info["reason"] == str(Reason.NO_REACHABLE_GRASP):  # every detection planned for had nothing
             for k in info.get("passed_over_indices", []):  # either: not asked again until the bin
                 memory.record(detections[k].mask, True, observation["depth"])  # changes near them

@@ -69,6 +69,8 @@ def bin_picking_figures(rows: list[dict]) -> dict:
             run = 0 if row.get("is_success") else run + 1
             longest = max(longest, run)
     simulated = sum(sum((r.get("timings") or {}).values()) for r in rows)
+    # parts each episode set aside after repeated failures (tasks.grasping.policy.SET_ASIDE_AFTER)
+    set_aside = sum(max(int(r.get("set_aside") or 0) for r in group) for group in by_episode.values())
     return {
         "clearance_rate": removed / objects if objects else None,
         "attempts_per_removed_object": len(rows) / removed if removed else None,
@@ -78,6 +80,7 @@ def bin_picking_figures(rows: list[dict]) -> dict:
         if executed
         else None,
         "longest_failure_run": longest,
+        "set_aside": set_aside,
         "picks_per_hour_simulated": 3600 * successes / simulated if simulated else None,
     }
 
@@ -237,9 +240,9 @@ def field_table(summary: dict) -> str:
     """The bin-picking figures as a Markdown table (summary.md and report.html)."""
     lines = [
         "| estimator | clearance | attempts / removed object (pushes) | passed over | success per executed grasp "
-        "| longest failure run | picks / h (simulated motion) | picks / h (wall, perception included) "
-        "| identification |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| longest failure run | set aside | picks / h (simulated motion) "
+        "| picks / h (wall, perception included) | identification |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, s in summary["estimators"].items():
         f = s.get("bin_picking", {})
@@ -247,7 +250,7 @@ def field_table(summary: dict) -> str:
             f"| {display_name(name, s)} | {_pct(f.get('clearance_rate'))} | {_num(f.get('attempts_per_removed_object'), 2)} "
             f"({f.get('pushes', 0)}) | {s.get('passed_over', 0)} "
             f"| {_pct(f.get('success_per_executed_grasp'))} ({f.get('executed_grasps', 0)}) "
-            f"| {f.get('longest_failure_run', '-')} "
+            f"| {f.get('longest_failure_run', '-')} | {f.get('set_aside', 0)} "
             f"| {_num(f.get('picks_per_hour_simulated'), 0)} | {_num(s['timing'].get('picks_per_hour_wall'), 0)} "
             f"| {_pct(s.get('identification_rate'))} |"
         )

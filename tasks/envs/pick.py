@@ -334,7 +334,12 @@ class BinPickEnv(SceneEnv):
             and Reason(report.grasp_outcome).failed_at_the_part
         ):
             failed = FailedGrasp(
-                np.array(report.grasp["T_world_tcp"]), report.grasp.get("index"), detection.model.name
+                np.array(report.grasp["T_world_tcp"]),
+                report.grasp.get("index"),
+                detection.model.name,
+                dropped_at=report.grasp.get("hold_margin")
+                if report.grasp_outcome == str(Reason.DROPPED)
+                else None,
             )
             self._grasp_memory.record(detection.mask, failed)
         if report.grasp_outcome == str(Reason.SUCCESS):  # the robot believes it took what it identified

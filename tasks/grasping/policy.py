@@ -31,6 +31,10 @@ SAME_OBJECT_IOU = 0.5  # a segment this close to an earlier one is taken for the
 # the segment (8 cm at the overhead camera's ~1 mm a pixel: a neighbour's room, a push's reach) differs
 # by more than CHANGE_DEPTH (5 sigma of the depth noise) on more than CHANGE_FRACTION of those pixels.
 CHANGE_RADIUS_PX = 80
+# A part whose grasps reached it and failed this many times where it lies (missed, slipped, no seal,
+# dropped) is set aside for the rest of the bin: each retry already changes the grasp (GraspMemory),
+# and a part that still fails is wedged or beyond the tool; the cell goes on with the others.
+SET_ASIDE_AFTER = 3
 CHANGE_DEPTH = 0.008
 CHANGE_FRACTION = 0.005
 
@@ -58,9 +62,26 @@ class AttemptMemory:
     def __init__(self) -> None:
         self._tried: list[tuple[np.ndarray, int]] = []
         self._declined: list[tuple[np.ndarray, np.ndarray | None]] = []
+        self._failed: list[tuple[np.ndarray, int]] = []  # grasps that reached the part and failed
+        self.set_aside_count = 0  # parts set aside so far (SET_ASIDE_AFTER)
 
     def tries(self, mask: np.ndarray) -> int:
         return max((n for m, n in self._tried if _iou(m, mask) >= SAME_OBJECT_IOU), default=0)
+
+    def failures(self, mask: np.ndarray) -> int:
+        """How often a grasp reached the part at this segment and failed."""
+        return max((n for m, n in self._failed if _iou(m, mask) >= SAME_OBJECT_IOU), default=0)
+
+    def set_aside(self, mask: np.ndarray) -> bool:
+        """Whether the part at this segment failed SET_ASIDE_AFTER times: left for the rest of the bin."""
+        return self.failures(mask) >= SET_ASIDE_AFTER
+
+    def record_failure(self, mask: np.ndarray) -> None:
+        """A grasp reached the part at `mask` and failed (call after `record`)."""
+        count = self.failures(mask) + 1
+        self._failed = [(m, n) for m, n in self._failed if _iou(m, mask) < SAME_OBJECT_IOU] + [(mask, count)]
+        if count == SET_ASIDE_AFTER:
+            self.set_aside_count += 1
 
     def declined(self, mask: np.ndarray) -> bool:
         return any(_iou(m, mask) >= SAME_OBJECT_IOU for m, _ in self._declined)
@@ -89,6 +110,8 @@ class FailedGrasp:
     T_world_tcp: np.ndarray
     index: int | None = None
     model: str = ""
+    # suction: the hold margin it was planned with, when the part dropped (the next grasp wants more)
+    dropped_at: float | None = None
 
 
 def failed_indices(avoid: Iterable[FailedGrasp], model: str) -> set[int]:

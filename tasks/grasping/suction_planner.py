@@ -68,6 +68,18 @@ def centre_of_mass_cached(model: ObjectModel) -> np.ndarray:
     return _CENTRES[model.mesh_hash]
 
 
+# After a drop the next grasp on that part must hold this much more than the dropped one was planned to:
+# a patch nearer the centre of mass, a cup more upright (learning within the episode).
+DROP_MARGIN_STEP = 1.25
+
+
+def required_margin(avoid: Sequence[FailedGrasp], model: str) -> float:
+    """The hold margin a grasp on this segment needs: SUCTION.safety_factor, raised past every grasp
+    planned on it that dropped the part (by DROP_MARGIN_STEP)."""
+    dropped = [g.dropped_at for g in avoid if g.model == model and g.dropped_at is not None]
+    return max([SUCTION.safety_factor, *(DROP_MARGIN_STEP * m for m in dropped)])
+
+
 def tool_boxes(sweep: float) -> list[tuple[np.ndarray, np.ndarray]]:
     """Axis-aligned boxes (lo, hi) of the suction tool in the TCP frame (z = approach, TCP at the lip):
     the lip (short of the contact by LIP_CONTACT), the shaft and the hand, each swept `sweep` back along -z
@@ -206,11 +218,12 @@ class SuctionPlanner:
         com = R @ centre_of_mass_cached(model) + t
         margins = np.zeros(len(points))
         margins[in_cone] = worst_margins(model.mass, com - points[in_cone], approaches[in_cone])
-        held = in_cone[margins[in_cone] >= SUCTION.safety_factor]
+        need = required_margin(avoid, model.name)
+        held = in_cone[margins[in_cone] >= need]
         if len(held) == 0:
             return result.fail(
                 f"no sealing patch in the cone holds '{model.name}' ({model.mass:.2f} kg) with the planning "
-                f"margin (x{SUCTION.safety_factor:g}; the best holds x{margins[in_cone].max():.2f})"
+                f"margin (x{need:.2f}; the best holds x{margins[in_cone].max():.2f})"
             )
         base = s.quality_weight * grasps.quality + s.margin_weight * np.minimum(margins, s.margin_cap)
         base = base + s.verticality_weight * down + s.robust_weight * grasps.robust
