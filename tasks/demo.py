@@ -62,6 +62,7 @@ def run(args: argparse.Namespace) -> int:
 
     from binpick.sim.export import write_scene_files
     from binpick.tasks.campaign.cli import config_from_args, run_and_report
+
     start = time.perf_counter()
     config = config_from_args(args)
     clear_previous_demo(args.out)

@@ -113,7 +113,18 @@ def test_dataset_cli(tmp_path):
 
 def test_scene_cli(tmp_path):
     out = subprocess.run(
-        [sys.executable, "-m", "binpick.tasks.cli", "scene", "--seed", "2", "--objects", "3", "--out", str(tmp_path)],
+        [
+            sys.executable,
+            "-m",
+            "binpick.tasks.cli",
+            "scene",
+            "--seed",
+            "2",
+            "--objects",
+            "3",
+            "--out",
+            str(tmp_path),
+        ],
         capture_output=True,
         text=True,
         check=True,

@@ -152,7 +152,10 @@ def test_scene_and_campaign_from_the_example_catalogue(tmp_path):
 def test_objects_check_and_list_a_catalogue(tmp_path):
     def binpick(*args: str) -> subprocess.CompletedProcess:
         return subprocess.run(
-            [sys.executable, "-m", "binpick.tasks.cli", "objects", *args], capture_output=True, text=True, timeout=600
+            [sys.executable, "-m", "binpick.tasks.cli", "objects", *args],
+            capture_output=True,
+            text=True,
+            timeout=600,
         )
 
     listed = binpick("list", "--catalogue", EXAMPLE, "--json")
@@ -268,13 +271,19 @@ def test_a_dense_bin_of_30_parts_settles_in_the_tray_and_the_planner_works_on_it
         ('[[object]]\nname = "a b"\nmesh = "a.stl"\n', "part name 'a b' is not a safe name"),
         ('[[object]]\nmesh = "../outside.stl"\n', "part 'outside': mesh file '../outside.stl' lies outside"),
         ('[[object]]\nmesh = "link.stl"\n', "part 'link': mesh file 'link.stl' lies outside"),
-        ('[[object]]\nmesh = "a.stl"\ntexture = "../label.png"\n', "texture file '../label.png' lies outside"),
+        (
+            '[[object]]\nmesh = "a.stl"\ntexture = "../label.png"\n',
+            "texture file '../label.png' lies outside",
+        ),
         ('[[object]]\nmesh = "a.stl"\nmass = nan\n', "part 'a': mass must be a finite positive number"),
         ('[[object]]\nmesh = "a.stl"\ndensity = inf\n', "part 'a': density must be a finite positive number"),
         ('[[object]]\nmesh = "a.stl"\nweight = nan\n', "part 'a': weight must be a finite number"),
         ('[[object]]\nmesh = "a.stl"\ncopies = true\n', "part 'a': copies must be a whole number"),
-        ('[[object]]\nmesh = 5\n', "mesh must be a file name"),
-        ('[[object]]\nmesh = "a.stl"\nsymmetries = {turns = 2}\n', r"symmetries table has unknown keys \['turns'\]"),
+        ("[[object]]\nmesh = 5\n", "mesh must be a file name"),
+        (
+            '[[object]]\nmesh = "a.stl"\nsymmetries = {turns = 2}\n',
+            r"symmetries table has unknown keys \['turns'\]",
+        ),
         ('[[object]]\nmesh = "a.stl"\nsymmetries = {discrete = [[1, 2, 3]]}\n', "16 finite numbers each"),
         (
             '[[object]]\nmesh = "a.stl"\nsymmetries = {discrete = [[2,0,0,0, 0,1,0,0, 0,0,1,0, 0,0,0,1]]}\n',

@@ -247,7 +247,16 @@ def test_objects_list_cli_json():
 
 def test_objects_check_cli(box_file, tmp_path):
     ok = subprocess.run(
-        [sys.executable, "-m", "binpick.tasks.cli", "objects", "check", str(box_file((40, 50, 90))), "--units", "mm"],
+        [
+            sys.executable,
+            "-m",
+            "binpick.tasks.cli",
+            "objects",
+            "check",
+            str(box_file((40, 50, 90))),
+            "--units",
+            "mm",
+        ],
         capture_output=True,
         text=True,
     )
@@ -257,7 +266,9 @@ def test_objects_check_cli(box_file, tmp_path):
     bad = tmp_path / "bad.obj"
     bad.write_text("v 0 0 0\n")
     failed = subprocess.run(
-        [sys.executable, "-m", "binpick.tasks.cli", "objects", "check", str(bad)], capture_output=True, text=True
+        [sys.executable, "-m", "binpick.tasks.cli", "objects", "check", str(bad)],
+        capture_output=True,
+        text=True,
     )
     assert failed.returncode == 2
     assert "ObjectLoadError: mesh 'bad.obj' has 0 faces" in failed.stderr

@@ -164,3 +164,29 @@ def test_the_walls_the_camera_sees_are_the_known_workcell_not_obstacles(bin_scen
     far = [p for p in points if all(np.linalg.norm(v[:, :2] - p[:2], axis=1).min() > 0.03 for v in objects)]
     assert len(far) > 100
     assert (sensed.clearance(np.array(far)) > 0.005).all()
+
+
+def test_covered_is_the_share_of_the_parts_top_under_something_lying_on_it(box_file):
+    """SensedObstacles.covered: another part's surface a little above half the box's top covers half
+    of it; the floor covers nothing, nor does something far above (a wall's rim, the hand)."""
+    from binpick.objects import load_mesh_file
+
+    model = load_mesh_file(box_file((100.0, 60.0, 30.0)), units="mm")
+    T = np.eye(4)
+    T[:3, 3] = [0.5, 0.0, 0.025]  # resting on a floor at z = 0.01: top at 0.04
+    cell = 0.004
+    shape = (60, 40)
+    origin = np.array([0.5 - 30 * cell - cell / 2, -20 * cell - cell / 2, 0.0])
+    lo_x = origin[0] + cell / 2
+
+    def sensed(heights: np.ndarray) -> SensedObstacles:
+        return SensedObstacles(np.zeros((1, 1, 1)), origin, cell, heights, 0)
+
+    floor = np.full(shape, 0.01)
+    assert sensed(floor).covered(model, T) == 0.0
+    lying_on = floor.copy()
+    lying_on[: round((0.5 - lo_x) / cell), :] = 0.04 + 0.02  # over the half with x < 0.5
+    assert sensed(lying_on).covered(model, T) == pytest.approx(0.5, abs=0.08)
+    far_above = floor.copy()
+    far_above[:, :] = 0.04 + 0.2
+    assert sensed(far_above).covered(model, T) == 0.0

@@ -109,6 +109,17 @@ def covered_instance(detection: Detection, capture: Capture, in_play: set[int]) 
     return instance_id, float(counts[instance_id] / np.count_nonzero(truth | detection.mask))
 
 
+# A part whose top is covered beyond this (SensedObstacles.covered: another part lies on it) is picked
+# only when no other detection a grasp reaches is free: lifted, it brings the other along (validation
+# tote bins: a flat box under a carton dropped three times in a row from the cup).
+COVER_LIMIT = 0.10
+
+
+def _clear(planned: _Planned) -> bool:
+    """A grasp reaches the part and nothing the camera sees lies on it."""
+    return planned.ended is None and planned.plan.grasp is not None and planned.plan.covered <= COVER_LIMIT
+
+
 @dataclass
 class _Planned:
     """A detection estimated and planned for, before anything moves: its report so far, the estimate
@@ -146,6 +157,9 @@ class _Planned:
         report = self.report
         if self.ended is not None:
             reason, detail = str(self.ended.reason), self.ended.detail
+        elif self.plan is not None and self.plan.grasp is not None:  # reachable, but another lies on it
+            reason = "covered"
+            detail = f"{self.plan.covered:.0%} of its top lies under what the camera sees above it"
         else:
             reason, detail = str(Reason.NO_REACHABLE_GRASP), self.plan.detail if self.plan else ""
         return {
@@ -199,8 +213,9 @@ class PickAttempt:
         """One attempt on `detection` in the frame `obs`; `avoid` holds grasps that already failed on
         this segment and `avoid_pushes` pushes that did not move it, which are not chosen again.
         `alternatives` (other detections, each with its `avoid` and `avoid_pushes`, in the order to try
-        them): when no grasp reaches `detection`, the first of them a grasp reaches is picked instead, as
-        a cell plans its parts before it moves; when none has one, the first of them all that a push
+        them): when no grasp reaches `detection`, or another part lies on it (COVER_LIMIT), the first of
+        them a grasp reaches and nothing covers is picked instead, as a cell plans its parts before it
+        moves (a covered part is still picked when no free one has a grasp); when none has one, the first of them all that a push
         helps is pushed; only then is `detection` refused. `AttemptReport.passed_over` lists the
         detections planned for and left."""
         start = time.perf_counter()
@@ -209,15 +224,16 @@ class PickAttempt:
             return first.ended
         first.avoid_pushes = avoid_pushes
         planned = [first]
-        if first.plan.grasp is None:
+        if not _clear(first):
             for other, other_avoid, other_pushes in alternatives:
                 candidate = self._plan(other, obs, other_avoid, start)
                 candidate.avoid_pushes = other_pushes
                 planned.append(candidate)
-                if candidate.ended is None and candidate.plan.grasp is not None:
+                if _clear(candidate):
                     break
-        if planned[-1].ended is None and planned[-1].plan.grasp is not None:
-            acted = planned[-1]
+        graspable = [p for p in planned if p.ended is None and p.plan.grasp is not None]
+        if graspable:  # the first one nothing lies on, else the first a grasp reaches
+            acted = next((p for p in graspable if _clear(p)), graspable[0])
             report = self._execute(acted)
         else:  # no grasp reaches any of them
             acted, report = self._push_or_refuse(

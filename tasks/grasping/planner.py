@@ -147,6 +147,9 @@ class PlanResult:
     candidates: int = 0
     in_cone: int = 0
     collision_free: int = 0
+    # the fraction of the part's top that something the camera sees lies on (SensedObstacles.covered;
+    # 0 in the privileged mode)
+    covered: float = 0.0
 
     @property
     def ok(self) -> bool:
@@ -460,6 +463,7 @@ class GraspPlanner:
         # Prefer the finger orientation whose hand x-axis points away from the robot base (wrist comfort).
         comfort = poses[:, :3, 0] @ np.array([0.0, -1.0, 0.0])
         result = PlanResult(None, candidates=len(poses), in_cone=int(in_cone.sum()))
+        result.covered = sensed.covered(model, T_world_obj, self.config.sensed) if sensed is not None else 0.0
         if not in_cone.any():
             return result.fail("no grasp approaches from above within the cone")
         c = self.config

@@ -43,6 +43,11 @@ class SensedConfig:
     # A cell is an obstacle only with this many readings above the floor: depth noise (sigma ~1.6 mm at
     # 0.65 m) then raises no false bumps on the floor.
     min_cell_points: int = 2
+    # `SensedObstacles.covered`: upward faces (normal within acos(cover_min_up) of up) count as covered
+    # where the height map stands cover_margin to cover_reach above them (something lying on the part).
+    cover_min_up: float = 0.5
+    cover_margin: float = 0.008
+    cover_reach: float = 0.06
 
 
 def check_rigid(T: np.ndarray, name: str = "T_world_cam") -> None:
@@ -154,6 +159,28 @@ class SensedObstacles:
         origin = np.array([lo[0] - config.cell / 2, lo[1] - config.cell / 2, z_centres[0]])
         return cls(distance, origin, config.cell, heights, len(points))
 
+    def covered(
+        self, model: ObjectModel, T_world_obj: np.ndarray, config: SensedConfig | None = None
+    ) -> float:
+        """The fraction of the estimated part's upward faces that something else the camera sees lies
+        on: the height map stands above them by more than `cover_margin` and less than `cover_reach`.
+        A part with another resting on it comes up with that one in tow (the load a cup or the fingers
+        carry doubles, and the other drags), so a cell picks the one on top first."""
+        config = config or SensedConfig()
+        points, normals = surface_with_normals(model, config.target_samples)
+        R, t = T_world_obj[:3, :3], T_world_obj[:3, 3]
+        up = (normals @ R.T)[:, 2] > config.cover_min_up
+        if not up.any():
+            return 0.0
+        world = points[up] @ R.T + t
+        # the height map's cell (i, j) spans [lo + i cell, lo + (i + 1) cell), lo = origin + cell / 2
+        ij = np.floor((world[:, :2] - self.origin[:2]) / self.cell - 0.5).astype(np.int64)
+        inside = np.all((ij >= 0) & (ij < np.array(self.heights.shape)), axis=1)
+        above = np.zeros(len(world))
+        above[inside] = self.heights[ij[inside, 0], ij[inside, 1]] - world[inside, 2]
+        covered = (above > config.cover_margin) & (above < config.cover_reach)
+        return float(np.count_nonzero(covered) / len(world))
+
     def clearance(self, points: np.ndarray) -> np.ndarray:
         """Distance (m) of world points (..., 3) to the nearest occupied voxel's surface (<= 0 inside
         one); points beyond the grid count as far from everything sensed."""
@@ -182,6 +209,16 @@ def _drop_explained(
 
 
 _SURFACES: dict[tuple[str, str, int], np.ndarray] = {}
+_SURFACES_NORMALS: dict[tuple[str, str, int], tuple[np.ndarray, np.ndarray]] = {}
+
+
+def surface_with_normals(model: ObjectModel, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Seeded surface points and their outward normals (object frame), memoised by mesh."""
+    key = (model.mesh_hash, model.name, n)
+    if key not in _SURFACES_NORMALS:
+        sample = model.sample_surface(n, np.random.default_rng(1))
+        _SURFACES_NORMALS[key] = (sample.points, sample.normals)
+    return _SURFACES_NORMALS[key]
 
 
 def surface_samples(model: ObjectModel, n: int) -> np.ndarray:

@@ -211,6 +211,7 @@ class SuctionPlanner:
         down = -approaches[:, 2]
         in_cone = np.nonzero(down >= np.cos(np.radians(s.approach_cone_deg)))[0]
         result = PlanResult(None, candidates=len(points), in_cone=len(in_cone))
+        result.covered = sensed.covered(model, T_world_obj, c.sensed) if sensed is not None else 0.0
         if len(in_cone) == 0:
             return result.fail("no sealing patch faces up within the approach cone")
         # The hold at the grasp's own tilt, with the execution's model of it (objects.suction): the
