@@ -128,11 +128,13 @@ def _add_scenery(spec: mujoco.MjSpec, config: SceneConfig, rng: np.random.Genera
 GRIPPER_STIFFNESS = 1500.0  # N/m; the Menagerie's 100 N/m squeezes with ~2 N, the real hand with up to 70 N
 
 
-def _add_suction_tool(spec: mujoco.MjSpec) -> None:
+def _add_suction_tool(spec: mujoco.MjSpec, keep_fingers: bool = False) -> None:
     """The suction tool in place of the fingers: the finger bodies keep their joints and inertia (the
     joint layout is the same for both grippers) but lose their geometry; a shaft leaves the hand's flange
-    and a cup body carries the lip at `SUCTION.tcp_offset`. The lip's contact is soft (its compliance)."""
-    for finger in PANDA.finger_bodies:
+    and a cup body carries the lip at `SUCTION.tcp_offset`. The lip's contact is soft (its compliance).
+    With `keep_fingers` (a tool changer) the fingers keep theirs: `sim.tools.ToolChanger` switches
+    which tool's geometry is there."""
+    for finger in PANDA.finger_bodies if not keep_fingers else ():
         for geom in list(spec.body(finger).geoms):
             spec.delete(geom)
     hand = spec.body("hand")
@@ -178,8 +180,8 @@ def _add_suction_welds(spec: mujoco.MjSpec, bodies: list[str]) -> None:
 def _add_robot(spec: mujoco.MjSpec, gripper: str = "parallel") -> None:
     for name in PANDA.arm_bodies:
         spec.body(name).gravcomp = 1.0
-    if gripper == "suction":
-        _add_suction_tool(spec)
+    if gripper in ("suction", "parallel+suction"):
+        _add_suction_tool(spec, keep_fingers=gripper != "suction")
     # Stiffer finger servo (same 0..255 command range, same 100 N force limit).
     servo = spec.actuator("actuator8")
     servo.gainprm[0] = GRIPPER_STIFFNESS * 0.04 / 255
@@ -370,6 +372,6 @@ def build_spec(config: SceneConfig, models: list[ObjectModel], rng: np.random.Ge
             mesh_keys[model.name] = (key, *_add_object_assets(spec, model, key))
         key, parts, masses = mesh_keys[model.name]
         bodies.append(_add_object(spec, i, model, key, parts, masses))
-    if config.with_robot and config.gripper == "suction":
+    if config.with_robot and config.gripper in ("suction", "parallel+suction"):
         _add_suction_welds(spec, bodies)
     return BuiltSpec(spec=spec, object_bodies=bodies, T_world_cam=T_world_cam)

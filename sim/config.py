@@ -6,7 +6,17 @@ from dataclasses import dataclass, field
 
 from binpick.sim.camera import CameraIntrinsics
 
-GRIPPERS = ("parallel", "suction")  # the Panda's end effectors: the Franka hand, or a suction tool
+# The Panda's end effectors: the Franka hand, a suction tool, or both on a tool changer (an ambidextrous
+# cell: the hand mounted first, the suction tool in the rack; `gripper_tools`).
+GRIPPERS = ("parallel", "suction", "parallel+suction")
+
+
+def gripper_tools(gripper: str) -> tuple[str, ...]:
+    """The tools of a gripper setting, the one mounted at the start first: ("parallel", "suction") for
+    "parallel+suction"."""
+    return tuple(gripper.split("+"))
+
+
 MAX_OBJECTS = 30  # per bin: dense bins of small parts; the pick environments' action space has this size
 
 
@@ -121,7 +131,9 @@ class SceneConfig:
     depth_noise: DepthNoiseConfig | None = field(default_factory=DepthNoiseConfig)
     randomization: RandomizationConfig | None = None
     with_robot: bool = True
-    gripper: str = "parallel"  # the Panda's end effector: "parallel" (the Franka hand) or "suction"
+    # the Panda's end effector: "parallel" (the Franka hand), "suction", or "parallel+suction" (both on a
+    # tool changer: sim.tools.ToolChanger mounts one at a time)
+    gripper: str = "parallel"
     hand_camera: bool = False  # an extra RGB-D camera "hand" on the Panda hand, looking along the approach
     timestep: float = 0.002
     n_procedural: int = 500  # procedural objects available to the train split

@@ -184,6 +184,8 @@ def test_the_eef_environment_drives_the_suction_tool():
         assert obs["finger_gap"][0] == 0.0 and info["held"] == [] and not info["sim_unstable"]
         with pytest.raises(ValueError, match="unknown gripper 'magnet'"):
             gym.make("binpick/BinPickEEF-v0", gripper="magnet")
+        with pytest.raises(ValueError, match="drives one tool"):
+            gym.make("binpick/BinPickEEF-v0", gripper="parallel+suction")
     finally:
         env.close()
 

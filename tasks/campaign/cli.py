@@ -72,8 +72,10 @@ def add_arguments(parser: argparse.ArgumentParser, defaults: dict | None = None)
     parser.add_argument(
         "--gripper",
         default="parallel",
-        help="the end effector: 'parallel' (the Franka hand) or 'suction' (a 22 mm cup on a 0.2 m tool, "
-        "with a seal model and the vacuum's force limits)",
+        help="the end effector: 'parallel' (the Franka hand), 'suction' (a 22 mm cup on a 0.2 m tool, "
+        "with a seal model and the vacuum's force limits), or 'parallel+suction' (both on a tool "
+        "changer: the hand first, the other tool when only it reaches a part or the mounted one failed "
+        "on it; each change counts 4 s)",
     )
     parser.add_argument(
         "--object-names",

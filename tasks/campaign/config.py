@@ -25,7 +25,8 @@ class CampaignConfig:
     objects from the camera; "gt" hands over the renderer's masks and identities (ground truth: every
     report marks it). `catalogue`: bins of the user's parts (a mesh folder, a .toml/.json catalogue or
     bop:DIR) instead of the split's objects. `bin`: "tray" (default) or "tote" (sim.config.BIN_PRESETS).
-    `gripper`: "parallel" (default) or "suction". `push`: with the parallel jaw, a target no grasp
+    `gripper`: "parallel" (default), "suction" or "parallel+suction" (a tool changer:
+    tasks.grasping.tools). `push`: with the parallel jaw, a target no grasp
     reaches is pushed into free space (a `pushed` row, counted apart from pick attempts) instead of
     being refused. `pass_over`: when no grasp reaches the chosen target, the other detections are
     planned for (highest first) and the first one a grasp reaches is picked instead (a row's
@@ -45,7 +46,7 @@ class CampaignConfig:
     catalogue: str | None = None  # the user's parts (objects.catalogue) instead of `split`
     object_names: tuple[str, ...] | None = None  # these objects in every bin instead of a draw
     bin: str = "tray"  # the bin preset: "tray" or "tote"
-    gripper: str = "parallel"  # "parallel" (the Franka hand) or "suction" (a 22 mm cup)
+    gripper: str = "parallel"  # "parallel" (the Franka hand), "suction" (a 22 mm cup) or "parallel+suction"
     push: bool = True  # parallel jaw: push a target no grasp reaches into free space
     pass_over: bool = True  # pick another detection a grasp reaches before pushing or refusing one
     attempt_timeout: float = 120.0  # s for estimation and for planning of one attempt; 0 = no limit

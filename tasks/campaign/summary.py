@@ -81,6 +81,9 @@ def bin_picking_figures(rows: list[dict]) -> dict:
         else None,
         "longest_failure_run": longest,
         "set_aside": set_aside,
+        # actions by the tool that made them, and the tool changes among them (parallel+suction)
+        "tools": dict(sorted(Counter(r["tool"] for r in rows if r.get("tool")).items())),
+        "tool_changes": sum("tool_change" in (r.get("timings") or {}) for r in rows),
         "picks_per_hour_simulated": 3600 * successes / simulated if simulated else None,
     }
 

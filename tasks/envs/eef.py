@@ -57,6 +57,11 @@ class BinPickEEFEnv(SceneEnv):
         render_mode: str | None = None,
         segmenter: str = segmenters.DEFAULT_SEGMENTER,
     ) -> None:
+        if gripper not in ("parallel", "suction"):
+            raise ValueError(
+                f"unknown gripper '{gripper}' for BinPickEEF-v0, which drives one tool: 'parallel' or "
+                "'suction' (a tool changer, 'parallel+suction', is BinPick-v0's and the campaigns')"
+            )
         self.render_mode = render_mode
         self.segmenter = segmenters.create(segmenter) if isinstance(segmenter, str) else segmenter
         self.catalogue = catalogue

@@ -14,17 +14,15 @@ from binpick.perception.segmentation import segmenter as segmenters
 from binpick.perception.segmentation.types import Detection, label_image
 from binpick.sim.builder import VIEWER
 from binpick.sim.config import MAX_OBJECTS, BinConfig, SceneConfig
-from binpick.sim.panda import PANDA
 from binpick.sim.scene import BinScene
 from binpick.tasks.grasping.attempt import PickAttempt
 from binpick.tasks.grasping.controller import PickController
-from binpick.tasks.grasping.ik import ArmIK
 from binpick.tasks.grasping.limits import DEFAULT_ATTEMPT_TIMEOUT, phase, phase_limit
 from binpick.tasks.grasping.outcome import Reason
-from binpick.tasks.grasping.planner import PLANNER_MODES, GraspPlanner, PlannerConfig
+from binpick.tasks.grasping.planner import PLANNER_MODES, PlannerConfig
 from binpick.tasks.grasping.policy import FailedGrasp, GraspMemory, PastPush, PushMemory, highest_first
 from binpick.tasks.grasping.push import PushPlanner
-from binpick.tasks.grasping.suction_planner import make_planner
+from binpick.tasks.grasping.tools import ToolRack
 
 
 def camera_spaces() -> dict[str, spaces.Box]:
@@ -94,7 +92,7 @@ class BinPickEnv(SceneEnv):
     | split | "test" | yes |
     | catalogue | None (the split) | yes |
     | bin | "tray" (or "tote": 0.40 x 0.30 x 0.20 m inside) | yes |
-    | gripper | "parallel" (the Franka hand) or "suction" (a 22 mm cup) | yes |
+    | gripper | "parallel" (the Franka hand), "suction" (a 22 mm cup) or "parallel+suction" (a tool changer) | yes |
     | object_names | None (a seeded draw) | yes |
     | num_objects | 5 | yes |
     | estimator, estimator_options | "oracle", {} | yes |
@@ -243,7 +241,6 @@ class BinPickEnv(SceneEnv):
         with phase("reset", phase_limit("reset", self.attempt_timeout)):
             self.scene = BinScene(config, seed=scene_seed)
         self._max_attempts = int(settings["max_attempts"] or 2 * config.num_objects)
-        ik = ArmIK(PANDA.ready, gripper=config.gripper)
         estimator = self._estimator(settings["estimator"], settings["estimator_options"])
         self._active_segmenter = self._segmenter(settings["segmenter"])
         self._manifest = list(self.scene.object_models)
@@ -253,15 +250,18 @@ class BinPickEnv(SceneEnv):
             with phase("templates", phase_limit("templates", self.attempt_timeout)):
                 prepare(self._manifest)
         self.planner_mode = _check_planner(settings["planner"])
-        planner = make_planner(self.scene, ik, PlannerConfig(mode=self.planner_mode))
-        pusher = PushPlanner(planner) if settings["push"] and isinstance(planner, GraspPlanner) else None
+        rack = ToolRack(self.scene, PlannerConfig(mode=self.planner_mode))
+        jaw = rack.tools.get("parallel")
+        pusher = PushPlanner(jaw.planner) if settings["push"] and jaw is not None else None
+        tool = rack.current
         self._attempt = PickAttempt(
             self.scene,
             estimator,
-            planner,
-            PickController(self.scene, ik),
+            tool.planner,
+            PickController(self.scene, tool.ik, gripper=tool.gripper),
             timeout=self.attempt_timeout,
             pusher=pusher,
+            rack=rack,
         )
         self._attempts = 0
         self._pass_over = bool(settings["pass_over"])
@@ -340,6 +340,7 @@ class BinPickEnv(SceneEnv):
                 dropped_at=report.grasp.get("hold_margin")
                 if report.grasp_outcome == str(Reason.DROPPED)
                 else None,
+                tool=report.tool,
             )
             self._grasp_memory.record(detection.mask, failed)
         if report.grasp_outcome == str(Reason.SUCCESS):  # the robot believes it took what it identified

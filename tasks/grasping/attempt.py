@@ -22,6 +22,8 @@ from binpick.tasks.grasping.outcome import Outcome, Reason
 from binpick.tasks.grasping.planner import GraspPlanner, PlanResult
 from binpick.tasks.grasping.policy import FailedGrasp, PastPush
 from binpick.tasks.grasping.push import Push, PushPlanner
+from binpick.tasks.grasping.suction_planner import SuctionPlanner
+from binpick.tasks.grasping.tools import Tool, ToolRack
 
 
 @dataclass
@@ -49,6 +51,7 @@ class AttemptReport:
     bin_unchanged: bool = False  # the attempt ended before the fingers closed (whatever the reason says)
     timings: dict[str, float] = field(default_factory=dict)
     lift_height: float = 0.0
+    tool: str = ""  # the tool that acted ("parallel" or "suction"; "" before any did)
     hold_margin: float | None = None  # suction: the smallest margin the vacuum held the part by
     wall_time: float = 0.0
     T_cam_obj_est: np.ndarray | None = None
@@ -84,6 +87,7 @@ class AttemptReport:
             "bin_unchanged": self.bin_unchanged,
             "timings": dict(self.timings),
             "lift_height": self.lift_height,
+            **({"tool": self.tool} if self.tool else {}),
             **({} if self.hold_margin is None else {"hold_margin": self.hold_margin}),
             "wall_time": self.wall_time,
             "passed_over": [dict(entry) for entry in self.passed_over],
@@ -133,6 +137,8 @@ class _Planned:
     plan: PlanResult | None = None
     ended: AttemptReport | None = None
     avoid_pushes: Sequence[PastPush] = ()  # pushes that did not move this part
+    avoid: Sequence[FailedGrasp] = ()  # grasps that already failed on this part
+    tool: str = ""  # the tool `plan` is for
 
     def finish(self, reason: Reason, detail: str) -> AttemptReport:
         """The attempt's reason; a wrong identity is named first, whatever happened after it."""
@@ -187,14 +193,21 @@ class PickAttempt:
         controller: PickController,
         timeout: float = DEFAULT_ATTEMPT_TIMEOUT,
         pusher: PushPlanner | None = None,
+        rack: ToolRack | None = None,
     ) -> None:
         self.pusher = pusher
         self.timeout = float(timeout)
         self.scene = scene
         self.estimator = estimator
-        self.planner = planner
+        self._planner = planner
         self.controller = controller
+        self.rack = rack
         self._contexts: dict[str, ErrorContext] = {}
+
+    @property
+    def planner(self) -> GraspPlanner | SuctionPlanner:
+        """The mounted tool's planner."""
+        return self.rack.current.planner if self.rack is not None else self._planner
 
     def _context(self, instance_id: int) -> ErrorContext:
         model = self.scene.object_models[instance_id - 1]
@@ -232,6 +245,13 @@ class PickAttempt:
                 if _clear(candidate):
                     break
         graspable = [p for p in planned if p.ended is None and p.plan.grasp is not None]
+        for tool in self.rack.order() if self.rack is not None and not graspable else ():
+            for candidate in planned:  # only another tool reaches any: a tool change
+                if candidate.tool != tool.name:
+                    self._replan(candidate, tool, obs)
+            graspable = [p for p in planned if p.ended is None and p.plan.grasp is not None]
+            if graspable:
+                break
         if graspable:  # the first one nothing lies on, else the first a grasp reaches
             acted = next((p for p in graspable if _clear(p)), graspable[0])
             report = self._execute(acted)
@@ -269,7 +289,10 @@ class PickAttempt:
             mask_iou=float(iou),
             uses_ground_truth=uses_ground_truth(self.estimator),
         )
-        planned = _Planned(detection, report, instance_id, start)
+        planned = _Planned(detection, report, instance_id, start, avoid=avoid)
+        tool = self._first_tool(avoid)
+        planned.tool = tool.name if tool is not None else ""
+        planner = tool.planner if tool is not None else self.planner
         # estimate_target hands the true pose to oracles only
         target = Target(instance_id or 0, detection.mask, model, T_cam_obj_true=T_cam_obj_true)
         try:
@@ -291,7 +314,7 @@ class PickAttempt:
         planned.T_world_obj_est = obs.T_world_cam @ estimate.T_cam_obj
         try:
             with phase("plan", self.timeout):
-                planned.plan = self.planner.plan(
+                planned.plan = planner.plan(
                     planned.T_world_obj_est,
                     model,
                     instance_id,
@@ -303,12 +326,51 @@ class PickAttempt:
             return planned.end(Reason.TIMEOUT, str(timeout))
         return planned
 
+    def _first_tool(self, avoid: Sequence[FailedGrasp]) -> Tool | None:
+        """The tool to plan a part with first: the mounted one, unless a grasp of it already failed on
+        the part and another tool's has not (learning within the episode); None without a rack."""
+        if self.rack is None:
+            return None
+        failures = {tool.name: sum(g.tool == tool.name for g in avoid) for tool in self.rack.order()}
+        return min(self.rack.order(), key=lambda tool: failures[tool.name])  # stable: mounted on a tie
+
+    def _replan(self, planned: _Planned, tool: Tool, obs: Capture) -> None:
+        """Plan an estimated detection again with another tool (its failure detail joins the first's)."""
+        if planned.ended is not None:
+            return
+        before = planned.plan.detail if planned.plan is not None else ""
+        try:
+            with phase("plan", self.timeout):
+                plan = tool.planner.plan(
+                    planned.T_world_obj_est,
+                    planned.detection.model,
+                    planned.instance_id,
+                    observation=obs.observation,
+                    target_mask=planned.detection.mask,
+                    avoid=planned.avoid,
+                )
+        except AttemptTimeout as timeout:
+            planned.end(Reason.TIMEOUT, str(timeout))
+            return
+        if plan.grasp is None:
+            plan.detail = f"{before}; with the {tool.name} tool: {plan.detail}" if before else plan.detail
+            return
+        planned.plan, planned.tool = plan, tool.name
+
+    def _mount(self, tool: str) -> float:
+        """Mount the tool an action needs (a tool change's seconds; 0 without a rack or when it is on)."""
+        return self.rack.mount(tool, self.controller) if self.rack is not None and tool else 0.0
+
     def _execute(self, planned: _Planned) -> AttemptReport:
-        """Execute the planned grasp."""
+        """Execute the planned grasp (after a tool change when it was planned for the other tool)."""
         report, instance_id, grasp = planned.report, planned.instance_id, planned.plan.grasp
         report.grasp = grasp.as_dict()
+        change = self._mount(planned.tool)
+        report.tool = planned.tool
         with phase("execute", 0):  # simulated: bounded by the controller's phase time limits
             outcome: Outcome = self.controller.execute(grasp, instance_id)
+        if change:
+            outcome.timings = {"tool_change": change, **outcome.timings}
         report.grasp_outcome = str(outcome.reason)
         report.timings, report.lift_height = outcome.timings, outcome.lift_height
         report.hold_margin = outcome.hold_margin
@@ -351,8 +413,12 @@ class PickAttempt:
         """Push the part into free space as planned."""
         report, instance_id = planned.report, planned.instance_id
         before = self.scene.object_pose(instance_id)[:3, 3] if instance_id is not None else None
+        change = self._mount("parallel")  # the closed hand pushes
+        report.tool = "parallel"
         with phase("execute", 0):
             outcome = self.controller.push(push)
+        if change:
+            outcome.timings = {"tool_change": change, **outcome.timings}
         report.push = push.as_dict()
         if before is not None:  # evaluation only: how far the object really went
             moved = self.scene.object_pose(instance_id)[:3, 3] - before

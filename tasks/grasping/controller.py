@@ -42,6 +42,13 @@ class PickController:
         self._static_geoms = {model.geom(n).id for n in STATIC_GEOMS}
         self._tcp = model.site(PANDA.tcp_site).id
 
+    def use(self, gripper: Gripper, ik: ArmIK) -> None:
+        """Drive another tool (a tool changer mounted it: `tasks.grasping.tools.ToolRack`), with the IK
+        of its centre point; the arm's joints carry over."""
+        self.gripper, self.ik = gripper, ik
+        self._hand_bodies = {self.scene.model.body(n).id for n in PANDA.hand_bodies} | gripper.bodies
+        ik.reset(self.scene.data.qpos[:ARM_DOF])
+
     # ---- low level --------------------------------------------------------------------------------
     def tcp_pose(self) -> np.ndarray:
         pose = np.eye(4)

@@ -233,6 +233,10 @@ class SuctionCup:
             self.release()
 
 
-def make_gripper(scene: BinScene) -> Gripper:
-    """The gripper the scene was built with."""
-    return SuctionCup(scene) if scene.config.gripper == "suction" else ParallelJaw(scene)
+def make_gripper(scene: BinScene, tool: str | None = None) -> Gripper:
+    """The gripper the scene was built with (`tool`: one of a tool changer's, "parallel" or "suction";
+    default the scene's gripper, or the one a tool changer mounts first)."""
+    from binpick.sim.config import gripper_tools
+
+    tool = tool or gripper_tools(scene.config.gripper)[0]
+    return SuctionCup(scene) if tool == "suction" else ParallelJaw(scene)

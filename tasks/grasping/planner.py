@@ -160,6 +160,18 @@ class PlanResult:
         return self
 
 
+def set_proxy_boxes(
+    model: mujoco.MjModel, geoms: Sequence[int], boxes: Sequence[tuple[np.ndarray, np.ndarray]]
+) -> None:
+    """Resize the proxy's box geoms to axis-aligned boxes (lo, hi) in the TCP frame, broad phase included."""
+    for geom, (lo, hi) in zip(geoms, boxes, strict=True):
+        half = (np.asarray(hi) - lo) / 2
+        model.geom_size[geom] = half
+        model.geom_pos[geom] = (np.asarray(hi) + lo) / 2
+        model.geom_rbound[geom] = float(np.linalg.norm(half))  # the broad phase's sphere
+        model.geom_aabb[geom] = np.concatenate([np.zeros(3), half])
+
+
 def at_estimate(scene: BinScene, instance_id: int | None, T_world_obj: np.ndarray):
     """While planning, the target's collision body sits where the estimate puts it (nothing moves for a
     segment that covers no object)."""
@@ -217,12 +229,8 @@ class GraspPlanner:
         self._palm_geom = self._proxy_geoms[PALM_BOX]
         self._hull_geoms = {self._proxy_geoms[k] for k in HULL_BOXES}  # against the workcell only
         # The palm box sweeps this planner's own approach (its pre-grasp distance).
-        lo, hi = hand_boxes(PANDA.hand, sweep=self.config.pregrasp_distance)[PALM_BOX]
-        half = (hi - lo) / 2
-        model.geom_size[self._palm_geom] = half
-        model.geom_pos[self._palm_geom] = (hi + lo) / 2
-        model.geom_rbound[self._palm_geom] = float(np.linalg.norm(half))  # the broad phase's sphere
-        model.geom_aabb[self._palm_geom] = np.concatenate([np.zeros(3), half])
+        self._proxy_boxes = hand_boxes(PANDA.hand, sweep=self.config.pregrasp_distance)
+        self.use_proxy()
         self.static_geoms = [model.geom(n).id for n in STATIC_GEOMS]
         self._workcell = set(self.static_geoms)
         self.arm = ArmDryRun(ik, scene.config.timestep)  # the way in, run on the arm alone
@@ -243,6 +251,11 @@ class GraspPlanner:
             if model.geom_bodyid[g] in arm and (model.geom_contype[g] or model.geom_conaffinity[g])
         ]
         self._bin_geoms = [g for g in self.static_geoms if model.geom(g).name != "table"]
+
+    def use_proxy(self) -> None:
+        """Shape the shared collision proxy as this planner's hand (a suction planner in the same scene
+        reshapes it as its tool: each planner calls this before its queries)."""
+        set_proxy_boxes(self.scene.model, self._proxy_geoms, self._proxy_boxes)
 
     def _collision_geoms(self, instance_id: int) -> list[int]:
         model = self.scene.model
@@ -444,6 +457,7 @@ class GraspPlanner:
         (e.g. to ask whether the target would be graspable somewhere else)."""
         if len(model.grasps) == 0:
             return PlanResult(None).fail(f"object '{model.name}' has no grasp the hand can make")
+        self.use_proxy()
         if sensed is None or self.config.mode != "sensed":
             try:
                 sensed = sensed_obstacles(
@@ -512,8 +526,9 @@ class GraspPlanner:
                 + c.comfort_weight * comfort[k]
             )
 
+        avoid = [g for g in avoid if g.tool in ("", "parallel")]  # the jaw's own failures
         failed = [np.asarray(grasp.T_world_tcp) for grasp in avoid]  # grasps that already failed here
-        failed_index = failed_indices(avoid, model.name)
+        failed_index = failed_indices(avoid, model.name, "parallel")
         bottom = lowest_z(model, T_world_obj)  # the part's lowest point, for each grasp's hang
         checks = 0
         with at_estimate(self.scene, instance_id, T_world_obj):

@@ -112,11 +112,13 @@ class FailedGrasp:
     model: str = ""
     # suction: the hold margin it was planned with, when the part dropped (the next grasp wants more)
     dropped_at: float | None = None
+    tool: str = ""  # the tool it was made with ("parallel", "suction")
 
 
-def failed_indices(avoid: Iterable[FailedGrasp], model: str) -> set[int]:
-    """Which of the model's grasps (by index) already failed on this segment."""
-    return {g.index for g in avoid if g.index is not None and g.model == model}
+def failed_indices(avoid: Iterable[FailedGrasp], model: str, tool: str) -> set[int]:
+    """Which of the model's grasps for `tool` (by index into its grasp set) already failed on this
+    segment (a failed grasp of unknown tool counts for every tool)."""
+    return {g.index for g in avoid if g.index is not None and g.model == model and g.tool in ("", tool)}
 
 
 class GraspMemory:

@@ -142,6 +142,7 @@ class PushPlanner:
         """The push that leaves the object the most room, or why there is none. Pushes like one in
         `avoid` (made on this segment, which left the part where it was) are not made again."""
         c, planner = self.config, self.grasps
+        planner.use_proxy()
         bin_config = planner.scene.config.bin
         try:
             sensed = sensed_obstacles(

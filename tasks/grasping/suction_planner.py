@@ -31,6 +31,7 @@ from binpick.tasks.grasping.planner import (
     lowest_z,
     reachable,
     sensed_obstacles,
+    set_proxy_boxes,
 )
 from binpick.tasks.grasping.policy import FailedGrasp, failed_indices
 from binpick.tasks.grasping.sensed import NoSensorData, SensedObstacles
@@ -150,16 +151,14 @@ class SuctionPlanner:
         self._jaw = GraspPlanner(scene, ik, self.config)  # its MuJoCo proxy and obstacle lists
         ik.reset(PANDA.ready)
         self._x_ready = ik.tcp_pose()[:3, 0]
-        model = scene.model
-        boxes = tool_boxes(self.config.pregrasp_distance)
+        self._tool_boxes = tool_boxes(self.config.pregrasp_distance)
         # the jaw's first proxy boxes, resized to the tool (the others are never queried here)
-        self._tool_geoms = self._jaw._proxy_geoms[: len(boxes)]
-        for geom, (lo, hi) in zip(self._tool_geoms, boxes, strict=True):
-            half = (hi - lo) / 2
-            model.geom_size[geom] = half
-            model.geom_pos[geom] = (hi + lo) / 2
-            model.geom_rbound[geom] = float(np.linalg.norm(half))
-            model.geom_aabb[geom] = np.concatenate([np.zeros(3), half])
+        self._tool_geoms = self._jaw._proxy_geoms[: len(self._tool_boxes)]
+        self.use_proxy()
+
+    def use_proxy(self) -> None:
+        """Shape the shared collision proxy as the suction tool (see GraspPlanner.use_proxy)."""
+        set_proxy_boxes(self.scene.model, self._tool_geoms, self._tool_boxes)
 
     def clearance(self, T_world_tcp: np.ndarray, obstacles: list[int], cap: float) -> float:
         """Smallest distance (capped) from the tool proxy at this pose to the obstacles (MuJoCo)."""
@@ -195,6 +194,7 @@ class SuctionPlanner:
         `avoid` (ones that already failed on this segment: the same patch of the same model, or a pose
         near one) are not chosen again."""
         c, s = self.config, self.suction
+        self.use_proxy()
         grasps = object_suction_grasps(model)
         if len(grasps) == 0:
             return PlanResult(None).fail(
@@ -235,8 +235,9 @@ class SuctionPlanner:
             list(self._jaw.static_geoms) if sensed is not None else self._jaw.obstacles(instance_id, t)
         )
         scored = []
+        avoid = [g for g in avoid if g.tool in ("", "suction")]  # the cup's own failures
         failed = [np.asarray(grasp.T_world_tcp) for grasp in avoid]  # grasps that already failed here
-        failed_index = failed_indices(avoid, model.name)
+        failed_index = failed_indices(avoid, model.name, "suction")
         bottom = lowest_z(model, T_world_obj)  # the part's lowest point, for each grasp's hang
         checks = 0
         with at_estimate(self.scene, instance_id, T_world_obj):
@@ -279,12 +280,3 @@ class SuctionPlanner:
                 f"the {result.collision_free} collision-free suction grasps are all like ones that already failed here"
             )
         return result.fail(f"none of the {checks} best distinct collision-free suction grasps is reachable")
-
-
-def make_planner(scene: BinScene, ik: ArmIK, config: PlannerConfig) -> GraspPlanner | SuctionPlanner:
-    """The planner for the gripper the scene was built with."""
-    return (
-        SuctionPlanner(scene, ik, config)
-        if scene.config.gripper == "suction"
-        else GraspPlanner(scene, ik, config)
-    )

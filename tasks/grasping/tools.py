@@ -1,0 +1,77 @@
+"""The tools of a cell: one per end effector it can mount, each with its gripper, IK and planner, and
+which one is on the flange. A one-tool cell (`gripper="parallel"` or `"suction"`) never changes; an
+ambidextrous one (`"parallel+suction"`, Dex-Net 4.0's idea with a tool changer instead of a second arm)
+plans with the mounted tool first and changes tools when only the other one reaches a part; each change
+costs TOOL_CHANGE_TIME of the cycle (the rack is beside the cell: that motion is not simulated, its time
+counts in picks per hour)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from binpick.sim.config import gripper_tools
+from binpick.sim.panda import PANDA
+from binpick.sim.scene import BinScene
+from binpick.sim.tools import ToolChanger
+from binpick.tasks.grasping.controller import PickController
+from binpick.tasks.grasping.gripper import Gripper, make_gripper
+from binpick.tasks.grasping.ik import ArmIK
+from binpick.tasks.grasping.planner import GraspPlanner, PlannerConfig
+from binpick.tasks.grasping.suction_planner import SuctionPlanner
+
+# s to go to the rack, swap the tool and come back: a pneumatic tool changer's lock is ~1 s; the
+# moves to a rack beside the cell and back about 3 s at the Panda's speeds.
+TOOL_CHANGE_TIME = 4.0
+
+
+@dataclass
+class Tool:
+    """One end effector of the cell."""
+
+    name: str  # "parallel" or "suction"
+    gripper: Gripper
+    ik: ArmIK
+    planner: GraspPlanner | SuctionPlanner
+
+
+class ToolRack:
+    """The cell's tools, and the one mounted (the first of `sim.config.gripper_tools` at the start)."""
+
+    def __init__(self, scene: BinScene, config: PlannerConfig) -> None:
+        names = gripper_tools(scene.config.gripper)
+        self.tools: dict[str, Tool] = {}
+        for name in names:  # grippers first: they read the model as built, every tool's geometry on
+            ik = ArmIK(PANDA.ready, gripper=name)
+            planner = (
+                SuctionPlanner(scene, ik, config) if name == "suction" else GraspPlanner(scene, ik, config)
+            )
+            self.tools[name] = Tool(name, make_gripper(scene, name), ik, planner)
+        self._changer = ToolChanger(scene.model) if len(names) > 1 else None
+        self.mounted = names[0]
+        if self._changer is not None:
+            self._changer.mount(self.mounted)
+
+    @property
+    def names(self) -> list[str]:
+        return list(self.tools)
+
+    @property
+    def current(self) -> Tool:
+        return self.tools[self.mounted]
+
+    def order(self) -> list[Tool]:
+        """The tools to plan with, the mounted one first."""
+        return [self.current] + [tool for name, tool in self.tools.items() if name != self.mounted]
+
+    def mount(self, name: str, controller: PickController) -> float:
+        """Mount tool `name` and hand the controller its gripper and IK: the seconds it took (0 when
+        it was on already)."""
+        if name == self.mounted:
+            return 0.0
+        if self._changer is None:
+            raise ValueError(f"this cell has only the {self.mounted} tool; it cannot mount '{name}'")
+        self._changer.mount(name)
+        self.mounted = name
+        tool = self.current
+        controller.use(tool.gripper, tool.ik)
+        return TOOL_CHANGE_TIME
