@@ -37,6 +37,7 @@ def main() -> None:
     from binpick.objects.catalogue import load_catalogue
     from binpick.tasks.campaign.config import CampaignConfig
     from binpick.tasks.campaign.runner import run_campaign
+    from binpick.tasks.campaign.summary import headline
     from binpick.tasks.provenance import provenance
 
     names = args.parts.split(",") if args.parts else load_catalogue(args.catalogue).names
@@ -61,20 +62,10 @@ def main() -> None:
             summary = run_campaign(
                 config, folder, workers=args.workers, resume=resume, progress=False
             ).summary
-            figures = summary["estimators"]["oracle"]
-            picking = figures["bin_picking"]
-            results[name][gripper] = {
-                "attempts": figures["attempts"],
-                "successes": figures["successes"],
-                "success_rate": figures["success_rate"],
-                "clearance_rate": picking["clearance_rate"],
-                "longest_failure_run": picking["longest_failure_run"],
-                "pushes": figures["pushes"],
-                "reasons": figures["reasons"],
-            }
+            figures = results[name][gripper] = headline(summary, "oracle")
             print(
                 f"{name:12s} {gripper:9s} {figures['success_rate']:6.1%} of {figures['attempts']:3d}, "
-                f"clearance {picking['clearance_rate']:.0%}, {figures['reasons']}",
+                f"clearance {figures['clearance_rate']:.0%}, {figures['reasons']}",
                 flush=True,
             )
         best = max(results[name], key=lambda g: (results[name][g]["success_rate"], g))

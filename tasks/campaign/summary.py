@@ -69,6 +69,11 @@ def bin_picking_figures(rows: list[dict]) -> dict:
             run = 0 if row.get("is_success") else run + 1
             longest = max(longest, run)
     simulated = sum(sum((r.get("timings") or {}).values()) for r in rows)
+    phases: dict[str, float] = {}
+    moved = [r for r in rows if r.get("timings")]  # the actions the arm made (not the refusals)
+    for row in moved:
+        for phase, seconds in row["timings"].items():
+            phases[phase] = phases.get(phase, 0.0) + seconds
     # parts each episode set aside after repeated failures (tasks.grasping.policy.SET_ASIDE_AFTER)
     set_aside = sum(max(int(r.get("set_aside") or 0) for r in group) for group in by_episode.values())
     return {
@@ -85,6 +90,8 @@ def bin_picking_figures(rows: list[dict]) -> dict:
         "tools": dict(sorted(Counter(r["tool"] for r in rows if r.get("tool")).items())),
         "tool_changes": sum("tool_change" in (r.get("timings") or {}) for r in rows),
         "picks_per_hour_simulated": 3600 * successes / simulated if simulated else None,
+        # where the simulated seconds go: mean per action the arm made (pick or push), by phase
+        "seconds_per_action": {k: round(v / len(moved), 3) for k, v in phases.items()} if moved else {},
     }
 
 
@@ -168,6 +175,26 @@ def summarize(config: CampaignConfig, episodes: dict[tuple[str, int], list[dict]
         "estimators": per_estimator,
         # every pair over the bins both saw (binpick compare RUN --baseline NAME for one baseline)
         "comparisons": [c.as_dict() for c in compare_estimators(rows_by_estimator)],
+    }
+
+
+def headline(summary: dict, estimator: str) -> dict:
+    """One estimator's headline figures of a campaign summary, for benchmarks' results files: pick
+    attempts, successes and rate, clearance, the longest failure run, pushes, parts set aside, tool use
+    and the failure reasons."""
+    figures = summary["estimators"][estimator]
+    picking = figures["bin_picking"]
+    return {
+        "attempts": figures["attempts"],
+        "successes": figures["successes"],
+        "success_rate": figures["success_rate"],
+        "clearance_rate": picking["clearance_rate"],
+        "longest_failure_run": picking["longest_failure_run"],
+        "pushes": figures["pushes"],
+        "set_aside": picking.get("set_aside", 0),
+        "tools": picking.get("tools", {}),
+        "picks_per_hour_simulated": picking["picks_per_hour_simulated"],
+        "reasons": figures["reasons"],
     }
 
 
@@ -260,6 +287,20 @@ def field_table(summary: dict) -> str:
     return "\n".join(lines)
 
 
+def phase_lines(summary: dict) -> str:
+    """Where each estimator's simulated motion time goes, one line each (Markdown)."""
+    lines = []
+    for name, s in summary["estimators"].items():
+        phases = s.get("bin_picking", {}).get("seconds_per_action") or {}
+        if phases:
+            spent = ", ".join(f"{phase} {seconds:.2f}" for phase, seconds in phases.items())
+            lines.append(f"- {display_name(name, s)}: {sum(phases.values()):.2f} s an action ({spent})")
+    if not lines:
+        return ""
+    head = "\nSimulated seconds per action, by phase (mean over the picks and pushes the arm made):\n\n"
+    return head + "\n".join(lines) + "\n"
+
+
 def objects_source(config: dict) -> str:
     """Where the bins' objects came from, in words."""
     if config.get("catalogue"):
@@ -317,5 +358,6 @@ def write_summary(folder: Path, summary: dict) -> None:
         + comparison_lines(summary)
         + "\n\nBin picking:\n\n"
         + field_table(summary)
-        + "\n",
+        + "\n"
+        + phase_lines(summary),
     )
