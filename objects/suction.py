@@ -283,17 +283,18 @@ def sample_suction_grasps(
     )
 
 
-def object_suction_grasps(model: ObjectModel) -> SuctionSet:
-    """Cached suction grasps of `model`, seeded by its mesh hash (every machine computes the same set)."""
+def object_suction_grasps(model: ObjectModel, cup: SuctionCupSpec = SUCTION) -> SuctionSet:
+    """Cached suction grasps of `model` for `cup`, seeded by its mesh hash (every machine computes the
+    same set)."""
     import hashlib
 
     from binpick.objects import cache
 
-    cup = hashlib.sha256(repr(SUCTION).encode()).hexdigest()[:12]  # another cup, another annotation
-    key = f"{model.mesh_hash}-{SUCTION_VERSION}-{cup}-{model.mass:.4f}"
+    cup_key = hashlib.sha256(repr(cup).encode()).hexdigest()[:12]  # another cup, another annotation
+    key = f"{model.mesh_hash}-{SUCTION_VERSION}-{cup_key}-{model.mass:.4f}"
 
     def compute() -> dict[str, np.ndarray]:
-        found = sample_suction_grasps(model, np.random.default_rng(int(model.mesh_hash[:12], 16)))
+        found = sample_suction_grasps(model, np.random.default_rng(int(model.mesh_hash[:12], 16)), cup=cup)
         return {
             "points": found.points,
             "approaches": found.approaches,

@@ -24,6 +24,8 @@ CASES = [
     ("parts", "tote", "parallel"),
     ("parts", "tote", "suction"),
     ("parts", "tote", "parallel+suction"),
+    ("parts", "tray", "suction+suction16+suction10"),
+    ("parts", "tote", "parallel+suction+suction16"),
     ("cream_cheese", "tray", "parallel"),
     ("cream_cheese", "tray", "suction"),
     ("cream_cheese", "tote", "parallel+suction"),

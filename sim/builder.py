@@ -15,8 +15,8 @@ import trimesh
 from binpick.objects.model import ObjectModel
 from binpick.sim import assets
 from binpick.sim.camera import look_at, mujoco_quat
-from binpick.sim.config import BinConfig, RandomizationConfig, SceneConfig
-from binpick.sim.panda import PANDA, SUCTION, hand_boxes, tcp_offset
+from binpick.sim.config import BinConfig, RandomizationConfig, SceneConfig, gripper_tools
+from binpick.sim.panda import PANDA, SUCTION, SuctionCupSpec, hand_boxes, tcp_offset, tool_cup
 
 SCENERY_GROUP = 0
 OBJECT_VISUAL_GROUP = 2
@@ -128,7 +128,7 @@ def _add_scenery(spec: mujoco.MjSpec, config: SceneConfig, rng: np.random.Genera
 GRIPPER_STIFFNESS = 1500.0  # N/m; the Menagerie's 100 N/m squeezes with ~2 N, the real hand with up to 70 N
 
 
-def _add_suction_tool(spec: mujoco.MjSpec, keep_fingers: bool = False) -> None:
+def _add_suction_tool(spec: mujoco.MjSpec, keep_fingers: bool = False, cup: SuctionCupSpec = SUCTION) -> None:
     """The suction tool in place of the fingers: the finger bodies keep their joints and inertia (the
     joint layout is the same for both grippers) but lose their geometry; a shaft leaves the hand's flange
     and a cup body carries the lip at `SUCTION.tcp_offset`. The lip's contact is soft (its compliance).
@@ -147,18 +147,18 @@ def _add_suction_tool(spec: mujoco.MjSpec, keep_fingers: bool = False) -> None:
         rgba=[0.75, 0.75, 0.78, 1],
         mass=0.1,
     )
-    cup = hand.add_body(name=SUCTION_CUP_BODY, pos=[0, 0, SUCTION.tcp_offset - SUCTION.cup_height / 2])
-    cup.add_geom(
+    body = hand.add_body(name=SUCTION_CUP_BODY, pos=[0, 0, SUCTION.tcp_offset - SUCTION.cup_height / 2])
+    body.add_geom(
         name=SUCTION_LIP_GEOM,
         type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-        size=[SUCTION.cup_radius, SUCTION.cup_height / 2, 0],
+        size=[cup.cup_radius, SUCTION.cup_height / 2, 0],
         rgba=[0.15, 0.15, 0.18, 1],
         mass=0.02,
         friction=[SUCTION.friction, 0.01, 0.0002],
         condim=4,
         solref=[0.02, 1.0],  # a soft lip: the bellows give
     )
-    cup.gravcomp = 1.0
+    body.gravcomp = 1.0
 
 
 def _add_suction_welds(spec: mujoco.MjSpec, bodies: list[str]) -> None:
@@ -180,8 +180,10 @@ def _add_suction_welds(spec: mujoco.MjSpec, bodies: list[str]) -> None:
 def _add_robot(spec: mujoco.MjSpec, gripper: str = "parallel") -> None:
     for name in PANDA.arm_bodies:
         spec.body(name).gravcomp = 1.0
-    if gripper in ("suction", "parallel+suction"):
-        _add_suction_tool(spec, keep_fingers=gripper != "suction")
+    tools = gripper_tools(gripper)
+    cups = [tool_cup(tool) for tool in tools if tool_cup(tool) is not None]
+    if cups:  # the lip as the first cup's (a tool changer resizes it: sim.tools)
+        _add_suction_tool(spec, keep_fingers="parallel" in tools, cup=cups[0])
     # Stiffer finger servo (same 0..255 command range, same 100 N force limit).
     servo = spec.actuator("actuator8")
     servo.gainprm[0] = GRIPPER_STIFFNESS * 0.04 / 255
@@ -372,6 +374,6 @@ def build_spec(config: SceneConfig, models: list[ObjectModel], rng: np.random.Ge
             mesh_keys[model.name] = (key, *_add_object_assets(spec, model, key))
         key, parts, masses = mesh_keys[model.name]
         bodies.append(_add_object(spec, i, model, key, parts, masses))
-    if config.with_robot and config.gripper in ("suction", "parallel+suction"):
+    if config.with_robot and any(tool_cup(tool) for tool in gripper_tools(config.gripper)):
         _add_suction_welds(spec, bodies)
     return BuiltSpec(spec=spec, object_bodies=bodies, T_world_cam=T_world_cam)

@@ -6,15 +6,30 @@ from dataclasses import dataclass, field
 
 from binpick.sim.camera import CameraIntrinsics
 
-# The Panda's end effectors: the Franka hand, a suction tool, or both on a tool changer (an ambidextrous
-# cell: the hand mounted first, the suction tool in the rack; `gripper_tools`).
-GRIPPERS = ("parallel", "suction", "parallel+suction")
+# The Panda's end effectors: the Franka hand, a suction tool (its 22 mm cup, or "suction10" ...
+# "suction40": sim.panda.CUP_DIAMETERS_MM), or several on a tool changer joined by "+" (an ambidextrous
+# cell, "parallel+suction": the first mounted at the start, the others in the rack; `gripper_tools`).
 
 
 def gripper_tools(gripper: str) -> tuple[str, ...]:
     """The tools of a gripper setting, the one mounted at the start first: ("parallel", "suction") for
     "parallel+suction"."""
     return tuple(gripper.split("+"))
+
+
+def check_gripper(gripper: str) -> str:
+    """`gripper` when it names one tool or a '+'-joined set of distinct ones, else ValueError."""
+    from binpick.sim.panda import CUP_DIAMETERS_MM
+
+    known = ["parallel", "suction", *(f"suction{d}" for d in CUP_DIAMETERS_MM if d != 22)]
+    tools = gripper_tools(str(gripper))
+    unknown = [tool for tool in tools if tool not in known]
+    if unknown or len(set(tools)) != len(tools) or not tools:
+        raise ValueError(
+            f"unknown gripper '{gripper}'; expected one of {known} or several joined by '+' "
+            "(a tool changer: 'parallel+suction', 'suction+suction10')"
+        )
+    return gripper
 
 
 MAX_OBJECTS = 30  # per bin: dense bins of small parts; the pick environments' action space has this size
@@ -145,7 +160,6 @@ class SceneConfig:
             raise ValueError(
                 f"object_names must name 1 to {MAX_OBJECTS} objects, got {len(self.object_names)}"
             )
-        if self.gripper not in GRIPPERS:
-            raise ValueError(f"unknown gripper '{self.gripper}'; expected one of {GRIPPERS}")
+        check_gripper(self.gripper)
         if any(s <= 0 for s in self.bin.inner_size):
             raise ValueError(f"bin inner_size must be positive, got {self.bin.inner_size}")

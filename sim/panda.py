@@ -175,11 +175,35 @@ class SuctionCupSpec:
 
 PANDA = PandaSpec()
 SUCTION = SuctionCupSpec()
+CUP_DIAMETERS_MM = (10, 16, 22, 32, 40)  # the cups a suction tool may carry: "suction10" ... "suction40"
+
+
+def cup_spec(diameter_mm: int) -> SuctionCupSpec:
+    """The suction tool with a cup of this lip diameter: the bellows' travel scales with the cup (6 mm
+    for the 22 mm one, at least 3 mm), the rest is the default tool's."""
+    from dataclasses import replace
+
+    if diameter_mm not in CUP_DIAMETERS_MM:
+        raise ValueError(f"no {diameter_mm} mm cup; the cups are {list(CUP_DIAMETERS_MM)} mm")
+    if diameter_mm == 22:
+        return SUCTION
+    compliance = max(0.003, SUCTION.compliance * diameter_mm / 22)
+    return replace(SUCTION, cup_radius=diameter_mm / 2000, compliance=compliance)
+
+
+def tool_cup(tool: str) -> SuctionCupSpec | None:
+    """The cup of a suction tool name ("suction": the 22 mm cup, "suction10": a 10 mm one); None for
+    the parallel jaw."""
+    if not tool.startswith("suction"):
+        return None
+    return cup_spec(int(tool[len("suction") :]) if tool != "suction" else 22)
 
 
 def tcp_offset(gripper: str = "parallel") -> float:
-    """m from the `hand` body along its z to the TCP of this gripper (between the pads, or at the lip)."""
-    return SUCTION.tcp_offset if gripper == "suction" else PANDA.tcp_offset
+    """m from the `hand` body along its z to the TCP of this gripper or tool (between the pads, or at the
+    lip of any cup); a tool changer's first tool's for a combination ("parallel+suction")."""
+    first = gripper.split("+")[0]
+    return SUCTION.tcp_offset if first.startswith("suction") else PANDA.tcp_offset
 
 
 PANDA_HAND = PANDA.hand

@@ -85,3 +85,40 @@ def test_a_part_only_the_cup_takes_gets_a_tool_change(tmp_path):
         assert np.isfinite(info["hold_margin"]) and info["hold_margin"] >= 1.0
     finally:
         env.close()
+
+
+def test_gripper_names_one_tool_or_a_set_of_distinct_ones():
+    from binpick.sim.config import check_gripper, gripper_tools
+    from binpick.sim.panda import SUCTION, cup_spec, tool_cup
+
+    for good in ("parallel", "suction", "suction10", "parallel+suction", "suction+suction10+suction40"):
+        assert check_gripper(good) == good
+    for bad in ("magnet", "suction12", "parallel+parallel", "parallel+"):
+        with pytest.raises(ValueError, match="unknown gripper"):
+            check_gripper(bad)
+    assert gripper_tools("parallel+suction") == ("parallel", "suction")
+    assert tool_cup("parallel") is None and tool_cup("suction") is SUCTION
+    small = tool_cup("suction10")
+    assert small == cup_spec(10) and small.cup_radius == pytest.approx(0.005)
+    assert small.compliance < SUCTION.compliance and small.vacuum_force < SUCTION.vacuum_force / 4
+
+
+def test_cups_share_the_lip_and_a_cup_change_is_quicker_than_a_tool_change():
+    from binpick.sim import BinScene, SceneConfig
+    from binpick.sim.builder import SUCTION_LIP_GEOM
+    from binpick.tasks.grasping.controller import PickController
+    from binpick.tasks.grasping.planner import PlannerConfig
+    from binpick.tasks.grasping.tools import CUP_CHANGE_TIME, ToolRack
+
+    scene = BinScene(SceneConfig(num_objects=1, split="test", gripper="suction+suction10"), seed=2)
+    try:
+        lip = scene.model.geom(SUCTION_LIP_GEOM).id
+        rack = ToolRack(scene, PlannerConfig())
+        assert scene.model.geom_size[lip][0] == pytest.approx(0.011)
+        controller = PickController(scene, rack.current.ik, gripper=rack.current.gripper)
+        assert rack.mount("suction10", controller) == CUP_CHANGE_TIME
+        assert scene.model.geom_size[lip][0] == pytest.approx(0.005)
+        assert controller.gripper.cup.cup_radius == pytest.approx(0.005)
+        assert rack.current.planner.cup.cup_radius == pytest.approx(0.005)
+    finally:
+        scene.close()

@@ -34,10 +34,12 @@ def check_campaign(config: CampaignConfig, out: Path) -> None:
 
     if config.bin not in BIN_PRESETS:
         raise CampaignError(f"unknown bin '{config.bin}'; expected one of {sorted(BIN_PRESETS)}")
-    from binpick.sim.config import GRIPPERS
+    from binpick.sim.config import check_gripper
 
-    if config.gripper not in GRIPPERS:
-        raise CampaignError(f"unknown gripper '{config.gripper}'; expected one of {GRIPPERS}")
+    try:
+        check_gripper(config.gripper)
+    except ValueError as error:
+        raise CampaignError(str(error)) from None
     if not 1 <= config.objects <= MAX_OBJECTS:
         raise CampaignError(f"objects per bin must be 1 to {MAX_OBJECTS}, got {config.objects}")
     if config.max_attempts is not None and config.max_attempts < 1:

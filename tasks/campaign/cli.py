@@ -73,9 +73,10 @@ def add_arguments(parser: argparse.ArgumentParser, defaults: dict | None = None)
         "--gripper",
         default="parallel",
         help="the end effector: 'parallel' (the Franka hand), 'suction' (a 22 mm cup on a 0.2 m tool, "
-        "with a seal model and the vacuum's force limits), or 'parallel+suction' (both on a tool "
-        "changer: the hand first, the other tool when only it reaches a part or the mounted one failed "
-        "on it; each change counts 4 s)",
+        "with a seal model and the vacuum's force limits; 'suction10', 'suction16', 'suction32', "
+        "'suction40': other cups), or several joined by '+' on a tool changer ('parallel+suction', "
+        "'suction+suction10'): the first mounted, another when only it reaches a part or the mounted one "
+        "failed on it; a tool change counts 4 s, a cup change 2 s",
     )
     parser.add_argument(
         "--object-names",

@@ -391,10 +391,9 @@ def check_settings(settings: dict) -> None:
 
         load_catalogue(str(settings["catalogue"]))  # a CatalogueError (a ValueError) names what is wrong
     BinConfig.preset(settings.get("bin", "tray"))  # a ValueError names the presets
-    from binpick.sim.config import GRIPPERS
+    from binpick.sim.config import check_gripper
 
-    if settings.get("gripper", "parallel") not in GRIPPERS:
-        raise ValueError(f"unknown gripper '{settings['gripper']}'; expected one of {GRIPPERS}")
+    check_gripper(settings.get("gripper", "parallel"))
     if not 1 <= int(settings["num_objects"]) <= MAX_OBJECTS:
         raise ValueError(f"num_objects must be 1 to {MAX_OBJECTS}, got {settings['num_objects']}")
     if settings["max_attempts"] is not None and int(settings["max_attempts"]) < 1:

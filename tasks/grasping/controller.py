@@ -151,6 +151,8 @@ class PickController:
         timings: dict[str, float] = {}
         rest_heights = self._rest_heights()
         suction = isinstance(self.gripper, SuctionCup)
+        if suction:
+            self.gripper.lowest_margin = float("inf")  # this attempt's hold only
         try:
             failure = self._approach(grasp, timings)
             if failure is None:

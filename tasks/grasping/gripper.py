@@ -12,7 +12,7 @@ from typing import Protocol
 import mujoco
 import numpy as np
 
-from binpick.sim.panda import PANDA
+from binpick.sim.panda import PANDA, SUCTION, SuctionCupSpec, tool_cup
 from binpick.sim.scene import BinScene
 
 
@@ -98,8 +98,10 @@ class SuctionCup:
     open_command = PANDA.gripper_closed  # the finger joints stay closed; they carry no geometry
     closed_command = PANDA.gripper_closed
 
-    def __init__(self, scene: BinScene) -> None:
+    def __init__(self, scene: BinScene, cup: SuctionCupSpec = SUCTION) -> None:
         from binpick.sim.builder import SUCTION_CUP_BODY, SUCTION_LIP_GEOM, SUCTION_WELD_PREFIX
+
+        self.cup = cup
 
         model = scene.model
         self.scene = scene
@@ -154,7 +156,9 @@ class SuctionCup:
         data = self.scene.data
         tcp, approach = data.site_xpos[self._tcp], data.site_xmat[self._tcp].reshape(3, 3)[:, 2]
         point = T_obj_world[:3, :3] @ tcp + T_obj_world[:3, 3]
-        return seals(self._raycasters[model.name], point[None], (T_obj_world[:3, :3] @ approach)[None])[0]
+        return seals(
+            self._raycasters[model.name], point[None], (T_obj_world[:3, :3] @ approach)[None], self.cup
+        )[0]
 
     def engage(self, instance_id: int) -> None:
         """Switch the vacuum on: weld the part to the cup in their relative pose of this instant."""
@@ -220,7 +224,7 @@ class SuctionCup:
         if self.engaged is None:
             return
         load = CupLoad(*self.load())
-        margin, binding = hold_margin(load)
+        margin, binding = hold_margin(load, self.cup)
         self.lowest_margin = min(self.lowest_margin, margin)
         if margin < 1.0:
             value = getattr(load, binding)
@@ -239,4 +243,5 @@ def make_gripper(scene: BinScene, tool: str | None = None) -> Gripper:
     from binpick.sim.config import gripper_tools
 
     tool = tool or gripper_tools(scene.config.gripper)[0]
-    return SuctionCup(scene) if tool == "suction" else ParallelJaw(scene)
+    cup = tool_cup(tool)
+    return SuctionCup(scene, cup) if cup is not None else ParallelJaw(scene)

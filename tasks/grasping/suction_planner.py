@@ -18,7 +18,7 @@ import numpy as np
 from binpick.objects.model import ObjectModel
 from binpick.objects.suction import centre_of_mass, object_suction_grasps, worst_margins
 from binpick.sim.observation import Observation
-from binpick.sim.panda import PANDA, SUCTION
+from binpick.sim.panda import PANDA, SUCTION, SuctionCupSpec
 from binpick.sim.scene import BinScene
 from binpick.tasks.grasping.ik import ArmIK
 from binpick.tasks.grasping.planner import (
@@ -74,18 +74,18 @@ def centre_of_mass_cached(model: ObjectModel) -> np.ndarray:
 DROP_MARGIN_STEP = 1.25
 
 
-def required_margin(avoid: Sequence[FailedGrasp], model: str) -> float:
+def required_margin(avoid: Sequence[FailedGrasp], model: str, cup: SuctionCupSpec = SUCTION) -> float:
     """The hold margin a grasp on this segment needs: SUCTION.safety_factor, raised past every grasp
     planned on it that dropped the part (by DROP_MARGIN_STEP)."""
     dropped = [g.dropped_at for g in avoid if g.model == model and g.dropped_at is not None]
-    return max([SUCTION.safety_factor, *(DROP_MARGIN_STEP * m for m in dropped)])
+    return max([cup.safety_factor, *(DROP_MARGIN_STEP * m for m in dropped)])
 
 
-def tool_boxes(sweep: float) -> list[tuple[np.ndarray, np.ndarray]]:
+def tool_boxes(sweep: float, cup: SuctionCupSpec = SUCTION) -> list[tuple[np.ndarray, np.ndarray]]:
     """Axis-aligned boxes (lo, hi) of the suction tool in the TCP frame (z = approach, TCP at the lip):
     the lip (short of the contact by LIP_CONTACT), the shaft and the hand, each swept `sweep` back along -z
     (the straight approach)."""
-    r = SUCTION.cup_radius + LIP_MARGIN
+    r = cup.cup_radius + LIP_MARGIN
     s = SUCTION.shaft_radius
     px, py, _ = PANDA.hand.palm_size
     hand_front = -(SUCTION.tcp_offset - HAND_DEPTH)
@@ -96,11 +96,11 @@ def tool_boxes(sweep: float) -> list[tuple[np.ndarray, np.ndarray]]:
     ]
 
 
-@lru_cache(maxsize=8)
-def _surface_points(sweep: float, spacing: float) -> np.ndarray:
+@lru_cache(maxsize=16)
+def _surface_points(sweep: float, spacing: float, cup: SuctionCupSpec = SUCTION) -> np.ndarray:
     """Points on the faces of the tool proxy's boxes, at most `spacing` apart (TCP frame)."""
     points = []
-    for lo, hi in tool_boxes(sweep):
+    for lo, hi in tool_boxes(sweep, cup):
         n = np.maximum(2, np.ceil((hi - lo) / spacing).astype(int) + 1)
         axes = [np.linspace(lo[d], hi[d], n[d]) for d in range(3)]
         for d in range(3):
@@ -144,14 +144,16 @@ class SuctionPlanner:
         ik: ArmIK,
         config: PlannerConfig | None = None,
         suction: SuctionPlannerConfig | None = None,
+        cup: SuctionCupSpec = SUCTION,
+        tool: str = "suction",
     ) -> None:
-        self.scene, self.ik = scene, ik
+        self.scene, self.ik, self.cup, self.tool = scene, ik, cup, tool
         self.config = config or PlannerConfig()
         self.suction = suction or SuctionPlannerConfig()
         self._jaw = GraspPlanner(scene, ik, self.config)  # its MuJoCo proxy and obstacle lists
         ik.reset(PANDA.ready)
         self._x_ready = ik.tcp_pose()[:3, 0]
-        self._tool_boxes = tool_boxes(self.config.pregrasp_distance)
+        self._tool_boxes = tool_boxes(self.config.pregrasp_distance, self.cup)
         # the jaw's first proxy boxes, resized to the tool (the others are never queried here)
         self._tool_geoms = self._jaw._proxy_geoms[: len(self._tool_boxes)]
         self.use_proxy()
@@ -176,7 +178,7 @@ class SuctionPlanner:
         return best
 
     def sensed_clearance(self, sensed: SensedObstacles, pose: np.ndarray) -> float:
-        points = _surface_points(self.config.pregrasp_distance, sensed.cell)
+        points = _surface_points(self.config.pregrasp_distance, sensed.cell, self.cup)
         return float(
             min(self.config.clearance_cap, sensed.clearance(points @ pose[:3, :3].T + pose[:3, 3]).min())
         )
@@ -195,10 +197,10 @@ class SuctionPlanner:
         near one) are not chosen again."""
         c, s = self.config, self.suction
         self.use_proxy()
-        grasps = object_suction_grasps(model)
+        grasps = object_suction_grasps(model, self.cup)
         if len(grasps) == 0:
             return PlanResult(None).fail(
-                f"object '{model.name}' has no flat patch the {SUCTION.cup_radius * 2000:.0f} mm cup seals on "
+                f"object '{model.name}' has no flat patch the {self.cup.cup_radius * 2000:.0f} mm cup seals on "
                 "(or none where the vacuum holds its weight)"
             )
         try:
@@ -218,8 +220,8 @@ class SuctionPlanner:
         # annotation assumed the cup straight above the patch.
         com = R @ centre_of_mass_cached(model) + t
         margins = np.zeros(len(points))
-        margins[in_cone] = worst_margins(model.mass, com - points[in_cone], approaches[in_cone])
-        need = required_margin(avoid, model.name)
+        margins[in_cone] = worst_margins(model.mass, com - points[in_cone], approaches[in_cone], cup=self.cup)
+        need = required_margin(avoid, model.name, self.cup)
         held = in_cone[margins[in_cone] >= need]
         if len(held) == 0:
             return result.fail(
@@ -235,9 +237,9 @@ class SuctionPlanner:
             list(self._jaw.static_geoms) if sensed is not None else self._jaw.obstacles(instance_id, t)
         )
         scored = []
-        avoid = [g for g in avoid if g.tool in ("", "suction")]  # the cup's own failures
+        avoid = [g for g in avoid if g.tool in ("", self.tool)]  # this cup's own failures
         failed = [np.asarray(grasp.T_world_tcp) for grasp in avoid]  # grasps that already failed here
-        failed_index = failed_indices(avoid, model.name, "suction")
+        failed_index = failed_indices(avoid, model.name, self.tool)
         bottom = lowest_z(model, T_world_obj)  # the part's lowest point, for each grasp's hang
         checks = 0
         with at_estimate(self.scene, instance_id, T_world_obj):

@@ -1,16 +1,17 @@
 """The tools of a cell: one per end effector it can mount, each with its gripper, IK and planner, and
 which one is on the flange. A one-tool cell (`gripper="parallel"` or `"suction"`) never changes; an
 ambidextrous one (`"parallel+suction"`, Dex-Net 4.0's idea with a tool changer instead of a second arm)
-plans with the mounted tool first and changes tools when only the other one reaches a part; each change
-costs TOOL_CHANGE_TIME of the cycle (the rack is beside the cell: that motion is not simulated, its time
-counts in picks per hour)."""
+or one with several cups (`"suction+suction10"`: a 22 and a 10 mm cup) plans with the mounted tool
+first and changes tools when only another one reaches a part; each change costs TOOL_CHANGE_TIME of
+the cycle, a cup change CUP_CHANGE_TIME (the rack is beside the cell: that motion is not simulated, its
+time counts in picks per hour)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 from binpick.sim.config import gripper_tools
-from binpick.sim.panda import PANDA
+from binpick.sim.panda import PANDA, tool_cup
 from binpick.sim.scene import BinScene
 from binpick.sim.tools import ToolChanger
 from binpick.tasks.grasping.controller import PickController
@@ -22,13 +23,14 @@ from binpick.tasks.grasping.suction_planner import SuctionPlanner
 # s to go to the rack, swap the tool and come back: a pneumatic tool changer's lock is ~1 s; the
 # moves to a rack beside the cell and back about 3 s at the Panda's speeds.
 TOOL_CHANGE_TIME = 4.0
+CUP_CHANGE_TIME = 2.0  # s from one suction cup to another on the same shaft (a quick-change cup)
 
 
 @dataclass
 class Tool:
     """One end effector of the cell."""
 
-    name: str  # "parallel" or "suction"
+    name: str  # "parallel", "suction" (the 22 mm cup) or "suction10" ... (sim.panda.CUP_DIAMETERS_MM)
     gripper: Gripper
     ik: ArmIK
     planner: GraspPlanner | SuctionPlanner
@@ -42,8 +44,11 @@ class ToolRack:
         self.tools: dict[str, Tool] = {}
         for name in names:  # grippers first: they read the model as built, every tool's geometry on
             ik = ArmIK(PANDA.ready, gripper=name)
+            cup = tool_cup(name)
             planner = (
-                SuctionPlanner(scene, ik, config) if name == "suction" else GraspPlanner(scene, ik, config)
+                SuctionPlanner(scene, ik, config, cup=cup, tool=name)
+                if cup is not None
+                else GraspPlanner(scene, ik, config)
             )
             self.tools[name] = Tool(name, make_gripper(scene, name), ik, planner)
         self._changer = ToolChanger(scene.model) if len(names) > 1 else None
@@ -70,8 +75,9 @@ class ToolRack:
             return 0.0
         if self._changer is None:
             raise ValueError(f"this cell has only the {self.mounted} tool; it cannot mount '{name}'")
+        cups = tool_cup(name) is not None and tool_cup(self.mounted) is not None
         self._changer.mount(name)
         self.mounted = name
         tool = self.current
         controller.use(tool.gripper, tool.ik)
-        return TOOL_CHANGE_TIME
+        return CUP_CHANGE_TIME if cups else TOOL_CHANGE_TIME
