@@ -1,0 +1,123 @@
+"""Render the README's results tables from the stored results files, never by hand.
+
+Each table sits between `<!-- table: NAME -->` and `<!-- /table -->` in README.md; NAME is a results
+file in scripts/results/ (without .json) that a renderer below knows. `--check` exits 1 naming the
+tables that differ from their files (tests/test_results_tables.py runs it), without it the README is
+rewritten in place.
+
+Run: .venv/bin/python scripts/render_tables.py [--check]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "scripts" / "results"
+MARKER = re.compile(r"(<!-- table: (?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- /table -->)", re.DOTALL)
+
+
+def _pct(x: float | None) -> str:
+    return "-" if x is None else f"{100 * x:.1f} %"
+
+
+def _reasons(reasons: dict) -> str:
+    failed = {k: v for k, v in reasons.items() if k != "success"}
+    return ", ".join(f"{k} {v}" for k, v in failed.items()) or "-"
+
+
+def _machine(record: dict) -> str:
+    p = record["provenance"]
+    return f"{p.get('cpu', '?')} ({p.get('isa', '?')}, {p.get('cores', '?')} cores)"
+
+
+def bench_parts(record: dict) -> str:
+    """Each example part alone, per tool."""
+    rows = [
+        f"Measured by `scripts/bench_parts.py` on {_machine(record)}: the oracle and the `gt` masks, "
+        f"{record['settings']['copies']} copies a bin, {record['settings']['episodes']} bins a part and tool "
+        f"(seed {record['settings']['seed']}), in the {record['settings']['bin']}.",
+        "",
+        "| part | tool | success | attempts | clearance | longest failure run | failures |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for part, tools in record["parts"].items():
+        for tool, f in tools.items():
+            if tool == "best":
+                continue
+            rows.append(
+                f"| `{part}` | {tool} | {_pct(f['success_rate'])} | {f['attempts']} | "
+                f"{_pct(f['clearance_rate'])} | {f['longest_failure_run']} | {_reasons(f['reasons'])} |"
+            )
+    return "\n".join(rows) + "\n"
+
+
+def bench_dense(record: dict) -> str:
+    """Dense bins picked to empty, per bin and gripper."""
+    s = record["settings"]
+    rows = [
+        f"Measured by `scripts/bench_dense.py` on {_machine(record)}: the oracle and the `gt` masks, "
+        f"{s['objects']} objects a bin, {s['episodes']} bins a row (seed {s['seed']}), at most "
+        f"{s['max_attempts']} attempts a bin.",
+        "",
+        "| bin | gripper | success | attempts | clearance | longest failure run | pushes | set aside "
+        "| tools used | picks/h sim. | failures |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for case, f in record["bins"].items():
+        contents, bin_name, gripper = case.split("-", 2)
+        what = "20 example parts" if contents == "parts" else f"20 x `{contents}`"
+        tools = ", ".join(f"{k} {v}" for k, v in f.get("tools", {}).items()) or "-"
+        per_hour = f.get("picks_per_hour_simulated")
+        rows.append(
+            f"| {what}, {bin_name} | `{gripper}` | {_pct(f['success_rate'])} | {f['attempts']} | "
+            f"{_pct(f['clearance_rate'])} | {f['longest_failure_run']} | {f['pushes']} | {f['set_aside']} | "
+            f"{tools} | {'-' if per_hour is None else f'{per_hour:.0f}'} | {_reasons(f['reasons'])} |"
+        )
+    return "\n".join(rows) + "\n"
+
+
+RENDERERS: dict[str, Callable[[dict], str]] = {"bench_parts": bench_parts, "bench_dense": bench_dense}
+
+
+def render(text: str) -> tuple[str, list[str]]:
+    """The README text with every marked table rendered from its file, and the names that changed."""
+    changed: list[str] = []
+
+    def replace(match: re.Match) -> str:
+        name = match.group("name")
+        if name not in RENDERERS:
+            raise SystemExit(f"README table '{name}': no renderer (known: {sorted(RENDERERS)})")
+        body = RENDERERS[name](json.loads((RESULTS / f"{name}.json").read_text()))
+        if body != match.group("body"):
+            changed.append(name)
+        return match.group(1) + body + match.group(4)
+
+    return MARKER.sub(replace, text), changed
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--check", action="store_true", help="exit 1 when a table differs from its file")
+    parser.add_argument("--readme", type=Path, default=ROOT / "README.md")
+    args = parser.parse_args()
+    text = args.readme.read_text()
+    rendered, changed = render(text)
+    if args.check:
+        if changed:
+            print(f"{args.readme}: tables out of date with their results files: {changed}", file=sys.stderr)
+            sys.exit(1)
+        return
+    args.readme.write_text(rendered)
+    print(f"rendered {changed or 'no changed'} tables in {args.readme}")
+
+
+if __name__ == "__main__":
+    main()
