@@ -124,6 +124,11 @@ def _clear(planned: _Planned) -> bool:
     return planned.ended is None and planned.plan.grasp is not None and planned.plan.covered <= COVER_LIMIT
 
 
+def _good(planned: _Planned) -> bool:
+    """Clear, and the grasp holds with room for error (PlanResult.robust)."""
+    return _clear(planned) and planned.plan.robust
+
+
 @dataclass
 class _Planned:
     """A detection estimated and planned for, before anything moves: its report so far, the estimate
@@ -237,23 +242,26 @@ class PickAttempt:
             return first.ended
         first.avoid_pushes = avoid_pushes
         planned = [first]
-        if not _clear(first):
+        several = self.rack is not None and len(self.rack.tools) > 1
+        good = _good if several else _clear  # a marginal grasp waits for the other tools'
+        if not good(first):
             for other, other_avoid, other_pushes in alternatives:
                 candidate = self._plan(other, obs, other_avoid, start)
                 candidate.avoid_pushes = other_pushes
                 planned.append(candidate)
-                if _clear(candidate):
+                if good(candidate):
                     break
-        graspable = [p for p in planned if p.ended is None and p.plan.grasp is not None]
-        for tool in self.rack.order() if self.rack is not None and not graspable else ():
-            for candidate in planned:  # only another tool reaches any: a tool change
-                if candidate.tool != tool.name:
-                    self._replan(candidate, tool, obs)
-            graspable = [p for p in planned if p.ended is None and p.plan.grasp is not None]
-            if graspable:
+        for tool in self.rack.order() if several and not any(good(p) for p in planned) else ():
+            for candidate in planned:  # only another tool reaches any well: a tool change
+                if candidate.tool != tool.name and not good(candidate):
+                    self._replan(candidate, tool, obs, good)
+            if any(good(p) for p in planned):
                 break
-        if graspable:  # the first one nothing lies on, else the first a grasp reaches
-            acted = next((p for p in graspable if _clear(p)), graspable[0])
+        graspable = [p for p in planned if p.ended is None and p.plan.grasp is not None]
+        if graspable:  # the first good one (free, robust), else the first free, else the first
+            acted = next((p for p in graspable if good(p)), None) or next(
+                (p for p in graspable if _clear(p)), graspable[0]
+            )
             report = self._execute(acted)
         else:  # no grasp reaches any of them
             acted, report = self._push_or_refuse(
@@ -334,11 +342,13 @@ class PickAttempt:
         failures = {tool.name: sum(g.tool == tool.name for g in avoid) for tool in self.rack.order()}
         return min(self.rack.order(), key=lambda tool: failures[tool.name])  # stable: mounted on a tie
 
-    def _replan(self, planned: _Planned, tool: Tool, obs: Capture) -> None:
-        """Plan an estimated detection again with another tool (its failure detail joins the first's)."""
+    def _replan(self, planned: _Planned, tool: Tool, obs: Capture, good=_clear) -> None:
+        """Plan an estimated detection again with another tool: its plan replaces the one there when
+        that had no grasp, or when it is `good` and the one there is not (a failure's detail joins the
+        first's)."""
         if planned.ended is not None:
             return
-        before = planned.plan.detail if planned.plan is not None else ""
+        old_plan, old_tool, old_good = planned.plan, planned.tool, good(planned)
         try:
             with phase("plan", self.timeout):
                 plan = tool.planner.plan(
@@ -353,9 +363,14 @@ class PickAttempt:
             planned.end(Reason.TIMEOUT, str(timeout))
             return
         if plan.grasp is None:
-            plan.detail = f"{before}; with the {tool.name} tool: {plan.detail}" if before else plan.detail
+            if old_plan is None:
+                planned.plan = plan
+            elif old_plan.grasp is None:
+                old_plan.detail = f"{old_plan.detail}; with the {tool.name} tool: {plan.detail}"
             return
         planned.plan, planned.tool = plan, tool.name
+        if old_plan is not None and old_plan.grasp is not None and (old_good or not good(planned)):
+            planned.plan, planned.tool = old_plan, old_tool  # the first tool's grasp was as good
 
     def _mount(self, tool: str) -> float:
         """Mount the tool an action needs (a tool change's seconds; 0 without a rack or when it is on)."""

@@ -150,6 +150,9 @@ class PlanResult:
     # the fraction of the part's top that something the camera sees lies on (SensedObstacles.covered;
     # 0 in the privileged mode)
     covered: float = 0.0
+    # the grasp holds with room for error (suction: a lip SEAL_MARGIN wider seals there too; the jaw's
+    # always): a cell with several tools prefers another tool's robust grasp to a marginal one
+    robust: bool = True
 
     @property
     def ok(self) -> bool:

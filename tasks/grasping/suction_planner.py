@@ -269,7 +269,7 @@ class SuctionPlanner:
                         hold_margin=float(margins[owner[k]]),
                     )
                     if reachable(self._jaw.arm, grasp, self._jaw.arm_clear):
-                        result.grasp = grasp
+                        result.grasp, result.robust = grasp, bool(grasps.robust[owner[k]])
                         return result
                     failed.append(poses[k])
             finally:
