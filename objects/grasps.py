@@ -21,7 +21,7 @@ from binpick.sim.panda import HULL_BOXES, PANDA_HAND, HandGeometry, hand_boxes
 if TYPE_CHECKING:
     from binpick.objects.model import ObjectModel
 
-GRASP_VERSION = "antipodal-v10"
+GRASP_VERSION = "antipodal-v11"
 MIN_GRASPS = 100  # below this, sample harder
 MAX_SLIDE = 0.012  # m; see GraspSet.slides
 # Grasps narrower than this must hold on a surface reaching 2 x SLIDE_STEP both ways along the approach
@@ -41,10 +41,17 @@ class GraspSet:
     # (N,) how far (m, up to MAX_SLIDE) each grasp can move back along its approach with both contacts
     # still on the surface: on a box's side faces a grasp can be made higher up, away from the floor.
     slides: np.ndarray | None = None  # None: no slide (zeros)
+    # (N,) the same, where a convex surface may curve away under the pads (BULGE_SLOPE): how far the
+    # contacts stay under them. Only a grasp's fingertip variant at the floor moves back over a bulge;
+    # the other shallower variants keep to faces that stay flat (a can's side picked 4 mm back missed
+    # with a 3.5 mm pose error).
+    bulges: np.ndarray | None = None  # None: as `slides`
 
     def __post_init__(self) -> None:
         if self.slides is None:
             object.__setattr__(self, "slides", np.zeros(len(self.poses)))
+        if self.bulges is None:
+            object.__setattr__(self, "bulges", self.slides)
 
     def __len__(self) -> int:
         return len(self.poses)
@@ -226,8 +233,11 @@ def sample_antipodal_grasps(
     if len(candidates) == 0:
         return empty
     chosen = candidates[_diverse_best(poses[candidates, :3, 2], score[candidates], max_grasps)]
-    slides = grasp_slides(model, poses[chosen], widths[chosen], raycaster)
-    return GraspSet(poses=poses[chosen], widths=widths[chosen], scores=score[chosen], slides=slides)
+    slides = grasp_slides(model, poses[chosen], widths[chosen], raycaster, bulge_slope=0.0)
+    bulges = grasp_slides(model, poses[chosen], widths[chosen], raycaster)
+    return GraspSet(
+        poses=poses[chosen], widths=widths[chosen], scores=score[chosen], slides=slides, bulges=bulges
+    )
 
 
 def _raycasting_scene(model: ObjectModel) -> object:
@@ -374,7 +384,14 @@ def object_grasps(model: ObjectModel) -> GraspSet:
             "widths": grasps.widths,
             "scores": grasps.scores,
             "slides": grasps.slides,
+            "bulges": grasps.bulges,
         }
 
     data = cache.cached("grasps", key, compute)
-    return GraspSet(poses=data["poses"], widths=data["widths"], scores=data["scores"], slides=data["slides"])
+    return GraspSet(
+        poses=data["poses"],
+        widths=data["widths"],
+        scores=data["scores"],
+        slides=data["slides"],
+        bulges=data["bulges"],
+    )

@@ -372,16 +372,21 @@ class GraspPlanner:
         turned = np.concatenate([np.zeros(len(base), dtype=bool), np.ones(int(moved.sum()), dtype=bool)])
         base = np.concatenate([base, upright[moved]])
         index = np.concatenate([index, index[moved]])
-        slides = grasps.slides[index]
+        slides, bulges = grasps.slides[index], grasps.bulges[index]
         if turned.any():  # slides along the new approach, measured on the mesh in the object frame
             T_obj_tcp = np.einsum("ij,njk->nik", np.linalg.inv(T_world_obj), base[turned])
-            slides[turned] = grasp_slides(model, T_obj_tcp, grasps.widths[index[turned]])
-        reach = np.where(slides >= self.config.min_slide - 1e-9, slides + 1e-9, -1.0)
+            slides[turned] = grasp_slides(model, T_obj_tcp, grasps.widths[index[turned]], bulge_slope=0.0)
+            bulges[turned] = grasp_slides(model, T_obj_tcp, grasps.widths[index[turned]])
+        # A grasp is made where its contacts stay under the pads toward the palm, over a bulge too; the
+        # shallower variants move back only along faces that stay flat, its fingertip variant over both.
+        made = np.maximum(slides, bulges) >= self.config.min_slide - 1e-9
+        reach = np.where(made, np.maximum(slides, 0.0) + 1e-9, -1.0)
+        tip_reach = np.where(made, np.maximum(slides, bulges) + 1e-9, -1.0)
         tip_room = PANDA.hand.pad_tip_beyond_tcp - self.config.pad_margin
         T_obj_base = np.einsum("ij,njk->nik", np.linalg.inv(T_world_obj), base)
         variants, indices, flags, depths = [], [], [], []
         for offset in self.config.depth_offsets:
-            keep = offset <= reach
+            keep = (offset <= reach) | ((offset == 0.0) & made)
             if offset > tip_room + 1e-9 and keep.any():  # contacts near the pads' tip: flat faces only
                 kept = np.nonzero(keep)[0]
                 flat = faces_flat_toward_palm(
@@ -395,7 +400,7 @@ class GraspPlanner:
             flags.append(turned[keep])
             depths.append(np.full(int(keep.sum()), offset))
         lift = self._fingertip_offsets(base, grasps.widths[index])
-        tip = (lift > 1e-4) & (lift <= reach) & (lift <= max(self.config.depth_offsets) + 1e-9)
+        tip = (lift > 1e-4) & (lift <= tip_reach) & (lift <= max(self.config.depth_offsets) + 1e-9)
         tip &= np.min(np.abs(lift[:, None] - np.array(self.config.depth_offsets)[None]), axis=1) > 1e-4
         deep = np.nonzero(tip & (lift > tip_room + 1e-9))[0]
         if len(deep):  # contacts near the pads' tip: flat faces only
