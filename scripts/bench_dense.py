@@ -7,7 +7,8 @@ Run: .venv/bin/python scripts/bench_dense.py [--episodes 2] [--seed 9400] [--wor
      [--only parts-tote-parallel+suction,...] [--out scripts/results/bench_dense.json]
 
 Every campaign keeps its run folder under --runs (an interrupted benchmark resumes with the same
-arguments); the results file records where it was measured (provenance).
+arguments); the results file records where each case was measured (its provenance). With --only, the
+other cases already in --out are kept as they were measured.
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ def main() -> None:
     from binpick.tasks.provenance import provenance
 
     chosen = set(args.only.split(",")) if args.only else None
+    kept = json.loads(args.out.read_text())["bins"] if chosen and args.out.exists() else {}
     results: dict[str, dict] = {}
     for contents, bin_name, gripper in CASES:
         case = f"{contents}-{bin_name}-{gripper}"
@@ -74,18 +76,17 @@ def main() -> None:
         folder = args.runs / case
         resume = (folder / "episodes.jsonl").exists()
         summary = run_campaign(config, folder, workers=args.workers, resume=resume, progress=False).summary
-        figures = results[case] = headline(summary, "oracle")
+        figures = results[case] = {**headline(summary, "oracle"), "provenance": provenance()}
         print(
             f"{case:36s} {figures['success_rate']:6.1%} of {figures['attempts']:3d}, clearance "
             f"{figures['clearance_rate']:.0%}, longest failure run {figures['longest_failure_run']}, "
             f"{figures['reasons']}",
             flush=True,
         )
-    record = {
-        "provenance": provenance(),
-        "settings": {k: str(v) for k, v in vars(args).items()},
-        "bins": results,
-    }
+    names = [f"{c}-{b}-{g}" for c, b, g in CASES]
+    ordered = {name: results.get(name, kept.get(name)) for name in names if name in results or name in kept}
+    settings = {k: str(v) for k, v in vars(args).items() if k != "only"}
+    record = {"provenance": provenance(), "settings": settings, "bins": ordered}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(record, indent=1) + "\n")
     print(f"wrote {args.out}")

@@ -6,7 +6,8 @@ Run: .venv/bin/python scripts/bench_parts.py [--episodes 10] [--seed 9100] [--pa
      [--grippers parallel,suction] [--bin tray] [--workers 2] [--out scripts/results/bench_parts.json]
 
 Every campaign keeps its run folder under --runs (resumable: an interrupted benchmark continues where
-it stopped with the same arguments). The results file records where it was measured (provenance).
+it stopped with the same arguments). The results file records where each figure was measured (its
+provenance); with --parts or --grippers, the other figures already in --out are kept.
 """
 
 from __future__ import annotations
@@ -62,7 +63,7 @@ def main() -> None:
             summary = run_campaign(
                 config, folder, workers=args.workers, resume=resume, progress=False
             ).summary
-            figures = results[name][gripper] = headline(summary, "oracle")
+            figures = results[name][gripper] = {**headline(summary, "oracle"), "provenance": provenance()}
             print(
                 f"{name:12s} {gripper:9s} {figures['success_rate']:6.1%} of {figures['attempts']:3d}, "
                 f"clearance {figures['clearance_rate']:.0%}, {figures['reasons']}",
@@ -70,11 +71,16 @@ def main() -> None:
             )
         best = max(results[name], key=lambda g: (results[name][g]["success_rate"], g))
         results[name]["best"] = {"gripper": best, "success_rate": results[name][best]["success_rate"]}
-    record = {
-        "provenance": provenance(),
-        "settings": {k: str(v) for k, v in vars(args).items()},
-        "parts": results,
-    }
+    if args.out.exists() and (args.parts or args.grippers != "parallel,suction"):  # keep the rest
+        kept = json.loads(args.out.read_text())["parts"]
+        for name, tools in results.items():
+            kept.setdefault(name, {}).update(tools)
+            measured = {g: f for g, f in kept[name].items() if g != "best"}
+            best = max(measured, key=lambda g: (measured[g]["success_rate"], g))
+            kept[name]["best"] = {"gripper": best, "success_rate": measured[best]["success_rate"]}
+        results = kept
+    settings = {k: str(v) for k, v in vars(args).items() if k not in ("parts", "grippers")}
+    record = {"provenance": provenance(), "settings": settings, "parts": results}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(record, indent=1) + "\n")
     print(f"wrote {args.out}")
