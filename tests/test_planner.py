@@ -143,10 +143,11 @@ def test_a_grasp_needs_surface_toward_the_palm(planner_scene):
     scene, planner = planner_scene
     model, T = scene.object_models[0], scene.object_pose(1)
     found = planner.candidates(T, model)
-    slides = model.grasps.slides[found.index]
-    assert np.all(slides[~found.turned] >= planner.config.min_slide)
+    under_pads = np.maximum(model.grasps.slides, model.grasps.bulges)[found.index]
+    assert np.all(under_pads[~found.turned] >= planner.config.min_slide)
     on_edges = copy.copy(model)  # the same grasps, every one on an edge
-    on_edges.__dict__["grasps"] = dataclasses.replace(model.grasps, slides=np.zeros(len(model.grasps)))
+    none = np.zeros(len(model.grasps))
+    on_edges.__dict__["grasps"] = dataclasses.replace(model.grasps, slides=none, bulges=none)
     unturned = GraspPlanner(scene, planner.ik, PlannerConfig(mode="privileged", min_turn_deg=180.0))
     assert unturned.plan(T, model, 1).ok
     result = unturned.plan(T, on_edges, 1)  # (a turned grasp's slide is measured again on the mesh)

@@ -51,7 +51,7 @@ class AttemptReport:
     bin_unchanged: bool = False  # the attempt ended before the fingers closed (whatever the reason says)
     timings: dict[str, float] = field(default_factory=dict)
     lift_height: float = 0.0
-    tool: str = ""  # the tool that acted ("parallel" or "suction"; "" before any did)
+    tool: str = ""  # the tool that acted ("parallel", "suction", "suction10", ...; "" before any did)
     hold_margin: float | None = None  # suction: the smallest margin the vacuum held the part by
     wall_time: float = 0.0
     T_cam_obj_est: np.ndarray | None = None
@@ -233,9 +233,11 @@ class PickAttempt:
         `alternatives` (other detections, each with its `avoid` and `avoid_pushes`, in the order to try
         them): when no grasp reaches `detection`, or another part lies on it (COVER_LIMIT), the first of
         them a grasp reaches and nothing covers is picked instead, as a cell plans its parts before it
-        moves (a covered part is still picked when no free one has a grasp); when none has one, the first of them all that a push
-        helps is pushed; only then is `detection` refused. `AttemptReport.passed_over` lists the
-        detections planned for and left."""
+        moves (a covered part is still picked when no free one has a grasp). A cell with several tools
+        (`rack`) plans with the other tools when the mounted one has no such grasp, or only marginal
+        ones (PlanResult.robust). When no grasp reaches any, the first of them all that a push helps is
+        pushed; only then is `detection` refused. `AttemptReport.passed_over` lists the detections
+        planned for and left."""
         start = time.perf_counter()
         first = self._plan(detection, obs, avoid, start)
         if first.ended is not None:
