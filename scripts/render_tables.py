@@ -82,7 +82,20 @@ def bench_dense(record: dict) -> str:
     return "\n".join(rows) + "\n"
 
 
-RENDERERS: dict[str, Callable[[dict], str]] = {"bench_parts": bench_parts, "bench_dense": bench_dense}
+def demo(summary: dict) -> str:
+    """`make demo`'s summary table (its summary.json, copied to scripts/results/demo.json)."""
+    from binpick.tasks.campaign.summary import table
+
+    p = summary["provenance"]["first"] if "first" in summary.get("provenance", {}) else summary["provenance"]
+    machine = f"{p.get('cpu', '?')} ({p.get('isa', '?')}, {p.get('cores', '?')} cores)"
+    return f"`make demo` on {machine}.\n\n{table(summary)}\n"
+
+
+RENDERERS: dict[str, Callable[[dict], str]] = {
+    "bench_parts": bench_parts,
+    "bench_dense": bench_dense,
+    "demo": demo,
+}
 
 
 def render(text: str) -> tuple[str, list[str]]:
