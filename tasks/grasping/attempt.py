@@ -323,18 +323,24 @@ class PickAttempt:
             report.pose_errors = errors.as_dict()
         planned.T_world_obj_est = obs.T_world_cam @ estimate.T_cam_obj
         try:
-            with phase("plan", self.timeout):
-                planned.plan = planner.plan(
-                    planned.T_world_obj_est,
-                    model,
-                    instance_id,
-                    observation=obs.observation,
-                    target_mask=detection.mask,
-                    avoid=avoid,
-                )
+            planned.plan = self._grasp_plan(planned, planner, obs)
         except AttemptTimeout as timeout:
             return planned.end(Reason.TIMEOUT, str(timeout))
         return planned
+
+    def _grasp_plan(
+        self, planned: _Planned, planner: GraspPlanner | SuctionPlanner, obs: Capture
+    ) -> PlanResult:
+        """Plan a grasp on an estimated detection with `planner`, within the plan phase's time limit."""
+        with phase("plan", self.timeout):
+            return planner.plan(
+                planned.T_world_obj_est,
+                planned.detection.model,
+                planned.instance_id,
+                observation=obs.observation,
+                target_mask=planned.detection.mask,
+                avoid=planned.avoid,
+            )
 
     def _first_tool(self, avoid: Sequence[FailedGrasp]) -> Tool | None:
         """The tool to plan a part with first: the mounted one, unless a grasp of it already failed on
@@ -352,15 +358,7 @@ class PickAttempt:
             return
         old_plan, old_tool, old_good = planned.plan, planned.tool, good(planned)
         try:
-            with phase("plan", self.timeout):
-                plan = tool.planner.plan(
-                    planned.T_world_obj_est,
-                    planned.detection.model,
-                    planned.instance_id,
-                    observation=obs.observation,
-                    target_mask=planned.detection.mask,
-                    avoid=planned.avoid,
-                )
+            plan = self._grasp_plan(planned, tool.planner, obs)
         except AttemptTimeout as timeout:
             planned.end(Reason.TIMEOUT, str(timeout))
             return
