@@ -54,7 +54,9 @@ class EstimatorSpec:
 # The built-in estimators, by entry point: nothing is imported until one is built.
 BUILTIN_ESTIMATORS: dict[str, EstimatorSpec] = {
     "matchu": EstimatorSpec("binpick.perception.matchu.estimator:MatchUEstimator", {"preset": "matchu"}),
-    "matchu-fast": EstimatorSpec("binpick.perception.matchu.estimator:MatchUEstimator", {"preset": "matchu-fast"}),
+    "matchu-fast": EstimatorSpec(
+        "binpick.perception.matchu.estimator:MatchUEstimator", {"preset": "matchu-fast"}
+    ),
     "matchu-accurate": EstimatorSpec(
         "binpick.perception.matchu.estimator:MatchUEstimator", {"preset": "matchu-accurate"}
     ),

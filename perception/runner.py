@@ -54,12 +54,11 @@ def estimate_target(
     estimator: PoseEstimator, obs: Observation | Capture, target: Target
 ) -> tuple[PoseEstimate | None, float, str | None]:
     """Call the estimator safely: (estimate or None, seconds, reason when None). The estimator gets the
-    sensor observation only (never a Capture's ground truth) and the target, whose true pose and true
-    instance id only an estimator that declares `uses_ground_truth` (an oracle) sees: this is the one
-    door for both (any other estimator gets instance_id 0: what the segment covers is the truth's)."""
+    sensor observation only (never a Capture's ground truth) and the target, whose true pose only an
+    estimator that declares `uses_ground_truth` (an oracle) sees: this is the one door for it."""
     obs = sensor_view(obs)
     if not uses_ground_truth(estimator):
-        target = dataclasses.replace(target, T_cam_obj_true=None, instance_id=0)
+        target = dataclasses.replace(target, T_cam_obj_true=None)
     if not target.mask.any():
         return None, 0.0, "empty mask"
     if not np.any(obs.depth[target.mask] > 0):
@@ -115,7 +114,6 @@ def run_on_dataset(
                 yield TargetResult(*ids, None, 0.0, 0.0, f"model could not be loaded: {error}")
                 continue
             target = Target(
-                instance_id=truth.instance_id,
                 mask=obs.mask == truth.instance_id,
                 model=model,
                 obj_id=truth.obj_id,
@@ -167,13 +165,12 @@ def _run_on_detections(estimator, segmenter, dataset, obs, truths, scene_id: int
         covered = by_instance.get(int(under.argmax())) if under.max() > 0 else None
         obj_id = ids_by_name.get(detection.name, 0)
         target = Target(
-            instance_id=covered.instance_id if covered else 0,
             mask=detection.mask,
             model=detection.model,
             obj_id=obj_id,
             T_cam_obj_true=covered.T_cam_obj if covered else None,  # oracles only: the covered object's
         )
-        ids = (scene_id, im_id, obj_id, target.instance_id, detection.name)
+        ids = (scene_id, im_id, obj_id, covered.instance_id if covered else 0, detection.name)
         yield _result(ids, *estimate_target(estimator, obs, target))
 
 

@@ -13,14 +13,13 @@ __all__ = ["PoseEstimate", "Target"]  # the observation is `sim.Observation`
 
 @dataclass
 class Target:
-    """One object to estimate: its instance mask in the observation and its CAD model.
+    """One object to estimate: its segment's mask in the observation and its identified CAD model.
 
-    `T_cam_obj_true` and `instance_id` (the true instance the segment covers) are filled only for
-    estimators that declare `uses_ground_truth = True` (the oracles); every other estimator sees None and
-    0. Seed a random generator from the mask and the model instead (`target_seed`).
+    `T_cam_obj_true` (the true pose of the object the segment covers) is filled only for estimators that
+    declare `uses_ground_truth = True` (the oracles); every other estimator sees None. Nothing names the
+    true instance: seed a random generator from the mask and the model (`target_seed`).
     """
 
-    instance_id: int
     mask: np.ndarray  # (H, W) bool
     model: ObjectModel
     obj_id: int | None = None
@@ -29,7 +28,7 @@ class Target:
 
 def target_seed(target: Target) -> int:
     """A seed from what the estimator may see: the mask's pixels and the model's mesh, the same in every
-    process and on every run (the true instance id is not given to estimators)."""
+    process and on every run."""
     import zlib
 
     key = zlib.crc32(np.packbits(np.asarray(target.mask, dtype=bool)).tobytes())

@@ -80,7 +80,7 @@ def main() -> None:
                     continue
                 model = dataset.model(truth.obj_id)
                 context = contexts.setdefault(truth.obj_id, ErrorContext.for_model(model))
-                target = Target(truth.instance_id, obs.mask == truth.instance_id, model, truth.obj_id)
+                target = Target(obs.mask == truth.instance_id, model, truth.obj_id)
                 prepared_inputs = estimator.prepare(obs, target)
                 if prepared_inputs is None:
                     closest.append(np.inf)

@@ -16,14 +16,13 @@ from binpick.objects.model import ObjectModel
 from binpick.sim import assets
 from binpick.sim.camera import look_at, mujoco_quat
 from binpick.sim.config import BinConfig, RandomizationConfig, SceneConfig, gripper_tools
-from binpick.sim.panda import PANDA, SUCTION, SuctionCupSpec, hand_boxes, tcp_offset, tool_cup
+from binpick.sim.panda import PANDA, SUCTION, SuctionCupSpec, tcp_offset, tool_cup
 
 SCENERY_GROUP = 0
 OBJECT_VISUAL_GROUP = 2
 OBJECT_COLLISION_GROUP = 3
 OVERHEAD = "overhead"
 VIEWER = "viewer"  # an oblique camera for people (Gymnasium render_mode="rgb_array", videos)
-PROXY_GROUP = 5
 HAND_CAMERA = "hand"
 # Hand camera: on the hand's flange side, looking along the hand's +z (MuJoCo cameras look along -z).
 HAND_CAMERA_POS = (0.06, 0.0, 0.03)
@@ -306,26 +305,6 @@ def _add_object(
     return body_name
 
 
-def _add_gripper_proxy(spec: mujoco.MjSpec) -> None:
-    """A mocap body with box geoms of the open hand (and its approach sweep), for collision queries only:
-    it neither collides nor renders in the default groups. The planner resizes them per query (finger
-    opening, its own pre-grasp distance); they are named by `PANDA.proxy_geoms`."""
-    body = spec.worldbody.add_body(name=PANDA.proxy_body, mocap=True, pos=[0, 0, -10])
-    boxes = hand_boxes(PANDA.hand, sweep=PANDA.pregrasp_distance)
-    for name, (lo, hi) in zip(PANDA.proxy_geoms, boxes, strict=True):
-        centre, half = (np.asarray(lo) + hi) / 2, (np.asarray(hi) - lo) / 2
-        body.add_geom(
-            name=name,
-            type=mujoco.mjtGeom.mjGEOM_BOX,
-            size=half.tolist(),
-            pos=centre.tolist(),
-            contype=0,
-            conaffinity=0,
-            group=PROXY_GROUP,
-            rgba=[1, 0, 0, 0.3],
-        )
-
-
 def build_spec(config: SceneConfig, models: list[ObjectModel], rng: np.random.Generator) -> BuiltSpec:
     """The scene's MjSpec with every object parked below the table (placed by the dropper)."""
     spec = mujoco.MjSpec.from_file(str(assets.panda_mjcf())) if config.with_robot else mujoco.MjSpec()
@@ -358,7 +337,6 @@ def build_spec(config: SceneConfig, models: list[ObjectModel], rng: np.random.Ge
     spec.worldbody.add_camera(
         name=VIEWER, pos=viewer_pose[:3, 3].tolist(), quat=mujoco_quat(viewer_pose).tolist(), fovy=50
     )
-    _add_gripper_proxy(spec)
     spec.worldbody.add_camera(
         name=OVERHEAD,
         pos=T_world_cam[:3, 3].tolist(),

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterator
-from contextlib import contextmanager
 
 import mujoco
 import numpy as np
@@ -110,21 +108,6 @@ class BinScene:
         x, y, z, w = Rotation.from_matrix(T_world_obj[:3, :3]).as_quat()
         self.data.qpos[adr : adr + 7] = [*T_world_obj[:3, 3], w, x, y, z]
         self.data.qvel[dof : dof + 6] = 0.0
-
-    @contextmanager
-    def object_moved_to(self, instance_id: int, T_world_obj: np.ndarray) -> Iterator[None]:
-        """Place an object at a pose for kinematic queries only (collision distances), then put it back
-        exactly as it was: e.g. to check a grasp against where an estimate says the object is."""
-        adr, dof = self._qpos_adr[instance_id - 1], self._dof_adr[instance_id - 1]
-        qpos, qvel = self.data.qpos[adr : adr + 7].copy(), self.data.qvel[dof : dof + 6].copy()
-        self.set_object_pose(instance_id, T_world_obj)
-        mujoco.mj_kinematics(self.model, self.data)
-        try:
-            yield
-        finally:
-            self.data.qpos[adr : adr + 7] = qpos
-            self.data.qvel[dof : dof + 6] = qvel
-            mujoco.mj_kinematics(self.model, self.data)
 
     def body_id(self, instance_id: int) -> int:
         return self._bodies[instance_id - 1]

@@ -103,7 +103,7 @@ def measure_estimator(spec: str, targets: list) -> dict:
     contexts: dict[str, ErrorContext] = {}
     latencies, errors = [], []
     for obs, instance_id, model, T_true in targets:
-        target = Target(instance_id, obs.mask == instance_id, model, T_cam_obj_true=T_true)
+        target = Target(obs.mask == instance_id, model, T_cam_obj_true=T_true)
         estimate, elapsed, _ = estimate_target(estimator, obs, target)
         latencies.append(elapsed)
         if estimate is None:

@@ -28,7 +28,6 @@ def reachable(obs, target) -> dict:
         "target_fields": target_fields,
         "mask_dtype": str(mask.dtype),
         "truth_pose_given": target.T_cam_obj_true is not None,
-        "instance_id_given": target.instance_id != 0,
     }
 
 

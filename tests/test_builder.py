@@ -22,24 +22,17 @@ def scene():
 
 def test_the_model_has_the_joints_bodies_sites_and_geoms_the_spec_names(scene):
     model = scene.model
-    for body in (*PANDA.arm_bodies, *PANDA.hand_bodies, *PANDA.finger_bodies, PANDA.proxy_body):
+    for body in (*PANDA.arm_bodies, *PANDA.hand_bodies, *PANDA.finger_bodies):
         assert model.body(body).id >= 0
     for joint in PANDA.finger_joints:
         assert model.joint(joint).type == mujoco.mjtJoint.mjJNT_SLIDE
     assert [model.joint(j).name for j in range(PANDA.arm_dof)] == [f"joint{k}" for k in range(1, 8)]
-    for geom in (*STATIC_GEOMS, *PANDA.proxy_geoms):
+    for geom in STATIC_GEOMS:
         assert model.geom(geom).id >= 0
+    with pytest.raises(KeyError):  # the planner's proxy lives in its own planning scene
+        model.body(PANDA.proxy_body)
     site = model.site(PANDA.tcp_site)
     np.testing.assert_allclose(site.pos, [0, 0, PANDA.tcp_offset])
-
-
-def test_the_proxy_geoms_are_the_hand_boxes_in_order(scene):
-    model = scene.model
-    boxes = hand_boxes(PANDA.hand, sweep=PANDA.pregrasp_distance)
-    for name, (lo, hi) in zip(PANDA.proxy_geoms, boxes, strict=True):
-        geom = model.geom(name)
-        assert geom.contype == 0 and geom.conaffinity == 0  # queries only, never a contact
-        np.testing.assert_allclose(model.geom_size[geom.id], (hi - lo) / 2, atol=1e-12)
 
 
 def test_the_robot_starts_in_the_observe_pose_and_matches_the_ik_model(scene):

@@ -16,6 +16,8 @@ from binpick.objects.catalogue import load_catalogue
 from binpick.objects.errors import CatalogueError
 from binpick.objects.symmetry import detect_symmetries
 
+from planning_helpers import planning_scene
+
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = str(ROOT / "objects" / "examples" / "parts" / "catalogue.toml")
 
@@ -246,13 +248,12 @@ def test_a_dense_bin_of_30_parts_settles_in_the_tray_and_the_planner_works_on_it
         for instance in scene.instances:
             assert np.all(np.abs(instance.T_world_obj[:2, 3] - centre) <= half), instance.name
         capture = scene.capture()
-        planner = GraspPlanner(scene, ArmIK(PANDA.ready))
+        planner = GraspPlanner(planning_scene(scene), ArmIK(PANDA.ready))
         details = []
         for instance in sorted(scene.instances, key=lambda i: -i.T_world_obj[2, 3]):
             plan = planner.plan(
                 scene.object_pose(instance.instance_id),
                 scene.object_models[instance.instance_id - 1],
-                instance.instance_id,
                 observation=capture.observation,
                 target_mask=capture.truth.mask == instance.instance_id,
             )

@@ -11,6 +11,8 @@ from binpick.tasks.grasping.ik import ArmIK
 from binpick.tasks.grasping.outcome import Reason
 from binpick.tasks.grasping.planner import GraspPlanner, PlannerConfig
 
+from planning_helpers import planning_scene
+
 
 class RecordingController(PickController):
     """Records every Cartesian goal and where the TCP was when the move ended."""
@@ -23,11 +25,11 @@ class RecordingController(PickController):
 
 def _plan(scene, pregrasp_distance: float):
     ik = ArmIK(PANDA.ready)
-    planner = GraspPlanner(scene, ik, PlannerConfig(pregrasp_distance=pregrasp_distance))
+    planner = GraspPlanner(planning_scene(scene), ik, PlannerConfig(pregrasp_distance=pregrasp_distance))
     capture = scene.capture(visibility=False)
     for instance in (1, 2, 3):
         model, pose = scene.object_models[instance - 1], scene.object_pose(instance)
-        plan = planner.plan(pose, model, instance, capture.observation, capture.mask == instance)
+        plan = planner.plan(pose, model, capture.observation, capture.mask == instance)
         if plan.ok:
             return ik, plan.grasp, instance
     pytest.fail("no plannable object in the scene")
@@ -155,10 +157,10 @@ def test_a_part_picked_from_the_tote_is_lifted_out_over_its_rim(binpick_scene):
         seed=4, objects=1, pickable_only=True, bin=BinConfig.preset("tote"), depth_noise=None
     )
     ik = ArmIK(PANDA.ready)
-    planner = GraspPlanner(scene, ik)
+    planner = GraspPlanner(planning_scene(scene), ik)
     capture = scene.capture(visibility=False)
     model, pose = scene.object_models[0], scene.object_pose(1)
-    plan = planner.plan(pose, model, 1, capture.observation, capture.mask == 1)
+    plan = planner.plan(pose, model, capture.observation, capture.mask == 1)
     assert plan.ok, plan.detail
     assert plan.grasp.hang > 0.01  # the part reaches below the TCP
     outcome = PickController(scene, ik).execute(plan.grasp, 1)

@@ -74,7 +74,6 @@ def test_noisy_oracle_applies_the_requested_error(dataset):
     obs, truths = dataset.load(0, 0)
     truth = truths[0]
     target = Target(
-        truth.instance_id,
         obs.mask == truth.instance_id,
         dataset.model(truth.obj_id),
         truth.obj_id,
@@ -92,9 +91,7 @@ def test_noisy_oracle_applies_the_requested_error(dataset):
 def test_baselines_find_poses_and_are_deterministic(dataset, name):
     obs, truths = dataset.load(0, 0)
     truth = max(truths, key=lambda t: t.visib_fract)
-    target = Target(
-        truth.instance_id, obs.mask == truth.instance_id, dataset.model(truth.obj_id), truth.obj_id
-    )
+    target = Target(obs.mask == truth.instance_id, dataset.model(truth.obj_id), truth.obj_id)
     first = create(name).estimate(obs, target)
     second = create(name).estimate(obs, target)
     np.testing.assert_allclose(first.T_cam_obj, second.T_cam_obj, atol=1e-9)
@@ -106,9 +103,7 @@ def test_ppf_verified_puts_ppfs_hypotheses_through_matchus_pose_step(dataset):
     clusters (before PPF's own ICP), ranked by MatchU's verification; deterministic."""
     obs, truths = dataset.load(0, 0)
     truth = max(truths, key=lambda t: t.visib_fract)
-    target = Target(
-        truth.instance_id, obs.mask == truth.instance_id, dataset.model(truth.obj_id), truth.obj_id
-    )
+    target = Target(obs.mask == truth.instance_id, dataset.model(truth.obj_id), truth.obj_id)
     estimator = create("ppf-verified")
     assert estimator.name == "ppf-verified"
     first, second = estimator.estimate(obs, target), create("ppf-verified").estimate(obs, target)
@@ -162,10 +157,10 @@ def test_failures_are_recorded_and_the_run_goes_on(dataset, tmp_path, mode, reas
 def test_empty_mask_and_missing_depth(dataset):
     obs, truths = dataset.load(0, 0)
     model = dataset.model(truths[0].obj_id)
-    empty = Target(1, np.zeros_like(obs.mask, dtype=bool), model)
+    empty = Target(np.zeros_like(obs.mask, dtype=bool), model)
     assert estimate_target(create("ppf"), obs, empty)[2] == "empty mask"
     blind = dataclasses.replace(obs.observation, depth=np.zeros_like(obs.depth))
-    target = Target(truths[0].instance_id, obs.mask == truths[0].instance_id, model)
+    target = Target(obs.mask == truths[0].instance_id, model)
     assert estimate_target(create("ppf"), blind, target)[2] == "no valid depth in the mask"
 
 

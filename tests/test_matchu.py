@@ -187,7 +187,7 @@ def test_texture_variants_of_one_mesh_keep_their_own_colours(binpick_scene):
 
     scene = binpick_scene(seed=2, objects=2, object_names=("green_ketchup", "blue_ketchup"), depth_noise=None)
     obs = scene.capture()
-    green, blue = (Target(i, obs.mask == i, scene.object_models[i - 1]) for i in (1, 2))
+    green, blue = (Target(obs.mask == i, scene.object_models[i - 1]) for i in (1, 2))
     fresh = create("matchu-fast").estimate(obs, blue)
     primed = create("matchu-fast")
     primed.estimate(obs, green)

@@ -10,7 +10,7 @@ import numpy as np
 from spy_estimators import Spy
 
 SENSOR_FIELDS = ["K", "T_world_cam", "camera", "depth", "rgb"]
-TARGET_FIELDS = ["T_cam_obj_true", "instance_id", "mask", "model", "obj_id"]
+TARGET_FIELDS = ["T_cam_obj_true", "mask", "model", "obj_id"]  # nothing names the true instance
 
 
 def _check(records: list[dict]) -> None:
@@ -19,7 +19,7 @@ def _check(records: list[dict]) -> None:
         assert record["obs_type"] == "Observation"
         assert record["obs_fields"] == SENSOR_FIELDS and record["leaks"] == []
         assert record["target_fields"] == TARGET_FIELDS and record["mask_dtype"] == "bool"
-        assert not record["truth_pose_given"] and not record["instance_id_given"]
+        assert not record["truth_pose_given"]
 
 
 def test_the_pick_loop_gives_estimators_sensor_data_only(tmp_path, monkeypatch):
@@ -64,6 +64,6 @@ def test_oracles_declare_that_they_need_the_truth(clean_scene):
     oracle = create("oracle")
     assert oracle.uses_ground_truth
     truth = np.linalg.inv(capture.T_world_cam) @ clean_scene.object_pose(1)
-    target = Target(1, capture.mask == 1, clean_scene.object_models[0], T_cam_obj_true=truth)
+    target = Target(capture.mask == 1, clean_scene.object_models[0], T_cam_obj_true=truth)
     estimate, _, _ = estimate_target(oracle, capture, target)
     np.testing.assert_allclose(estimate.T_cam_obj, truth)

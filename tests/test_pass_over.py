@@ -9,15 +9,15 @@ from binpick.tasks.campaign.summary import summarize_estimator
 from binpick.tasks.grasping.planner import PlanResult
 
 
-def _decline(env, instance: int) -> None:
-    """Make the planner find no grasp on one part (as for a part wedged against a wall)."""
+def _decline(env, mask: np.ndarray) -> None:
+    """Make the planner find no grasp on one segment (as for a part wedged against a wall)."""
     planner = env.unwrapped._attempt.planner
     plan = planner.plan
 
-    def declining(T_world_obj, model, instance_id, *args, **kwargs):
-        if instance_id == instance:
+    def declining(T_world_obj, model, *args, **kwargs):
+        if np.array_equal(kwargs.get("target_mask"), mask):
             return PlanResult(None).fail("declined by the test")
-        return plan(T_world_obj, model, instance_id, *args, **kwargs)
+        return plan(T_world_obj, model, *args, **kwargs)
 
     planner.plan = declining
 
@@ -39,7 +39,7 @@ def _step_with_first_declined(pass_over: bool):
     env = _env(pass_over)
     env.reset(seed=5)
     target = env.unwrapped.detections[0]
-    _decline(env, target.instance_id)
+    _decline(env, target.mask)
     return env, target, env.step(0)[4]
 
 
@@ -65,7 +65,7 @@ def test_without_passing_over_or_with_nothing_else_graspable_the_target_is_refus
     env = _env(pass_over=True)
     env.reset(seed=5)
     for detection in env.unwrapped.detections:
-        _decline(env, detection.instance_id)
+        _decline(env, detection.mask)
     _, _, _, _, info = env.step(0)
     assert info["detection_index"] == 0 and info["reason"] == "no_reachable_grasp"
     assert len(info["passed_over"]) == 2 and "2 other detections" in info["detail"]

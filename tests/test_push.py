@@ -19,14 +19,16 @@ from binpick.tasks.grasping.policy import PastPush, PushMemory
 from binpick.tasks.grasping.push import PushConfig, PushPlanner, _hand_poses
 from binpick.tasks.grasping.push_sim import PushSimulator
 
+from planning_helpers import planning_scene
+
 
 def test_a_planned_push_moves_the_part_where_it_was_planned_to_go(binpick_scene):
     scene = binpick_scene(seed=3, objects=1, pickable_only=True, depth_noise=None)
     ik = ArmIK(PANDA.ready)
-    planner = GraspPlanner(scene, ik)
+    planner = GraspPlanner(planning_scene(scene), ik)
     capture = scene.capture(visibility=False)
     model, before = scene.object_models[0], scene.object_pose(1)
-    plan = PushPlanner(planner).plan(before, model, 1, capture.observation, capture.mask == 1)
+    plan = PushPlanner(planner).plan(before, model, capture.observation, capture.mask == 1)
     assert plan.ok, plan.detail
     push = plan.push
     d = push.direction
@@ -39,11 +41,11 @@ def test_a_planned_push_moves_the_part_where_it_was_planned_to_go(binpick_scene)
     # the planner pushes a part only where a grasp reaches it (as its simulation predicts), or to give
     # it room enough that a later push may
     moved = push.T_world_obj_end
-    reached = planner.plan(moved, model, 1, capture.observation, capture.mask == 1).ok
+    reached = planner.plan(moved, model, capture.observation, capture.mask == 1).ok
     assert reached or push.room_gain >= PushConfig().min_room_gain
     # a push like one that left the part where it was is not made again
     made = PastPush(tuple(push.direction[:2]), push.on_top)
-    again = PushPlanner(planner).plan(before, model, 1, capture.observation, capture.mask == 1, avoid=[made])
+    again = PushPlanner(planner).plan(before, model, capture.observation, capture.mask == 1, avoid=[made])
     assert again.push is None or not made.same_as(again.push.direction, again.push.on_top), again.detail
 
     outcome = PickController(scene, ik).push(push)
@@ -193,7 +195,7 @@ def test_a_part_is_pushed_from_its_top_exactly_where_no_finger_fits_behind_it(bi
     closed fingers fit behind it for a push on its side. No room between the two is left without a
     push (with 30 mm, a part dragged 30-36 mm off a wall had neither)."""
     scene = binpick_scene(seed=3, objects=1, pickable_only=True, depth_noise=None)
-    planner = GraspPlanner(scene, ArmIK(PANDA.ready))
+    planner = GraspPlanner(planning_scene(scene), ArmIK(PANDA.ready))
     c, bin_config = PushConfig(), scene.config.bin
     wall_y = bin_config.center_xy[1] + bin_config.inner_size[1] / 2
     d = np.array([0.0, -1.0, 0.0])  # away from the +y wall
@@ -202,7 +204,7 @@ def test_a_part_is_pushed_from_its_top_exactly_where_no_finger_fits_behind_it(bi
         # the fingers' front face `contact_gap` behind the part's face nearest the wall, as plan() puts it
         tcp_y = wall_y - room + c.contact_gap + PANDA.hand.finger_width / 2
         tcp = np.array([0.5, tcp_y, bin_config.floor_z + c.tip_height + PANDA.hand.tip_beyond_tcp])
-        static = list(planner.static_geoms)
+        static = list(planner.planning.static_geoms)
         return any(
             planner.clearance(T, static, planner.config.clearance_cap, opening=0.0) >= c.workcell_clearance
             for T in _hand_poses(d, tcp)

@@ -127,18 +127,6 @@ def test_bin_floor_is_reachable_from_above(clean_scene):
         assert np.linalg.norm(error[:3]) < 0.005 and np.linalg.norm(error[3:]) < 0.02, (x, y, error)
 
 
-def test_object_moved_to_puts_the_object_back_exactly(clean_scene):
-    scene = clean_scene
-    qpos, qvel = scene.data.qpos.copy(), scene.data.qvel.copy()
-    elsewhere = scene.object_pose(1)
-    elsewhere[:3, 3] += [0.05, -0.02, 0.03]
-    with scene.object_moved_to(1, elsewhere):
-        np.testing.assert_allclose(scene.object_pose(1), elsewhere, atol=1e-9)
-    np.testing.assert_array_equal(scene.data.qpos, qpos)
-    np.testing.assert_array_equal(scene.data.qvel, qvel)
-    np.testing.assert_allclose(scene.object_pose(1)[:3, 3], scene.instances[0].T_world_obj[:3, 3], atol=1e-6)
-
-
 def test_the_tote_preset_is_deep_and_its_whole_floor_is_in_view():
     """`tote`: 0.40 x 0.30 x 0.20 m inside; objects rest on its floor below the rim and the overhead
     camera sees every floor corner (no pixel of the floor is hidden by a wall)."""

@@ -15,6 +15,8 @@ from binpick.tasks.grasping.outcome import Reason
 from binpick.tasks.grasping.planner import GraspPlanner, PlannerConfig
 from binpick.tasks.grasping.sensed import SensedObstacles
 
+from planning_helpers import planning_scene
+
 
 @pytest.fixture(scope="module")
 def bin_scene():
@@ -67,26 +69,36 @@ def test_the_space_below_an_observed_surface_counts_as_occupied(bin_scene):
     assert sensed.clearance(below)[0] <= 0
 
 
-def test_both_modes_plan_and_the_sensed_one_uses_no_simulator_state(bin_scene, monkeypatch):
+def test_both_modes_plan_and_neither_planner_reads_the_simulation(bin_scene, monkeypatch):
+    """The planners query only the planning scene: with every attribute of the physics scene (its model,
+    data, `in_play`, true poses) made to fail while they plan, both modes still plan; the privileged
+    mode learns the other objects' poses only from `sync_ground_truth`, before it plans."""
+    from binpick.sim.scene import BinScene
+    from binpick.tasks.grasping.privileged import sync_ground_truth
+
     scene, capture = bin_scene
     ik = ArmIK(PANDA.ready)
-    privileged = GraspPlanner(scene, ik, PlannerConfig(mode="privileged"))
-    sensed = GraspPlanner(scene, ik)
+    privileged = GraspPlanner(planning_scene(scene, True), ik, PlannerConfig(mode="privileged"))
+    sensed = GraspPlanner(planning_scene(scene), ik)
     assert sensed.config.mode == "sensed"
     planned = {"sensed": 0, "privileged": 0}
+
+    def read(self, name):
+        pytest.fail(f"a planner read the simulation: BinScene.{name}")
+
     for i in (1, 2, 3, 4):
-        model, pose = scene.object_models[i - 1], scene.object_pose(i)
-        planned["privileged"] += privileged.plan(pose, model, i).ok
-        # the sensed planner must not ask the simulator which objects remain or where they are
-        monkeypatch.setattr(type(scene), "in_play", lambda *a: pytest.fail("sensed planning read in_play"))
-        planned["sensed"] += sensed.plan(pose, model, i, capture.observation, capture.mask == i).ok
+        model, pose, mask = scene.object_models[i - 1], scene.object_pose(i), capture.mask == i
+        sync_ground_truth(privileged.planning, scene, i)
+        monkeypatch.setattr(BinScene, "__getattribute__", read)
+        planned["privileged"] += privileged.plan(pose, model).ok
+        planned["sensed"] += sensed.plan(pose, model, capture.observation, mask).ok
         monkeypatch.undo()
     assert planned["sensed"] >= 2 and planned["privileged"] >= 2
 
 
 def test_bad_observations_give_a_named_outcome_or_a_clear_error(bin_scene):
     scene, capture = bin_scene
-    planner = GraspPlanner(scene, ArmIK(PANDA.ready))
+    planner = GraspPlanner(planning_scene(scene), ArmIK(PANDA.ready))
     model, pose, mask = scene.object_models[0], scene.object_pose(1), capture.mask == 1
     obs = capture.observation
     for depth, expected in (
@@ -94,20 +106,20 @@ def test_bad_observations_give_a_named_outcome_or_a_clear_error(bin_scene):
         (np.full_like(obs.depth, np.nan), "no valid reading"),
         (np.where(mask, 0.0, obs.depth).astype(np.float32), "mask holds no valid depth"),
     ):
-        result = planner.plan(pose, model, 1, dataclasses.replace(obs, depth=depth), mask)
+        result = planner.plan(pose, model, dataclasses.replace(obs, depth=depth), mask)
         assert result.reason == Reason.NO_REACHABLE_GRASP and expected in result.detail
     noisy = obs.depth.copy()
     noisy[::7, ::5] = np.nan  # NaN readings are ignored, not propagated
-    assert planner.plan(pose, model, 1, dataclasses.replace(obs, depth=noisy), mask).reason in (
+    assert planner.plan(pose, model, dataclasses.replace(obs, depth=noisy), mask).reason in (
         None,
         Reason.NO_REACHABLE_GRASP,
     )
     sheared = obs.T_world_cam.copy()
     sheared[:3, :3] *= 1.1
     with pytest.raises(PlanningInputError, match="not a rigid transform"):
-        planner.plan(pose, model, 1, dataclasses.replace(obs, T_world_cam=sheared), mask)
+        planner.plan(pose, model, dataclasses.replace(obs, T_world_cam=sheared), mask)
     with pytest.raises(PlanningInputError, match="needs the observation"):
-        planner.plan(pose, model, 1)
+        planner.plan(pose, model)
     with pytest.raises(ValueError, match="unknown planner mode"):
         PlannerConfig(mode="psychic")
 

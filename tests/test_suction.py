@@ -10,6 +10,8 @@ import trimesh
 from binpick.objects.suction import CupLoad, hold_margin, load_on_cup, raycaster, seals, worst_margins
 from binpick.sim.panda import SUCTION
 
+from planning_helpers import planning_scene
+
 DOWN = np.array([0.0, 0.0, -1.0])
 
 
@@ -142,10 +144,12 @@ def test_a_flat_top_part_without_flat_patch_gives_no_reachable_grasp_with_the_re
 
     model = _solid_model(trimesh.creation.icosphere(3, radius=0.012), "test_marble")
     scene = binpick_scene(seed=2, objects=1, bin=BinConfig.preset("tote"), gripper="suction")
-    planner = SuctionPlanner(scene, ArmIK(PANDA.ready, gripper="suction"), PlannerConfig(mode="privileged"))
+    planner = SuctionPlanner(
+        planning_scene(scene, True), ArmIK(PANDA.ready, gripper="suction"), PlannerConfig(mode="privileged")
+    )
     pose = np.eye(4)
     pose[:3, 3] = [0.5, 0.0, 0.03]
-    result = planner.plan(pose, model, None)
+    result = planner.plan(pose, model)
     assert not result.ok and str(result.reason) == "no_reachable_grasp"
     assert "no flat patch the 22 mm cup seals on" in result.detail
 

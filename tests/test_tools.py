@@ -10,6 +10,8 @@ import trimesh
 
 from binpick.sim.panda import PANDA, SUCTION
 
+from planning_helpers import planning_scene
+
 
 @pytest.fixture(scope="module")
 def both_tools_scene():
@@ -50,7 +52,7 @@ def test_a_rack_hands_the_controller_the_mounted_tool_and_counts_the_change(both
     from binpick.tasks.grasping.tools import TOOL_CHANGE_TIME, ToolRack
 
     scene = both_tools_scene
-    rack = ToolRack(scene, PlannerConfig())
+    rack = ToolRack(scene, planning_scene(scene), PlannerConfig())
     assert rack.names == ["parallel", "suction"] and rack.mounted == "parallel"
     controller = PickController(scene, rack.current.ik, gripper=rack.current.gripper)
     assert isinstance(controller.gripper, ParallelJaw)
@@ -113,7 +115,7 @@ def test_cups_share_the_lip_and_a_cup_change_is_quicker_than_a_tool_change():
     scene = BinScene(SceneConfig(num_objects=1, split="test", gripper="suction+suction10"), seed=2)
     try:
         lip = scene.model.geom(SUCTION_LIP_GEOM).id
-        rack = ToolRack(scene, PlannerConfig())
+        rack = ToolRack(scene, planning_scene(scene), PlannerConfig())
         assert scene.model.geom_size[lip][0] == pytest.approx(0.011)
         controller = PickController(scene, rack.current.ik, gripper=rack.current.gripper)
         assert rack.mount("suction10", controller) == CUP_CHANGE_TIME

@@ -37,7 +37,7 @@ class NoisyOracleEstimator:
         if target.T_cam_obj_true is None:
             raise ValueError("the noisy oracle needs target.T_cam_obj_true (the runner fills it for oracles)")
         # Seeded per target so that the perturbation does not depend on the order of calls.
-        key = int(np.abs(target.T_cam_obj_true[:3, 3] * 1e6).sum()) + target.instance_id
+        key = int(np.abs(target.T_cam_obj_true[:3, 3] * 1e6).sum())
         rng = np.random.default_rng([self.seed, key])
         axis = rng.normal(size=3)
         axis /= np.linalg.norm(axis)

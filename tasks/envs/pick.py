@@ -20,7 +20,9 @@ from binpick.tasks.grasping.controller import PickController
 from binpick.tasks.grasping.limits import DEFAULT_ATTEMPT_TIMEOUT, phase, phase_limit
 from binpick.tasks.grasping.outcome import Reason
 from binpick.tasks.grasping.planner import PLANNER_MODES, PlannerConfig
+from binpick.tasks.grasping.planning_scene import PlanningScene
 from binpick.tasks.grasping.policy import FailedGrasp, GraspMemory, PastPush, PushMemory, highest_first
+from binpick.tasks.grasping.privileged import ground_truth_planning_scene
 from binpick.tasks.grasping.push import PushPlanner
 from binpick.tasks.grasping.tools import ToolRack
 
@@ -250,7 +252,11 @@ class BinPickEnv(SceneEnv):
             with phase("templates", phase_limit("templates", self.attempt_timeout)):
                 prepare(self._manifest)
         self.planner_mode = _check_planner(settings["planner"])
-        rack = ToolRack(self.scene, PlannerConfig(mode=self.planner_mode))
+        if self.planner_mode == "privileged":  # ground truth: the other objects' true geometry
+            planning = ground_truth_planning_scene(self.scene, self._manifest)
+        else:
+            planning = PlanningScene(self.scene.config, self._manifest)
+        rack = ToolRack(self.scene, planning, PlannerConfig(mode=self.planner_mode))
         jaw = rack.tools.get("parallel")
         pusher = PushPlanner(jaw.planner) if settings["push"] and jaw is not None else None
         tool = rack.current

@@ -21,6 +21,7 @@ from binpick.tasks.grasping.limits import DEFAULT_ATTEMPT_TIMEOUT, AttemptTimeou
 from binpick.tasks.grasping.outcome import Outcome, Reason
 from binpick.tasks.grasping.planner import GraspPlanner, PlanResult
 from binpick.tasks.grasping.policy import FailedGrasp, PastPush
+from binpick.tasks.grasping.privileged import sync_ground_truth
 from binpick.tasks.grasping.push import Push, PushPlanner
 from binpick.tasks.grasping.suction_planner import SuctionPlanner
 from binpick.tasks.grasping.tools import Tool, ToolRack
@@ -304,7 +305,7 @@ class PickAttempt:
         planned.tool = tool.name if tool is not None else ""
         planner = tool.planner if tool is not None else self.planner
         # estimate_target hands the true pose to oracles only
-        target = Target(instance_id or 0, detection.mask, model, T_cam_obj_true=T_cam_obj_true)
+        target = Target(detection.mask, model, T_cam_obj_true=T_cam_obj_true)
         try:
             with phase("estimate", self.timeout):
                 estimate, elapsed, why = estimate_target(self.estimator, obs, target)
@@ -333,14 +334,22 @@ class PickAttempt:
     ) -> PlanResult:
         """Plan a grasp on an estimated detection with `planner`, within the plan phase's time limit."""
         with phase("plan", self.timeout):
+            self._sync_ground_truth(planned)
             return planner.plan(
                 planned.T_world_obj_est,
                 planned.detection.model,
-                planned.instance_id,
                 observation=obs.observation,
                 target_mask=planned.detection.mask,
                 avoid=planned.avoid,
             )
+
+    def _sync_ground_truth(self, planned: _Planned) -> None:
+        """The privileged mode only: the planning scene's known objects at their true poses, all but the
+        one the detection covers (ground truth, marked in every report; the sensed mode learns nothing
+        from the simulation)."""
+        planning = self.planner.planning
+        if planning.ground_truth:
+            sync_ground_truth(planning, self.scene, planned.instance_id)
 
     def _first_tool(self, avoid: Sequence[FailedGrasp]) -> Tool | None:
         """The tool to plan a part with first: the mounted one, unless a grasp of it already failed on
@@ -409,10 +418,10 @@ class PickAttempt:
         for candidate in planned:
             try:
                 with phase("plan", self.timeout):
+                    self._sync_ground_truth(candidate)
                     pushed = self.pusher.plan(
                         candidate.T_world_obj_est,
                         candidate.detection.model,
-                        candidate.instance_id,
                         obs.observation,
                         candidate.detection.mask,
                         avoid=candidate.avoid_pushes,

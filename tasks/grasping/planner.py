@@ -1,35 +1,34 @@
 """Grasp planning from an estimated object pose: the object's annotated grasps moved by the estimate,
 filtered by an approach cone from above, by the clearance of a proxy of the hand (fingers opened to the
 grasp's width plus a margin, palm with its approach sweep) to the known workcell (MuJoCo distance
-queries against the tray and table) and to the other objects, and by IK reachability; ranked by grasp
-quality and clearance. The planner never sees the target's true pose.
+queries in the robot's own planning scene, `tasks.grasping.planning_scene`, against the tray, the table and
+the identified CAD model at its estimate) and to the other objects, and by IK reachability; ranked by
+grasp quality and clearance. The planner never sees the simulation.
 
 The other objects come from one of two modes: `sensed` (the default) checks the hand against what the
 depth image shows (`tasks.grasping.sensed`), as a robot must; `privileged` against the other objects'
-true collision geometry at their true poses, a ground-truth upper bound that every report marks."""
+true collision geometry at their true poses (a planning scene filled by `tasks.grasping.privileged`), a
+ground-truth upper bound that every report marks."""
 
 from __future__ import annotations
 
-import contextlib
-import heapq
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 
-import mujoco
 import numpy as np
 
 from binpick.objects.grasps import faces_flat_toward_palm, grasp_slides
 from binpick.objects.model import ObjectModel
-from binpick.sim.builder import STATIC_GEOMS
 from binpick.sim.observation import Observation
 from binpick.sim.panda import FINGER_BOXES, HULL_BOXES, PALM_BOX, PANDA, hand_boxes
-from binpick.sim.scene import BinScene
 from binpick.tasks.errors import PlanningInputError
 from binpick.tasks.grasping.ik import ArmIK
 from binpick.tasks.grasping.motion import ArmDryRun
 from binpick.tasks.grasping.outcome import Reason
+from binpick.tasks.grasping.planning_scene import PlanningScene
 from binpick.tasks.grasping.policy import FailedGrasp, failed_indices
+from binpick.tasks.grasping.search import Ranking, best_first, first_reachable, refusal
 from binpick.tasks.grasping.sensed import NoSensorData, SensedConfig, SensedObstacles
 
 FLIP_ABOUT_APPROACH = np.diag([-1.0, -1.0, 1.0, 1.0])  # the same grasp with the fingers swapped
@@ -163,26 +162,6 @@ class PlanResult:
         return self
 
 
-def set_proxy_boxes(
-    model: mujoco.MjModel, geoms: Sequence[int], boxes: Sequence[tuple[np.ndarray, np.ndarray]]
-) -> None:
-    """Resize the proxy's box geoms to axis-aligned boxes (lo, hi) in the TCP frame, broad phase included."""
-    for geom, (lo, hi) in zip(geoms, boxes, strict=True):
-        half = (np.asarray(hi) - lo) / 2
-        model.geom_size[geom] = half
-        model.geom_pos[geom] = (np.asarray(hi) + lo) / 2
-        model.geom_rbound[geom] = float(np.linalg.norm(half))  # the broad phase's sphere
-        model.geom_aabb[geom] = np.concatenate([np.zeros(3), half])
-
-
-def at_estimate(scene: BinScene, instance_id: int | None, T_world_obj: np.ndarray):
-    """While planning, the target's collision body sits where the estimate puts it (nothing moves for a
-    segment that covers no object)."""
-    if instance_id is None:
-        return contextlib.nullcontext()
-    return scene.object_moved_to(instance_id, T_world_obj)
-
-
 def lowest_z(model: ObjectModel, T_world_obj: np.ndarray) -> float:
     """The height of the part's lowest point at its estimated pose: a grasp's `hang` is its TCP's height
     above it (how high the lift must take the TCP above the bin's rim for the part to clear it)."""
@@ -196,7 +175,7 @@ def reachable(arm: ArmDryRun, grasp: Grasp, arm_clear: Callable[[np.ndarray], bo
 
 
 def sensed_obstacles(
-    scene: BinScene,
+    planning: PlanningScene,
     config: PlannerConfig,
     observation: Observation | None,
     target_mask: np.ndarray | None,
@@ -210,79 +189,50 @@ def sensed_obstacles(
     if observation is None or target_mask is None:
         raise PlanningInputError(
             "the sensed planner needs the observation and the target's mask: "
-            "plan(T_world_obj, model, instance_id, observation=..., target_mask=...)"
+            "plan(T_world_obj, model, observation=..., target_mask=...)"
         )
-    return SensedObstacles.build(
-        observation, target_mask, model, T_world_obj, scene.config.bin, config.sensed
-    )
+    return SensedObstacles.build(observation, target_mask, model, T_world_obj, planning.bin, config.sensed)
 
 
 class GraspPlanner:
-    """Chooses a grasp for one target of a BinScene from an estimated T_world_obj."""
+    """Chooses a parallel-jaw grasp for one detection from its estimated T_world_obj, in a planning scene.
 
-    def __init__(self, scene: BinScene, ik: ArmIK, config: PlannerConfig | None = None) -> None:
-        self.scene = scene
+    Args:
+        planning: the robot's world model (workcell, proxy, catalogue); shared by a cell's planners.
+        ik: the controller's IK (the way in is run on the arm alone with it).
+        config: the planner's settings (its mode among them).
+    """
+
+    def __init__(self, planning: PlanningScene, ik: ArmIK, config: PlannerConfig | None = None) -> None:
+        self.planning = planning
         self.ik = ik
         self.config = config or PlannerConfig()
-        model = scene.model
-        self._mocap = int(model.body_mocapid[model.body(PANDA.proxy_body).id])
-        self._proxy_geoms = [model.geom(name).id for name in PANDA.proxy_geoms]
+        proxy = planning.proxy_geoms
         # the fingers' cores, hulls and knuckles (moved per opening) and the palm, in hand_boxes order
-        self._finger_geoms = [self._proxy_geoms[k] for k in FINGER_BOXES]
-        self._palm_geom = self._proxy_geoms[PALM_BOX]
-        self._hull_geoms = {self._proxy_geoms[k] for k in HULL_BOXES}  # against the workcell only
+        self._finger_geoms = [proxy[k] for k in FINGER_BOXES]
+        self._palm_geom = proxy[PALM_BOX]
+        self._hull_geoms = {proxy[k] for k in HULL_BOXES}  # against the workcell only
         # The palm box sweeps this planner's own approach (its pre-grasp distance).
         self._proxy_boxes = hand_boxes(PANDA.hand, sweep=self.config.pregrasp_distance)
         self.use_proxy()
-        self.static_geoms = [model.geom(n).id for n in STATIC_GEOMS]
-        self._workcell = set(self.static_geoms)
-        self.arm = ArmDryRun(ik, scene.config.timestep)  # the way in, run on the arm alone
-        # What objects rest on: the hand must clear it, but distance from it earns no score (a flat
-        # object's best grasp has its fingertips just above the floor).
-        self._support_geoms = {model.geom(n).id for n in ("table", "bin_floor")}
-        floor = model.geom("bin_floor").id
-        mujoco.mj_kinematics(model, scene.data)
-        self._floor_z = float(scene.data.geom_xpos[floor][2] + model.geom_size[floor][2])
-        # The arm's links beyond the shoulder against the bin: a deep tote's rim stops the forearm short
-        # of grasps the hand alone reaches. The hand and its fingers are the proxy's business: the
-        # proxy has the opening (or the closed fingers) of the motion planned, the model's fingers only
-        # the opening they have now.
-        arm = {model.body(name).id for name in PANDA.arm_bodies[2 : PANDA.arm_dof]}
-        self._arm_geoms = [
-            g
-            for g in range(model.ngeom)
-            if model.geom_bodyid[g] in arm and (model.geom_contype[g] or model.geom_conaffinity[g])
-        ]
-        self._bin_geoms = [g for g in self.static_geoms if model.geom(g).name != "table"]
+        self.arm = ArmDryRun(ik, planning.timestep)  # the way in, run on the arm alone
 
     def use_proxy(self) -> None:
-        """Shape the shared collision proxy as this planner's hand (a suction planner in the same scene
+        """Shape the planning scene's proxy as this planner's hand (a suction planner in the same scene
         reshapes it as its tool: each planner calls this before its queries)."""
-        set_proxy_boxes(self.scene.model, self._proxy_geoms, self._proxy_boxes)
+        self.planning.set_proxy_boxes(self.planning.proxy_geoms, self._proxy_boxes)
 
-    def _collision_geoms(self, instance_id: int) -> list[int]:
-        model = self.scene.model
-        body = self.scene.body_id(instance_id)
-        return [
-            int(g)
-            for g in np.nonzero(model.geom_bodyid == body)[0]
-            if model.geom_contype[g] or model.geom_conaffinity[g]
-        ]
-
-    def obstacles(self, target_instance: int, near: np.ndarray) -> list[int]:
-        """Static scenery plus collision geoms of the other objects still in the bin near `near` (the
-        privileged mode's obstacles: ground truth)."""
-        geoms = list(self.static_geoms)
-        for instance in self.scene.instances:
-            if instance.instance_id == target_instance or not self.scene.in_play(instance.instance_id):
-                continue
-            body = self.scene.body_id(instance.instance_id)
-            reach = (
-                self.scene.object_models[instance.instance_id - 1].diameter / 2 + self.config.neighbour_reach
-            )
-            if np.linalg.norm(self.scene.data.xpos[body] - near) <= reach:
-                geoms += self._collision_geoms(instance.instance_id)
+    def obstacles(self, near: np.ndarray) -> list[int]:
+        """What the hand is checked against in the planning scene: the workcell, and in the privileged
+        mode the known objects near `near` (ground truth)."""
+        geoms = list(self.planning.static_geoms)
+        if self.config.mode == "privileged":
+            geoms += self.planning.known_near(near, self.config.neighbour_reach)
         return geoms
+
+    def arm_clear(self, q_arm: np.ndarray) -> bool:
+        """Whether the arm's links clear the bin (by min_clearance) at this joint configuration."""
+        return self.planning.arm_clear(q_arm, self.config.min_clearance)
 
     def opening(self, width: float) -> float:
         """The finger gap to approach a grasp of this width with."""
@@ -301,24 +251,24 @@ class GraspPlanner:
         but do not count toward the clearance; the `target`'s geoms must not touch the fingers' cores or the
         palm and do not count either (a penetration returns its negative distance). The fingers' hull
         boxes are checked against the workcell only (sim.panda.HULL_BOXES)."""
-        model, data = self.scene.model, self.scene.data
+        planning = self.planning
         for centre, geom in zip(_finger_centres(opening), self._finger_geoms, strict=True):
-            model.geom_pos[geom] = centre
-        self.place_proxy(T_world_tcp)
-        fromto = np.zeros(6)
-        for proxy in self._proxy_geoms:
+            planning.model.geom_pos[geom] = centre
+        planning.place_proxy(T_world_tcp)
+        for proxy in planning.proxy_geoms:
             for geom in () if proxy in self._hull_geoms else target:
-                distance = mujoco.mj_geomDistance(model, data, int(proxy), int(geom), cap, fromto)
+                distance = planning.distance(proxy, geom, cap)
                 if distance < 0:
                     return distance
         best = cap
-        for proxy in self._proxy_geoms:
+        workcell = set(planning.static_geoms)
+        for proxy in planning.proxy_geoms:
             hull = proxy in self._hull_geoms
             for geom in obstacles:
-                if hull and geom not in self._workcell:
+                if hull and geom not in workcell:
                     continue
-                distance = mujoco.mj_geomDistance(model, data, int(proxy), int(geom), cap, fromto)
-                if geom in self._support_geoms:
+                distance = planning.distance(proxy, geom, cap)
+                if geom in planning.support_geoms:
                     if distance < self.config.support_clearance:
                         return min(distance, self.config.min_clearance - 1e-6)
                     continue
@@ -326,36 +276,6 @@ class GraspPlanner:
                     return distance
                 best = min(best, distance)
         return best
-
-    def arm_clear(self, q_arm: np.ndarray) -> bool:
-        """Whether the arm's links clear the bin (by min_clearance) at this joint configuration; the
-        scene's state is restored exactly."""
-        model, data = self.scene.model, self.scene.data
-        saved = data.qpos[: PANDA.arm_dof].copy()
-        data.qpos[: PANDA.arm_dof] = q_arm[: PANDA.arm_dof]
-        mujoco.mj_kinematics(model, data)
-        fromto = np.zeros(6)
-        try:
-            return all(
-                mujoco.mj_geomDistance(model, data, g, s, 0.05, fromto) >= self.config.min_clearance
-                for g in self._arm_geoms
-                for s in self._bin_geoms
-            )
-        finally:
-            data.qpos[: PANDA.arm_dof] = saved
-            mujoco.mj_kinematics(model, data)
-
-    def place_proxy(self, T_world_tcp: np.ndarray) -> None:
-        """Put the collision proxy (the mocap body) at this TCP pose for distance queries."""
-        quat = np.empty(4)
-        mujoco.mju_mat2Quat(quat, np.ascontiguousarray(T_world_tcp[:3, :3]).ravel())
-        self.scene.data.mocap_pos[self._mocap] = T_world_tcp[:3, 3]
-        self.scene.data.mocap_quat[self._mocap] = quat
-        mujoco.mj_kinematics(self.scene.model, self.scene.data)
-
-    def park_proxy(self) -> None:
-        self.scene.data.mocap_pos[self._mocap] = [0.0, 0.0, -10.0]
-        mujoco.mj_kinematics(self.scene.model, self.scene.data)
 
     def candidates(self, T_world_obj: np.ndarray, model: ObjectModel) -> GraspCandidates:
         """Every grasp variant to consider, in the world frame: each annotation with both finger
@@ -440,7 +360,7 @@ class GraspPlanner:
             hi_n[:, 1] += sign * half
             low = poses[:, 2, 3] + np.minimum(R_z * lo_n, R_z * hi_n).sum(axis=1)
             lowest = np.minimum(lowest, low)
-        need = self._floor_z + self.config.support_clearance + self.config.fingertip_margin - lowest
+        need = self.planning.floor_z + self.config.support_clearance + self.config.fingertip_margin - lowest
         down = -poses[:, 2, 2]
         with np.errstate(divide="ignore", invalid="ignore"):
             return np.where(need <= 0, 0.0, np.where(down > 0.2, need / np.maximum(down, 1e-9), np.inf))
@@ -449,27 +369,31 @@ class GraspPlanner:
         self,
         T_world_obj: np.ndarray,
         model: ObjectModel,
-        instance_id: int | None,
         observation: Observation | None = None,
         target_mask: np.ndarray | None = None,
         avoid: Sequence[FailedGrasp] = (),
         sensed: SensedObstacles | None = None,
     ) -> PlanResult:
-        """The best grasp on `instance_id` given its estimated pose, or why there is none. IK is checked
-        from the ready pose, where every pick starts. The `sensed` mode checks the hand against what the
-        `observation` shows (less the target's `target_mask` and what the estimate explains); the
-        `privileged` mode against the other objects' true geometry. `instance_id` is None for a segment
-        that covers no object (a segmenter's false detection): then no object is moved to the estimate.
-        Grasps in `avoid` (that already failed on this segment: the same annotation of the same model, or
-        a pose near one) are not chosen again. `sensed` (sensed mode): an obstacle model already built from this observation
-        (e.g. to ask whether the target would be graspable somewhere else)."""
+        """The best grasp on the identified `model` at its estimated pose, or why there is none.
+
+        The `sensed` mode checks the hand against what the `observation` shows (less the target's
+        `target_mask` and what the estimate explains), the `privileged` mode against the planning
+        scene's known objects; the hand must never enter the model itself at the estimate. IK is checked
+        from the ready pose, where every pick starts.
+
+        Args:
+            avoid: grasps that already failed on this segment (the same annotation of the same model, or
+                a pose near one): not chosen again.
+            sensed: an obstacle model already built from this observation (sensed mode; e.g. to ask
+                whether the target would be graspable somewhere else).
+        """
         if len(model.grasps) == 0:
             return PlanResult(None).fail(f"object '{model.name}' has no grasp the hand can make")
         self.use_proxy()
         if sensed is None or self.config.mode != "sensed":
             try:
                 sensed = sensed_obstacles(
-                    self.scene, self.config, observation, target_mask, model, T_world_obj
+                    self.planning, self.config, observation, target_mask, model, T_world_obj
                 )
             except NoSensorData as why:
                 return PlanResult(None).fail(str(why))
@@ -479,99 +403,90 @@ class GraspPlanner:
                 f"every grasp of '{model.name}' holds it within {self.config.min_slide * 1000:.0f} mm of "
                 "an edge (the pads would ride over it)"
             )
-        poses, quality, widths = found.poses, found.quality, found.widths
-        down = -poses[:, 2, 2]  # approach z-axis . (0, 0, -1)
-        in_cone = down >= np.cos(np.radians(self.config.approach_cone_deg))
-        # Prefer the finger orientation whose hand x-axis points away from the robot base (wrist comfort).
-        comfort = poses[:, :3, 0] @ np.array([0.0, -1.0, 0.0])
-        result = PlanResult(None, candidates=len(poses), in_cone=int(in_cone.sum()))
-        result.covered = sensed.covered(model, T_world_obj, self.config.sensed) if sensed is not None else 0.0
+        c = self.config
+        in_cone = -found.poses[:, 2, 2] >= np.cos(np.radians(c.approach_cone_deg))
+        result = PlanResult(None, candidates=len(found), in_cone=int(in_cone.sum()))
+        result.covered = sensed.covered(model, T_world_obj, c.sensed) if sensed is not None else 0.0
         if not in_cone.any():
             return result.fail("no grasp approaches from above within the cone")
-        c = self.config
-        # Scores with full clearance bound every candidate's score from above: candidates are checked
-        # in that order and taken in exact score order (the ranking of checking all, for less work).
-        best_gap = np.full(len(poses), c.clearance_cap)
-        cone = np.nonzero(in_cone)[0]
-        if sensed is not None:  # a cheap bound of the sensed clearance of every candidate: tighter ranks
-            best_gap[cone] = self.sensed_bounds(sensed, poses[cone], widths[cone])
-            cone = cone[best_gap[cone] >= c.min_clearance]  # a point of the hand already touches
-        upper = quality + c.clearance_weight * best_gap / c.clearance_cap + c.verticality_weight * down
-        upper = upper + c.comfort_weight * comfort
-        order = sorted(cone, key=lambda k: -upper[k])
-        if sensed is None:
-            obstacles = self.obstacles(instance_id, T_world_obj[:3, 3])
-        else:
-            obstacles = list(self.static_geoms)
-        # The hand must not enter the object itself where the estimate puts it: its collision parts (the
-        # CAD model's convex decomposition, what the simulation collides) fill concavities the
-        # annotation's fingers reach into (the inside of a mug), and a turned grasp's palm was never
-        # checked against it.
-        target_geoms = self._collision_geoms(instance_id) if instance_id is not None else []
-
-        def gaps(ks: list[int]) -> list[float]:
-            values = [
-                self.clearance(
-                    poses[k],
-                    obstacles,
-                    c.clearance_cap,
-                    self.opening(widths[k]),
-                    target=target_geoms,
-                )
-                for k in ks
-            ]
-            if sensed is not None:
-                for i, k in enumerate(ks):
-                    if values[i] >= c.min_clearance:
-                        values[i] = min(values[i], self.sensed_clearance(sensed, poses[k], widths[k]))
-            return values
-
-        def score(k: int, gap: float) -> float:
-            return (
-                quality[k]
-                + c.clearance_weight * gap / c.clearance_cap
-                + c.verticality_weight * down[k]
-                + c.comfort_weight * comfort[k]
-            )
-
+        ranking = self._ranking(found, np.nonzero(in_cone)[0], model, T_world_obj, sensed)
         avoid = [g for g in avoid if g.tool in ("", "parallel")]  # the jaw's own failures
-        failed = [np.asarray(grasp.T_world_tcp) for grasp in avoid]  # grasps that already failed here
         failed_index = failed_indices(avoid, model.name, "parallel")
         bottom = lowest_z(model, T_world_obj)  # the part's lowest point, for each grasp's hang
-        checks = 0
-        with at_estimate(self.scene, instance_id, T_world_obj):
-            try:
-                for total, k, gap in _best_first(order, upper, gaps, score, c.min_clearance, c.check_chunk):
-                    result.collision_free += 1
-                    if checks >= c.max_ik_checks:
-                        break
-                    if int(found.index[k]) in failed_index or any(_near(poses[k], p) for p in failed):
-                        continue  # a grasp that failed here, or a variant of a pose the arm could not reach
-                    checks += 1
-                    grasp = Grasp(
-                        poses[k],
-                        float(widths[k]),
-                        float(total),
-                        float(gap),
-                        int(found.index[k]),
-                        opening=self.opening(widths[k]),
-                        pregrasp_distance=c.pregrasp_distance,
-                        hang=max(0.0, float(poses[k][2, 3]) - bottom),
-                    )
-                    if reachable(self.arm, grasp, self.arm_clear):
-                        result.grasp = grasp
-                        return result
-                    failed.append(poses[k])
-            finally:
-                self.park_proxy()
-        if result.collision_free == 0:
-            what = "the objects the camera sees" if sensed is not None else "other objects"
-            return result.fail(f"every grasp in the cone collides with the bin or {what}")
-        if checks == 0:  # the grasp memory ruled out every one
-            return result.fail(
-                f"the {result.collision_free} collision-free grasps are all like ones that already failed here"
+
+        def make(k: int, total: float, gap: float) -> Grasp:
+            pose, width = found.poses[k], float(found.widths[k])
+            hang = max(0.0, float(pose[2, 3]) - bottom)
+            opening = self.opening(width)
+            return Grasp(pose, width, total, gap, int(found.index[k]), opening, c.pregrasp_distance, hang)
+
+        try:
+            checks = first_reachable(
+                result,
+                best_first(ranking),
+                found.poses,
+                make,
+                lambda grasp: reachable(self.arm, grasp, self.arm_clear),
+                lambda k: int(found.index[k]) in failed_index,
+                [np.asarray(grasp.T_world_tcp) for grasp in avoid],
+                c.max_ik_checks,
             )
-        return result.fail(f"none of the {checks} best distinct collision-free grasps is reachable")
+        finally:
+            self.planning.park_proxy()
+        what = "the objects the camera sees" if sensed is not None else "other objects"
+        collides = f"every grasp in the cone collides with the bin or {what}"
+        return result if result.ok else refusal(result, checks, collides, "grasps")
+
+    def _ranking(
+        self,
+        found: GraspCandidates,
+        cone: np.ndarray,
+        model: ObjectModel,
+        T_world_obj: np.ndarray,
+        sensed: SensedObstacles | None,
+    ) -> Ranking:
+        """The search over the candidates in the cone: scores with full clearance bound each one's from
+        above (tighter with a cheap bound of the sensed clearance), and the clearance to the workcell,
+        the target at its estimate and the obstacles."""
+        c = self.config
+        poses, widths = found.poses, found.widths
+        down = -poses[:, 2, 2]  # approach z-axis . (0, 0, -1)
+        # Prefer the finger orientation whose hand x-axis points away from the robot base (wrist comfort).
+        comfort = poses[:, :3, 0] @ np.array([0.0, -1.0, 0.0])
+        best_gap = np.full(len(poses), c.clearance_cap)
+        if sensed is not None:
+            best_gap[cone] = self.sensed_bounds(sensed, poses[cone], widths[cone])
+            cone = cone[best_gap[cone] >= c.min_clearance]  # a point of the hand already touches
+
+        def score(k: int | np.ndarray, gap: float | np.ndarray) -> float | np.ndarray:
+            clear = c.clearance_weight * gap / c.clearance_cap
+            return found.quality[k] + clear + c.verticality_weight * down[k] + c.comfort_weight * comfort[k]
+
+        upper = score(np.arange(len(poses)), best_gap)
+        obstacles = self.obstacles(T_world_obj[:3, 3])
+        # The hand must not enter the identified model where the estimate puts it: its collision parts
+        # (the CAD model's convex decomposition) fill concavities the annotation's fingers reach into
+        # (the inside of a mug), and a turned grasp's palm was never checked against it.
+        target = self.planning.place_target(model, T_world_obj)
+
+        def gaps(ks: list[int]) -> list[float]:
+            values = []
+            for k in ks:
+                gap = self.clearance(poses[k], obstacles, c.clearance_cap, self.opening(widths[k]), target)
+                if sensed is not None and gap >= c.min_clearance:
+                    gap = min(gap, self.sensed_clearance(sensed, poses[k], widths[k]))
+                values.append(gap)
+            return values
+
+        return Ranking(
+            poses,
+            upper,
+            sorted(cone, key=lambda k: -upper[k]),
+            gaps,
+            lambda k, gap: float(score(k, gap)),
+            c.min_clearance,
+            c.check_chunk,
+        )
 
     def _sensed_opening(self, width: float) -> float:
         """The finger gap the sensed check uses: the grasp's opening rounded up to a millimetre (a
@@ -610,25 +525,6 @@ class GraspPlanner:
             return cap
         points = proxy.points[near[proxy.patch]]
         return float(min(cap, sensed.clearance(points @ R.T + t).min()))
-
-
-def _best_first(order, upper, gaps, score, min_clearance: float, chunk: int):
-    """(score, k, gap) of collision-free candidates in descending exact score, checking candidates in
-    `order` (descending upper bound) a chunk at a time, only as far as the ranking needs."""
-    heap: list[tuple[float, int, float]] = []
-    i = 0
-    while i < len(order) or heap:
-        bound = upper[order[i]] if i < len(order) else -np.inf
-        while heap and -heap[0][0] > bound:
-            negative, k, gap = heapq.heappop(heap)
-            yield -negative, k, gap
-        if i >= len(order):
-            continue
-        ks = [int(k) for k in order[i : i + chunk]]
-        i += chunk
-        for k, gap in zip(ks, gaps(ks), strict=True):
-            if gap >= min_clearance:
-                heapq.heappush(heap, (-score(k, gap), k, gap))
 
 
 @dataclass(frozen=True)
@@ -686,12 +582,6 @@ def _turned_towards_down(poses: np.ndarray) -> np.ndarray:
     turned = poses.copy()
     turned[:, :3, :3] = poses[:, :3, :3] @ about_y
     return turned
-
-
-def _near(a: np.ndarray, b: np.ndarray, distance: float = 0.015, angle_deg: float = 15.0) -> bool:
-    """Whether two TCP poses are within `distance` and `angle_deg` of each other."""
-    cos = (np.trace(a[:3, :3].T @ b[:3, :3]) - 1) / 2
-    return bool(np.linalg.norm(a[:3, 3] - b[:3, 3]) < distance and cos > np.cos(np.radians(angle_deg)))
 
 
 @lru_cache(maxsize=256)

@@ -26,7 +26,7 @@ import numpy as np
 from binpick.objects.model import ObjectModel
 from binpick.sim.observation import Observation
 from binpick.sim.panda import PANDA
-from binpick.tasks.grasping.planner import GraspPlanner, at_estimate, sensed_obstacles
+from binpick.tasks.grasping.planner import GraspPlanner, sensed_obstacles
 from binpick.tasks.grasping.policy import PastPush
 from binpick.tasks.grasping.push_sim import PushSimulator, translated
 from binpick.tasks.grasping.sensed import NoSensorData, SensedObstacles, surface_samples
@@ -128,13 +128,12 @@ class PushPlanner:
     def __init__(self, grasps: GraspPlanner, config: PushConfig | None = None) -> None:
         self.grasps = grasps
         self.config = config or PushConfig()
-        self.simulator = PushSimulator(grasps.scene.config.bin, grasps.scene.config.timestep)
+        self.simulator = PushSimulator(grasps.planning.bin, grasps.planning.timestep)
 
     def plan(
         self,
         T_world_obj: np.ndarray,
         model: ObjectModel,
-        instance_id: int | None,
         observation: Observation,
         target_mask: np.ndarray,
         avoid: Sequence[PastPush] = (),
@@ -143,10 +142,10 @@ class PushPlanner:
         `avoid` (made on this segment, which left the part where it was) are not made again."""
         c, planner = self.config, self.grasps
         planner.use_proxy()
-        bin_config = planner.scene.config.bin
+        bin_config = planner.planning.bin
         try:
             sensed = sensed_obstacles(
-                planner.scene, planner.config, observation, target_mask, model, T_world_obj
+                planner.planning, planner.config, observation, target_mask, model, T_world_obj
             )
             if sensed is None:  # privileged mode: the object's path is still checked against the camera
                 sensed = SensedObstacles.build(
@@ -161,11 +160,7 @@ class PushPlanner:
         centre = T_world_obj[:3, 3]
         to_middle = np.array([*bin_config.center_xy, 0.0]) - np.array([centre[0], centre[1], 0.0])
         to_middle /= max(float(np.linalg.norm(to_middle)), 1e-9)
-        hand_obstacles = (
-            list(planner.static_geoms)
-            if planner.config.mode == "sensed"
-            else planner.obstacles(instance_id or 0, centre)
-        )
+        hand_obstacles = planner.obstacles(centre)
         options: list[Push] = []
         room_now = _room_at(surface, sensed, bin_config)
         half_thickness = PANDA.hand.finger_thickness  # the closed fingers' half breadth across the push
@@ -235,25 +230,24 @@ class PushPlanner:
         options.sort(key=lambda p: -p.score)
         graspable: dict[tuple, bool] = {}  # by where the object ends (either wrist turn gets there)
         progress: Push | None = None  # the best clear, reachable push that gives it room enough
-        with at_estimate(planner.scene, instance_id, T_world_obj):
-            try:
-                for push in options:
-                    angle = round(float(np.arctan2(push.direction[1], push.direction[0])), 6)
-                    end = (angle, push.lateral, push.travel, push.on_top)
-                    if graspable.get(end) is False:
-                        continue
-                    if len(graspable) >= c.max_grasp_checks and end not in graspable:
-                        break
-                    if not (self._hand_clear(push, hand_obstacles, sensed) and self._reachable(push)):
-                        continue
-                    if progress is None and push.room_gain >= c.min_room_gain:
-                        progress = push
-                    if end not in graspable:
-                        graspable[end] = self._graspable_after(push, T_world_obj, model, instance_id, sensed)
-                    if graspable[end]:
-                        return PushPlan(push)
-            finally:
-                planner.park_proxy()
+        try:
+            for push in options:
+                angle = round(float(np.arctan2(push.direction[1], push.direction[0])), 6)
+                end = (angle, push.lateral, push.travel, push.on_top)
+                if graspable.get(end) is False:
+                    continue
+                if len(graspable) >= c.max_grasp_checks and end not in graspable:
+                    break
+                if not (self._hand_clear(push, hand_obstacles, sensed) and self._reachable(push)):
+                    continue
+                if progress is None and push.room_gain >= c.min_room_gain:
+                    progress = push
+                if end not in graspable:
+                    graspable[end] = self._graspable_after(push, T_world_obj, model, sensed)
+                if graspable[end]:
+                    return PushPlan(push)
+        finally:
+            planner.planning.park_proxy()
         if progress is not None:  # no grasp there yet, but room enough that the next push may make one
             return PushPlan(progress)
         if not graspable:
@@ -292,7 +286,7 @@ class PushPlanner:
         )
         if T_start is None:
             return []
-        bin_config = self.grasps.scene.config.bin
+        bin_config = self.grasps.planning.bin
         pushes = []
         for travel in travels:
             predicted = self.simulator.predict(
@@ -337,7 +331,6 @@ class PushPlanner:
         push: Push,
         T_world_obj: np.ndarray,
         model: ObjectModel,
-        instance_id: int | None,
         sensed: SensedObstacles,
     ) -> bool:
         """Whether the grasp planner finds a reachable grasp on the object where the push leaves it."""
@@ -345,7 +338,7 @@ class PushPlanner:
         if moved is None:
             moved = T_world_obj.copy()
             moved[:3, 3] += push.direction * push.travel
-        return self.grasps.plan(moved, model, instance_id, sensed=sensed).ok
+        return self.grasps.plan(moved, model, sensed=sensed).ok
 
     def _room(
         self,

@@ -25,7 +25,7 @@ from binpick.sim.builder import (
 )
 from binpick.sim.config import BinConfig
 from binpick.sim.panda import PANDA
-from binpick.tasks.grasping.planner import _near
+from binpick.tasks.grasping.search import poses_near
 
 PUSHED = "pushed"
 FINGERS = "fingers"
@@ -131,7 +131,7 @@ class PushSimulator:
         if on_top:
             data.qpos[qpos : qpos + 3], data.qpos[qpos + 3 : qpos + 7] = data.mocap_pos[hand], quat
         _run(world, data, settle_s)
-        rests_alone = _near(_pose(data), T_world_obj, REST_SHIFT, REST_TURN_DEG)
+        rests_alone = poses_near(_pose(data), T_world_obj, REST_SHIFT, REST_TURN_DEG)
         if on_top:  # straight down onto the part's top
             down = max(int(np.ceil(descend / (speed * world.opt.timestep))), 1)
             data.qpos[qpos : qpos + 3] = T_world_start[:3, 3] + [0.0, 0.0, descend]

@@ -2,9 +2,10 @@
 (`objects.suction`: points where the 22 mm cup seals and the vacuum holds the part) moved by the
 estimate, kept within an approach cone from above, each turned to a few angles about its approach, and
 checked like the parallel jaw's: a proxy of the tool (lip, shaft, hand, each swept along the straight
-approach) against the tray and table with MuJoCo distance queries and against what the depth image shows
-(`sensed`) or the other objects' true geometry (`privileged`), then IK from the ready pose. Ranked by seal
-quality, hold margin, clearance and verticality. The planner never sees the target's true pose."""
+approach) against the tray and table with MuJoCo distance queries in the planning scene and against what
+the depth image shows (`sensed`) or the other objects' true geometry (`privileged`), then IK from the
+ready pose. Ranked by seal quality, hold margin, clearance and verticality, with the jaw's search
+(`tasks.grasping.search`). The planner never sees the simulation."""
 
 from __future__ import annotations
 
@@ -12,28 +13,25 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
-import mujoco
 import numpy as np
 
 from binpick.objects.model import ObjectModel
 from binpick.objects.suction import centre_of_mass, object_suction_grasps, worst_margins
 from binpick.sim.observation import Observation
 from binpick.sim.panda import PANDA, SUCTION, SuctionCupSpec
-from binpick.sim.scene import BinScene
 from binpick.tasks.grasping.ik import ArmIK
 from binpick.tasks.grasping.planner import (
     Grasp,
     GraspPlanner,
     PlannerConfig,
     PlanResult,
-    _near,
-    at_estimate,
     lowest_z,
     reachable,
     sensed_obstacles,
-    set_proxy_boxes,
 )
+from binpick.tasks.grasping.planning_scene import PlanningScene
 from binpick.tasks.grasping.policy import FailedGrasp, failed_indices
+from binpick.tasks.grasping.search import Ranking, best_first, first_reachable, refusal
 from binpick.tasks.grasping.sensed import NoSensorData, SensedObstacles
 
 HAND_DEPTH = 0.066  # m: the hand's body from its flange to the fingers' base, along its z
@@ -135,45 +133,50 @@ def _frames(points: np.ndarray, approaches: np.ndarray, turns: int, x_ready: np.
 
 
 class SuctionPlanner:
-    """Chooses a suction grasp for one target of a BinScene (built with `gripper="suction"`) from an
-    estimated T_world_obj; the same `plan` contract as `GraspPlanner`."""
+    """Chooses a suction grasp for one detection from its estimated T_world_obj, in a planning scene;
+    the same `plan` contract as `GraspPlanner`.
+
+    Args:
+        planning: the robot's world model (shared with the cell's other planners).
+        ik: the IK of the arm with this cup's TCP.
+        cup: the cup (`sim.panda.tool_cup`); `tool` its name in the tool rack.
+    """
 
     def __init__(
         self,
-        scene: BinScene,
+        planning: PlanningScene,
         ik: ArmIK,
         config: PlannerConfig | None = None,
         suction: SuctionPlannerConfig | None = None,
         cup: SuctionCupSpec = SUCTION,
         tool: str = "suction",
     ) -> None:
-        self.scene, self.ik, self.cup, self.tool = scene, ik, cup, tool
+        self.planning, self.ik, self.cup, self.tool = planning, ik, cup, tool
         self.config = config or PlannerConfig()
         self.suction = suction or SuctionPlannerConfig()
-        self._jaw = GraspPlanner(scene, ik, self.config)  # its MuJoCo proxy and obstacle lists
+        self._jaw = GraspPlanner(planning, ik, self.config)  # its obstacles, arm check and way in
         ik.reset(PANDA.ready)
         self._x_ready = ik.tcp_pose()[:3, 0]
         self._tool_boxes = tool_boxes(self.config.pregrasp_distance, self.cup)
-        # the jaw's first proxy boxes, resized to the tool (the others are never queried here)
-        self._tool_geoms = self._jaw._proxy_geoms[: len(self._tool_boxes)]
+        # the proxy's first boxes, resized to the tool (the others are never queried here)
+        self._tool_geoms = planning.proxy_geoms[: len(self._tool_boxes)]
         self.use_proxy()
 
     def use_proxy(self) -> None:
-        """Shape the shared collision proxy as the suction tool (see GraspPlanner.use_proxy)."""
-        set_proxy_boxes(self.scene.model, self._tool_geoms, self._tool_boxes)
+        """Shape the planning scene's proxy as the suction tool (see GraspPlanner.use_proxy)."""
+        self.planning.set_proxy_boxes(self._tool_geoms, self._tool_boxes)
 
     def clearance(self, T_world_tcp: np.ndarray, obstacles: list[int], cap: float) -> float:
         """Smallest distance (capped) from the tool proxy at this pose to the obstacles (MuJoCo)."""
-        model, data = self.scene.model, self.scene.data
-        self._jaw.place_proxy(T_world_tcp)
-        fromto = np.zeros(6)
+        planning = self.planning
+        planning.place_proxy(T_world_tcp)
         best = cap
         for proxy in self._tool_geoms:
             for geom in obstacles:
-                distance = mujoco.mj_geomDistance(model, data, int(proxy), int(geom), cap, fromto)
+                distance = planning.distance(proxy, geom, cap)
                 if distance < self.config.min_clearance:
                     return distance
-                if geom not in self._jaw._support_geoms:
+                if geom not in planning.support_geoms:
                     best = min(best, distance)
         return best
 
@@ -187,14 +190,13 @@ class SuctionPlanner:
         self,
         T_world_obj: np.ndarray,
         model: ObjectModel,
-        instance_id: int | None,
         observation: Observation | None = None,
         target_mask: np.ndarray | None = None,
         avoid: Sequence[FailedGrasp] = (),
     ) -> PlanResult:
-        """The best suction grasp given the estimated pose, or why there is none; grasps near a pose in
-        `avoid` (ones that already failed on this segment: the same patch of the same model, or a pose
-        near one) are not chosen again."""
+        """The best suction grasp on the identified `model` at its estimated pose, or why there is none;
+        grasps near a pose in `avoid` (ones that already failed on this segment: the same patch of the
+        same model, or a pose near one) are not chosen again."""
         c, s = self.config, self.suction
         self.use_proxy()
         grasps = object_suction_grasps(model, self.cup)
@@ -204,22 +206,20 @@ class SuctionPlanner:
                 "(or none where the vacuum holds its weight)"
             )
         try:
-            sensed = sensed_obstacles(self.scene, c, observation, target_mask, model, T_world_obj)
+            sensed = sensed_obstacles(self.planning, c, observation, target_mask, model, T_world_obj)
         except NoSensorData as why:
             return PlanResult(None).fail(str(why))
         R, t = T_world_obj[:3, :3], T_world_obj[:3, 3]
-        points = grasps.points @ R.T + t
-        approaches = grasps.approaches @ R.T
-        down = -approaches[:, 2]
-        in_cone = np.nonzero(down >= np.cos(np.radians(s.approach_cone_deg)))[0]
+        points, approaches = grasps.points @ R.T + t, grasps.approaches @ R.T
+        in_cone = np.nonzero(-approaches[:, 2] >= np.cos(np.radians(s.approach_cone_deg)))[0]
         result = PlanResult(None, candidates=len(points), in_cone=len(in_cone))
         result.covered = sensed.covered(model, T_world_obj, c.sensed) if sensed is not None else 0.0
         if len(in_cone) == 0:
             return result.fail("no sealing patch faces up within the approach cone")
         # The hold at the grasp's own tilt, with the execution's model of it (objects.suction): the
         # annotation assumed the cup straight above the patch.
-        com = R @ centre_of_mass_cached(model) + t
         margins = np.zeros(len(points))
+        com = R @ centre_of_mass_cached(model) + t
         margins[in_cone] = worst_margins(model.mass, com - points[in_cone], approaches[in_cone], cup=self.cup)
         need = required_margin(avoid, model.name, self.cup)
         held = in_cone[margins[in_cone] >= need]
@@ -229,56 +229,61 @@ class SuctionPlanner:
                 f"margin (x{need:.2f}; the best holds x{margins[in_cone].max():.2f})"
             )
         base = s.quality_weight * grasps.quality + s.margin_weight * np.minimum(margins, s.margin_cap)
-        base = base + s.verticality_weight * down + s.robust_weight * grasps.robust
+        base = base + s.verticality_weight * -approaches[:, 2] + s.robust_weight * grasps.robust
         chosen = held[np.argsort(-base[held], kind="stable")[: s.max_grasps]]
         poses = _frames(points[chosen], approaches[chosen], s.turns, self._x_ready)
         owner = np.repeat(chosen, s.turns)
-        obstacles = (
-            list(self._jaw.static_geoms) if sensed is not None else self._jaw.obstacles(instance_id, t)
-        )
-        scored = []
+        ranking = self._ranking(poses, base[owner], t, sensed)
         avoid = [g for g in avoid if g.tool in ("", self.tool)]  # this cup's own failures
-        failed = [np.asarray(grasp.T_world_tcp) for grasp in avoid]  # grasps that already failed here
         failed_index = failed_indices(avoid, model.name, self.tool)
         bottom = lowest_z(model, T_world_obj)  # the part's lowest point, for each grasp's hang
-        checks = 0
-        with at_estimate(self.scene, instance_id, T_world_obj):
-            try:
-                for k, pose in enumerate(poses):
-                    gap = self.clearance(pose, obstacles, c.clearance_cap)
-                    if gap >= c.min_clearance and sensed is not None:
-                        gap = min(gap, self.sensed_clearance(sensed, pose))
-                    if gap >= c.min_clearance:
-                        scored.append((base[owner[k]] + c.clearance_weight * gap / c.clearance_cap, k, gap))
-                result.collision_free = len(scored)
-                for total, k, gap in sorted(scored, key=lambda x: (-x[0], x[1])):
-                    if checks >= s.max_ik_checks:
-                        break
-                    if int(owner[k]) in failed_index or any(_near(poses[k], p) for p in failed):
-                        continue
-                    checks += 1
-                    grasp = Grasp(
-                        poses[k],
-                        0.0,
-                        float(total),
-                        float(gap),
-                        int(owner[k]),
-                        opening=0.0,
-                        pregrasp_distance=c.pregrasp_distance,
-                        hang=max(0.0, float(poses[k][2, 3]) - bottom),
-                        hold_margin=float(margins[owner[k]]),
-                    )
-                    if reachable(self._jaw.arm, grasp, self._jaw.arm_clear):
-                        result.grasp, result.robust = grasp, bool(grasps.robust[owner[k]])
-                        return result
-                    failed.append(poses[k])
-            finally:
-                self._jaw.park_proxy()
-        if result.collision_free == 0:
-            what = "the objects the camera sees" if sensed is not None else "other objects"
-            return result.fail(f"every sealing patch in the cone puts the tool into the bin or {what}")
-        if checks == 0:  # the grasp memory ruled out every one
-            return result.fail(
-                f"the {result.collision_free} collision-free suction grasps are all like ones that already failed here"
+
+        def make(k: int, total: float, gap: float) -> Grasp:
+            hang = max(0.0, float(poses[k][2, 3]) - bottom)
+            margin = float(margins[owner[k]])
+            return Grasp(poses[k], 0.0, total, gap, int(owner[k]), 0.0, c.pregrasp_distance, hang, margin)
+
+        try:
+            checks = first_reachable(
+                result,
+                best_first(ranking),
+                poses,
+                make,
+                lambda grasp: reachable(self._jaw.arm, grasp, self._jaw.arm_clear),
+                lambda k: int(owner[k]) in failed_index,
+                [np.asarray(grasp.T_world_tcp) for grasp in avoid],
+                s.max_ik_checks,
             )
-        return result.fail(f"none of the {checks} best distinct collision-free suction grasps is reachable")
+        finally:
+            self.planning.park_proxy()
+        if result.ok:
+            result.robust = bool(grasps.robust[result.grasp.index])
+            return result
+        what = "the objects the camera sees" if sensed is not None else "other objects"
+        collides = f"every sealing patch in the cone puts the tool into the bin or {what}"
+        return refusal(result, checks, collides, "suction grasps")
+
+    def _ranking(
+        self, poses: np.ndarray, base: np.ndarray, centre: np.ndarray, sensed: SensedObstacles | None
+    ) -> Ranking:
+        """The search over the tool poses: full clearance bounds each score from above; the clearance is
+        to the workcell (and, privileged, the known objects) and to what the camera sees."""
+        c = self.config
+        obstacles = self._jaw.obstacles(centre)
+
+        def gaps(ks: list[int]) -> list[float]:
+            values = []
+            for k in ks:
+                gap = self.clearance(poses[k], obstacles, c.clearance_cap)
+                if gap >= c.min_clearance and sensed is not None:
+                    gap = min(gap, self.sensed_clearance(sensed, poses[k]))
+                values.append(gap)
+            return values
+
+        def score(k: int, gap: float) -> float:
+            return float(base[k] + c.clearance_weight * gap / c.clearance_cap)
+
+        upper = base + c.clearance_weight
+        return Ranking(
+            poses, upper, sorted(range(len(poses)), key=lambda k: -upper[k]), gaps, score, c.min_clearance
+        )

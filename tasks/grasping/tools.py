@@ -18,6 +18,7 @@ from binpick.tasks.grasping.controller import PickController
 from binpick.tasks.grasping.gripper import Gripper, make_gripper
 from binpick.tasks.grasping.ik import ArmIK
 from binpick.tasks.grasping.planner import GraspPlanner, PlannerConfig
+from binpick.tasks.grasping.planning_scene import PlanningScene
 from binpick.tasks.grasping.suction_planner import SuctionPlanner
 
 # s to go to the rack, swap the tool and come back: a pneumatic tool changer's lock is ~1 s; the
@@ -37,18 +38,25 @@ class Tool:
 
 
 class ToolRack:
-    """The cell's tools, and the one mounted (the first of `sim.config.gripper_tools` at the start)."""
+    """The cell's tools, and the one mounted (the first of `sim.config.gripper_tools` at the start).
 
-    def __init__(self, scene: BinScene, config: PlannerConfig) -> None:
+    Args:
+        scene: the physics scene (each tool's gripper acts in it; the tool changer swaps geometry there).
+        planning: the robot's planning scene, which every tool's planner queries.
+        config: the planners' settings.
+    """
+
+    def __init__(self, scene: BinScene, planning: PlanningScene, config: PlannerConfig) -> None:
         names = gripper_tools(scene.config.gripper)
+        self.planning = planning
         self.tools: dict[str, Tool] = {}
         for name in names:  # grippers first: they read the model as built, every tool's geometry on
             ik = ArmIK(PANDA.ready, gripper=name)
             cup = tool_cup(name)
             planner = (
-                SuctionPlanner(scene, ik, config, cup=cup, tool=name)
+                SuctionPlanner(planning, ik, config, cup=cup, tool=name)
                 if cup is not None
-                else GraspPlanner(scene, ik, config)
+                else GraspPlanner(planning, ik, config)
             )
             self.tools[name] = Tool(name, make_gripper(scene, name), ik, planner)
         self._changer = ToolChanger(scene.model) if len(names) > 1 else None
