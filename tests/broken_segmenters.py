@@ -57,3 +57,20 @@ class OneBox:
         mask = np.zeros(obs.depth.shape, bool)
         mask[100:120, 200:230] = True
         return [Detection(mask, catalogue[0])]
+
+
+class TruthAndAGhost:
+    """The renderer's detections (ground truth) plus a ghost: a fixed 20 x 20 pixel box in the image's
+    corner, identified as the catalogue's first part, that covers no part (a false detection that stays
+    when the bin is empty)."""
+
+    name = "truth-and-a-ghost"
+    uses_ground_truth = True
+
+    def segment(self, obs, catalogue, truth=None):
+        from binpick.perception.segmentation.gt import GroundTruthSegmenter
+
+        found = GroundTruthSegmenter().segment(obs, catalogue, truth=truth)
+        mask = np.zeros(obs.depth.shape, bool)
+        mask[4:24, 4:24] = True
+        return [*found, Detection(mask & (truth.mask == 0), catalogue[0], 0.5, 0.5)]

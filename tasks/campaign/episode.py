@@ -139,10 +139,10 @@ def _run(config: CampaignConfig, estimator: str, episode: int, out: Path | None,
             for k, d in enumerate(detections)
             if not memory.declined(d.mask) and not memory.set_aside(d.mask)
         ]
-        remaining = unwrapped.remaining()  # ground truth: only to know the bin is empty, and for the row
-        if not remaining:
-            break
-        if not detections:  # objects are there and the camera finds none: recorded, and the episode ends
+        remaining = unwrapped.remaining()  # ground truth: for the rows, never to decide what to do
+        if not detections:  # the robot sees nothing: the episode ends, recorded when parts are still there
+            if not remaining:
+                break
             index = 0
         elif not candidates:  # nothing left worth another try
             break
@@ -150,7 +150,7 @@ def _run(config: CampaignConfig, estimator: str, episode: int, out: Path | None,
             index = choose_detection(observation["depth"], observation["segmentation"], candidates, memory)
         seen = unwrapped.last_observation
         poses_before = {i: unwrapped.scene.object_pose(i) for i in remaining}
-        observation, _, terminated, truncated, info = env.step(index)
+        observation, _, _, truncated, info = env.step(index)
         acted = info.get("detection_index", index)  # another detection when the target was passed over
         mask = detections[acted].mask if detections else None
         first_try = mask is None or memory.tries(mask) == 0
@@ -189,7 +189,7 @@ def _run(config: CampaignConfig, estimator: str, episode: int, out: Path | None,
         if info["reason"] == str(Reason.NO_REACHABLE_GRASP):  # every detection planned for had nothing
             for k in info.get("passed_over_indices", []):  # either: not asked again until the bin
                 memory.record(detections[k].mask, True, observation["depth"])  # changes near them
-        if terminated or truncated:
+        if truncated:  # (terminated, nothing seen: the next turn records it and ends the episode)
             break
 
 

@@ -76,6 +76,14 @@ def bin_picking_figures(rows: list[dict]) -> dict:
             phases[phase] = phases.get(phase, 0.0) + seconds
     # parts each episode set aside after repeated failures (tasks.grasping.policy.SET_ASIDE_AFTER)
     set_aside = sum(max(int(r.get("set_aside") or 0) for r in group) for group in by_episode.values())
+    # the robot's belief (its sensors after the hold: `believed_picked`) against the truth (the part it
+    # identified left the bin): a wrong_object lift is believed a pick, a slipped part still held too
+    believed = [r for r in executed if "believed_picked" in r]
+    belief_wrong = sum(
+        bool(r["believed_picked"])
+        != (r.get("grasp_outcome") == "success" and r.get("identity_correct", True))
+        for r in believed
+    )
     return {
         "clearance_rate": removed / objects if objects else None,
         "attempts_per_removed_object": len(rows) / removed if removed else None,
@@ -86,6 +94,8 @@ def bin_picking_figures(rows: list[dict]) -> dict:
         else None,
         "longest_failure_run": longest,
         "set_aside": set_aside,
+        "belief_wrong": belief_wrong,
+        "belief_wrong_rate": belief_wrong / len(believed) if believed else None,
         # actions by the tool that made them, and the tool changes among them (parallel+suction)
         "tools": dict(sorted(Counter(r["tool"] for r in rows if r.get("tool")).items())),
         "tool_changes": sum("tool_change" in (r.get("timings") or {}) for r in rows),
@@ -192,6 +202,7 @@ def headline(summary: dict, estimator: str) -> dict:
         "longest_failure_run": picking["longest_failure_run"],
         "pushes": figures["pushes"],
         "set_aside": picking.get("set_aside", 0),
+        "belief_wrong": picking.get("belief_wrong", 0),
         "tools": picking.get("tools", {}),
         "picks_per_hour_simulated": picking["picks_per_hour_simulated"],
         "reasons": figures["reasons"],
@@ -270,9 +281,9 @@ def field_table(summary: dict) -> str:
     """The bin-picking figures as a Markdown table (summary.md and report.html)."""
     lines = [
         "| estimator | clearance | attempts / removed object (pushes) | passed over | success per executed grasp "
-        "| longest failure run | set aside | picks / h (simulated motion) "
+        "| longest failure run | set aside | believed wrongly | picks / h (simulated motion) "
         "| picks / h (wall, perception included) | identification |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, s in summary["estimators"].items():
         f = s.get("bin_picking", {})
@@ -280,7 +291,7 @@ def field_table(summary: dict) -> str:
             f"| {display_name(name, s)} | {_pct(f.get('clearance_rate'))} | {_num(f.get('attempts_per_removed_object'), 2)} "
             f"({f.get('pushes', 0)}) | {s.get('passed_over', 0)} "
             f"| {_pct(f.get('success_per_executed_grasp'))} ({f.get('executed_grasps', 0)}) "
-            f"| {f.get('longest_failure_run', '-')} | {f.get('set_aside', 0)} "
+            f"| {f.get('longest_failure_run', '-')} | {f.get('set_aside', 0)} | {f.get('belief_wrong', 0)} "
             f"| {_num(f.get('picks_per_hour_simulated'), 0)} | {_num(s['timing'].get('picks_per_hour_wall'), 0)} "
             f"| {_pct(s.get('identification_rate'))} |"
         )

@@ -66,8 +66,10 @@ class BinPickEnv(SceneEnv):
     template identification: the camera only) or "gt" (the renderer's masks and identities: ground
     truth, an upper bound; `info["segmenter_uses_ground_truth"]` says so). The segmenter identifies
     each segment among the bin's manifest, the CAD models of the objects dropped in (as BOP lists the
-    objects present), less those the robot believes it has picked. Reward 1 for a successful
-    pick. Terminated when the bin is empty; truncated after `max_attempts` attempts. `info` carries the
+    objects present), less those the robot believes it has picked (its sensors said it held something
+    after the lift: `info["believed_picked"]`). Reward 1 for a successful pick. Terminated when the
+    segmenter finds nothing (what the robot sees, not the simulation's count: false detections in an
+    empty bin are tried); truncated after `max_attempts` attempts. `info` carries the
     attempt's metrics: is_success, reason, estimator and runtime, pose errors, grasp, timings (simulated
     seconds per phase). `wall_clock_metrics=True` adds the wall-clock figures (estimator_runtime,
     wall_time), which differ between identical runs (campaigns ask for them; replays and Gymnasium's
@@ -319,8 +321,10 @@ class BinPickEnv(SceneEnv):
                 reason = Reason.INVALID_ACTION
                 detail = f"no detection with index {index}; detected indices: 0..{len(self.detections) - 1}"
             info = {"is_success": False, "reason": str(reason), "detail": detail, "attempt": self._attempts}
-            truncated = self._attempts >= self._max_attempts
-            return self._observe(), 0.0, False, truncated, {**info, **segmenter_info}
+            observation = self._observe()
+            terminated = not self.detections  # the robot sees nothing to try
+            truncated = not terminated and self._attempts >= self._max_attempts
+            return observation, 0.0, terminated, truncated, {**info, **segmenter_info}
         target = self.detections[index]
         segmenter_runtime = self.segmenter_runtime
         report = self._attempt.run(
@@ -349,7 +353,7 @@ class BinPickEnv(SceneEnv):
                 tool=report.tool,
             )
             self._grasp_memory.record(detection.mask, failed)
-        if report.grasp_outcome == str(Reason.SUCCESS):  # the robot believes it took what it identified
+        if report.believed_picked:  # its sensors say it holds something: what it identified, it believes
             names = [m.name for m in self._believed]
             if detection.name in names:
                 self._believed.pop(names.index(detection.name))
@@ -358,7 +362,9 @@ class BinPickEnv(SceneEnv):
         acted = index_of[id(detection)]
         left = [index_of[id(d)] for d in report.passed_over_detections]
         observation = self._observe()
-        terminated = not self.remaining()
+        # The episode ends when the robot sees nothing to try, not when the simulation's bin is empty: a
+        # segmenter's false detections in an empty bin are tried as a cell would try them.
+        terminated = not self.detections
         truncated = not terminated and self._attempts >= self._max_attempts
         info = {
             **report.as_info(),

@@ -54,6 +54,8 @@ class AttemptReport:
     lift_height: float = 0.0
     tool: str = ""  # the tool that acted ("parallel", "suction", "suction10", ...; "" before any did)
     hold_margin: float | None = None  # suction: the smallest margin the vacuum held the part by
+    # the robot's belief, from its own sensors (Outcome.senses_hold): it took the part it identified
+    believed_picked: bool = False
     wall_time: float = 0.0
     T_cam_obj_est: np.ndarray | None = None
     uses_ground_truth: bool = False  # the estimator was given the true pose (an oracle)
@@ -90,6 +92,7 @@ class AttemptReport:
             "lift_height": self.lift_height,
             **({"tool": self.tool} if self.tool else {}),
             **({} if self.hold_margin is None else {"hold_margin": self.hold_margin}),
+            "believed_picked": self.believed_picked,
             "wall_time": self.wall_time,
             "passed_over": [dict(entry) for entry in self.passed_over],
         }
@@ -398,6 +401,7 @@ class PickAttempt:
         report.grasp_outcome = str(outcome.reason)
         report.timings, report.lift_height = outcome.timings, outcome.lift_height
         report.hold_margin = outcome.hold_margin
+        report.believed_picked = outcome.senses_hold
         if outcome.success and instance_id is not None:
             self.scene.remove_object(instance_id)
         self.controller.go_home()

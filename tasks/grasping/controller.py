@@ -162,12 +162,20 @@ class PickController:
         except SimulationUnstable:
             failure = Outcome(Reason.SIM_UNSTABLE, detail="the simulation diverged")
         outcome = failure or self._judge(instance_id, rest_heights)
+        outcome.senses_hold = failure is None and self.senses_hold()
         if suction:
             if np.isfinite(self.gripper.lowest_margin):
                 outcome.hold_margin = round(float(self.gripper.lowest_margin), 3)
             self.gripper.release()
         outcome.timings, outcome.wall_time = timings, time.perf_counter() - wall
         return outcome
+
+    def senses_hold(self) -> bool:
+        """Whether the gripper's own sensors say it holds something: the vacuum still engaged (a real
+        cup's pressure switch), or the fingers stopped at least `min_finger_gap` apart."""
+        if isinstance(self.gripper, SuctionCup):
+            return self.gripper.engaged is not None
+        return self.gripper.gap() >= self.config.min_finger_gap
 
     def push(self, push: Push) -> Outcome:
         """Close the hand, come down beside the object from above, slide along the push at the push's

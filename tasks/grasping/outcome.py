@@ -75,6 +75,9 @@ class Outcome:
     detail: str = ""
     # suction: the smallest margin the vacuum held the part by, from the seal on (objects.suction)
     hold_margin: float | None = None
+    # what the robot's own sensors say after the hold (the fingers stopped apart, the vacuum held): the
+    # robot believes it took the part it identified when they say so, whatever was really lifted
+    senses_hold: bool = False
 
     @property
     def success(self) -> bool:
