@@ -27,8 +27,12 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _deterministic(rows: list[dict]) -> list[dict]:
-    """Rows without the wall-clock fields, in a canonical order."""
-    cleaned = [{k: v for k, v in r.items() if k not in WALL_CLOCK_FIELDS} for r in rows]
+    """Rows without the wall-clock fields (their passed-over entries' too), in a canonical order."""
+
+    def clean(entry: dict) -> dict:
+        return {k: v for k, v in entry.items() if k not in WALL_CLOCK_FIELDS}
+
+    cleaned = [{**clean(r), "passed_over": [clean(p) for p in r.get("passed_over", [])]} for r in rows]
     return sorted(cleaned, key=lambda r: (r["estimator"], r["episode"], r["attempt"]))
 
 

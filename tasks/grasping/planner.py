@@ -28,7 +28,7 @@ from binpick.tasks.grasping.motion import ArmDryRun
 from binpick.tasks.grasping.outcome import Reason
 from binpick.tasks.grasping.planning_scene import PlanningScene
 from binpick.tasks.grasping.policy import FailedGrasp, failed_indices
-from binpick.tasks.grasping.search import Ranking, best_first, first_reachable, refusal
+from binpick.tasks.grasping.search import Ranking, first_reachable, refusal
 from binpick.tasks.grasping.sensed import NoSensorData, SensedConfig, SensedObstacles
 
 FLIP_ABOUT_APPROACH = np.diag([-1.0, -1.0, 1.0, 1.0])  # the same grasp with the fingers swapped
@@ -378,25 +378,22 @@ class GraspPlanner:
 
         The `sensed` mode checks the hand against what the `observation` shows (less the target's
         `target_mask` and what the estimate explains), the `privileged` mode against the planning
-        scene's known objects; the hand must never enter the model itself at the estimate. IK is checked
-        from the ready pose, where every pick starts.
-
-        Args:
-            avoid: grasps that already failed on this segment (the same annotation of the same model, or
-                a pose near one): not chosen again.
-            sensed: an obstacle model already built from this observation (sensed mode; e.g. to ask
-                whether the target would be graspable somewhere else).
+        scene's known objects; the hand never enters the model itself at the estimate. IK is checked
+        from the ready pose, where every pick starts. `avoid`: grasps that already failed on this
+        segment (the same annotation of the same model, or a pose near one), not chosen again;
+        `sensed`: an obstacle model already built from this observation (e.g. to ask whether the
+        target would be graspable somewhere else).
         """
         if len(model.grasps) == 0:
             return PlanResult(None).fail(f"object '{model.name}' has no grasp the hand can make")
         self.use_proxy()
-        if sensed is None or self.config.mode != "sensed":
-            try:
+        try:
+            if sensed is None or self.config.mode != "sensed":
                 sensed = sensed_obstacles(
                     self.planning, self.config, observation, target_mask, model, T_world_obj
                 )
-            except NoSensorData as why:
-                return PlanResult(None).fail(str(why))
+        except NoSensorData as why:
+            return PlanResult(None).fail(str(why))
         found = self.candidates(T_world_obj, model)
         if len(found) == 0:
             return PlanResult(None).fail(
@@ -413,19 +410,11 @@ class GraspPlanner:
         avoid = [g for g in avoid if g.tool in ("", "parallel")]  # the jaw's own failures
         failed_index = failed_indices(avoid, model.name, "parallel")
         bottom = lowest_z(model, T_world_obj)  # the part's lowest point, for each grasp's hang
-
-        def make(k: int, total: float, gap: float) -> Grasp:
-            pose, width = found.poses[k], float(found.widths[k])
-            hang = max(0.0, float(pose[2, 3]) - bottom)
-            opening = self.opening(width)
-            return Grasp(pose, width, total, gap, int(found.index[k]), opening, c.pregrasp_distance, hang)
-
         try:
             checks = first_reachable(
                 result,
-                best_first(ranking),
-                found.poses,
-                make,
+                ranking,
+                lambda k, total, gap: self._grasp(found, k, total, gap, bottom),
                 lambda grasp: reachable(self.arm, grasp, self.arm_clear),
                 lambda k: int(found.index[k]) in failed_index,
                 [np.asarray(grasp.T_world_tcp) for grasp in avoid],
@@ -433,9 +422,16 @@ class GraspPlanner:
             )
         finally:
             self.planning.park_proxy()
-        what = "the objects the camera sees" if sensed is not None else "other objects"
-        collides = f"every grasp in the cone collides with the bin or {what}"
-        return result if result.ok else refusal(result, checks, collides, "grasps")
+        collides = "every grasp in the cone collides with the bin or"
+        return result if result.ok else refusal(result, checks, collides, "grasps", sensed is not None)
+
+    def _grasp(self, found: GraspCandidates, k: int, total: float, gap: float, bottom: float) -> Grasp:
+        """Candidate k as a grasp scored `total` with clearance `gap` (the part's lowest point at
+        `bottom` gives its hang)."""
+        pose, width = found.poses[k], float(found.widths[k])
+        hang = max(0.0, float(pose[2, 3]) - bottom)
+        opening, pregrasp = self.opening(width), self.config.pregrasp_distance
+        return Grasp(pose, width, total, gap, int(found.index[k]), opening, pregrasp, hang)
 
     def _ranking(
         self,

@@ -112,6 +112,18 @@ class Push:
         }
 
 
+@dataclass(frozen=True)
+class _Surroundings:
+    """What a push of one part is planned against: its surface points at the estimate, the sensed
+    obstacles, the hand's obstacles in the planning scene, its room now and the way to the bin's middle."""
+
+    surface: np.ndarray  # (P, 3) world
+    sensed: SensedObstacles
+    hand_obstacles: list[int]
+    room_now: float  # m
+    to_middle: np.ndarray  # unit, horizontal
+
+
 @dataclass
 class PushPlan:
     push: Push | None
@@ -140,29 +152,47 @@ class PushPlanner:
     ) -> PushPlan:
         """The push that leaves the object the most room, or why there is none. Pushes like one in
         `avoid` (made on this segment, which left the part where it was) are not made again."""
-        c, planner = self.config, self.grasps
+        planner = self.grasps
         planner.use_proxy()
-        bin_config = planner.planning.bin
         try:
             sensed = sensed_obstacles(
                 planner.planning, planner.config, observation, target_mask, model, T_world_obj
             )
             if sensed is None:  # privileged mode: the object's path is still checked against the camera
                 sensed = SensedObstacles.build(
-                    observation, target_mask, model, T_world_obj, bin_config, planner.config.sensed
+                    observation, target_mask, model, T_world_obj, planner.planning.bin, planner.config.sensed
                 )
         except NoSensorData as why:
             return PushPlan(None, str(why))
-        surface = surface_samples(model, c.surface_points) @ T_world_obj[:3, :3].T + T_world_obj[:3, 3]
-        floor = bin_config.floor_z
-        height = float(surface[:, 2].max() - floor)
-        tip_z = floor + max(c.min_tip_height, min(c.tip_height, height / 2))
+        surface = (
+            surface_samples(model, self.config.surface_points) @ T_world_obj[:3, :3].T + T_world_obj[:3, 3]
+        )
+        bin_config = planner.planning.bin
         centre = T_world_obj[:3, 3]
         to_middle = np.array([*bin_config.center_xy, 0.0]) - np.array([centre[0], centre[1], 0.0])
-        to_middle /= max(float(np.linalg.norm(to_middle)), 1e-9)
-        hand_obstacles = planner.obstacles(centre)
+        around = _Surroundings(
+            surface,
+            sensed,
+            planner.obstacles(centre),
+            _room_at(surface, sensed, bin_config),
+            to_middle / max(float(np.linalg.norm(to_middle)), 1e-9),
+        )
+        options = self._options(model, T_world_obj, around)
+        if not options:
+            return PushPlan(None, "no push gives it room without meeting a wall or a neighbour on the way")
+        fresh = [p for p in options if not any(past.same_as(p.direction, p.on_top) for past in avoid)]
+        if not fresh:
+            return PushPlan(None, f"the {len(options)} pushes left are like one that did not move it")
+        return self._choose(sorted(fresh, key=lambda p: -p.score), T_world_obj, model, around)
+
+    def _options(self, model: ObjectModel, T_world_obj: np.ndarray, around: _Surroundings) -> list[Push]:
+        """Every push to rank: along each direction, on lines through and beside the part's centre, each
+        travel its simulated path allows, from each clear wrist turn; and from the part's top."""
+        c, bin_config, surface = self.config, self.grasps.planning.bin, around.surface
+        height = float(surface[:, 2].max() - bin_config.floor_z)
+        tip_z = bin_config.floor_z + max(c.min_tip_height, min(c.tip_height, height / 2))
+        centre = T_world_obj[:3, 3]
         options: list[Push] = []
-        room_now = _room_at(surface, sensed, bin_config)
         half_thickness = PANDA.hand.finger_thickness  # the closed fingers' half breadth across the push
         local = surface[:, :2] - centre[:2]
         for angle in np.arange(c.directions) * 2 * np.pi / c.directions:
@@ -181,53 +211,77 @@ class PushPlanner:
                 start = np.array(
                     [*(centre[:2] + side[:2] + d[:2] * offset), tip_z + PANDA.hand.tip_beyond_tcp]
                 )
-                starts = [T for T in _hand_poses(d, start) if self._hand_clear_at(T, hand_obstacles, sensed)]
-                if not starts:
+                starts = [
+                    T
+                    for T in _hand_poses(d, start)
+                    if self._hand_clear_at(T, around.hand_obstacles, around.sensed)
+                ]
+                if starts:
+                    options += self._side_pushes(model, T_world_obj, d, lateral, starts, travels, around)
+            if c.top_pushes and around.room_now < c.top_push_room:
+                options += self._top_pushes(model, T_world_obj, d, travels, around)
+        return options
+
+    def _side_pushes(
+        self,
+        model: ObjectModel,
+        T_world_obj: np.ndarray,
+        d: np.ndarray,
+        lateral: float,
+        starts: list[np.ndarray],
+        travels: list[float],
+        around: _Surroundings,
+    ) -> list[Push]:
+        """The pushes along `d` on one line from its clear starts, one per travel the part's simulated
+        path allows (held up by a neighbour: assumed to slide with the hand, on the centre line only)."""
+        c, pushes = self.config, []
+        for travel in travels:
+            predicted = self.simulator.predict(
+                model, T_world_obj, starts[0], d, travel + c.contact_gap, c.speed, c.path_step
+            )
+            if not predicted.plausible:
+                continue
+            if not predicted.rests_alone:
+                if lateral:
                     continue
-                for travel in travels:
-                    predicted = self.simulator.predict(
-                        model, T_world_obj, starts[0], d, travel + c.contact_gap, c.speed, c.path_step
+                predicted = translated(T_world_obj, d, travel, c.path_step)
+            room = self._room(
+                around.surface,
+                T_world_obj,
+                predicted.path,
+                around.room_now,
+                around.sensed,
+                self.grasps.planning.bin,
+            )
+            if room is None:
+                continue
+            room = min(room, c.free_space_cap)
+            for T_start in starts:
+                T_end = T_start.copy()
+                T_end[:3, 3] += d * (travel + c.contact_gap)
+                score = room / c.free_space_cap + c.centre_weight * float(d @ around.to_middle)
+                pushes.append(
+                    Push(
+                        T_start,
+                        T_end,
+                        d,
+                        travel,
+                        room,
+                        score,
+                        c.speed,
+                        lateral=lateral,
+                        T_world_obj_end=predicted.T_world_end,
+                        room_gain=room - around.room_now,
                     )
-                    if not predicted.plausible:
-                        continue
-                    if not predicted.rests_alone:  # held up by a neighbour: assume it slides with the hand
-                        if lateral:
-                            continue
-                        predicted = translated(T_world_obj, d, travel, c.path_step)
-                    room = self._room(surface, T_world_obj, predicted.path, room_now, sensed, bin_config)
-                    if room is None:
-                        continue
-                    for T_start in starts:
-                        T_end = T_start.copy()
-                        T_end[:3, 3] += d * (travel + c.contact_gap)
-                        score = min(room, c.free_space_cap) / c.free_space_cap + c.centre_weight * float(
-                            d @ to_middle
-                        )
-                        options.append(
-                            Push(
-                                T_start,
-                                T_end,
-                                d,
-                                travel,
-                                min(room, c.free_space_cap),
-                                score,
-                                c.speed,
-                                lateral=lateral,
-                                T_world_obj_end=predicted.T_world_end,
-                                room_gain=min(room, c.free_space_cap) - room_now,
-                            )
-                        )
-            if c.top_pushes and room_now < c.top_push_room:
-                options += self._top_pushes(
-                    model, T_world_obj, surface, d, travels, room_now, sensed, hand_obstacles, to_middle
                 )
-        if not options:
-            return PushPlan(None, "no push gives it room without meeting a wall or a neighbour on the way")
-        fresh = [p for p in options if not any(past.same_as(p.direction, p.on_top) for past in avoid)]
-        if not fresh:
-            return PushPlan(None, f"the {len(options)} pushes left are like one that did not move it")
-        options = fresh
-        options.sort(key=lambda p: -p.score)
+        return pushes
+
+    def _choose(
+        self, options: list[Push], T_world_obj: np.ndarray, model: ObjectModel, around: _Surroundings
+    ) -> PushPlan:
+        """The first push, best first, that is clear and reachable and leaves the part where a grasp
+        reaches it; else the first that gives it room enough; else why none."""
+        c, planner = self.config, self.grasps
         graspable: dict[tuple, bool] = {}  # by where the object ends (either wrist turn gets there)
         progress: Push | None = None  # the best clear, reachable push that gives it room enough
         try:
@@ -238,12 +292,14 @@ class PushPlanner:
                     continue
                 if len(graspable) >= c.max_grasp_checks and end not in graspable:
                     break
-                if not (self._hand_clear(push, hand_obstacles, sensed) and self._reachable(push)):
+                if not (
+                    self._hand_clear(push, around.hand_obstacles, around.sensed) and self._reachable(push)
+                ):
                     continue
                 if progress is None and push.room_gain >= c.min_room_gain:
                     progress = push
                 if end not in graspable:
-                    graspable[end] = self._graspable_after(push, T_world_obj, model, sensed)
+                    graspable[end] = self._graspable_after(push, T_world_obj, model, around.sensed)
                 if graspable[end]:
                     return PushPlan(push)
         finally:
@@ -260,18 +316,15 @@ class PushPlanner:
         self,
         model: ObjectModel,
         T_world_obj: np.ndarray,
-        surface: np.ndarray,
         d: np.ndarray,
         travels: list[float],
-        room_now: float,
-        sensed: SensedObstacles,
-        hand_obstacles: list[int],
-        to_middle: np.ndarray,
+        around: _Surroundings,
     ) -> list[Push]:
         """Pushes along `d` from the part's top: the closed fingertips `press_depth` into its highest
         surface under them, above its centre, dragging it `travel` (its motion simulated)."""
         c, hand = self.config, PANDA.hand
         centre = T_world_obj[:3, 3]
+        surface, sensed = around.surface, around.sensed
         local = surface[:, :2] - centre[:2]
         under = (np.abs(local @ d[:2]) <= hand.finger_width / 2) & (
             np.abs(local @ np.array([-d[1], d[0]])) <= hand.finger_thickness
@@ -282,7 +335,7 @@ class PushPlanner:
         start = np.array([centre[0], centre[1], tip_z + hand.tip_beyond_tcp])
         # one wrist turn (the first clear one): the part sees the same fingertips either way
         T_start = next(
-            (T for T in _hand_poses(d, start) if self._hand_clear_at(T, hand_obstacles, sensed)), None
+            (T for T in _hand_poses(d, start) if self._hand_clear_at(T, around.hand_obstacles, sensed)), None
         )
         if T_start is None:
             return []
@@ -302,13 +355,13 @@ class PushPlanner:
             )
             if not (predicted.plausible and predicted.rests_alone):
                 continue
-            room = self._room(surface, T_world_obj, predicted.path, room_now, sensed, bin_config)
+            room = self._room(surface, T_world_obj, predicted.path, around.room_now, sensed, bin_config)
             if room is None:
                 continue
             T_end = T_start.copy()
             T_end[:3, 3] += d * travel
             room = min(room, c.free_space_cap)
-            score = room / c.free_space_cap + c.centre_weight * float(d @ to_middle)
+            score = room / c.free_space_cap + c.centre_weight * float(d @ around.to_middle)
             pushes.append(
                 Push(
                     T_start,
@@ -320,7 +373,7 @@ class PushPlanner:
                     c.speed,
                     on_top=True,
                     T_world_obj_end=predicted.T_world_end,
-                    room_gain=room - room_now,
+                    room_gain=room - around.room_now,
                     back_off=0.0,  # straight up: backing off along the push would drag it back
                 )
             )

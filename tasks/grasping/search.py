@@ -5,7 +5,7 @@ as the ranking needs, then the first that no failure rules out and the arm reach
 from __future__ import annotations
 
 import heapq
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -59,20 +59,19 @@ def poses_near(a: np.ndarray, b: np.ndarray, distance: float = 0.015, angle_deg:
 
 def first_reachable(
     result: PlanResult,
-    ranked: Iterable[tuple[float, int, float]],
-    poses: np.ndarray,
+    ranking: Ranking,
     make: Callable[[int, float, float], Grasp],
     reachable: Callable[[Grasp], bool],
     ruled_out: Callable[[int], bool],
     failed: list[np.ndarray],
     max_checks: int,
 ) -> int:
-    """Walk the ranked collision-free candidates (counted in `result.collision_free`) and put the first
-    the arm reaches into `result.grasp`; a candidate `ruled_out` (its annotation failed here) or near a
+    """Walk the ranking's collision-free candidates best first (counted in `result.collision_free`) and
+    put the first the arm reaches into `result.grasp`; a candidate `ruled_out` (its annotation failed here) or near a
     pose in `failed` (one that failed, or that the arm did not reach: its variants are skipped) is not
     checked. Stops after `max_checks` IK checks; returns how many were made."""
-    checks = 0
-    for total, k, gap in ranked:
+    checks, poses = 0, ranking.poses
+    for total, k, gap in best_first(ranking):
         result.collision_free += 1
         if checks >= max_checks:
             break
@@ -87,11 +86,12 @@ def first_reachable(
     return checks
 
 
-def refusal(result: PlanResult, checks: int, collides: str, grasps: str) -> PlanResult:
-    """`result` failed with why no grasp was taken: every candidate `collides` (a phrase), the failure
-    memory ruled out every collision-free one, or the arm reached none of the `checks` best `grasps`."""
+def refusal(result: PlanResult, checks: int, collides: str, grasps: str, sensed: bool) -> PlanResult:
+    """`result` failed with why no grasp was taken: every candidate `collides` (a phrase, completed by
+    what the obstacles were: `sensed` ones or the known objects), the failure memory ruled out every
+    collision-free one, or the arm reached none of the `checks` best `grasps`."""
     if result.collision_free == 0:
-        return result.fail(collides)
+        return result.fail(f"{collides} {'the objects the camera sees' if sensed else 'other objects'}")
     if checks == 0:
         return result.fail(
             f"the {result.collision_free} collision-free {grasps} are all like ones that already failed here"

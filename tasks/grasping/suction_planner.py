@@ -16,7 +16,7 @@ from functools import lru_cache
 import numpy as np
 
 from binpick.objects.model import ObjectModel
-from binpick.objects.suction import centre_of_mass, object_suction_grasps, worst_margins
+from binpick.objects.suction import SuctionSet, centre_of_mass, object_suction_grasps, worst_margins
 from binpick.sim.observation import Observation
 from binpick.sim.panda import PANDA, SUCTION, SuctionCupSpec
 from binpick.tasks.grasping.ik import ArmIK
@@ -31,7 +31,7 @@ from binpick.tasks.grasping.planner import (
 )
 from binpick.tasks.grasping.planning_scene import PlanningScene
 from binpick.tasks.grasping.policy import FailedGrasp, failed_indices
-from binpick.tasks.grasping.search import Ranking, best_first, first_reachable, refusal
+from binpick.tasks.grasping.search import Ranking, first_reachable, refusal
 from binpick.tasks.grasping.sensed import NoSensorData, SensedObstacles
 
 HAND_DEPTH = 0.066  # m: the hand's body from its flange to the fingers' base, along its z
@@ -201,10 +201,8 @@ class SuctionPlanner:
         self.use_proxy()
         grasps = object_suction_grasps(model, self.cup)
         if len(grasps) == 0:
-            return PlanResult(None).fail(
-                f"object '{model.name}' has no flat patch the {self.cup.cup_radius * 2000:.0f} mm cup seals on "
-                "(or none where the vacuum holds its weight)"
-            )
+            why = f"object '{model.name}' has no flat patch the {self.cup.cup_radius * 2000:.0f} mm cup seals on"
+            return PlanResult(None).fail(f"{why} (or none where the vacuum holds its weight)")
         try:
             sensed = sensed_obstacles(self.planning, c, observation, target_mask, model, T_world_obj)
         except NoSensorData as why:
@@ -216,39 +214,25 @@ class SuctionPlanner:
         result.covered = sensed.covered(model, T_world_obj, c.sensed) if sensed is not None else 0.0
         if len(in_cone) == 0:
             return result.fail("no sealing patch faces up within the approach cone")
-        # The hold at the grasp's own tilt, with the execution's model of it (objects.suction): the
-        # annotation assumed the cup straight above the patch.
-        margins = np.zeros(len(points))
-        com = R @ centre_of_mass_cached(model) + t
-        margins[in_cone] = worst_margins(model.mass, com - points[in_cone], approaches[in_cone], cup=self.cup)
-        need = required_margin(avoid, model.name, self.cup)
+        margins, need = self._margins(model, T_world_obj, points, approaches, in_cone, avoid)
         held = in_cone[margins[in_cone] >= need]
         if len(held) == 0:
+            best = f"{model.mass:.2f} kg; x{need:.2f}, the best holds x{margins[in_cone].max():.2f}"
             return result.fail(
-                f"no sealing patch in the cone holds '{model.name}' ({model.mass:.2f} kg) with the planning "
-                f"margin (x{need:.2f}; the best holds x{margins[in_cone].max():.2f})"
+                f"no sealing patch in the cone holds '{model.name}' with the planning margin ({best})"
             )
-        base = s.quality_weight * grasps.quality + s.margin_weight * np.minimum(margins, s.margin_cap)
-        base = base + s.verticality_weight * -approaches[:, 2] + s.robust_weight * grasps.robust
-        chosen = held[np.argsort(-base[held], kind="stable")[: s.max_grasps]]
-        poses = _frames(points[chosen], approaches[chosen], s.turns, self._x_ready)
-        owner = np.repeat(chosen, s.turns)
-        ranking = self._ranking(poses, base[owner], t, sensed)
+        ranking, owner = self._ranking(grasps, points, approaches, margins, held, t, sensed)
+        poses = ranking.poses
         avoid = [g for g in avoid if g.tool in ("", self.tool)]  # this cup's own failures
         failed_index = failed_indices(avoid, model.name, self.tool)
-        bottom = lowest_z(model, T_world_obj)  # the part's lowest point, for each grasp's hang
-
-        def make(k: int, total: float, gap: float) -> Grasp:
-            hang = max(0.0, float(poses[k][2, 3]) - bottom)
-            margin = float(margins[owner[k]])
-            return Grasp(poses[k], 0.0, total, gap, int(owner[k]), 0.0, c.pregrasp_distance, hang, margin)
-
+        hang = np.maximum(0.0, poses[:, 2, 3] - lowest_z(model, T_world_obj))  # the part below the TCP
         try:
             checks = first_reachable(
                 result,
-                best_first(ranking),
-                poses,
-                make,
+                ranking,
+                lambda k, total, gap: self._grasp(
+                    poses[k], int(owner[k]), total, gap, hang[k], margins[owner[k]]
+                ),
                 lambda grasp: reachable(self._jaw.arm, grasp, self._jaw.arm_clear),
                 lambda k: int(owner[k]) in failed_index,
                 [np.asarray(grasp.T_world_tcp) for grasp in avoid],
@@ -259,17 +243,57 @@ class SuctionPlanner:
         if result.ok:
             result.robust = bool(grasps.robust[result.grasp.index])
             return result
-        what = "the objects the camera sees" if sensed is not None else "other objects"
-        collides = f"every sealing patch in the cone puts the tool into the bin or {what}"
-        return refusal(result, checks, collides, "suction grasps")
+        collides = "every sealing patch in the cone puts the tool into the bin or"
+        return refusal(result, checks, collides, "suction grasps", sensed is not None)
+
+    def _grasp(
+        self, pose: np.ndarray, patch: int, total: float, gap: float, hang: float, margin: float
+    ) -> Grasp:
+        """A suction grasp at `pose` on annotated `patch`, scored `total`, with its clearance, hang and
+        planned hold margin."""
+        pregrasp = self.config.pregrasp_distance
+        return Grasp(pose, 0.0, total, gap, patch, 0.0, pregrasp, float(hang), float(margin))
+
+    def _margins(
+        self,
+        model: ObjectModel,
+        T_world_obj: np.ndarray,
+        points: np.ndarray,
+        approaches: np.ndarray,
+        in_cone: np.ndarray,
+        avoid: Sequence[FailedGrasp],
+    ) -> tuple[np.ndarray, float]:
+        """How many times over the vacuum holds the part at each patch in the cone (0 elsewhere), at the
+        grasp's own tilt with the execution's model of a hold (`objects.suction`; the annotation assumed
+        the cup straight above the patch), and the margin a grasp needs here (`required_margin`)."""
+        R, t = T_world_obj[:3, :3], T_world_obj[:3, 3]
+        margins = np.zeros(len(points))
+        com = R @ centre_of_mass_cached(model) + t
+        margins[in_cone] = worst_margins(model.mass, com - points[in_cone], approaches[in_cone], cup=self.cup)
+        return margins, required_margin(avoid, model.name, self.cup)
 
     def _ranking(
-        self, poses: np.ndarray, base: np.ndarray, centre: np.ndarray, sensed: SensedObstacles | None
-    ) -> Ranking:
-        """The search over the tool poses: full clearance bounds each score from above; the clearance is
-        to the workcell (and, privileged, the known objects) and to what the camera sees."""
-        c = self.config
-        obstacles = self._jaw.obstacles(centre)
+        self,
+        grasps: SuctionSet,
+        points: np.ndarray,
+        approaches: np.ndarray,
+        margins: np.ndarray,
+        held: np.ndarray,
+        centre: np.ndarray,
+        sensed: SensedObstacles | None,
+    ) -> tuple[Ranking, np.ndarray]:
+        """The search over tool poses at the best `held` patches (each turned about its approach; the
+        patch of each pose is returned beside the ranking): full clearance bounds each score from above;
+        the clearance is to the workcell (and, privileged, the known objects) and to what the camera
+        sees."""
+        c, s = self.config, self.suction
+        base = s.quality_weight * grasps.quality + s.margin_weight * np.minimum(margins, s.margin_cap)
+        base = base + s.verticality_weight * -approaches[:, 2] + s.robust_weight * grasps.robust
+        chosen = held[np.argsort(-base[held], kind="stable")[: s.max_grasps]]
+        poses = _frames(points[chosen], approaches[chosen], s.turns, self._x_ready)
+        owner = np.repeat(chosen, s.turns)
+        base = base[owner]
+        obstacles = self._jaw.obstacles(centre)  # near the part's centre at its estimate
 
         def gaps(ks: list[int]) -> list[float]:
             values = []
@@ -284,6 +308,5 @@ class SuctionPlanner:
             return float(base[k] + c.clearance_weight * gap / c.clearance_cap)
 
         upper = base + c.clearance_weight
-        return Ranking(
-            poses, upper, sorted(range(len(poses)), key=lambda k: -upper[k]), gaps, score, c.min_clearance
-        )
+        order = sorted(range(len(poses)), key=lambda k: -upper[k])
+        return Ranking(poses, upper, order, gaps, score, c.min_clearance), owner
