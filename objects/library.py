@@ -12,6 +12,7 @@ holds the remaining shipped objects that fit the hand and the bin, plus procedur
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
@@ -44,7 +45,6 @@ VAL_SHIPPED = (
     "libero_mug",
     "libero_mug_yellow",
 )
-MIN_TOP_GRASP_PROBABILITY = 0.5  # below this a test object is not pickable from a bin (objects.grasps)
 # An object fits when its thinnest side fits the open hand and its longest side fits the bin.
 MAX_THIN_SIDE = 0.075
 MAX_LONG_SIDE = 0.25
@@ -157,19 +157,19 @@ def fit_reason(model: ObjectModel) -> str | None:
     return None
 
 
-def build_split_file() -> dict:
-    """Recompute splits.json from the installed assets: HOPE -> test, other fitting objects -> train."""
-    from binpick.objects.grasps import top_grasp_probability
+def build_split_file(why_not_pickable: Callable[[ObjectModel], str | None]) -> dict:
+    """Recompute splits.json from the installed assets: HOPE -> test, other fitting objects -> train.
 
+    Args:
+        why_not_pickable: why the robot cannot pick a test object from a bin, or None (the gripper's
+            business: `tasks.grasping.jaw_grasps.why_not_pickable`).
+    """
     test, train, val, excluded, not_pickable = [], [], [], {}, {}
     for name, entry in shipped_objects().items():
         if entry.source == "hope":
             test.append(name)
-            model = load_shipped(name)
-            if not model.graspable:
-                not_pickable[name] = "no parallel-jaw grasp fits the Panda hand"
-            elif (p := top_grasp_probability(model)) < MIN_TOP_GRASP_PROBABILITY:
-                not_pickable[name] = f"graspable from above in resting poses of probability {p:.2f} only"
+            if (why := why_not_pickable(load_shipped(name))) is not None:
+                not_pickable[name] = why
             continue
         try:
             reason = fit_reason(load_shipped(name))

@@ -9,28 +9,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from binpick.objects import geometry
+from binpick.objects.collision import collision_parts
+from binpick.objects.surface import SurfaceSample, visible_surface
+from binpick.objects.symmetry import ContinuousSymmetry, symmetry_transforms
 
 if TYPE_CHECKING:
     import trimesh
-
-    from binpick.objects.grasps import GraspSet
-
-
-@dataclass(frozen=True)
-class ContinuousSymmetry:
-    """Rotational symmetry about `axis` through `offset` (BOP models_info convention; offset in metres)."""
-
-    axis: tuple[float, float, float]
-    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
-
-
-@dataclass(frozen=True)
-class SurfaceSample:
-    """Points on the object surface in the object frame: the CAD cloud P of MatchU."""
-
-    points: np.ndarray  # (N, 3) metres
-    normals: np.ndarray  # (N, 3) unit, outward for consistently wound meshes
-    colors: np.ndarray  # (N, 3) float in [0, 1]
 
 
 @dataclass(eq=False)
@@ -108,39 +92,19 @@ class ObjectModel:
         Follows BOP: every combination of a discretised continuous rotation with each discrete
         symmetry (and the identity).
         """
-        from binpick.objects.symmetry import symmetry_transforms
-
         return symmetry_transforms(self.symmetries_discrete, self.symmetries_continuous, continuous_steps)
 
     # ---- annotations computed once and cached on disk -------------------------------------------
     @cached_property
     def collision_parts(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """Convex parts (vertices, faces) approximating the object, for physics."""
-        from binpick.objects.collision import collision_parts
-
         return collision_parts(self)
-
-    @cached_property
-    def grasps(self) -> GraspSet:
-        """Parallel-jaw antipodal grasps for the Panda hand, in the object frame."""
-        from binpick.objects.grasps import object_grasps
-
-        return object_grasps(self)
 
     @cached_property
     def visible_surface(self) -> SurfaceSample:
         """Dense samples of the surface a camera can see (`objects.surface.visible_surface`), for pose
         verification."""
-        from binpick.objects.surface import visible_surface
-
         return visible_surface(self)
-
-    @property
-    def graspable(self) -> bool:
-        """Whether the hand has enough distinct ways to hold it (a handful of edge grasps is not enough)."""
-        from binpick.objects.grasps import MIN_GRASPS_GRASPABLE
-
-        return len(self.grasps) >= MIN_GRASPS_GRASPABLE
 
     def __repr__(self) -> str:
         return (

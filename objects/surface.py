@@ -4,12 +4,25 @@ a posed model with (MatchU's 3D, colour and free-space terms and its ICP)."""
 from __future__ import annotations
 
 import hashlib
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from binpick.objects import cache, geometry
+
 if TYPE_CHECKING:
-    from binpick.objects.model import ObjectModel, SurfaceSample
+    from binpick.objects.model import ObjectModel
+
+
+@dataclass(frozen=True)
+class SurfaceSample:
+    """Points on the object surface in the object frame: the CAD cloud P of MatchU."""
+
+    points: np.ndarray  # (N, 3) metres
+    normals: np.ndarray  # (N, 3) unit, outward for consistently wound meshes
+    colors: np.ndarray  # (N, 3) float in [0, 1]
+
 
 VISIBLE_SURFACE_POINTS = 16384
 VISIBLE_SURFACE_VERSION = 1  # bump when the sampling changes what it returns
@@ -29,8 +42,6 @@ def _sample_outside(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Area-uniform samples kept where `seen_from_outside`, drawn until there are `n` (up to four
     rounds, each at most 16 n: a part seen from almost nowhere ends with fewer)."""
-    from binpick.objects import geometry
-
     scene = geometry.raycasting_scene(model.vertices, model.faces, model.mesh_hash)
     size = float(np.ptp(model.vertices, axis=0).max())
     kept: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
@@ -53,9 +64,6 @@ def visible_surface(model: ObjectModel, n: int = VISIBLE_SURFACE_POINTS) -> Surf
     see, in random order (any first k of them are a uniform sample too); seeded by the content, so every
     machine draws the same ones. A CAD model's inside (a book's pages) is left out: no depth image shows
     it, and a verification that counts it rewards poses that put observed points on it."""
-    from binpick.objects import cache
-    from binpick.objects.model import SurfaceSample
-
     key = f"{appearance_key(model)}-{n}-{VISIBLE_SURFACE_VERSION}"
 
     def compute() -> dict[str, np.ndarray]:

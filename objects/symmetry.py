@@ -3,13 +3,20 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-if TYPE_CHECKING:
-    from binpick.objects.model import ContinuousSymmetry
+from binpick.objects import cache, geometry
+
+
+@dataclass(frozen=True)
+class ContinuousSymmetry:
+    """Rotational symmetry about `axis` through `offset` (BOP models_info convention; offset in metres)."""
+
+    axis: tuple[float, float, float]
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 def rotation_about(axis: Sequence[float], angle: float, offset: Sequence[float] = (0, 0, 0)) -> np.ndarray:
@@ -82,9 +89,6 @@ def detect_symmetries(
     map the surface onto itself within `tolerance` x diameter. Geometry only: a texture that breaks a
     symmetry is not seen here (what a grasp cares about)."""
     from scipy.spatial import cKDTree
-
-    from binpick.objects import geometry
-    from binpick.objects.model import ContinuousSymmetry
 
     rng = np.random.default_rng(seed)
     reference, _, _ = geometry.sample_surface(vertices, faces, 20000, rng)
@@ -160,8 +164,6 @@ def geometric_symmetry_transforms(
     """The shape's own symmetries (`detect_symmetries`) as (K, 4, 4) transforms, identity first, continuous
     axes in `continuous_steps` steps; cached on disk by mesh content (detection takes 0.7-2.5 s an
     object)."""
-    from binpick.objects import cache
-    from binpick.objects.model import ContinuousSymmetry
 
     def compute() -> dict[str, np.ndarray]:
         discrete, continuous = detect_symmetries(vertices, faces)

@@ -12,6 +12,8 @@ import statistics
 import tempfile
 import time
 
+from binpick.tasks.grasping.jaw_grasps import jaw_grasps
+
 
 def main() -> None:
     parser = argparse.ArgumentParser(
@@ -29,14 +31,14 @@ def main() -> None:
         library._load_cached.cache_clear()
         start = time.perf_counter()
         model = library.load_object(name)
-        parts, grasps = model.collision_parts, model.grasps
+        parts, grasps = model.collision_parts, jaw_grasps(model)
         cold = time.perf_counter() - start
         warm = []
         for _ in range(args.repeats):
             library._load_cached.cache_clear()
             start = time.perf_counter()
             again = library.load_object(name)
-            _ = again.collision_parts, again.grasps
+            _ = again.collision_parts, jaw_grasps(again)
             warm.append(time.perf_counter() - start)
         cold_all.append(cold)
         warm_all.append(statistics.median(warm))

@@ -149,7 +149,7 @@ class PandaSpec:
 @dataclass(frozen=True)
 class SuctionCupSpec:
     """The suction tool that replaces the Franka hand's fingers (`gripper="suction"`): a straight shaft on
-    the hand's flange with one compliant cup at its tip. The seal model (`objects.suction`) and the
+    the hand's flange with one compliant cup at its tip. The seal model (`tasks.grasping.suction_grasps`) and the
     vacuum's holding limits read these."""
 
     tcp_offset: float = 0.20  # m from the `hand` body along its z to the cup's lip (the suction TCP)

@@ -9,12 +9,11 @@ from collections.abc import Sequence
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from binpick.objects import cli as objects_cli
     from binpick.perception import cli as perception_cli
     from binpick.perception.matchu import cli as matchu_cli
     from binpick.perception.segmentation import cli as segmentation_cli
     from binpick.sim import cli as sim_cli
-    from binpick.tasks import bench, demo, tolerance
+    from binpick.tasks import bench, demo, objects_cli, tolerance
     from binpick.tasks.campaign import cli as campaign_cli
     from binpick.tasks.campaign import compare
 

@@ -15,6 +15,7 @@ import trimesh
 from binpick.objects.catalogue import load_catalogue
 from binpick.objects.errors import CatalogueError
 from binpick.objects.symmetry import detect_symmetries
+from binpick.tasks.grasping.jaw_grasps import jaw_graspable
 
 from planning_helpers import planning_scene
 
@@ -40,7 +41,7 @@ def test_the_example_catalogue_loads_with_colours_masses_and_symmetries():
     assert len(pin.symmetries_continuous) == 1 and abs(pin.symmetries_continuous[0].axis[2]) > 0.99
     assert len(hex_spacer.symmetries_discrete) == 11  # D6: 5 turns about the axis, 6 flips
     assert tuple(pin.texture[0, 0]) == (60, 60, 65)  # the catalogue's colour, untextured STL
-    assert all(catalogue.model(n).graspable for n in catalogue.names)
+    assert all(jaw_graspable(catalogue.model(n)) for n in catalogue.names)
 
 
 @pytest.mark.parametrize(

@@ -7,6 +7,7 @@ import pytest
 
 from binpick.objects import load_mesh_file, load_object
 from binpick.sim.panda import PANDA_HAND
+from binpick.tasks.grasping.jaw_grasps import jaw_graspable, jaw_grasps
 
 
 @pytest.mark.parametrize("name", ["ketchup", "butter", "proc-0", "proc-9"])
@@ -14,8 +15,8 @@ def test_graspable_objects_have_many_valid_grasps(name):
     import open3d as o3d
 
     model = load_object(name)
-    grasps = model.grasps
-    assert model.graspable and len(grasps) >= 50
+    grasps = jaw_grasps(model)
+    assert jaw_graspable(model) and len(grasps) >= 50
     assert np.all(grasps.widths <= PANDA_HAND.max_width) and np.all(grasps.widths > 0)
     assert np.all(np.diff(grasps.scores) <= 1e-12)  # best first
     rotations = grasps.poses[:, :3, :3]
@@ -36,28 +37,28 @@ def test_graspable_objects_have_many_valid_grasps(name):
 
 def test_object_too_wide_for_the_hand_is_marked_not_dropped(box_file):
     model = load_mesh_file(box_file((150, 150, 150)), units="mm")
-    assert len(model.grasps) == 0
-    assert not model.graspable
+    assert len(jaw_grasps(model)) == 0
+    assert not jaw_graspable(model)
 
 
 def test_grasps_are_deterministic(box_file):
     a = load_mesh_file(box_file((40, 60, 80)), units="mm")
     b = load_mesh_file(box_file((40, 60, 80), name="again"), units="mm")
-    np.testing.assert_array_equal(a.grasps.poses, b.grasps.poses)
+    np.testing.assert_array_equal(jaw_grasps(a).poses, jaw_grasps(b).poses)
 
 
 def test_grasps_cover_every_side_of_a_box(box_file):
     """Balanced over approach directions: each face of a box that fits the hand gets grasps, so a box
     resting on any face can be grasped from above."""
     model = load_mesh_file(box_file((40, 50, 60)), units="mm")
-    approaches = model.grasps.poses[:, :3, 2]
+    approaches = jaw_grasps(model).poses[:, :3, 2]
     for axis in range(3):
         for sign in (1.0, -1.0):
             assert np.count_nonzero(sign * approaches[:, axis] > 0.8) >= 10, (axis, sign)
 
 
 def test_slides_measure_how_far_a_grasp_can_move_up_a_face(box_file):
-    from binpick.objects.grasps import MAX_SLIDE, grasp_slides
+    from binpick.tasks.grasping.jaw_grasps import MAX_SLIDE, grasp_slides
 
     model = load_mesh_file(box_file((40, 60, 80)), units="mm")
     pose = np.eye(4)  # closing along y across the 60 mm side, approach +z (down the 80 mm side)
@@ -75,7 +76,7 @@ def test_a_grasp_on_a_thin_shaft_slides_over_its_bulge_but_not_off_an_edge(tmp_p
     as a flat wall (no bulge allowed) it could not move at all."""
     import trimesh
 
-    from binpick.objects.grasps import grasp_slides
+    from binpick.tasks.grasping.jaw_grasps import grasp_slides
 
     path = tmp_path / "shaft.stl"
     trimesh.creation.cylinder(radius=6.0, height=60.0, sections=64).export(path)
@@ -89,7 +90,7 @@ def test_a_grasp_on_a_thin_shaft_slides_over_its_bulge_but_not_off_an_edge(tmp_p
 
 
 def test_a_flat_box_wider_than_the_hand_is_rarely_graspable_from_above(box_file):
-    from binpick.objects.grasps import top_grasp_probability
+    from binpick.tasks.grasping.jaw_grasps import top_grasp_probability
 
     flat = load_mesh_file(box_file((90, 120, 25)), units="mm", name="flat")
     tall = load_mesh_file(box_file((50, 60, 140)), units="mm", name="tall")
@@ -103,7 +104,7 @@ def test_a_face_is_flat_toward_the_palm_on_a_box_and_not_across_a_can(box_file, 
     slope above its widest line."""
     import trimesh
 
-    from binpick.objects.grasps import faces_flat_toward_palm
+    from binpick.tasks.grasping.jaw_grasps import faces_flat_toward_palm
 
     box = load_mesh_file(box_file((40, 60, 80)), units="mm")
     path = tmp_path / "can.obj"

@@ -8,8 +8,10 @@ import warnings
 import numpy as np
 import pytest
 
-from binpick.objects import cache, collision, grasps
+from binpick.objects import cache, collision
 from binpick.objects.procedural import procedural_object
+from binpick.tasks.grasping import jaw_grasps as grasps
+from binpick.tasks.grasping.jaw_grasps import jaw_grasps
 
 
 @pytest.fixture
@@ -37,9 +39,9 @@ def test_second_load_does_not_recompute(tmp_cache, monkeypatch):
     monkeypatch.setattr(collision, "convex_parts", counting_parts)
     monkeypatch.setattr(grasps, "sample_antipodal_grasps", counting_grasps)
     first = _fresh(3)
-    parts_a, grasps_a = first.collision_parts, first.grasps
+    parts_a, grasps_a = first.collision_parts, jaw_grasps(first)
     second = _fresh(3)
-    parts_b, grasps_b = second.collision_parts, second.grasps
+    parts_b, grasps_b = second.collision_parts, jaw_grasps(second)
     assert calls == {"parts": 1, "grasps": 1}
     assert len(parts_a) == len(parts_b)
     np.testing.assert_array_equal(grasps_a.poses, grasps_b.poses)

@@ -13,6 +13,7 @@ from binpick.objects import load_object, split_names
 from binpick.objects.library import build_split_file, split_file, split_of
 from binpick.objects.procedural import KINDS, procedural_object
 from binpick.objects.shipped import shipped_objects
+from binpick.tasks.grasping.jaw_grasps import why_not_pickable
 
 
 def test_test_split_is_the_hope_objects_only():
@@ -24,7 +25,7 @@ def test_test_split_is_the_hope_objects_only():
 
 
 def test_split_file_matches_the_installed_assets():
-    recomputed = build_split_file()
+    recomputed = build_split_file(why_not_pickable)
     stored = split_file()
     assert tuple(recomputed["test"]) == stored.test
     assert tuple(recomputed["train_shipped"]) == stored.train_shipped

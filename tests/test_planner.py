@@ -7,6 +7,7 @@ import pytest
 
 from binpick.sim.panda import PANDA
 from binpick.tasks.grasping.ik import ArmIK
+from binpick.tasks.grasping.jaw_grasps import _GRASPS, jaw_grasps
 from binpick.tasks.grasping.outcome import Reason
 from binpick.tasks.grasping.planner import GraspCandidates, GraspPlanner, PlannerConfig
 
@@ -121,7 +122,7 @@ def test_a_grasp_that_failed_is_not_chosen_again_where_the_part_moved(planner_sc
     other = [FailedGrasp(far_away, first.index, "another_model")]
     assert plan_instance(planner, scene, 1, avoid=other).grasp.index == first.index
     # every annotation failed already: refused, and the detail says why
-    every = [FailedGrasp(far_away, i, model.name) for i in range(len(model.grasps))]
+    every = [FailedGrasp(far_away, i, model.name) for i in range(len(jaw_grasps(model)))]
     refused = plan_instance(planner, scene, 1, avoid=every)
     assert refused.grasp is None and "all like ones that already failed here" in refused.detail
 
@@ -135,11 +136,12 @@ def test_a_grasp_needs_surface_toward_the_palm(planner_scene):
     scene, planner = planner_scene
     model, T = scene.object_models[0], scene.object_pose(1)
     found = planner.candidates(T, model)
-    under_pads = np.maximum(model.grasps.slides, model.grasps.bulges)[found.index]
+    grasps = jaw_grasps(model)
+    under_pads = np.maximum(grasps.slides, grasps.bulges)[found.index]
     assert np.all(under_pads[~found.turned] >= planner.config.min_slide)
     on_edges = copy.copy(model)  # the same grasps, every one on an edge
-    none = np.zeros(len(model.grasps))
-    on_edges.__dict__["grasps"] = dataclasses.replace(model.grasps, slides=none, bulges=none)
+    none = np.zeros(len(grasps))
+    _GRASPS[on_edges] = dataclasses.replace(grasps, slides=none, bulges=none)
     unturned = GraspPlanner(
         planner.planning, planner.ik, PlannerConfig(mode="privileged", min_turn_deg=180.0)
     )

@@ -7,8 +7,15 @@ import numpy as np
 import pytest
 import trimesh
 
-from binpick.objects.suction import CupLoad, hold_margin, load_on_cup, raycaster, seals, worst_margins
 from binpick.sim.panda import SUCTION
+from binpick.tasks.grasping.suction_grasps import (
+    CupLoad,
+    hold_margin,
+    load_on_cup,
+    raycaster,
+    seals,
+    worst_margins,
+)
 
 from planning_helpers import planning_scene
 
@@ -198,7 +205,7 @@ def test_grasps_a_wider_lip_seals_on_too_are_marked_robust():
     """A patch whose lip just fits a face seals, but a millimetre off it the lip falls on the next face:
     such grasps are kept (a small face has no other) and marked not robust; planners try robust ones
     first (`SuctionPlannerConfig.robust_weight`)."""
-    from binpick.objects.suction import SEAL_MARGIN, sample_suction_grasps
+    from binpick.tasks.grasping.suction_grasps import SEAL_MARGIN, sample_suction_grasps
 
     model = _solid_model(trimesh.creation.box(extents=(0.1, 0.06, 0.04)), "test_brick")
     found = sample_suction_grasps(model, np.random.default_rng(0))

@@ -89,7 +89,7 @@ WELD_TORQUE_ROWS_SCALE = 2.0
 
 class SuctionCup:
     """The suction tool: a cup whose vacuum is a weld to the part, engaged only when the seal model
-    (`objects.suction.seals`, on the part's true surface where the lip actually is) says the lip seals,
+    (`tasks.grasping.suction_grasps.seals`, on the part's true surface where the lip actually is) says the lip seals,
     and released when the force or moment the weld carries exceeds what the vacuum holds
     (`SUCTION.vacuum_force`; the shear the lip's friction resists and the moment it tips at, both from
     the pull left after the load's own): the part is then `dropped`."""
@@ -147,7 +147,7 @@ class SuctionCup:
 
     def seal(self, instance_id: int):
         """The seal the lip makes on this instance where the TCP is now (the part's true surface)."""
-        from binpick.objects.suction import raycaster, seals
+        from binpick.tasks.grasping.suction_grasps import raycaster, seals
 
         model = self.scene.object_models[instance_id - 1]
         if model.name not in self._raycasters:
@@ -216,10 +216,10 @@ class SuctionCup:
         return pull, shear, float(np.linalg.norm(moment))
 
     def update(self) -> None:
-        """Let go when the load exceeds what the vacuum holds: `objects.suction.hold_margin` below 1, the
+        """Let go when the load exceeds what the vacuum holds: `tasks.grasping.suction_grasps.hold_margin` below 1, the
         planner's own model of a hold (pull, shear against the lip's friction, moment about the lip).
         `lowest_margin` keeps the smallest margin since the vacuum engaged."""
-        from binpick.objects.suction import CupLoad, hold_margin
+        from binpick.tasks.grasping.suction_grasps import CupLoad, hold_margin
 
         if self.engaged is None:
             return

@@ -73,7 +73,7 @@ class Outcome:
     timings: dict[str, float] = field(default_factory=dict)  # simulated seconds per phase
     wall_time: float = 0.0
     detail: str = ""
-    # suction: the smallest margin the vacuum held the part by, from the seal on (objects.suction)
+    # suction: the smallest margin the vacuum held the part by, from the seal on (tasks.grasping.suction_grasps)
     hold_margin: float | None = None
     # what the robot's own sensors say after the hold (the fingers stopped apart, the vacuum held): the
     # robot believes it took the part it identified when they say so, whatever was really lifted

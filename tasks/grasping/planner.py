@@ -18,12 +18,12 @@ from functools import lru_cache
 
 import numpy as np
 
-from binpick.objects.grasps import faces_flat_toward_palm, grasp_slides
 from binpick.objects.model import ObjectModel
 from binpick.sim.observation import Observation
 from binpick.sim.panda import FINGER_BOXES, HULL_BOXES, PALM_BOX, PANDA, hand_boxes
 from binpick.tasks.errors import PlanningInputError
 from binpick.tasks.grasping.ik import ArmIK
+from binpick.tasks.grasping.jaw_grasps import faces_flat_toward_palm, grasp_slides, jaw_grasps
 from binpick.tasks.grasping.motion import ArmDryRun
 from binpick.tasks.grasping.outcome import Reason
 from binpick.tasks.grasping.planning_scene import PlanningScene
@@ -282,7 +282,7 @@ class GraspPlanner:
         assignments, also turned about its closing axis to approach as straight down as it can (same
         contacts: on a flat object only near-vertical grasps keep the fingertips off the floor), each at
         the depth offsets it allows."""
-        grasps = model.grasps
+        grasps = jaw_grasps(model)
         base = np.einsum("ij,njk->nik", T_world_obj, grasps.poses)
         base = np.concatenate([base, base @ FLIP_ABOUT_APPROACH])
         index = np.tile(np.arange(len(grasps)), 2)
@@ -384,7 +384,7 @@ class GraspPlanner:
         `sensed`: an obstacle model already built from this observation (e.g. to ask whether the
         target would be graspable somewhere else).
         """
-        if len(model.grasps) == 0:
+        if len(jaw_grasps(model)) == 0:
             return PlanResult(None).fail(f"object '{model.name}' has no grasp the hand can make")
         self.use_proxy()
         try:

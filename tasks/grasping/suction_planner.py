@@ -1,5 +1,5 @@
 """Suction grasp planning from an estimated object pose: the object's annotated suction grasps
-(`objects.suction`: points where the 22 mm cup seals and the vacuum holds the part) moved by the
+(`tasks.grasping.suction_grasps`: points where the 22 mm cup seals and the vacuum holds the part) moved by the
 estimate, kept within an approach cone from above, each turned to a few angles about its approach, and
 checked like the parallel jaw's: a proxy of the tool (lip, shaft, hand, each swept along the straight
 approach) against the tray and table with MuJoCo distance queries in the planning scene and against what
@@ -16,7 +16,6 @@ from functools import lru_cache
 import numpy as np
 
 from binpick.objects.model import ObjectModel
-from binpick.objects.suction import SuctionSet, centre_of_mass, object_suction_grasps, worst_margins
 from binpick.sim.observation import Observation
 from binpick.sim.panda import PANDA, SUCTION, SuctionCupSpec
 from binpick.tasks.grasping.ik import ArmIK
@@ -33,6 +32,12 @@ from binpick.tasks.grasping.planning_scene import PlanningScene
 from binpick.tasks.grasping.policy import FailedGrasp, failed_indices
 from binpick.tasks.grasping.search import Ranking, first_reachable, refusal
 from binpick.tasks.grasping.sensed import NoSensorData, SensedObstacles
+from binpick.tasks.grasping.suction_grasps import (
+    SuctionSet,
+    centre_of_mass,
+    object_suction_grasps,
+    worst_margins,
+)
 
 HAND_DEPTH = 0.066  # m: the hand's body from its flange to the fingers' base, along its z
 LIP_MARGIN = 0.004  # m around the lip in the proxy (room for pose error)
@@ -61,7 +66,7 @@ _CENTRES: dict[str, np.ndarray] = {}
 
 
 def centre_of_mass_cached(model: ObjectModel) -> np.ndarray:
-    """`objects.suction.centre_of_mass` of a model, once per mesh."""
+    """`tasks.grasping.suction_grasps.centre_of_mass` of a model, once per mesh."""
     if model.mesh_hash not in _CENTRES:
         _CENTRES[model.mesh_hash] = centre_of_mass(model)
     return _CENTRES[model.mesh_hash]
@@ -264,7 +269,7 @@ class SuctionPlanner:
         avoid: Sequence[FailedGrasp],
     ) -> tuple[np.ndarray, float]:
         """How many times over the vacuum holds the part at each patch in the cone (0 elsewhere), at the
-        grasp's own tilt with the execution's model of a hold (`objects.suction`; the annotation assumed
+        grasp's own tilt with the execution's model of a hold (`tasks.grasping.suction_grasps`; the annotation assumed
         the cup straight above the patch), and the margin a grasp needs here (`required_margin`)."""
         R, t = T_world_obj[:3, :3], T_world_obj[:3, 3]
         margins = np.zeros(len(points))

@@ -10,6 +10,7 @@ hand does not intersect the object's surface, and the contacts hold on the objec
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -356,7 +357,7 @@ def top_grasp_probability(model: ObjectModel, cone_deg: float = 50.0, min_grasps
     grasped from the side."""
     import trimesh
 
-    grasps = model.grasps
+    grasps = jaw_grasps(model)
     if len(grasps) == 0:
         return 0.0
     mesh = trimesh.Trimesh(model.vertices, model.faces, process=False)
@@ -368,6 +369,35 @@ def top_grasp_probability(model: ObjectModel, cone_deg: float = 50.0, min_grasps
         if np.count_nonzero(down >= cos_cone) >= min_grasps:
             probability += float(p)
     return probability / max(float(np.sum(probabilities)), 1e-12)
+
+
+MIN_TOP_GRASP_PROBABILITY = 0.5  # below this a test object is not pickable from a bin
+
+
+def why_not_pickable(model: ObjectModel) -> str | None:
+    """Why the Panda hand cannot pick the object from a bin (too few grasps, or graspable from above in
+    unlikely resting poses only), or None: the split file's `test_not_pickable`."""
+    if not jaw_graspable(model):
+        return "no parallel-jaw grasp fits the Panda hand"
+    if (p := top_grasp_probability(model)) < MIN_TOP_GRASP_PROBABILITY:
+        return f"graspable from above in resting poses of probability {p:.2f} only"
+    return None
+
+
+_GRASPS: weakref.WeakKeyDictionary[ObjectModel, GraspSet] = weakref.WeakKeyDictionary()
+
+
+def jaw_grasps(model: ObjectModel) -> GraspSet:
+    """Parallel-jaw antipodal grasps of the Panda hand on `model`, in the object frame (computed once
+    per mesh on disk, `object_grasps`, and once per model in memory)."""
+    if model not in _GRASPS:
+        _GRASPS[model] = object_grasps(model)
+    return _GRASPS[model]
+
+
+def jaw_graspable(model: ObjectModel) -> bool:
+    """Whether the hand has enough distinct ways to hold it (a handful of edge grasps is not enough)."""
+    return len(jaw_grasps(model)) >= MIN_GRASPS_GRASPABLE
 
 
 def object_grasps(model: ObjectModel) -> GraspSet:

@@ -1,4 +1,5 @@
-"""`binpick objects ...`: list the library, check a user's mesh, rewrite the split file."""
+"""`binpick objects ...`: list the library, check a user's mesh (with the Panda hand's grasps on it), rewrite the
+split file."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import sys
 from tqdm import tqdm
 
 from binpick.objects.errors import ObjectLoadError
+from binpick.tasks.grasping.jaw_grasps import jaw_graspable, jaw_grasps, why_not_pickable
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -55,8 +57,8 @@ def _row(model, split: str) -> dict:
         "source": model.source,
         "split": split,
         "diameter_mm": round(model.diameter * 1000, 1),
-        "grasps": len(model.grasps),
-        "graspable": model.graspable,
+        "grasps": len(jaw_grasps(model)),
+        "graspable": jaw_graspable(model),
         "textured": model.texture.shape[0] > 4,
         "mesh_hash": model.mesh_hash[:16],
     }
@@ -157,8 +159,8 @@ def _check_summary(model, no_grasps: bool) -> dict:
         },
     }
     if not no_grasps:
-        summary["grasps"] = len(model.grasps)
-        if not model.graspable:
+        summary["grasps"] = len(jaw_grasps(model))
+        if not jaw_graspable(model):
             summary["warning"] = "not graspable: no feasible parallel-jaw grasp for the Panda hand"
     return summary
 
@@ -166,7 +168,7 @@ def _check_summary(model, no_grasps: bool) -> dict:
 def run_splits(args: argparse.Namespace) -> int:
     from binpick.objects.library import SPLITS_FILE, build_split_file
 
-    data = build_split_file()
+    data = build_split_file(why_not_pickable)
     text = json.dumps(data, indent=2) + "\n"
     if args.write:
         SPLITS_FILE.write_text(text)
