@@ -60,7 +60,7 @@ def main() -> None:
         if chosen is not None and case not in chosen:
             continue
         parts = contents == "parts"
-        config = CampaignConfig(
+        config = CampaignConfig.of(
             estimators=("oracle",),
             episodes=args.episodes,
             seed=args.seed,

@@ -41,7 +41,7 @@ def fault_campaign(out: Path, timeout: float, episodes: int) -> dict:
     from binpick.tasks.campaign import CampaignConfig, run_campaign
     from binpick.tasks.campaign.store import read_rows
 
-    config = CampaignConfig(
+    config = CampaignConfig.of(
         estimators=("oracle", *FAULTS),
         episodes=episodes,
         objects=2,

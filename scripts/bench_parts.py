@@ -46,7 +46,7 @@ def main() -> None:
     for name in names:
         results[name] = {}
         for gripper in args.grippers.split(","):
-            config = CampaignConfig(
+            config = CampaignConfig.of(
                 estimators=("oracle",),
                 episodes=args.episodes,
                 seed=args.seed,

@@ -121,7 +121,7 @@ def measure_picks(attempts: int, seed: int, planner: str = "sensed", segmenter: 
     from binpick.tasks.campaign import CampaignConfig
     from binpick.tasks.campaign.episode import close_environments, run_episode
 
-    config = CampaignConfig(
+    config = CampaignConfig.of(
         estimators=("oracle",), seed=seed, objects=3, overlay_episodes=0, planner=planner, segmenter=segmenter
     )
     rows: list[dict] = []

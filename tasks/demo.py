@@ -70,8 +70,8 @@ def run(args: argparse.Namespace) -> int:
     (args.out / DEMO_MARKER).write_text("a binpick demo run folder: the next `binpick demo` empties it\n")
     env = gym.make(
         "binpick/BinPick-v0",
-        split=config.split,
-        num_objects=config.objects,
+        split=config.settings.split,
+        num_objects=config.settings.objects,
         estimator="oracle",
         segmenter="gt",
     )  # only to draw the bin
@@ -81,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
     env.close()
     print(f"episode 0's bin of unseen test objects: {paths['overview']}")
     print(
-        f"picking: {len(config.estimators)} estimators x {config.episodes} seeded bins of {config.objects} "
+        f"picking: {len(config.estimators)} estimators x {config.episodes} seeded bins of {config.settings.objects} "
         f"objects, {args.workers} workers ...",
         flush=True,
     )

@@ -21,3 +21,8 @@ class SimulationUnstable(BinpickError, RuntimeError):
 
 class PlanningInputError(BinpickError, ValueError):
     """An observation the planner cannot plan from (a camera pose that is not rigid, wrong shapes)."""
+
+
+class SettingsError(BinpickError, ValueError):
+    """A pick setting that cannot be used (tasks.settings.PickSettings): the message names it and what
+    it may be."""

@@ -79,7 +79,7 @@ def sweep_part(part: str, args: argparse.Namespace, sweep: list[Level]) -> dict:
     from binpick.tasks.campaign import CampaignConfig, run_campaign
 
     specs = list(dict.fromkeys(level.spec for level in sweep))
-    config = CampaignConfig(
+    config = CampaignConfig.of(
         estimators=tuple(specs),
         episodes=args.episodes,
         seed=args.seed,

@@ -68,7 +68,7 @@ def test_truncated_last_line_and_cut_episodes(tmp_path):
 
 
 def test_run_folder_has_everything(tmp_path):
-    config = CampaignConfig(estimators=("oracle", NOISY), episodes=2, objects=2, overlay_episodes=1)
+    config = CampaignConfig.of(estimators=("oracle", NOISY), episodes=2, objects=2, overlay_episodes=1)
     result = run_campaign(config, tmp_path, workers=1, progress=False)
     for name in (
         "config.json",
@@ -101,18 +101,18 @@ def test_run_folder_has_everything(tmp_path):
 
 
 def test_changed_config_and_existing_results_are_refused(tmp_path):
-    config = CampaignConfig(estimators=("oracle",), episodes=1, objects=1)
+    config = CampaignConfig.of(estimators=("oracle",), episodes=1, objects=1)
     run_campaign(config, tmp_path, progress=False)
     with pytest.raises(CampaignError, match="--resume"):
         run_campaign(config, tmp_path, progress=False)
-    changed = CampaignConfig(estimators=("oracle",), episodes=1, objects=2)
+    changed = CampaignConfig.of(estimators=("oracle",), episodes=1, objects=2)
     with pytest.raises(CampaignError, match=r"objects: 1 -> 2"):
         run_campaign(changed, tmp_path, resume=True, progress=False)
     assert CampaignConfig.read(tmp_path) == config  # the refused call changed nothing
 
 
 def test_broken_estimators_are_recorded_and_the_run_completes(tmp_path):
-    config = CampaignConfig(
+    config = CampaignConfig.of(
         estimators=(
             "broken_estimators:Raises",
             "broken_estimators:ReturnsNaN",
@@ -140,7 +140,7 @@ def test_broken_estimators_are_recorded_and_the_run_completes(tmp_path):
 
 def test_parallel_and_serial_runs_give_identical_episodes(tmp_path):
     """Every built-in estimator, matchu with its ICP included (Open3D's ICP differed from run to run)."""
-    config = CampaignConfig(
+    config = CampaignConfig.of(
         estimators=(NOISY, "matchu", "matchu-fast", "ppf", "fpfh"),
         episodes=2,
         objects=2,
@@ -155,7 +155,7 @@ def test_parallel_and_serial_runs_give_identical_episodes(tmp_path):
 
 
 def test_in_process_run_matches_worker_run_for_a_deterministic_estimator(tmp_path):
-    config = CampaignConfig(estimators=(NOISY,), episodes=2, objects=2, overlay_episodes=0)
+    config = CampaignConfig.of(estimators=(NOISY,), episodes=2, objects=2, overlay_episodes=0)
     run_campaign(config, tmp_path / "here", workers=0, progress=False)
     run_campaign(config, tmp_path / "worker", workers=1, progress=False)
     here = _deterministic(read_rows(tmp_path / "here" / "episodes.jsonl"))
@@ -164,7 +164,7 @@ def test_in_process_run_matches_worker_run_for_a_deterministic_estimator(tmp_pat
 
 def test_ray_backend_matches_the_process_backend(tmp_path):
     pytest.importorskip("ray")
-    config = CampaignConfig(estimators=(NOISY,), episodes=2, objects=2, overlay_episodes=0)
+    config = CampaignConfig.of(estimators=(NOISY,), episodes=2, objects=2, overlay_episodes=0)
     run_campaign(config, tmp_path / "process", workers=2, progress=False)
     run_campaign(config, tmp_path / "ray", workers=2, backend="ray", progress=False)
     process = _deterministic(read_rows(tmp_path / "process" / "episodes.jsonl"))
@@ -206,7 +206,7 @@ def test_resume_after_a_hard_kill_gives_the_same_summary(tmp_path):
 
 
 def test_an_episode_that_kills_its_worker_is_recorded_and_the_run_goes_on(tmp_path):
-    config = CampaignConfig(
+    config = CampaignConfig.of(
         estimators=("broken_estimators:KillsItsProcess", "oracle"), episodes=2, objects=1, overlay_episodes=0
     )
     result = run_campaign(config, tmp_path, workers=2, progress=False)

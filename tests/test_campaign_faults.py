@@ -14,6 +14,7 @@ import pytest
 
 from binpick.tasks.campaign import CampaignConfig, CampaignError, run_campaign
 from binpick.tasks.campaign.store import read_rows
+from binpick.tasks.errors import SettingsError
 from binpick.tasks.grasping.limits import AttemptTimeout
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -66,7 +67,7 @@ def _wait_for(condition, timeout: float, what: str) -> None:
 
 
 def test_a_hung_estimator_is_recorded_as_a_timeout_and_the_campaign_finishes(tmp_path):
-    config = CampaignConfig(
+    config = CampaignConfig.of(
         estimators=("broken_estimators:Sleeps", "oracle"),
         episodes=1,
         objects=2,
@@ -85,7 +86,7 @@ def test_a_hung_estimator_is_recorded_as_a_timeout_and_the_campaign_finishes(tmp
 
 
 def test_a_worker_stuck_beyond_the_limit_is_killed_and_replaced(tmp_path):
-    config = CampaignConfig(
+    config = CampaignConfig.of(
         estimators=("broken_estimators:HangsIgnoringSignals", "oracle"),
         episodes=2,
         objects=1,
@@ -118,14 +119,14 @@ def test_the_environment_keeps_its_attempt_timeout_for_a_hung_segmenter():
 
 def test_hung_segmenters_are_recorded_and_the_campaign_finishes(tmp_path):
     """In Python (the in-process limit) and where no signal reaches (the watchdog kills the worker)."""
-    config = CampaignConfig(
+    config = CampaignConfig.of(
         estimators=("oracle",), episodes=1, objects=1, max_attempts=1, attempt_timeout=1, overlay_episodes=0,
         segmenter="broken_segmenters:Sleeps",
     )  # fmt: skip
     run_campaign(config, tmp_path / "sleeps", workers=1, progress=False)
     (row,) = read_rows(tmp_path / "sleeps" / "episodes.jsonl")
     assert row["reason"] == "episode_error" and "segment ran past the 1 s attempt time limit" in row["detail"]
-    hangs = CampaignConfig(
+    hangs = CampaignConfig.of(
         estimators=("oracle",), episodes=1, objects=1, max_attempts=1, attempt_timeout=1, overlay_episodes=0,
         segmenter="broken_segmenters:HangsInPrepare",
     )  # fmt: skip
@@ -181,7 +182,7 @@ def test_a_second_writer_is_refused_and_writes_nothing(tmp_path):
 
 def test_a_log_without_its_config_is_never_emptied_and_a_resume_keeps_the_config(tmp_path):
     out = tmp_path / "run"
-    config = CampaignConfig(estimators=("oracle",), episodes=1, objects=1, overlay_episodes=0)
+    config = CampaignConfig.of(estimators=("oracle",), episodes=1, objects=1, overlay_episodes=0)
     run_campaign(config, out, workers=0, progress=False)
     log = (out / "episodes.jsonl").read_bytes()
     written = (out / "config.json").stat()
@@ -248,15 +249,15 @@ def test_other_commands_and_the_environments_fail_at_the_door(tmp_path):
     assert process.returncode == 2 and "unknown estimator 'matchuu'" in error and "Traceback" not in error
     with pytest.raises(ValueError, match="unknown estimator 'matchuu'"):
         gym.make("binpick/BinPick-v0", estimator="matchuu")
-    with pytest.raises(ValueError, match="num_objects must be 1 to 30"):
+    with pytest.raises(SettingsError, match="objects must be 1 to 30"):
         gym.make("binpick/BinPick-v0", num_objects=50)
-    with pytest.raises(CampaignError, match="attempt_timeout"):
-        CampaignConfig(estimators=("oracle",), attempt_timeout=-1)
+    with pytest.raises(SettingsError, match="attempt_timeout"):
+        CampaignConfig.of(estimators=("oracle",), attempt_timeout=-1)
 
 
 def test_time_limits_hold_with_the_ray_backend(tmp_path):
     pytest.importorskip("ray")
-    config = CampaignConfig(
+    config = CampaignConfig.of(
         estimators=("broken_estimators:Sleeps", "broken_estimators:HangsIgnoringSignals", "oracle"),
         episodes=1,
         objects=1,

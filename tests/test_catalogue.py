@@ -144,7 +144,7 @@ def test_scene_and_campaign_from_the_example_catalogue(tmp_path):
         assert {i.name for i in scene.instances} <= set(load_catalogue(EXAMPLE).names)
         capture = scene.capture()
         assert len(capture.ids) >= 4  # most of the six parts are seen
-    config = CampaignConfig(
+    config = CampaignConfig.of(
         estimators=("oracle",), episodes=1, objects=3, catalogue=EXAMPLE, segmenter="gt", overlay_episodes=0
     )
     result = run_campaign(config, tmp_path / "run", progress=False)

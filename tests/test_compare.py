@@ -74,7 +74,7 @@ def test_binpick_compare_on_run_folders(tmp_path):
     from binpick.tasks.campaign import CampaignConfig, run_campaign
 
     noisy = "oracle-noisy?rotation_deg=20&translation_mm=10"
-    config = CampaignConfig(estimators=("oracle", noisy), episodes=2, objects=1, overlay_episodes=0)
+    config = CampaignConfig.of(estimators=("oracle", noisy), episodes=2, objects=1, overlay_episodes=0)
     run_campaign(config, tmp_path / "run", workers=0, progress=False)
     summary = (tmp_path / "run" / "summary.md").read_text()
     assert f"- oracle vs {noisy}: " in summary and "over 2 shared bins" in summary
@@ -84,7 +84,7 @@ def test_binpick_compare_on_run_folders(tmp_path):
     )
     assert result.returncode == 0 and result.stdout.startswith(f"{noisy} vs oracle: ")
     run_campaign(
-        CampaignConfig(estimators=("oracle",), episodes=2, objects=1),
+        CampaignConfig.of(estimators=("oracle",), episodes=2, objects=1),
         tmp_path / "again",
         workers=0,
         progress=False,
@@ -97,7 +97,7 @@ def test_binpick_compare_on_run_folders(tmp_path):
     assert both.returncode == 0 and both.stdout.startswith("oracle (again) vs oracle (run): +0.0 points"), (
         both.stderr
     )
-    other_bins = CampaignConfig(estimators=("oracle",), episodes=2, objects=1, seed=5)
+    other_bins = CampaignConfig.of(estimators=("oracle",), episodes=2, objects=1, seed=5)
     run_campaign(other_bins, tmp_path / "other", workers=0, progress=False)
     refused = subprocess.run(
         [*command, str(tmp_path / "run"), str(tmp_path / "other")], capture_output=True, text=True

@@ -37,7 +37,7 @@ def test_a_campaign_worker_gives_estimators_sensor_data_only(tmp_path, monkeypat
 
     log = tmp_path / "spy.jsonl"
     monkeypatch.setenv("SPY_LOG", str(log))
-    config = CampaignConfig(estimators=("spy_estimators:Spy",), episodes=1, objects=2, max_attempts=1)
+    config = CampaignConfig.of(estimators=("spy_estimators:Spy",), episodes=1, objects=2, max_attempts=1)
     run_campaign(config, tmp_path / "run", workers=1, progress=False)
     _check([json.loads(line) for line in log.read_text().splitlines()])
 

@@ -106,7 +106,7 @@ def test_a_campaign_ends_an_episode_once_nothing_in_view_has_a_grasp(tmp_path, m
     from binpick.tasks.grasping.planner import GraspPlanner
 
     monkeypatch.setattr(GraspPlanner, "plan", lambda self, *args, **kwargs: PlanResult(None).fail("no room"))
-    config = CampaignConfig(
+    config = CampaignConfig.of(
         estimators=("oracle",), episodes=1, seed=5, objects=3, segmenter="gt", push=False, overlay_episodes=0
     )
     result = run_campaign(config, tmp_path / "run", workers=0, progress=False)

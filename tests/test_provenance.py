@@ -33,7 +33,7 @@ def test_a_record_names_the_code_the_machine_and_the_packages():
 
 def test_a_run_folder_keeps_its_provenance_and_refuses_a_resume_elsewhere(tmp_path):
     out = tmp_path / "run"
-    config = CampaignConfig(estimators=("oracle",), episodes=1, objects=1, overlay_episodes=0)
+    config = CampaignConfig.of(estimators=("oracle",), episodes=1, objects=1, overlay_episodes=0)
     run_campaign(config, out, workers=0, progress=False)
     record = json.loads((out / "provenance.json").read_text())
     assert record["first"]["isa"] == provenance()["isa"] and record["resumed"] == []

@@ -11,7 +11,7 @@ from binpick.tasks.campaign.summary import bin_picking_figures
 def test_a_false_detection_in_an_empty_bin_is_tried_and_the_belief_is_recorded(tmp_path):
     from binpick.tasks.campaign import CampaignConfig, run_campaign
 
-    config = CampaignConfig(
+    config = CampaignConfig.of(
         estimators=("oracle",),
         episodes=1,
         objects=1,

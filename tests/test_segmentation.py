@@ -247,7 +247,7 @@ def test_broken_segmenter_plugins_are_named_recorded_and_the_campaign_goes_on(tm
         ),
     ):
         out = tmp_path / spec.partition(":")[2]
-        config = CampaignConfig(
+        config = CampaignConfig.of(
             estimators=("oracle",), episodes=2, objects=1, segmenter=spec, overlay_episodes=0
         )
         result = run_campaign(config, out, progress=False)
@@ -262,7 +262,7 @@ def test_broken_segmenter_plugins_are_named_recorded_and_the_campaign_goes_on(tm
 def test_an_unknown_segmenter_fails_at_the_door(tmp_path):
     from binpick.tasks.campaign import CampaignConfig, CampaignError, run_campaign
 
-    config = CampaignConfig(estimators=("oracle",), episodes=1, objects=1, segmenter="nope")
+    config = CampaignConfig.of(estimators=("oracle",), episodes=1, objects=1, segmenter="nope")
     with pytest.raises(CampaignError, match="unknown segmenter 'nope'"):
         run_campaign(config, tmp_path / "run", progress=False)
     assert not (tmp_path / "run").exists()

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from binpick.sim.panda import PANDA
-from binpick.tasks.errors import PlanningInputError
+from binpick.tasks.errors import PlanningInputError, SettingsError
 from binpick.tasks.grasping.ik import ArmIK
 from binpick.tasks.grasping.outcome import Reason
 from binpick.tasks.grasping.planner import GraspPlanner, PlannerConfig
@@ -135,11 +135,11 @@ def test_the_environment_and_campaigns_record_the_planner(tmp_path):
     with pytest.raises(ValueError, match="unknown planner"):
         gym.make("binpick/BinPick-v0", planner="psychic")
 
-    from binpick.tasks.campaign import CampaignConfig, CampaignError, run_campaign
+    from binpick.tasks.campaign import CampaignConfig, run_campaign
 
-    with pytest.raises(CampaignError, match="unknown planner"):
-        CampaignConfig(estimators=("oracle",), planner="psychic")
-    config = CampaignConfig(
+    with pytest.raises(SettingsError, match="unknown planner"):
+        CampaignConfig.of(estimators=("oracle",), planner="psychic")
+    config = CampaignConfig.of(
         estimators=("oracle", "ppf"), episodes=1, objects=2, max_attempts=2, planner="privileged"
     )
     result = run_campaign(config, tmp_path, workers=1, progress=False)

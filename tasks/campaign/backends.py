@@ -121,7 +121,7 @@ def stop_pool(pool: ProcessPoolExecutor) -> None:
 
 
 def hang_rows(config: CampaignConfig, task: Task, phase: str) -> list[dict]:
-    limit = config.attempt_timeout
+    limit = config.settings.attempt_timeout
     return crash_rows(
         config,
         task,
@@ -178,7 +178,7 @@ def _watch(futures: dict, config: CampaignConfig, out: Path, hung: dict[Task, st
         finished, waiting = wait(waiting, timeout=1.0, return_when=FIRST_COMPLETED)
         for future in finished:
             yield future, futures[future]
-        for beat in overdue(out, config.attempt_timeout):
+        for beat in overdue(out, config.settings.attempt_timeout):
             task = (beat.estimator, beat.episode)
             if task in futures.values() and task not in hung:
                 hung[task] = str(beat.phase)
@@ -258,7 +258,7 @@ def run_ray(
                 yield task, rows
             # a task stuck past the attempt time limit: its worker is killed (the heartbeat files need
             # the run folder on storage the driver can read, as the rows do)
-            stuck = {(b.estimator, b.episode): b.phase for b in overdue(out, config.attempt_timeout)}
+            stuck = {(b.estimator, b.episode): b.phase for b in overdue(out, config.settings.attempt_timeout)}
             for ref, task in pending.items():
                 if task in stuck and ref not in hung:
                     hung[ref] = str(stuck[task])

@@ -11,39 +11,22 @@ from binpick.tasks.errors import CampaignError
 
 
 def check_campaign(config: CampaignConfig, out: Path) -> None:
-    """Resolve and build each estimator and the segmenter once, check counts and the split, and that `out` can be
-    written; raise CampaignError with what is wrong and what is expected."""
-    from binpick.objects.library import SPLITS
+    """Resolve and build each estimator and the segmenter once, load the catalogue and the named objects,
+    and check that `out` can be written; raise CampaignError with what is wrong and what is expected."""
     from binpick.perception.errors import EstimatorError
     from binpick.perception.estimator import create, parse_spec
-    from binpick.sim.config import MAX_OBJECTS
 
-    if config.split not in SPLITS:
-        raise CampaignError(f"unknown split '{config.split}'; expected one of {SPLITS}")
-    if config.catalogue is not None:
+    settings = config.settings  # checked when made (tasks.settings): what needs loading is checked here
+    if settings.catalogue is not None:
         from binpick.objects.catalogue import load_catalogue
         from binpick.objects.errors import CatalogueError
 
         try:
-            catalogue = load_catalogue(config.catalogue)
+            catalogue = load_catalogue(settings.catalogue)
             for name in catalogue.names:  # every part builds (mesh, units, collision): or fail here
                 _ = catalogue.model(name).collision_parts
         except CatalogueError as error:
             raise CampaignError(str(error)) from None
-    from binpick.sim.config import BIN_PRESETS
-
-    if config.bin not in BIN_PRESETS:
-        raise CampaignError(f"unknown bin '{config.bin}'; expected one of {sorted(BIN_PRESETS)}")
-    from binpick.sim.config import check_gripper
-
-    try:
-        check_gripper(config.gripper)
-    except ValueError as error:
-        raise CampaignError(str(error)) from None
-    if not 1 <= config.objects <= MAX_OBJECTS:
-        raise CampaignError(f"objects per bin must be 1 to {MAX_OBJECTS}, got {config.objects}")
-    if config.max_attempts is not None and config.max_attempts < 1:
-        raise CampaignError(f"max_attempts must be at least 1 (or left out), got {config.max_attempts}")
     for spec in config.estimators:
         try:
             name, options = parse_spec(spec)
@@ -54,13 +37,13 @@ def check_campaign(config: CampaignConfig, out: Path) -> None:
             raise CampaignError(
                 f"estimator '{spec}' cannot be built: {type(error).__name__}: {error}"
             ) from None
-    if config.object_names:
+    if settings.object_names:
         from binpick.objects.errors import BinpickError
         from binpick.sim.config import SceneConfig
         from binpick.sim.scene import object_model
 
-        scene_config = SceneConfig(object_names=config.object_names, catalogue=config.catalogue)
-        for name in sorted(set(config.object_names)):
+        scene_config = SceneConfig(object_names=settings.object_names, catalogue=settings.catalogue)
+        for name in sorted(set(settings.object_names)):
             try:
                 object_model(scene_config, name)
             except BinpickError as error:
@@ -69,7 +52,7 @@ def check_campaign(config: CampaignConfig, out: Path) -> None:
     from binpick.perception.segmentation.segmenter import create as create_segmenter
 
     try:
-        create_segmenter(config.segmenter)
+        create_segmenter(settings.segmenter)
     except SegmenterError as error:
         raise CampaignError(str(error)) from None
     check_writable(out)

@@ -26,42 +26,15 @@ def _environment(config: CampaignConfig, estimator: str) -> Any:
 
     from binpick.perception.estimator import parse_spec
 
-    key = (
-        estimator,
-        config.objects,
-        config.split,
-        config.depth_noise,
-        config.attempts_per_episode,
-        config.planner,
-        config.attempt_timeout,
-        config.segmenter,
-        config.catalogue,
-        config.object_names,
-        config.bin,
-        config.gripper,
-        config.push,
-        config.pass_over,
-    )
+    key = (estimator, config.settings)
     if key not in _envs:
         name, options = parse_spec(estimator)
         _envs[key] = gym.make(
             "binpick/BinPick-v0",
-            split=config.split,
-            num_objects=config.objects,
+            settings=config.settings,
             estimator=name,
             estimator_options=options,
-            max_attempts=config.attempts_per_episode,
-            depth_noise=config.depth_noise,
             wall_clock_metrics=True,
-            planner=config.planner,
-            attempt_timeout=config.attempt_timeout,
-            segmenter=config.segmenter,
-            catalogue=config.catalogue,
-            object_names=config.object_names,
-            bin=config.bin,
-            gripper=config.gripper,
-            push=config.push,
-            pass_over=config.pass_over,
         )
     return _envs[key]
 

@@ -180,8 +180,8 @@ def summarize(config: CampaignConfig, episodes: dict[tuple[str, int], list[dict]
         rows_by_estimator[estimator] = rows
     return {
         "config": config.as_dict(),
-        "planner": config.planner,
-        "segmenter": config.segmenter,
+        "planner": config.settings.planner,
+        "segmenter": config.settings.segmenter,
         "estimators": per_estimator,
         # every pair over the bins both saw (binpick compare RUN --baseline NAME for one baseline)
         "comparisons": [c.as_dict() for c in compare_estimators(rows_by_estimator)],

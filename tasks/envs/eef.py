@@ -16,7 +16,7 @@ from binpick.perception.segmentation.types import label_image
 from binpick.sim.config import BinConfig, SceneConfig
 from binpick.sim.panda import PANDA
 from binpick.sim.scene import BinScene
-from binpick.tasks.envs.pick import SceneEnv, camera_spaces, check_settings
+from binpick.tasks.envs.pick import SceneEnv, camera_spaces
 from binpick.tasks.grasping.controller import (
     ControllerConfig,
     PickController,
@@ -24,6 +24,7 @@ from binpick.tasks.grasping.controller import (
 )
 from binpick.tasks.grasping.gripper import SuctionCup
 from binpick.tasks.grasping.ik import ArmIK
+from binpick.tasks.settings import PickSettings
 
 MAX_STEP_TRANSLATION = 0.02  # m per step at |action| = 1
 MAX_STEP_ROTATION = 0.15  # rad per step at |action| = 1
@@ -82,17 +83,10 @@ class BinPickEEFEnv(SceneEnv):
         )
         self.action_space = spaces.Box(-1.0, 1.0, (7,), np.float32)
         self.scene: BinScene | None = None
-        check_settings(
-            {
-                "split": split,
-                "catalogue": catalogue,
-                "bin": bin,
-                "gripper": gripper,
-                "num_objects": num_objects,
-                "max_attempts": None,
-                "planner": "sensed",
-            }
-        )
+        # checked as every pick setting is (tasks.settings), the catalogue loaded once
+        PickSettings(
+            objects=num_objects, split=split, catalogue=catalogue, bin=bin, gripper=gripper
+        ).check_catalogue()
         if max_steps < 1:
             raise ValueError(f"max_steps must be at least 1, got {max_steps}")
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -15,16 +16,19 @@ from binpick.perception.segmentation.types import Detection, label_image
 from binpick.sim.builder import VIEWER
 from binpick.sim.config import MAX_OBJECTS, BinConfig, SceneConfig
 from binpick.sim.scene import BinScene
+from binpick.tasks.errors import SettingsError
 from binpick.tasks.grasping.attempt import PickAttempt
 from binpick.tasks.grasping.controller import PickController
-from binpick.tasks.grasping.limits import DEFAULT_ATTEMPT_TIMEOUT, phase, phase_limit
+from binpick.tasks.grasping.limits import phase, phase_limit
 from binpick.tasks.grasping.outcome import Reason
-from binpick.tasks.grasping.planner import PLANNER_MODES, PlannerConfig
+from binpick.tasks.grasping.planner import PlannerConfig
 from binpick.tasks.grasping.planning_scene import PlanningScene
 from binpick.tasks.grasping.policy import FailedGrasp, GraspMemory, PastPush, PushMemory, highest_first
 from binpick.tasks.grasping.privileged import ground_truth_planning_scene
 from binpick.tasks.grasping.push import PushPlanner
 from binpick.tasks.grasping.tools import ToolRack
+from binpick.tasks.settings import NAMES as SETTING_NAMES
+from binpick.tasks.settings import PickSettings
 
 
 def camera_spaces() -> dict[str, spaces.Box]:
@@ -105,8 +109,9 @@ class BinPickEnv(SceneEnv):
     | planner | "sensed" | yes |
     | push | True (parallel jaw only) | yes |
     | pass_over | True | yes |
-    | attempt_timeout | 120 s (0: none) | no |
-    | depth_noise | True | no |
+    | attempt_timeout | 120 s (0: none) | yes |
+    | depth_noise | True | yes |
+    | settings | None (`tasks.settings.PickSettings` with 5 objects) | no |
     | pickable_only | True | no |
     | wall_clock_metrics | False | no |
     | render_mode | None | no |
@@ -114,50 +119,25 @@ class BinPickEnv(SceneEnv):
 
     def __init__(
         self,
-        split: str = "test",
-        num_objects: int = 5,
-        catalogue: str | None = None,
-        object_names: tuple[str, ...] | None = None,
-        bin: str = "tray",
-        gripper: str = "parallel",
         estimator: str | Any = "oracle",
         estimator_options: dict | None = None,
-        segmenter: str | Any = segmenters.DEFAULT_SEGMENTER,
-        max_attempts: int | None = None,
-        planner: str = "sensed",
-        push: bool = True,
-        pass_over: bool = True,
-        attempt_timeout: float = DEFAULT_ATTEMPT_TIMEOUT,
-        depth_noise: bool = True,
+        settings: PickSettings | None = None,
         pickable_only: bool = True,
         wall_clock_metrics: bool = False,
         render_mode: str | None = None,
+        **overrides: Any,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode {render_mode!r} not supported; use one of {self.metadata['render_modes']}"
             )
         self.render_mode = render_mode
-        self._defaults = {
-            "split": split,
-            "catalogue": catalogue,
-            "object_names": tuple(object_names) if object_names else None,
-            "bin": bin,
-            "gripper": gripper,
-            "num_objects": num_objects,
-            "estimator": estimator,
-            "estimator_options": estimator_options or {},
-            "segmenter": segmenter,
-            "max_attempts": max_attempts,
-            "planner": planner,
-            "push": bool(push),
-            "pass_over": bool(pass_over),
-        }
-        _check_planner(planner)
-        self.depth_noise = depth_noise
-        if attempt_timeout < 0:
-            raise ValueError(f"attempt_timeout must be >= 0 seconds (0: no limit), got {attempt_timeout}")
-        self.attempt_timeout = float(attempt_timeout)
+        # The pick settings (tasks.settings): `settings`, any field of it given by name over them.
+        self.settings, self._segmenter_object = _with_overrides(
+            settings or PickSettings(objects=5), overrides
+        )
+        self.settings.check_catalogue()
+        self._default_estimator = (estimator, estimator_options or {})
         # Test objects the hand cannot pick from a bin (bigger_milk: 81 mm thinnest side; a flat
         # macaroni_and_cheese box) would measure the hand, not the estimator: they stay out of the bins
         # unless asked for (objects/splits.json, test_not_pickable).
@@ -174,9 +154,8 @@ class BinPickEnv(SceneEnv):
         self._attempts = 0
         self._grasp_memory = GraspMemory()
         self._push_memory = PushMemory()
-        check_settings(self._defaults)
         self._estimator(estimator, estimator_options or {})  # a bad name fails here, at gym.make
-        self._segmenter(segmenter)
+        self._segmenter(self._segmenter_object or self.settings.segmenter)
 
     def _estimator(self, name: str | Any, options: dict) -> Any:
         """A registry name or import path is created once per option set; an object with `estimate` is
@@ -202,10 +181,10 @@ class BinPickEnv(SceneEnv):
     def _observe(self) -> dict[str, np.ndarray]:
         assert self.scene is not None
         # The full observation (intrinsics, camera pose) the next attempt will estimate from.
-        self.last_observation = self.scene.capture(noise=self.depth_noise, visibility=False)
+        self.last_observation = self.scene.capture(noise=self.episode_settings.depth_noise, visibility=False)
         obs = self.last_observation
         start = time.perf_counter()
-        with phase("segment", self.attempt_timeout):
+        with phase("segment", self.episode_settings.attempt_timeout):
             found = segmenters.segment_frame(self._active_segmenter, obs, self._catalogue())
         self.segmenter_runtime = time.perf_counter() - start
         self.detections = found[:MAX_OBJECTS]
@@ -218,61 +197,60 @@ class BinPickEnv(SceneEnv):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
         super().reset(seed=seed)
-        unknown = set(options or {}) - set(self._defaults)
-        if unknown:
-            raise ValueError(
-                f"unknown reset options {sorted(unknown)}; expected some of {sorted(self._defaults)}"
-            )
-        settings = {**self._defaults, **(options or {})}
-        check_settings(settings)
+        options = dict(options or {})
+        estimator_name, estimator_options = self._default_estimator
+        estimator_name = options.pop("estimator", estimator_name)
+        estimator_options = options.pop("estimator_options", estimator_options)
+        settings, segmenter_object = _with_overrides(self.settings, options)  # this episode's
+        segmenter_object = segmenter_object or (None if "segmenter" in options else self._segmenter_object)
+        if settings.catalogue != self.settings.catalogue:
+            settings.check_catalogue()
+        self.episode_settings = settings
         if self.scene is not None:
             self.scene.close()
         scene_seed = int(self.np_random.integers(2**31 - 1))
-        names = tuple(settings["object_names"]) if settings["object_names"] else None
         config = SceneConfig(
-            num_objects=len(names) if names else int(settings["num_objects"]),
-            split=settings["split"],
-            catalogue=settings["catalogue"],
-            object_names=names,
-            bin=BinConfig.preset(settings["bin"]),
-            gripper=settings["gripper"],
+            num_objects=settings.objects,
+            split=settings.split,
+            catalogue=settings.catalogue,
+            object_names=settings.object_names,
+            bin=BinConfig.preset(settings.bin),
+            gripper=settings.gripper,
             pickable_only=self.pickable_only,
         )
-        if not self.depth_noise:
-            from dataclasses import replace
-
+        if not settings.depth_noise:
             config = replace(config, depth_noise=None)
-        with phase("reset", phase_limit("reset", self.attempt_timeout)):
+        with phase("reset", phase_limit("reset", settings.attempt_timeout)):
             self.scene = BinScene(config, seed=scene_seed)
-        self._max_attempts = int(settings["max_attempts"] or 2 * config.num_objects)
-        estimator = self._estimator(settings["estimator"], settings["estimator_options"])
-        self._active_segmenter = self._segmenter(settings["segmenter"])
+        self._max_attempts = settings.attempts_per_episode
+        estimator = self._estimator(estimator_name, estimator_options)
+        self._active_segmenter = self._segmenter(segmenter_object or settings.segmenter)
         self._manifest = list(self.scene.object_models)
         self._believed = list(self._manifest)
         prepare = getattr(self._active_segmenter, "prepare", None)
         if prepare is not None:  # e.g. the templates of the bin's objects: once per object, cached
-            with phase("templates", phase_limit("templates", self.attempt_timeout)):
+            with phase("templates", phase_limit("templates", settings.attempt_timeout)):
                 prepare(self._manifest)
-        self.planner_mode = _check_planner(settings["planner"])
+        self.planner_mode = settings.planner
         if self.planner_mode == "privileged":  # ground truth: the other objects' true geometry
             planning = ground_truth_planning_scene(self.scene, self._manifest)
         else:
             planning = PlanningScene(self.scene.config, self._manifest)
         rack = ToolRack(self.scene, planning, PlannerConfig(mode=self.planner_mode))
         jaw = rack.tools.get("parallel")
-        pusher = PushPlanner(jaw.planner) if settings["push"] and jaw is not None else None
+        pusher = PushPlanner(jaw.planner) if settings.push and jaw is not None else None
         tool = rack.current
         self._attempt = PickAttempt(
             self.scene,
             estimator,
             tool.planner,
             PickController(self.scene, tool.ik, gripper=tool.gripper),
-            timeout=self.attempt_timeout,
+            timeout=settings.attempt_timeout,
             pusher=pusher,
             rack=rack,
         )
         self._attempts = 0
-        self._pass_over = bool(settings["pass_over"])
+        self._pass_over = settings.pass_over
         self._grasp_memory = GraspMemory()
         self._push_memory = PushMemory()
         self.last_estimate = None  # T_cam_obj the last attempt's grasp was planned from
@@ -386,28 +364,26 @@ class BinPickEnv(SceneEnv):
         return observation, float(report.is_success), terminated, truncated, info
 
 
-def _check_planner(mode: str) -> str:
-    if mode not in PLANNER_MODES:
-        raise ValueError(f"unknown planner '{mode}'; expected one of {PLANNER_MODES}")
-    return mode
-
-
-def check_settings(settings: dict) -> None:
-    """Clear errors for settings the scene or the episode cannot use (at gym.make and at reset)."""
-    from binpick.objects.library import SPLITS
-
-    if settings["split"] not in SPLITS:
-        raise ValueError(f"unknown split '{settings['split']}'; expected one of {SPLITS}")
-    if settings.get("catalogue") is not None:
-        from binpick.objects.catalogue import load_catalogue
-
-        load_catalogue(str(settings["catalogue"]))  # a CatalogueError (a ValueError) names what is wrong
-    BinConfig.preset(settings.get("bin", "tray"))  # a ValueError names the presets
-    from binpick.sim.config import check_gripper
-
-    check_gripper(settings.get("gripper", "parallel"))
-    if not 1 <= int(settings["num_objects"]) <= MAX_OBJECTS:
-        raise ValueError(f"num_objects must be 1 to {MAX_OBJECTS}, got {settings['num_objects']}")
-    if settings["max_attempts"] is not None and int(settings["max_attempts"]) < 1:
-        raise ValueError(f"max_attempts must be at least 1 (or None), got {settings['max_attempts']}")
-    _check_planner(settings["planner"])
+def _with_overrides(settings: PickSettings, overrides: dict[str, Any]) -> tuple[PickSettings, Any]:
+    """`settings` with the named ones changed (`num_objects` is the environment's name of `objects`), and
+    a segmenter object given instead of a name (None when a name or nothing was given)."""
+    changes = dict(overrides)
+    if "num_objects" in changes:
+        changes["objects"] = changes.pop("num_objects")
+    segmenter = changes.get("segmenter")
+    if segmenter is not None and not isinstance(segmenter, str):
+        changes["segmenter"] = str(getattr(segmenter, "name", type(segmenter).__name__))
+    else:
+        segmenter = None
+    if changes.get("object_names"):
+        changes["objects"] = len(changes["object_names"])
+    try:
+        return settings.with_(**changes), segmenter
+    except SettingsError as error:
+        unknown = set(changes) - set(SETTING_NAMES)
+        if unknown:  # the environment's words: its options are the settings plus the estimator
+            raise SettingsError(
+                f"unknown options {sorted(unknown)}; expected some of "
+                f"{sorted({*SETTING_NAMES, 'num_objects', 'estimator', 'estimator_options'})}"
+            ) from None
+        raise error
