@@ -12,7 +12,8 @@ from enum import StrEnum
 from typing import Any
 
 from binpick.tasks.errors import SettingsError
-from binpick.tasks.grasping.limits import DEFAULT_ATTEMPT_TIMEOUT
+
+DEFAULT_ATTEMPT_TIMEOUT = 120.0  # s for estimation and for planning of one attempt; 0 = no limit
 
 
 class Planner(StrEnum):

@@ -17,7 +17,7 @@ from binpick.perception.types import Target
 from binpick.sim.observation import Capture
 from binpick.sim.scene import BinScene
 from binpick.tasks.grasping.controller import PickController
-from binpick.tasks.grasping.limits import DEFAULT_ATTEMPT_TIMEOUT, AttemptTimeout, phase
+from binpick.tasks.grasping.limits import AttemptTimeout, phase
 from binpick.tasks.grasping.outcome import Outcome, Reason
 from binpick.tasks.grasping.planner import GraspPlanner, PlanResult
 from binpick.tasks.grasping.policy import FailedGrasp, PastPush
@@ -25,6 +25,7 @@ from binpick.tasks.grasping.privileged import sync_ground_truth
 from binpick.tasks.grasping.push import Push, PushPlanner
 from binpick.tasks.grasping.suction_planner import SuctionPlanner
 from binpick.tasks.grasping.tools import Tool, ToolRack
+from binpick.tasks.settings import DEFAULT_ATTEMPT_TIMEOUT
 
 
 @dataclass

@@ -14,7 +14,6 @@ import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
-DEFAULT_ATTEMPT_TIMEOUT = 120.0  # seconds per phase of an attempt; 0 = no limit
 # Setting up a bin (building and settling it, the segmenter's templates) is heavier than one attempt's
 # phase: it gets SETUP_FACTOR times the attempt limit, and at least SETUP_MIN_S seconds.
 SETUP_PHASES = ("reset", "templates")

@@ -30,6 +30,7 @@ from binpick.tasks.grasping.planning_scene import PlanningScene
 from binpick.tasks.grasping.policy import FailedGrasp, failed_indices
 from binpick.tasks.grasping.search import Ranking, first_reachable, refusal
 from binpick.tasks.grasping.sensed import NoSensorData, SensedConfig, SensedObstacles
+from binpick.tasks.settings import Planner
 
 FLIP_ABOUT_APPROACH = np.diag([-1.0, -1.0, 1.0, 1.0])  # the same grasp with the fingers swapped
 
@@ -85,9 +86,6 @@ class GraspCandidates:
         return len(self.poses)
 
 
-PLANNER_MODES = ("sensed", "privileged")
-
-
 @dataclass(frozen=True)
 class PlannerConfig:
     approach_cone_deg: float = 50.0  # max angle between the approach and straight down
@@ -132,8 +130,10 @@ class PlannerConfig:
     check_chunk: int = 16  # candidates checked together while ranking
 
     def __post_init__(self) -> None:
-        if self.mode not in PLANNER_MODES:
-            raise ValueError(f"unknown planner mode '{self.mode}'; expected one of {PLANNER_MODES}")
+        if self.mode not in tuple(Planner):
+            raise ValueError(
+                f"unknown planner mode '{self.mode}'; expected one of {[str(p) for p in Planner]}"
+            )
 
 
 @dataclass
