@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -28,7 +29,7 @@ from binpick.sim.observation import Observation
 from binpick.sim.panda import PANDA
 from binpick.tasks.grasping.planner import GraspPlanner, sensed_obstacles
 from binpick.tasks.grasping.policy import PastPush
-from binpick.tasks.grasping.push_sim import PushSimulator, translated
+from binpick.tasks.grasping.push_sim import PushPrediction, PushSimulator, translated
 from binpick.tasks.grasping.sensed import NoSensorData, SensedObstacles, surface_samples
 
 
@@ -255,26 +256,45 @@ class PushPlanner:
             )
             if room is None:
                 continue
-            room = min(room, c.free_space_cap)
             for T_start in starts:
-                T_end = T_start.copy()
-                T_end[:3, 3] += d * (travel + c.contact_gap)
-                score = room / c.free_space_cap + c.centre_weight * float(d @ around.to_middle)
                 pushes.append(
-                    Push(
-                        T_start,
-                        T_end,
-                        d,
-                        travel,
-                        room,
-                        score,
-                        c.speed,
-                        lateral=lateral,
-                        T_world_obj_end=predicted.T_world_end,
-                        room_gain=room - around.room_now,
+                    self._push(
+                        T_start, d, travel, travel + c.contact_gap, room, around, predicted, lateral=lateral
                     )
                 )
         return pushes
+
+    def _push(
+        self,
+        T_start: np.ndarray,
+        d: np.ndarray,
+        travel: float,
+        length: float,
+        room: float,
+        around: _Surroundings,
+        predicted: PushPrediction,
+        **kind: Any,
+    ) -> Push:
+        """A push from `T_start` the hand makes `length` along `d`, moving the part `travel` to where it
+        has `room`, scored by that room (capped) and by heading to the bin's middle; `kind`: the rest of
+        Push's fields (lateral, on_top, back_off)."""
+        c = self.config
+        T_end = T_start.copy()
+        T_end[:3, 3] += d * length
+        room = min(room, c.free_space_cap)
+        score = room / c.free_space_cap + c.centre_weight * float(d @ around.to_middle)
+        return Push(
+            T_start,
+            T_end,
+            d,
+            travel,
+            room,
+            score,
+            c.speed,
+            T_world_obj_end=predicted.T_world_end,
+            room_gain=room - around.room_now,
+            **kind,
+        )
 
     def _choose(
         self, options: list[Push], T_world_obj: np.ndarray, model: ObjectModel, around: _Surroundings
@@ -358,24 +378,9 @@ class PushPlanner:
             room = self._room(surface, T_world_obj, predicted.path, around.room_now, sensed, bin_config)
             if room is None:
                 continue
-            T_end = T_start.copy()
-            T_end[:3, 3] += d * travel
-            room = min(room, c.free_space_cap)
-            score = room / c.free_space_cap + c.centre_weight * float(d @ around.to_middle)
+            # straight up after: backing off along the push would drag it back
             pushes.append(
-                Push(
-                    T_start,
-                    T_end,
-                    d,
-                    travel,
-                    room,
-                    score,
-                    c.speed,
-                    on_top=True,
-                    T_world_obj_end=predicted.T_world_end,
-                    room_gain=room - around.room_now,
-                    back_off=0.0,  # straight up: backing off along the push would drag it back
-                )
+                self._push(T_start, d, travel, travel, room, around, predicted, on_top=True, back_off=0.0)
             )
         return pushes
 
