@@ -90,7 +90,7 @@ def main() -> None:
     records: list[dict] = []
     for episode in tqdm(range(args.episodes), desc="episodes", unit="ep"):
         observation, _ = env.reset(seed=args.seed + episode)
-        trace_moves(unwrapped._attempt.controller, records)
+        trace_moves(unwrapped.cell._attempt.controller, records)
         memory = AttemptMemory()
         while unwrapped.remaining():
             detections = unwrapped.detections

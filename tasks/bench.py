@@ -119,7 +119,7 @@ def measure_picks(attempts: int, seed: int, planner: str = "sensed", segmenter: 
     """Wall time of pick attempts with the oracle in the loop, episodes as a campaign runs them, and the
     segmenter's time per frame."""
     from binpick.tasks.campaign import CampaignConfig
-    from binpick.tasks.campaign.episode import close_environments, run_episode
+    from binpick.tasks.campaign.episode import close_cells, run_episode
 
     config = CampaignConfig.of(
         estimators=("oracle",), seed=seed, objects=3, overlay_episodes=0, planner=planner, segmenter=segmenter
@@ -129,7 +129,7 @@ def measure_picks(attempts: int, seed: int, planner: str = "sensed", segmenter: 
     while len(rows) < attempts:
         rows += run_episode(config, "oracle", episode)
         episode += 1
-    close_environments()
+    close_cells()
     walls = [r["wall_time"] for r in rows if "wall_time" in r]
     return {
         "planner": planner,

@@ -27,7 +27,9 @@ def test_a_false_detection_in_an_empty_bin_is_tried_and_the_belief_is_recorded(t
     # the bin is empty, the ghost is still seen: the robot tries it (no part under it: no estimate)
     assert after and all(r["objects_in_bin"] == 0 and r["instance_id"] == 0 for r in after), rows
     assert all(r["reason"] != "no_detection" and not r["believed_picked"] for r in after)
-    assert len(rows) < config.max_attempts  # a ghost that never changes is declined, then the episode ends
+    assert (
+        len(rows) < config.settings.max_attempts
+    )  # a ghost that never changes is declined, then the episode ends
 
 
 def test_the_summary_counts_how_often_the_robots_belief_was_wrong():

@@ -10,7 +10,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from binpick.tasks.campaign.config import CampaignConfig, CampaignError
-from binpick.tasks.campaign.episode import close_environments, crash_rows, run_episode
+from binpick.tasks.campaign.episode import close_cells, crash_rows, run_episode
 
 Task = tuple[str, int]  # (estimator, episode)
 BACKENDS = ("process", "ray")
@@ -91,7 +91,7 @@ def run_serial(config: CampaignConfig, tasks: list[Task], out: Path) -> Iterator
         for task in tasks:
             yield task, run_episode(config, task[0], task[1], out)
     finally:
-        close_environments()
+        close_cells()
 
 
 def _pool(workers: int, out: Path) -> ProcessPoolExecutor:

@@ -1,6 +1,6 @@
-"""One campaign episode in a worker: a seeded bin, pick attempts until it is empty (or nothing is left
-worth a try, or the attempt budget is spent), one row per attempt. Whatever goes wrong ends up in a row,
-never in the caller."""
+"""One campaign episode in a worker, driving the pick engine (`tasks.cell.PickCell`) directly: a seeded
+bin, pick attempts until the robot sees nothing (or nothing is left worth a try, or the attempt budget
+is spent), one row per attempt. Whatever goes wrong ends up in a row, never in the caller."""
 
 from __future__ import annotations
 
@@ -18,30 +18,26 @@ from binpick.tasks.grasping.outcome import Reason
 # Row fields that depend on the machine's speed, not on the seed: left out when comparing runs.
 WALL_CLOCK_FIELDS = ("estimator_runtime", "wall_time", "segmenter_runtime")
 
-_envs: dict[tuple, Any] = {}  # per worker process: one environment (and renderer) per estimator
+_cells: dict[tuple, tuple[Any, Any, Any]] = {}  # per worker: one cell (and renderer) per estimator
 
 
-def _environment(config: CampaignConfig, estimator: str) -> Any:
-    import gymnasium as gym
-
+def _cell(config: CampaignConfig, estimator: str) -> tuple[Any, Any, Any]:
+    """The worker's pick cell for this estimator and these settings, with the estimator and segmenter."""
     from binpick.perception.estimator import parse_spec
+    from binpick.tasks.cell import PickCell
 
     key = (estimator, config.settings)
-    if key not in _envs:
+    if key not in _cells:
+        cell = PickCell()
         name, options = parse_spec(estimator)
-        _envs[key] = gym.make(
-            "binpick/BinPick-v0",
-            settings=config.settings,
-            estimator=name,
-            estimator_options=options,
-            wall_clock_metrics=True,
-        )
-    return _envs[key]
+        _cells[key] = (cell, cell.estimator(name, options), cell.segmenter(config.settings.segmenter))
+    return _cells[key]
 
 
-def close_environments() -> None:
-    while _envs:
-        _envs.popitem()[1].close()
+def close_cells() -> None:
+    """Close this worker's cells (their renderers)."""
+    while _cells:
+        _cells.popitem()[1][0].close()
 
 
 def safe_name(text: str) -> str:
@@ -99,20 +95,21 @@ def crash_rows(config: CampaignConfig, task: tuple[str, int], detail: str) -> li
 
 
 def _run(config: CampaignConfig, estimator: str, episode: int, out: Path | None, rows: list[dict]) -> None:
+    from binpick.tasks.cell import scene_seed
     from binpick.tasks.grasping.policy import AttemptMemory, choose_detection
 
-    env = _environment(config, estimator)
-    observation, reset_info = env.reset(seed=config.seed + episode)
-    unwrapped = env.unwrapped
+    cell, estimator_object, segmenter = _cell(config, estimator)
+    seed = scene_seed(config.seed + episode)  # the bin BinPick-v0.reset(seed=config.seed + episode) builds
+    cell.reset(config.settings, seed, estimator_object, segmenter)
     memory = AttemptMemory()
     while True:
-        detections = unwrapped.detections
+        detections = cell.detections
         candidates = [
             k
             for k, d in enumerate(detections)
             if not memory.declined(d.mask) and not memory.set_aside(d.mask)
         ]
-        remaining = unwrapped.remaining()  # ground truth: for the rows, never to decide what to do
+        remaining = cell.remaining()  # ground truth: for the rows, never to decide what to do
         if not detections:  # the robot sees nothing: the episode ends, recorded when parts are still there
             if not remaining:
                 break
@@ -120,10 +117,10 @@ def _run(config: CampaignConfig, estimator: str, episode: int, out: Path | None,
         elif not candidates:  # nothing left worth another try
             break
         else:
-            index = choose_detection(observation["depth"], observation["segmentation"], candidates, memory)
-        seen = unwrapped.last_observation
-        poses_before = {i: unwrapped.scene.object_pose(i) for i in remaining}
-        observation, _, _, truncated, info = env.step(index)
+            index = choose_detection(cell.last_observation.depth, cell.labels, candidates, memory)
+        seen = cell.last_observation
+        poses_before = {i: cell.scene.object_pose(i) for i in remaining}
+        info = cell.act(index).as_row()
         acted = info.get("detection_index", index)  # another detection when the target was passed over
         mask = detections[acted].mask if detections else None
         first_try = mask is None or memory.tries(mask) == 0
@@ -132,7 +129,7 @@ def _run(config: CampaignConfig, estimator: str, episode: int, out: Path | None,
             estimator,
             episode,
             len(rows) + 1,
-            scene_seed=reset_info["scene_seed"],
+            scene_seed=seed,
             first_try=first_try,
             objects_in_bin=len(remaining),
             estimator_name=info.get("estimator"),
@@ -148,21 +145,23 @@ def _run(config: CampaignConfig, estimator: str, episode: int, out: Path | None,
         if out is not None and episode < config.overlay_episodes and instance in poses_before:
             T_cam_obj_true = np.linalg.inv(seen.T_world_cam) @ poses_before[instance]
             row["overlay"] = _save_overlay(
-                out, estimator, episode, len(rows) + 1, seen, instance, T_cam_obj_true, unwrapped
+                out, estimator, episode, len(rows) + 1, seen, instance, T_cam_obj_true, cell
             )
         rows.append(row)
         if mask is None:
             break
+        depth = cell.last_observation.depth  # the frame after the attempt
         unchanged = bool(info.get("bin_unchanged", Reason(info["reason"]).leaves_bin_unchanged))
-        memory.record(mask, unchanged, observation["depth"])
+        memory.record(mask, unchanged, depth)
         outcome = info.get("grasp_outcome")
         if outcome and Reason(outcome).failed_at_the_part:
             memory.record_failure(mask)
         row["set_aside"] = memory.set_aside_count  # parts set aside in this bin so far
         if info["reason"] == str(Reason.NO_REACHABLE_GRASP):  # every detection planned for had nothing
             for k in info.get("passed_over_indices", []):  # either: not asked again until the bin
-                memory.record(detections[k].mask, True, observation["depth"])  # changes near them
-        if truncated:  # (terminated, nothing seen: the next turn records it and ends the episode)
+                memory.record(detections[k].mask, True, depth)  # changes near them
+        # (nothing seen now: the next turn records it and ends the episode)
+        if cell.detections and cell.attempts >= cell.max_attempts:
             break
 
 
@@ -174,11 +173,11 @@ def _save_overlay(
     seen: Any,
     instance: int,
     T_true: np.ndarray,
-    env: Any,
+    cell: Any,
 ) -> str:
     from binpick.tasks.campaign.overlay import draw_overlay
 
-    model = env.scene.object_models[instance - 1]
+    model = cell.scene.object_models[instance - 1]
     relative = Path("overlays") / f"{safe_name(estimator)}_ep{episode:03d}_a{attempt:02d}.png"
-    draw_overlay(seen.rgb, seen.K, model, T_true, env.last_estimate, out / relative)
+    draw_overlay(seen.rgb, seen.K, model, T_true, cell.last_estimate, out / relative)
     return str(relative)

@@ -2,31 +2,19 @@
 
 from __future__ import annotations
 
-import time
-from dataclasses import replace
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from binpick.perception.estimator import create
 from binpick.perception.segmentation import segmenter as segmenters
-from binpick.perception.segmentation.types import Detection, label_image
+from binpick.perception.segmentation.types import Detection
 from binpick.sim.builder import VIEWER
-from binpick.sim.config import MAX_OBJECTS, BinConfig, SceneConfig
+from binpick.sim.config import MAX_OBJECTS, SceneConfig
 from binpick.sim.scene import BinScene
+from binpick.tasks.cell import PickCell
 from binpick.tasks.errors import SettingsError
-from binpick.tasks.grasping.attempt import PickAttempt
-from binpick.tasks.grasping.controller import PickController
-from binpick.tasks.grasping.limits import phase, phase_limit
-from binpick.tasks.grasping.outcome import Reason
-from binpick.tasks.grasping.planner import PlannerConfig
-from binpick.tasks.grasping.planning_scene import PlanningScene
-from binpick.tasks.grasping.policy import FailedGrasp, GraspMemory, PastPush, PushMemory, highest_first
-from binpick.tasks.grasping.privileged import ground_truth_planning_scene
-from binpick.tasks.grasping.push import PushPlanner
-from binpick.tasks.grasping.tools import ToolRack
 from binpick.tasks.settings import NAMES as SETTING_NAMES
 from binpick.tasks.settings import PickSettings
 
@@ -147,53 +135,39 @@ class BinPickEnv(SceneEnv):
         self.wall_clock_metrics = wall_clock_metrics
         self.observation_space = spaces.Dict(camera_spaces())
         self.action_space = spaces.Discrete(MAX_OBJECTS)
-        self.scene: BinScene | None = None
-        self._estimators: dict[tuple, Any] = {}
-        self._segmenters: dict[str, Any] = {}
-        self.detections: list[Detection] = []
-        self._attempts = 0
-        self._grasp_memory = GraspMemory()
-        self._push_memory = PushMemory()
-        self._estimator(estimator, estimator_options or {})  # a bad name fails here, at gym.make
-        self._segmenter(self._segmenter_object or self.settings.segmenter)
+        self.cell = PickCell(pickable_only)  # the engine; this environment adapts it to Gymnasium
+        self.cell.estimator(estimator, estimator_options or {})  # a bad name fails here, at gym.make
+        self.cell.segmenter(self._segmenter_object or self.settings.segmenter)
 
-    def _estimator(self, name: str | Any, options: dict) -> Any:
-        """A registry name or import path is created once per option set; an object with `estimate` is
-        used as it is."""
-        if not isinstance(name, str):
-            return name
-        key = (name, tuple(sorted(options.items())))
-        if key not in self._estimators:
-            self._estimators[key] = create(name, **options)
-        return self._estimators[key]
+    @property
+    def scene(self) -> BinScene | None:
+        """The cell's physics scene (for rendering and scoring)."""
+        return self.cell.scene
 
-    def _segmenter(self, spec: str | Any) -> Any:
-        if not isinstance(spec, str):
-            return segmenters.create(spec)
-        if spec not in self._segmenters:
-            self._segmenters[spec] = segmenters.create(spec)
-        return self._segmenters[spec]
+    @property
+    def detections(self) -> list[Detection]:
+        return self.cell.detections
 
-    def _catalogue(self) -> list:
-        """The manifest less what the robot believes it has picked (all of it if that runs out)."""
-        return self._believed or list(self._manifest)
+    @property
+    def last_observation(self) -> Any:
+        """The last capture (sensor data and, for scoring, the renderer's truth)."""
+        return self.cell.last_observation
 
-    def _observe(self) -> dict[str, np.ndarray]:
-        assert self.scene is not None
-        # The full observation (intrinsics, camera pose) the next attempt will estimate from.
-        self.last_observation = self.scene.capture(noise=self.episode_settings.depth_noise, visibility=False)
-        obs = self.last_observation
-        start = time.perf_counter()
-        with phase("segment", self.episode_settings.attempt_timeout):
-            found = segmenters.segment_frame(self._active_segmenter, obs, self._catalogue())
-        self.segmenter_runtime = time.perf_counter() - start
-        self.detections = found[:MAX_OBJECTS]
-        self._labels = label_image(self.detections, obs.mask.shape)
-        return {
-            "rgb": obs.rgb,
-            "depth": obs.depth,
-            "segmentation": self._labels.copy(),  # the agent's own copy
-        }
+    @property
+    def last_estimate(self) -> np.ndarray | None:
+        """T_cam_obj the last attempt's grasp was planned from."""
+        return self.cell.last_estimate
+
+    def remaining(self) -> list[int]:
+        """Instance ids still in the bin (ground truth: for scoring)."""
+        return self.cell.remaining()
+
+    def close(self) -> None:
+        self.cell.close()
+
+    def _observation(self) -> dict[str, np.ndarray]:
+        obs = self.cell.last_observation
+        return {"rgb": obs.rgb, "depth": obs.depth, "segmentation": self.cell.labels.copy()}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
         super().reset(seed=seed)
@@ -206,162 +180,37 @@ class BinPickEnv(SceneEnv):
         if settings.catalogue != self.settings.catalogue:
             settings.check_catalogue()
         self.episode_settings = settings
-        if self.scene is not None:
-            self.scene.close()
-        scene_seed = int(self.np_random.integers(2**31 - 1))
-        config = SceneConfig(
-            num_objects=settings.objects,
-            split=settings.split,
-            catalogue=settings.catalogue,
-            object_names=settings.object_names,
-            bin=BinConfig.preset(settings.bin),
-            gripper=settings.gripper,
-            pickable_only=self.pickable_only,
-        )
-        if not settings.depth_noise:
-            config = replace(config, depth_noise=None)
-        with phase("reset", phase_limit("reset", settings.attempt_timeout)):
-            self.scene = BinScene(config, seed=scene_seed)
-        self._max_attempts = settings.attempts_per_episode
-        estimator = self._estimator(estimator_name, estimator_options)
-        self._active_segmenter = self._segmenter(segmenter_object or settings.segmenter)
-        self._manifest = list(self.scene.object_models)
-        self._believed = list(self._manifest)
-        prepare = getattr(self._active_segmenter, "prepare", None)
-        if prepare is not None:  # e.g. the templates of the bin's objects: once per object, cached
-            with phase("templates", phase_limit("templates", settings.attempt_timeout)):
-                prepare(self._manifest)
+        seed_of_bin = int(self.np_random.integers(2**31 - 1))
+        estimator = self.cell.estimator(estimator_name, estimator_options)
+        segmenter = self.cell.segmenter(segmenter_object or settings.segmenter)
+        self.cell.reset(settings, seed_of_bin, estimator, segmenter)
         self.planner_mode = settings.planner
-        if self.planner_mode == "privileged":  # ground truth: the other objects' true geometry
-            planning = ground_truth_planning_scene(self.scene, self._manifest)
-        else:
-            planning = PlanningScene(self.scene.config, self._manifest)
-        rack = ToolRack(self.scene, planning, PlannerConfig(mode=self.planner_mode))
-        jaw = rack.tools.get("parallel")
-        pusher = PushPlanner(jaw.planner) if settings.push and jaw is not None else None
-        tool = rack.current
-        self._attempt = PickAttempt(
-            self.scene,
-            estimator,
-            tool.planner,
-            PickController(self.scene, tool.ik, gripper=tool.gripper),
-            timeout=settings.attempt_timeout,
-            pusher=pusher,
-            rack=rack,
-        )
-        self._attempts = 0
-        self._pass_over = settings.pass_over
-        self._grasp_memory = GraspMemory()
-        self._push_memory = PushMemory()
-        self.last_estimate = None  # T_cam_obj the last attempt's grasp was planned from
-        observation = self._observe()
         info = {
-            "scene_seed": scene_seed,
+            "scene_seed": seed_of_bin,
             "objects": {i.instance_id: i.name for i in self.scene.instances},
             "estimator": estimator.name,
-            "segmenter": self._active_segmenter.name,
-            "segmenter_uses_ground_truth": segmenters.uses_ground_truth(self._active_segmenter),
+            "segmenter": segmenter.name,
+            "segmenter_uses_ground_truth": segmenters.uses_ground_truth(segmenter),
             "planner": self.planner_mode,
             "uses_ground_truth": bool(getattr(estimator, "uses_ground_truth", False)),
         }
-        return observation, info
-
-    def _alternatives(self, index: int) -> list[tuple[Detection, list[FailedGrasp], list[PastPush]]]:
-        """The other detections, highest first, each with the grasps that already failed on it and the
-        pushes that did not move it."""
-        others = [k + 1 for k in range(len(self.detections)) if k != index]
-        order = [label - 1 for label in highest_first(self.last_observation.depth, self._labels, others)]
-        return [
-            (d, self._grasp_memory.avoid(d.mask), self._push_memory.still(d.mask))
-            for d in (self.detections[k] for k in order)
-        ]
-
-    def remaining(self) -> list[int]:
-        """Instance ids still in the bin."""
-        assert self.scene is not None
-        return [i.instance_id for i in self.scene.instances if self.scene.in_play(i.instance_id)]
+        return self._observation(), info
 
     def step(self, action: int) -> tuple[dict, float, bool, bool, dict]:
         if self.scene is None:
             raise RuntimeError("call reset() before step()")
-        index = int(action)
-        self._attempts += 1
-        segmenter_info = {
-            "segmenter": self._active_segmenter.name,
-            "segmenter_uses_ground_truth": segmenters.uses_ground_truth(self._active_segmenter),
-            "detections": len(self.detections),
-        }
-        if not 0 <= index < len(self.detections):
-            if not self.detections:
-                reason = Reason.NO_DETECTION
-                detail = f"the segmenter found nothing; {len(self.remaining())} objects are in the bin"
-            else:
-                reason = Reason.INVALID_ACTION
-                detail = f"no detection with index {index}; detected indices: 0..{len(self.detections) - 1}"
-            info = {"is_success": False, "reason": str(reason), "detail": detail, "attempt": self._attempts}
-            observation = self._observe()
-            terminated = not self.detections  # the robot sees nothing to try
-            truncated = not terminated and self._attempts >= self._max_attempts
-            return observation, 0.0, terminated, truncated, {**info, **segmenter_info}
-        target = self.detections[index]
-        segmenter_runtime = self.segmenter_runtime
-        report = self._attempt.run(
-            target,
-            self.last_observation,
-            avoid=self._grasp_memory.avoid(target.mask),
-            avoid_pushes=self._push_memory.still(target.mask),
-            alternatives=self._alternatives(index) if self._pass_over else (),
-        )
-        detection = report.detection or target
-        if report.push is not None:
-            made = PastPush(tuple(report.push["direction"]), bool(report.push["on_top"]))
-            self._push_memory.record(detection.mask, made)
-        if (
-            report.grasp is not None
-            and report.grasp_outcome
-            and Reason(report.grasp_outcome).failed_at_the_part
-        ):
-            failed = FailedGrasp(
-                np.array(report.grasp["T_world_tcp"]),
-                report.grasp.get("index"),
-                detection.model.name,
-                dropped_at=report.grasp.get("hold_margin")
-                if report.grasp_outcome == str(Reason.DROPPED)
-                else None,
-                tool=report.tool,
-            )
-            self._grasp_memory.record(detection.mask, failed)
-        if report.believed_picked:  # its sensors say it holds something: what it identified, it believes
-            names = [m.name for m in self._believed]
-            if detection.name in names:
-                self._believed.pop(names.index(detection.name))
-        self.last_estimate = report.T_cam_obj_est
-        index_of = {id(d): k for k, d in enumerate(self.detections)}
-        acted = index_of[id(detection)]
-        left = [index_of[id(d)] for d in report.passed_over_detections]
-        observation = self._observe()
+        step = self.cell.act(int(action))
+        info = step.as_row()
         # The episode ends when the robot sees nothing to try, not when the simulation's bin is empty: a
         # segmenter's false detections in an empty bin are tried as a cell would try them.
-        terminated = not self.detections
-        truncated = not terminated and self._attempts >= self._max_attempts
-        info = {
-            **report.as_info(),
-            **segmenter_info,
-            "attempt": self._attempts,
-            "planner": self.planner_mode,
-            "bin": self.scene.config.bin.name,
-            "gripper": self.scene.config.gripper,
-            "detection_index": acted,  # the detection acted on (another than `action` when passed over)
-            "passed_over_indices": left,  # the detections planned for and left
-        }
-        if self.wall_clock_metrics:
-            info["segmenter_runtime"] = segmenter_runtime
-        else:
-            info.pop("estimator_runtime")
-            info.pop("wall_time")
+        terminated = not self.cell.detections
+        truncated = not terminated and self.cell.attempts >= self.cell.max_attempts
+        if step.report is not None and not self.wall_clock_metrics:
+            for key in ("estimator_runtime", "wall_time", "segmenter_runtime"):
+                info.pop(key)
             for entry in info["passed_over"]:
                 entry.pop("estimator_runtime")
-        return observation, float(report.is_success), terminated, truncated, info
+        return self._observation(), float(step.is_success), terminated, truncated, info
 
 
 def _with_overrides(settings: PickSettings, overrides: dict[str, Any]) -> tuple[PickSettings, Any]:
