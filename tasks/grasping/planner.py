@@ -225,10 +225,7 @@ class GraspPlanner:
     def obstacles(self, near: np.ndarray) -> list[int]:
         """What the hand is checked against in the planning scene: the workcell, and in the privileged
         mode the known objects near `near` (ground truth)."""
-        geoms = list(self.planning.static_geoms)
-        if self.config.mode == "privileged":
-            geoms += self.planning.known_near(near, self.config.neighbour_reach)
-        return geoms
+        return self.planning.obstacles(near, self.config.neighbour_reach)
 
     def arm_clear(self, q_arm: np.ndarray) -> bool:
         """Whether the arm's links clear the bin (by min_clearance) at this joint configuration."""

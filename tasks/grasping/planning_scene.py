@@ -194,6 +194,11 @@ class PlanningScene:
                 geoms += self._geoms[key]
         return geoms
 
+    def obstacles(self, near: np.ndarray, reach: float) -> list[int]:
+        """What a tool is checked against here: the workcell's geoms, and the known objects (privileged
+        mode only: ground truth) whose centre is within their radius plus `reach` of `near`."""
+        return [*self.static_geoms, *self.known_near(near, reach)]
+
     # ---- queries --------------------------------------------------------------------------------
     def set_proxy_boxes(self, geoms: Sequence[int], boxes: Sequence[tuple[np.ndarray, np.ndarray]]) -> None:
         """Resize proxy box geoms to axis-aligned boxes (lo, hi) in the TCP frame, broad phase included."""

@@ -19,9 +19,9 @@ from binpick.objects.model import ObjectModel
 from binpick.sim.observation import Observation
 from binpick.sim.panda import PANDA, SUCTION, SuctionCupSpec
 from binpick.tasks.grasping.ik import ArmIK
+from binpick.tasks.grasping.motion import ArmDryRun
 from binpick.tasks.grasping.planner import (
     Grasp,
-    GraspPlanner,
     PlannerConfig,
     PlanResult,
     lowest_z,
@@ -159,13 +159,17 @@ class SuctionPlanner:
         self.planning, self.ik, self.cup, self.tool = planning, ik, cup, tool
         self.config = config or PlannerConfig()
         self.suction = suction or SuctionPlannerConfig()
-        self._jaw = GraspPlanner(planning, ik, self.config)  # its obstacles, arm check and way in
+        self.arm = ArmDryRun(ik, planning.timestep)  # the way in, run on the arm alone
         ik.reset(PANDA.ready)
         self._x_ready = ik.tcp_pose()[:3, 0]
         self._tool_boxes = tool_boxes(self.config.pregrasp_distance, self.cup)
         # the proxy's first boxes, resized to the tool (the others are never queried here)
         self._tool_geoms = planning.proxy_geoms[: len(self._tool_boxes)]
         self.use_proxy()
+
+    def arm_clear(self, q_arm: np.ndarray) -> bool:
+        """Whether the arm's links clear the bin (by min_clearance) at this joint configuration."""
+        return self.planning.arm_clear(q_arm, self.config.min_clearance)
 
     def use_proxy(self) -> None:
         """Shape the planning scene's proxy as the suction tool (see GraspPlanner.use_proxy)."""
@@ -238,7 +242,7 @@ class SuctionPlanner:
                 lambda k, total, gap: self._grasp(
                     poses[k], int(owner[k]), total, gap, hang[k], margins[owner[k]]
                 ),
-                lambda grasp: reachable(self._jaw.arm, grasp, self._jaw.arm_clear),
+                lambda grasp: reachable(self.arm, grasp, self.arm_clear),
                 lambda k: int(owner[k]) in failed_index,
                 [np.asarray(grasp.T_world_tcp) for grasp in avoid],
                 s.max_ik_checks,
@@ -298,7 +302,8 @@ class SuctionPlanner:
         poses = _frames(points[chosen], approaches[chosen], s.turns, self._x_ready)
         owner = np.repeat(chosen, s.turns)
         base = base[owner]
-        obstacles = self._jaw.obstacles(centre)  # near the part's centre at its estimate
+        # the workcell (and, privileged, the known objects near the part's centre at its estimate)
+        obstacles = self.planning.obstacles(centre, c.neighbour_reach)
 
         def gaps(ks: list[int]) -> list[float]:
             values = []
