@@ -33,6 +33,20 @@ from binpick.tasks.grasping.tools import ToolRack
 from binpick.tasks.settings import PickSettings
 
 
+def scene_config(settings: PickSettings, pickable_only: bool = True) -> SceneConfig:
+    """The physics scene's configuration for these settings."""
+    config = SceneConfig(
+        num_objects=settings.objects,
+        split=settings.split,
+        catalogue=settings.catalogue,
+        object_names=settings.object_names,
+        bin=BinConfig.preset(settings.bin),
+        gripper=settings.gripper,
+        pickable_only=pickable_only,
+    )
+    return config if settings.depth_noise else replace(config, depth_noise=None)
+
+
 def scene_seed(seed: int | None) -> int:
     """The bin's seed for an episode seed: what `BinPick-v0.reset(seed=...)` draws from Gymnasium's
     seeded generator, so a campaign driving the cell builds the very same bins."""
@@ -137,19 +151,8 @@ class PickCell:
         self.close()
         self.settings = settings
         self.scene_seed = int(seed)
-        config = SceneConfig(
-            num_objects=settings.objects,
-            split=settings.split,
-            catalogue=settings.catalogue,
-            object_names=settings.object_names,
-            bin=BinConfig.preset(settings.bin),
-            gripper=settings.gripper,
-            pickable_only=self.pickable_only,
-        )
-        if not settings.depth_noise:
-            config = replace(config, depth_noise=None)
         with phase("reset", phase_limit("reset", settings.attempt_timeout)):
-            self.scene = BinScene(config, seed=self.scene_seed)
+            self.scene = BinScene(scene_config(settings, self.pickable_only), seed=self.scene_seed)
         self.active_estimator, self.active_segmenter = estimator, segmenter
         self.manifest = list(self.scene.object_models)
         self.believed = list(self.manifest)  # what the robot believes is still in the bin

@@ -58,27 +58,19 @@ def clear_previous_demo(out: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import gymnasium as gym
-
     from binpick.sim.export import write_scene_files
+    from binpick.sim.scene import BinScene
     from binpick.tasks.campaign.cli import config_from_args, run_and_report
+    from binpick.tasks.cell import scene_config, scene_seed
 
     start = time.perf_counter()
     config = config_from_args(args)
     clear_previous_demo(args.out)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / DEMO_MARKER).write_text("a binpick demo run folder: the next `binpick demo` empties it\n")
-    env = gym.make(
-        "binpick/BinPick-v0",
-        split=config.settings.split,
-        num_objects=config.settings.objects,
-        estimator="oracle",
-        segmenter="gt",
-    )  # only to draw the bin
-    env.reset(seed=config.seed)  # episode 0's bin, as every estimator will see it
-    scene = env.unwrapped.scene
-    paths = write_scene_files(scene, scene.capture(noise=True), args.out / "episode0_scene")
-    env.close()
+    # episode 0's bin, as every estimator will see it
+    with BinScene(scene_config(config.settings), seed=scene_seed(config.seed)) as scene:
+        paths = write_scene_files(scene, scene.capture(noise=True), args.out / "episode0_scene")
     print(f"episode 0's bin of unseen test objects: {paths['overview']}")
     print(
         f"picking: {len(config.estimators)} estimators x {config.episodes} seeded bins of {config.settings.objects} "
