@@ -227,8 +227,8 @@ def test_a_signal_stops_the_campaign_cleanly_and_resume_finishes_it(tmp_path, st
     ("extra", "message"),
     [
         (["--estimators", "matchuu"], "unknown estimator 'matchuu'"),
-        (["--estimators", "oracle", "--objects", "50"], "objects per bin must be 1 to 30"),
-        (["--estimators", "oracle", "--objects", "0"], "episodes and objects must be at least 1"),
+        (["--estimators", "oracle", "--objects", "50"], "objects must be 1 to 30"),
+        (["--estimators", "oracle", "--objects", "0"], "objects must be 1 to 30"),
         (["--estimators", "broken_estimators:cannot_be_built"], "cannot be built: ImportError"),
         (["--estimators", "oracle?rotation_deg"], "must look like key=value"),
     ],

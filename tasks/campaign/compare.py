@@ -163,7 +163,8 @@ def compare_folders(before: Path, after: Path, estimator: str | None = None) -> 
 
     first, second = CampaignConfig.read(before), CampaignConfig.read(after)
     same_bins = ("seed", "objects", "split", "catalogue", "object_names", "bin")
-    changed = [k for k in same_bins if getattr(first, k) != getattr(second, k)]
+    mine, theirs = first.as_dict(), second.as_dict()  # (the settings at one level)
+    changed = [k for k in same_bins if mine[k] != theirs[k]]
     if changed:
         raise CampaignError(
             f"{before} and {after} were not run on the same bins ({', '.join(changed)} differ): no paired comparison"
