@@ -218,7 +218,8 @@ def test_nothing_detected_is_a_named_outcome_not_a_crash():
     assert info["segmenter"] == "nothing" and not info["segmenter_uses_ground_truth"]
     assert not observation["segmentation"].any()
     _, reward, terminated, _, info = env.step(0)
-    assert info["reason"] == "no_detection" and reward == 0.0 and not terminated
+    # nothing seen: a named outcome, and the episode ends (the robot sees nothing to try)
+    assert info["reason"] == "no_detection" and reward == 0.0 and terminated
     env.close()
 
 
