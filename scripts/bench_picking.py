@@ -47,9 +47,9 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("runs/bench_picking.json"))
     args = parser.parse_args()
 
-    import gymnasium as gym
-
+    from binpick.tasks.cell import PickCell, scene_seed
     from binpick.tasks.grasping.policy import AttemptMemory, highest_first
+    from binpick.tasks.settings import PickSettings
 
     runs = []
     if args.estimator:
@@ -62,38 +62,36 @@ def main() -> None:
                 else ("oracle-noisy", {"rotation_deg": level, "translation_mm": level})
             )
     results = {}
+    settings = PickSettings(
+        objects=args.objects,
+        max_attempts=args.objects,
+        planner=args.planner,
+        segmenter=args.segmenter,
+        push=args.push,
+    )
     for name, options in runs:
-        env = gym.make(
-            "binpick/BinPick-v0",
-            split="test",
-            num_objects=args.objects,
-            estimator=name,
-            estimator_options=options,
-            max_attempts=args.objects,
-            wall_clock_metrics=True,
-            planner=args.planner,
-            segmenter=args.segmenter,
-            push=args.push,
-        )
+        cell = PickCell()  # the pick engine, driven directly
+        estimator, segmenter = cell.estimator(name, options), cell.segmenter(args.segmenter)
         reasons: collections.Counter = collections.Counter()
         walls, successes, attempts = [], 0, 0
         errors: dict[str, list[float]] = {"rotation_deg": [], "translation_mm": [], "mssd_mm": []}
         start = time.perf_counter()
         for scene in range(args.scenes):
-            observation, _ = env.reset(seed=args.seed + scene)
+            cell.reset(settings, scene_seed(args.seed + scene), estimator, segmenter)
             memory = AttemptMemory()
             while True:  # the first attempt on each detected object, in the chosen order
-                detections = env.unwrapped.detections
+                detections = cell.detections
                 candidates = [k for k, d in enumerate(detections) if memory.tries(d.mask) == 0]
                 if not candidates:
                     break
                 if args.order == "highest":
                     labels = [k + 1 for k in candidates]
-                    index = highest_first(observation["depth"], observation["segmentation"], labels)[0] - 1
+                    index = highest_first(cell.last_observation.depth, cell.labels, labels)[0] - 1
                 else:
                     index = candidates[0]
                 mask = detections[index].mask
-                observation, reward, terminated, truncated, info = env.step(index)
+                step = cell.act(index)
+                info, reward = step.as_row(), float(step.is_success)
                 memory.record(mask, info.get("bin_unchanged", False))
                 reasons[info["reason"]] += 1
                 for key, values in errors.items():
@@ -102,9 +100,9 @@ def main() -> None:
                 walls.append(info["wall_time"])
                 successes += int(reward)
                 attempts += 1
-                if terminated or truncated:
+                if not cell.detections or cell.attempts >= cell.max_attempts:
                     break
-        env.close()
+        cell.close()
         label = (
             name if not options else f"{name} {options['rotation_deg']:g}deg/{options['translation_mm']:g}mm"
         )

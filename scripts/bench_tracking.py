@@ -77,33 +77,33 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("runs/bench_tracking.json"))
     args = parser.parse_args()
 
-    import gymnasium as gym
     from tqdm import tqdm
 
+    from binpick.tasks.cell import PickCell, scene_seed
     from binpick.tasks.grasping.planner import PlannerConfig
     from binpick.tasks.grasping.policy import AttemptMemory, choose_detection
+    from binpick.tasks.settings import PickSettings
 
-    env = gym.make(
-        "binpick/BinPick-v0", split=args.split, num_objects=args.objects, estimator="oracle", segmenter="gt"
-    )
-    unwrapped = env.unwrapped
+    settings = PickSettings(split=args.split, objects=args.objects, segmenter="gt")
+    cell = PickCell()  # the pick engine, driven directly
+    estimator, segmenter = cell.estimator("oracle"), cell.segmenter("gt")
     records: list[dict] = []
     for episode in tqdm(range(args.episodes), desc="episodes", unit="ep"):
-        observation, _ = env.reset(seed=args.seed + episode)
-        trace_moves(unwrapped.cell._attempt.controller, records)
+        cell.reset(settings, scene_seed(args.seed + episode), estimator, segmenter)
+        trace_moves(cell._attempt.controller, records)
         memory = AttemptMemory()
-        while unwrapped.remaining():
-            detections = unwrapped.detections
+        while cell.detections:
+            detections = cell.detections
             candidates = [k for k, d in enumerate(detections) if not memory.declined(d.mask)]
             if not candidates:
                 break
-            k = choose_detection(observation["depth"], observation["segmentation"], candidates, memory)
+            k = choose_detection(cell.last_observation.depth, cell.labels, candidates, memory)
             mask = detections[k].mask
-            observation, _, terminated, truncated, info = env.step(k)
-            memory.record(mask, bool(info.get("bin_unchanged")), observation["depth"])
-            if terminated or truncated:
+            info = cell.act(k).as_row()
+            memory.record(mask, bool(info.get("bin_unchanged")), cell.last_observation.depth)
+            if cell.attempts >= cell.max_attempts:
                 break
-    env.close()
+    cell.close()
 
     def percentiles(key: str) -> list[float]:
         values = [r[key] for r in records if r[key] is not None]
