@@ -90,7 +90,7 @@ def main() -> None:
     records: list[dict] = []
     for episode in tqdm(range(args.episodes), desc="episodes", unit="ep"):
         cell.reset(settings, scene_seed(args.seed + episode), estimator, segmenter)
-        trace_moves(cell._attempt.controller, records)
+        trace_moves(cell.pick_attempt.controller, records)
         memory = AttemptMemory()
         while cell.detections:
             detections = cell.detections

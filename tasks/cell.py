@@ -167,7 +167,7 @@ class PickCell:
         rack = ToolRack(self.scene, planning, PlannerConfig(mode=settings.planner))
         jaw = rack.tools.get("parallel")
         tool = rack.current
-        self._attempt = PickAttempt(
+        self.pick_attempt = PickAttempt(  # estimate, plan, pick or push: one attempt end to end
             self.scene,
             estimator,
             tool.planner,
@@ -230,7 +230,7 @@ class PickCell:
             self.capture()
             return step
         target = self.detections[index]
-        report = self._attempt.run(
+        report = self.pick_attempt.run(
             target,
             self.last_observation,
             avoid=self._grasp_memory.avoid(target.mask),

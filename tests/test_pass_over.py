@@ -11,7 +11,7 @@ from binpick.tasks.grasping.planner import PlanResult
 
 def _decline(env, mask: np.ndarray) -> None:
     """Make the planner find no grasp on one segment (as for a part wedged against a wall)."""
-    planner = env.unwrapped.cell._attempt.planner
+    planner = env.unwrapped.cell.pick_attempt.planner
     plan = planner.plan
 
     def declining(T_world_obj, model, *args, **kwargs):

@@ -83,7 +83,7 @@ def test_a_part_only_the_cup_takes_gets_a_tool_change(tmp_path):
         _, reward, _, _, info = env.step(0)
         assert info["tool"] == "suction" and info["timings"]["tool_change"] == pytest.approx(4.0)
         assert reward == 1.0, info["detail"]
-        assert env.unwrapped.cell._attempt.rack.mounted == "suction"
+        assert env.unwrapped.cell.pick_attempt.rack.mounted == "suction"
         assert np.isfinite(info["hold_margin"]) and info["hold_margin"] >= 1.0
     finally:
         env.close()
