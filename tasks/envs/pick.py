@@ -179,7 +179,6 @@ class BinPickEnv(SceneEnv):
         segmenter_object = segmenter_object or (None if "segmenter" in options else self._segmenter_object)
         if settings.catalogue != self.settings.catalogue:
             settings.check_catalogue()
-        self.episode_settings = settings
         seed_of_bin = int(self.np_random.integers(2**31 - 1))
         estimator = self.cell.estimator(estimator_name, estimator_options)
         segmenter = self.cell.segmenter(segmenter_object or settings.segmenter)
