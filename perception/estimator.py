@@ -14,6 +14,7 @@ from binpick.sim.observation import Observation
 __all__ = [
     "BUILTIN_ESTIMATORS",
     "EstimatorError",
+    "EstimatorRef",
     "EstimatorSpec",
     "PoseEstimator",
     "available",
@@ -122,6 +123,30 @@ def parse_spec(spec: str) -> tuple[str, dict[str, Any]]:
         except json.JSONDecodeError:
             options[key] = value
     return name, options
+
+
+@dataclass(frozen=True)
+class EstimatorRef:
+    """An estimator to build, parsed once where it enters (a command line, a campaign's config): its
+    registry name or import path and its options. `text` is how it was written ('name?key=value&...'):
+    campaign rows and summaries are keyed by it."""
+
+    name: str
+    options: dict[str, Any] = field(default_factory=dict, hash=False)
+    text: str = ""
+
+    @classmethod
+    def parse(cls, text: str) -> EstimatorRef:
+        """'name?key=value&key2=value2' as a reference (EstimatorError for a malformed one)."""
+        name, options = parse_spec(text)
+        return cls(name, options, text)
+
+    def create(self) -> PoseEstimator:
+        """Build the estimator (EstimatorError when the name is unknown or the result is no estimator)."""
+        return create(self.name, **self.options)
+
+    def __str__(self) -> str:
+        return self.text or self.name
 
 
 def create(name: str, **options: Any) -> PoseEstimator:

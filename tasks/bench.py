@@ -93,13 +93,12 @@ def measure_sim(scenes: int, objects: int, seed: int, catalogue: str | None = No
 
 
 def measure_estimator(spec: str, targets: list) -> dict:
-    from binpick.perception.estimator import create, parse_spec
+    from binpick.perception.estimator import EstimatorRef
     from binpick.perception.metrics import ErrorContext, pose_errors, recall_scores
     from binpick.perception.runner import estimate_target
     from binpick.perception.types import Target
 
-    name, options = parse_spec(spec)
-    estimator = create(name, **options)
+    estimator = EstimatorRef.parse(spec).create()
     contexts: dict[str, ErrorContext] = {}
     latencies, errors = [], []
     for obs, instance_id, model, T_true in targets:

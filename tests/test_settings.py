@@ -69,3 +69,15 @@ def test_the_environment_takes_the_same_settings_and_its_options_change_one_epis
     with pytest.raises(SettingsError, match="unknown options \\['colour'\\]"):
         env.reset(seed=1, options={"colour": "red"})
     env.close()
+
+
+def test_estimators_are_parsed_once_at_the_door_into_typed_references():
+    from binpick.tasks.campaign import CampaignError
+
+    config = CampaignConfig.of(estimators=("oracle-noisy?rotation_deg=8&translation_mm=2.5", "ppf"))
+    ref = config.ref("oracle-noisy?rotation_deg=8&translation_mm=2.5")
+    assert (ref.name, ref.options) == ("oracle-noisy", {"rotation_deg": 8, "translation_mm": 2.5})
+    assert str(ref) == "oracle-noisy?rotation_deg=8&translation_mm=2.5"  # rows stay keyed by the text
+    assert [r.name for r in config.refs] == ["oracle-noisy", "ppf"]
+    with pytest.raises(CampaignError, match="must look like key=value"):
+        CampaignConfig.of(estimators=("oracle?rotation_deg",))

@@ -14,7 +14,6 @@ def check_campaign(config: CampaignConfig, out: Path) -> None:
     """Resolve and build each estimator and the segmenter once, load the catalogue and the named objects,
     and check that `out` can be written; raise CampaignError with what is wrong and what is expected."""
     from binpick.perception.errors import EstimatorError
-    from binpick.perception.estimator import create, parse_spec
 
     settings = config.settings  # checked when made (tasks.settings): what needs loading is checked here
     if settings.catalogue is not None:
@@ -27,15 +26,14 @@ def check_campaign(config: CampaignConfig, out: Path) -> None:
                 _ = catalogue.model(name).collision_parts
         except CatalogueError as error:
             raise CampaignError(str(error)) from None
-    for spec in config.estimators:
+    for ref in config.refs:
         try:
-            name, options = parse_spec(spec)
-            create(name, **options)
+            ref.create()
         except EstimatorError as error:
             raise CampaignError(str(error)) from None
         except Exception as error:  # a plug-in that cannot be built: the campaign would only record it
             raise CampaignError(
-                f"estimator '{spec}' cannot be built: {type(error).__name__}: {error}"
+                f"estimator '{ref}' cannot be built: {type(error).__name__}: {error}"
             ) from None
     if settings.object_names:
         from binpick.objects.errors import BinpickError

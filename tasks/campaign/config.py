@@ -8,6 +8,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from binpick.perception.errors import EstimatorError
+from binpick.perception.estimator import EstimatorRef
 from binpick.tasks.campaign.atomic import write_text_atomically
 from binpick.tasks.errors import CampaignError
 from binpick.tasks.settings import NAMES as SETTING_NAMES
@@ -41,6 +43,11 @@ class CampaignConfig:
             raise CampaignError("a campaign needs at least one estimator")
         if len(set(self.estimators)) != len(self.estimators):
             raise CampaignError(f"estimators repeat: {list(self.estimators)}")
+        try:  # parsed here, at the door: the campaign hands typed references inwards
+            refs = {text: EstimatorRef.parse(text) for text in self.estimators}
+        except EstimatorError as error:
+            raise CampaignError(str(error)) from None
+        object.__setattr__(self, "_refs", refs)
         if self.episodes < 1:
             raise CampaignError("episodes must be at least 1")
 
@@ -55,6 +62,14 @@ class CampaignConfig:
     ) -> CampaignConfig:
         """A campaign of `estimators` with the pick settings given by name (`PickSettings`' fields)."""
         return cls(tuple(estimators), episodes, seed, overlay_episodes, PickSettings().with_(**settings))
+
+    def ref(self, estimator: str) -> EstimatorRef:
+        """The parsed reference of one of the campaign's estimators (by its text)."""
+        return self._refs[estimator]
+
+    @property
+    def refs(self) -> tuple[EstimatorRef, ...]:
+        return tuple(self._refs.values())
 
     def as_dict(self) -> dict:
         return {

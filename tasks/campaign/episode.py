@@ -23,14 +23,12 @@ _cells: dict[tuple, tuple[Any, Any, Any]] = {}  # per worker: one cell (and rend
 
 def _cell(config: CampaignConfig, estimator: str) -> tuple[Any, Any, Any]:
     """The worker's pick cell for this estimator and these settings, with the estimator and segmenter."""
-    from binpick.perception.estimator import parse_spec
     from binpick.tasks.cell import PickCell
 
     key = (estimator, config.settings)
     if key not in _cells:
-        cell = PickCell()
-        name, options = parse_spec(estimator)
-        _cells[key] = (cell, cell.estimator(name, options), cell.segmenter(config.settings.segmenter))
+        cell, ref = PickCell(), config.ref(estimator)
+        _cells[key] = (cell, cell.estimator(ref.name, ref.options), cell.segmenter(config.settings.segmenter))
     return _cells[key]
 
 
