@@ -67,7 +67,18 @@ def read_checkpoint(
             f"{path}: refused to load as {what}: it holds objects other than tensors and plain containers, "
             f"which could run code when loaded ({reason})"
         ) from None
-    except (RuntimeError, EOFError, OSError, ValueError, zipfile.BadZipFile, UnicodeDecodeError) as broken:
+    except (  # the weights-only unpickler stumbling on bytes that are no pickle: IndexError, KeyError, ...
+        RuntimeError,
+        EOFError,
+        OSError,
+        ValueError,
+        IndexError,
+        KeyError,
+        TypeError,
+        AttributeError,
+        zipfile.BadZipFile,
+        UnicodeDecodeError,
+    ) as broken:
         raise error(
             f"{path} is not a readable {what} file (corrupt, truncated or another format): {broken}"
         ) from broken

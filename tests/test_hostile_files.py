@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -32,11 +33,14 @@ class WritesAMarker:
 
 
 def hostile_files(folder: Path) -> dict[str, Path]:
-    """A pickled-code checkpoint, a truncated one, random bytes, a list, a dict of the wrong entries."""
-    files = {name: folder / f"{name}.pt" for name in ("code", "truncated", "noise", "list", "foreign")}
+    """A pickled-code checkpoint, a truncated one, random bytes (seeded: the same every run), a pickle
+    that underflows the unpickler's stack, a list, a dict of the wrong entries."""
+    names = ("code", "truncated", "noise", "underflow", "list", "foreign")
+    files = {name: folder / f"{name}.pt" for name in names}
     torch.save({"network": {}, "state_dict": WritesAMarker(folder / "MARKER")}, files["code"])
     files["truncated"].write_bytes(SHIPPED.read_bytes()[: SHIPPED.stat().st_size // 2])
-    files["noise"].write_bytes(os.urandom(4096))
+    files["noise"].write_bytes(np.random.default_rng(7).bytes(4096))
+    files["underflow"].write_bytes(b"\x80\x02s.")  # SETITEM on an empty stack (IndexError inside torch)
     torch.save([torch.zeros(3)], files["list"])
     torch.save({"weights": torch.zeros(3)}, files["foreign"])
     return files
@@ -46,6 +50,7 @@ EXPECTED = {
     "code": "refused to load as MatchU weights: it holds objects other than tensors",
     "truncated": "is not a readable MatchU weights file",
     "noise": "is not a readable MatchU weights file",
+    "underflow": "is not a readable MatchU weights file",
     "list": "holds a list, not a dictionary",
     "foreign": "has no 'network', 'inputs', 'state_dict' entry",
 }
@@ -62,7 +67,7 @@ def test_matchu_weights_refuse_hostile_files_without_running_them(tmp_path, kind
     assert not (tmp_path / "MARKER").exists()
 
 
-@pytest.mark.parametrize("kind", ["code", "truncated", "list"])
+@pytest.mark.parametrize("kind", ["code", "truncated", "underflow", "list"])
 def test_the_segmenter_refuses_hostile_checkpoints(tmp_path, kind):
     from binpick.perception.segmentation.learned import load_network
 
