@@ -183,14 +183,13 @@ class BinPickEnv(SceneEnv):
         estimator = self.cell.estimator(estimator_name, estimator_options)
         segmenter = self.cell.segmenter(segmenter_object or settings.segmenter)
         self.cell.reset(settings, seed_of_bin, estimator, segmenter)
-        self.planner_mode = settings.planner
         info = {
             "scene_seed": seed_of_bin,
             "objects": {i.instance_id: i.name for i in self.scene.instances},
             "estimator": estimator.name,
             "segmenter": segmenter.name,
             "segmenter_uses_ground_truth": segmenters.uses_ground_truth(segmenter),
-            "planner": self.planner_mode,
+            "planner": settings.planner,
             "uses_ground_truth": bool(getattr(estimator, "uses_ground_truth", False)),
         }
         return self._observation(), info

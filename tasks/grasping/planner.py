@@ -258,11 +258,10 @@ class GraspPlanner:
                 if distance < 0:
                     return distance
         best = cap
-        workcell = set(planning.static_geoms)
         for proxy in planning.proxy_geoms:
             hull = proxy in self._hull_geoms
             for geom in obstacles:
-                if hull and geom not in workcell:
+                if hull and geom not in planning.workcell:
                     continue
                 distance = planning.distance(proxy, geom, cap)
                 if geom in planning.support_geoms:

@@ -79,6 +79,7 @@ class PlanningScene:
         for model in catalogue:
             self._catalogue.setdefault(model.name, model)
         self._target: str | None = None  # the catalogue model placed at an estimate
+        self._fromto = np.zeros(6)  # mj_geomDistance's output segment (unused), allocated once
         self._compile()
 
     @property
@@ -126,6 +127,7 @@ class PlanningScene:
         self.data = mujoco.MjData(self.model)
         m = self.model
         self.static_geoms = [m.geom(n).id for n in STATIC_GEOMS]
+        self.workcell = frozenset(self.static_geoms)
         self.support_geoms = {m.geom(n).id for n in ("table", "bin_floor")}
         self.bin_geoms = [g for g in self.static_geoms if m.geom(g).name != "table"]
         self.proxy_geoms = [m.geom(name).id for name in PANDA.proxy_geoms]
@@ -222,7 +224,7 @@ class PlanningScene:
 
     def distance(self, geom: int, other: int, cap: float) -> float:
         """MuJoCo's signed distance between two geoms (capped at `cap`; negative: penetration)."""
-        return float(mujoco.mj_geomDistance(self.model, self.data, int(geom), int(other), cap, np.zeros(6)))
+        return float(mujoco.mj_geomDistance(self.model, self.data, int(geom), int(other), cap, self._fromto))
 
     def arm_clear(self, q_arm: np.ndarray, clearance: float) -> bool:
         """Whether the arm's links clear the bin by `clearance` at this joint configuration."""
