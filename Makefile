@@ -1,8 +1,8 @@
-# The two commands a user needs: `make demo` (the main job) and `make test`.
+# The two commands a user needs: `make demo` (the main job) and `make test`; `make docs` builds the site.
 export MUJOCO_GL ?= egl
 PY := .venv/bin/python
 
-.PHONY: setup demo test lint bench clean
+.PHONY: setup demo test docs lint bench clean
 
 setup:
 	@bash scripts/setup.sh
@@ -13,6 +13,10 @@ demo: setup
 test: setup
 	@$(PY) -m pytest -q
 
+docs: setup
+	@NO_MKDOCS_2_WARNING=1 $(PY) -m mkdocs build --strict --quiet
+	@echo "docs: site/index.html"
+
 lint: setup
 	@.venv/bin/ruff check .
 
@@ -22,4 +26,4 @@ bench: setup
 	@$(PY) scripts/bench_sim.py
 
 clean:
-	rm -rf .venv .pytest_cache .ruff_cache runs
+	rm -rf .venv .pytest_cache .ruff_cache runs site

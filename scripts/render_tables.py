@@ -1,11 +1,11 @@
-"""Render the README's results tables from the stored results files, never by hand.
+"""Render the results tables of the README and the docs from the stored results files, never by hand.
 
-Each table sits between `<!-- table: NAME -->` and `<!-- /table -->` in README.md; NAME is a results
-file in scripts/results/ (without .json) that a renderer below knows. `--check` exits 1 naming the
-tables that differ from their files (tests/test_results_tables.py runs it), without it the README is
-rewritten in place.
+Each table sits between `<!-- table: NAME -->` and `<!-- /table -->` in README.md or a page of docs/;
+NAME is a results file in scripts/results/ (without .json) that a renderer below knows. `--check` exits
+1 naming the tables that differ from their files (tests/test_results_tables.py runs it), without it
+the files are rewritten in place.
 
-Run: .venv/bin/python scripts/render_tables.py [--check]
+Run: .venv/bin/python scripts/render_tables.py [--check] [FILE ...]
 """
 
 from __future__ import annotations
@@ -99,13 +99,13 @@ RENDERERS: dict[str, Callable[[dict], str]] = {
 
 
 def render(text: str) -> tuple[str, list[str]]:
-    """The README text with every marked table rendered from its file, and the names that changed."""
+    """The text with every marked table rendered from its file, and the names that changed."""
     changed: list[str] = []
 
     def replace(match: re.Match) -> str:
         name = match.group("name")
         if name not in RENDERERS:
-            raise SystemExit(f"README table '{name}': no renderer (known: {sorted(RENDERERS)})")
+            raise SystemExit(f"table '{name}': no renderer (known: {sorted(RENDERERS)})")
         body = RENDERERS[name](json.loads((RESULTS / f"{name}.json").read_text()))
         if body != match.group("body"):
             changed.append(name)
@@ -114,22 +114,29 @@ def render(text: str) -> tuple[str, list[str]]:
     return MARKER.sub(replace, text), changed
 
 
+def documents() -> list[Path]:
+    """The files whose tables are rendered: the README and every page of the docs."""
+    return [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--check", action="store_true", help="exit 1 when a table differs from its file")
-    parser.add_argument("--readme", type=Path, default=ROOT / "README.md")
+    parser.add_argument("files", nargs="*", type=Path, help="default: README.md and docs/**/*.md")
     args = parser.parse_args()
-    text = args.readme.read_text()
-    rendered, changed = render(text)
-    if args.check:
-        if changed:
-            print(f"{args.readme}: tables out of date with their results files: {changed}", file=sys.stderr)
-            sys.exit(1)
-        return
-    args.readme.write_text(rendered)
-    print(f"rendered {changed or 'no changed'} tables in {args.readme}")
+    stale = []
+    for path in args.files or documents():
+        rendered, changed = render(path.read_text())
+        if args.check:
+            stale += [f"{path}: {name}" for name in changed]
+        elif changed:
+            path.write_text(rendered)
+            print(f"rendered {changed} in {path}")
+    if stale:
+        print(f"tables out of date with their results files: {stale}", file=sys.stderr)
+        sys.exit(1)
 
 
 if __name__ == "__main__":

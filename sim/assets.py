@@ -31,5 +31,5 @@ def panda_mjcf() -> Path:
 
 
 def panda_license() -> Path:
-    """The Menagerie Panda model's licence file (Apache-2.0), credited in the README."""
+    """The Menagerie Panda model's licence file (Apache-2.0), credited in docs/licences.md."""
     return panda_dir() / "LICENSE"

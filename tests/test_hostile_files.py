@@ -136,7 +136,7 @@ FAST_SUBSET = (
 
 
 def test_the_hostile_input_benchmark_passes_on_a_fast_subset(tmp_path):
-    """scripts/bench_hostile.py (every case there: BENCHMARKS.md), one or two cases of each kind."""
+    """scripts/bench_hostile.py (every case there: docs/benchmarks.md), one or two cases of each kind."""
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("bench_hostile", ROOT / "scripts" / "bench_hostile.py")

@@ -265,7 +265,7 @@ def test_the_shipped_weights_load_as_the_network_they_were_trained_as(name, fusi
     assert net.config.fusion == fusion and net.config.colors_in_3d is colours_in_3d
     assert net.config.rgb is rgb
     if fusion == "lft":
-        # the RGB candidate was continued past the ablation's 36,000-sample budget (README: MatchU)
+        # the RGB candidate was continued past the ablation's 36,000-sample budget (docs/matchu.md)
         assert meta["samples_seen"] == (46000 if rgb else 36000) and meta["seed"] == 1
         assert meta["objects"].startswith("train split only")
 
@@ -273,7 +273,7 @@ def test_the_shipped_weights_load_as_the_network_they_were_trained_as(name, fusi
 def test_the_default_weights_and_presets_are_the_best_validated():
     """`matchu` without options loads the LFT weights and turns its pose by the shape's symmetries;
     `matchu-fast` too, with fewer, shorter RANSACs on fewer observed points; `matchu` also tries the
-    principal-axis flips, `matchu-fast` does not (README, MatchU: validation figures of each choice)."""
+    principal-axis flips, `matchu-fast` does not (docs/matchu.md: validation figures of each choice)."""
     from binpick.perception.matchu.checkpoint import SHIPPED_CHECKPOINT, load_weights
     from binpick.perception.matchu.estimator import PRESETS
 

@@ -1,4 +1,4 @@
-"""The README's results tables are the stored results files' (scripts/render_tables.py), not typed."""
+"""The results tables of the README and the docs are the stored results files' (scripts/render_tables.py),\nnot typed."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_the_readme_tables_match_their_results_files():
+def test_the_tables_match_their_results_files():
     result = subprocess.run(
         [sys.executable, str(ROOT / "scripts" / "render_tables.py"), "--check"],
         capture_output=True,
@@ -20,13 +20,13 @@ def test_the_readme_tables_match_their_results_files():
 
 
 def test_a_table_that_drifted_from_its_file_is_named(tmp_path):
-    readme = (ROOT / "README.md").read_text()
+    readme = (ROOT / "docs" / "parts.md").read_text()
     body = readme.index("\n", readme.index("<!-- table: bench_parts -->")) + 1
     drifted = readme[:body] + "| a hand-typed row |\n" + readme[body:]
-    path = tmp_path / "README.md"
+    path = tmp_path / "parts.md"
     path.write_text(drifted)
     result = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / "render_tables.py"), "--check", "--readme", str(path)],
+        [sys.executable, str(ROOT / "scripts" / "render_tables.py"), "--check", str(path)],
         capture_output=True,
         text=True,
         check=False,

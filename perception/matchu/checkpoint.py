@@ -13,7 +13,7 @@ from binpick.perception.matchu.inputs import InputConfig
 from binpick.perception.matchu.network import MatchUNet, NetworkConfig, PPFEmbedding
 
 # The default weights: the paper's design (Latent Fusion Transformers, a geometry-only 3D branch), the best
-# validated (README, MatchU). `matchu.pt` beside it holds the first design's (v1), kept for comparison.
+# validated (docs/matchu.md). `matchu.pt` beside it holds the first design's (v1), kept for comparison.
 SHIPPED_CHECKPOINT = Path(__file__).with_name("checkpoints") / "matchu_lft.pt"
 
 # What a weights file says of its point-pair features. Files without the key were trained on features

@@ -36,7 +36,7 @@ PRESETS = {
     # The flips: AR 0.726 against 0.638 without them on the near-symmetric validation parts (two seeds),
     # +0.01-0.02 on the other validation exports; on 2,048 observed points it stays under 0.5 s a part.
     # Verified and refined against 4,096 visible-surface samples: pooled validation AR (230 targets,
-    # seeds 0 / 1) 0.830 / 0.842 against 0.723 / 0.757 on the network's 1,024 points (README, MatchU).
+    # seeds 0 / 1) 0.830 / 0.842 against 0.723 / 0.757 on the network's 1,024 points (docs/matchu.md).
     "matchu": PoseConfig(
         hypotheses=20,
         icp=True,

@@ -94,7 +94,7 @@ def average_precision(matches: list[ImageMatch]) -> float:
 
 @dataclass
 class SegmentationScores:
-    """Everything the README and the benchmarks report for a segmenter."""
+    """Everything the docs and the benchmarks report for a segmenter."""
 
     ap50: float
     mean_iou: float  # of matched, required instances
