@@ -27,9 +27,11 @@ CASES = [
     ("parts", "tote", "parallel+suction"),
     ("parts", "tray", "suction+suction16+suction10"),
     ("parts", "tote", "parallel+suction+suction16"),
+    ("parts", "tote", "parallel+suction+suction16+suction10"),
     ("cream_cheese", "tray", "parallel"),
     ("cream_cheese", "tray", "suction"),
     ("cream_cheese", "tote", "parallel+suction"),
+    ("cream_cheese", "tote", "parallel+suction+suction16+suction10"),
 ]
 
 

@@ -1,12 +1,14 @@
 """Benchmark: pose estimators side by side on the same held-out BOP export (same scenes, same masks).
 
 Run: .venv/bin/python scripts/bench_estimators.py [--estimators fpfh,ppf] [--scenes 20] [--split val]
-     [--segmenter gt|learned] [--out runs/bench_est]
+     [--segmenter gt|learned] [--out runs/bench_est] [--results scripts/results/bench_estimators_test.json]
 `--split val` measures on the validation objects (for choosing models and settings); the default `test`
 export is for final figures only. Compare checkpoints with specs like 'matchu?checkpoint=PATH'.
 `--segmenter gt` (default) estimates every target in its ground-truth mask (BOP's perfect localisation);
 `--segmenter learned` estimates every detection of the trained segmenter as the object it identified.
-Prints AR, AR_VSD/MSSD/MSPD, ADD(-S)-0.1d, median and p90 latency per object, per estimator.
+Prints AR, AR_VSD/MSSD/MSPD, ADD(-S)-0.1d, median and p90 latency per object, per estimator; with
+`--results` also writes them with the export's settings and where they were measured (provenance), the
+file the docs' tables are rendered from (scripts/render_tables.py).
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ def main() -> None:
     )
     parser.add_argument("--segmenter", default="gt", help="where targets come from (gt: ground-truth masks)")
     parser.add_argument("--out", type=Path, default=Path("runs/bench_est"))
+    parser.add_argument("--results", type=Path, default=None, help="a results file to write (JSON)")
     args = parser.parse_args()
 
     from binpick.perception import create
@@ -90,6 +93,12 @@ def main() -> None:
             f"{o.median_time or 0:6.3f} {o.p90_time or 0:6.3f} {o.targets:4d}"
         )
     (args.out / f"summary_{args.segmenter.replace(':', '_')}.json").write_text(json.dumps(summary, indent=1))
+    if args.results is not None:
+        from binpick.tasks.provenance import provenance
+
+        settings = {k: args.__dict__[k] for k in ("split", "scenes", "objects", "seed", "segmenter")}
+        record = {"provenance": provenance(), "settings": settings, "estimators": summary}
+        args.results.write_text(json.dumps(record, indent=1) + "\n")
 
 
 if __name__ == "__main__":
