@@ -127,7 +127,7 @@ def test_the_hand_rises_out_of_a_deep_tote_before_it_turns_home(binpick_scene):
     low[:3, :3] = [[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]]  # down, the palm along the tote
     low[:3, 3] = [0.5, -0.05, scene.config.bin.floor_z + 0.12]  # 9 cm below the rim
     controller.ik.reset(PANDA.ready)
-    controller._joint_move(PANDA.ready, 1.0, controller.gripper.closed_command)
+    controller._joint_move(PANDA.ready, controller.gripper.closed_command)
     above = low.copy()
     above[2, 3] = scene.config.bin.rim_z + 0.15
     for goal in (above, low):

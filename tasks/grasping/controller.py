@@ -16,7 +16,7 @@ from binpick.sim.scene import BinScene
 from binpick.tasks.errors import SimulationUnstable
 from binpick.tasks.grasping.gripper import Gripper, SuctionCup, make_gripper
 from binpick.tasks.grasping.ik import ARM_DOF, ArmIK, pose_error
-from binpick.tasks.grasping.motion import ControllerConfig, cartesian_waypoints
+from binpick.tasks.grasping.motion import ControllerConfig, Motion, cartesian_waypoints
 from binpick.tasks.grasping.outcome import Outcome, Reason
 from binpick.tasks.grasping.planner import Grasp
 from binpick.tasks.grasping.push import Push
@@ -87,11 +87,21 @@ class PickController:
         return self.gripper.gap()
 
     def move(
-        self, goal: np.ndarray, duration: float, gripper: float, check_collision: bool = False
+        self,
+        goal: np.ndarray,
+        motion: Motion | float,
+        gripper: float,
+        check_collision: bool = False,
     ) -> tuple[Reason | None, str]:
-        """Interpolate the TCP from where the IK is to `goal`, then let the arm settle on it: (None, "")
-        when it got there, else (COLLISION or IK_FAILED, what happened)."""
-        for waypoint in cartesian_waypoints(self.ik.tcp_pose(), goal, duration, self.config.control_dt):
+        """Interpolate the TCP from where the IK is to `goal` (in the time the `motion`'s limits give,
+        or in `motion` seconds), then let the arm settle on it: (None, "") when it got there, else
+        (COLLISION or IK_FAILED, what happened)."""
+        start = self.ik.tcp_pose()
+        if isinstance(motion, str):
+            duration = self.config.limits.cartesian_time(start, goal, motion)
+        else:
+            duration = float(motion)
+        for waypoint in cartesian_waypoints(start, goal, duration, self.config.control_dt):
             self.tick(self.ik.step(waypoint), gripper)
             touch = self._hand_touches_scenery() if check_collision else ""
             if touch:
@@ -118,10 +128,12 @@ class PickController:
             self.tick(self.ik.step(hold) if hold is not None else None, gripper)
 
     # ---- the pick ---------------------------------------------------------------------------------
-    def _joint_move(self, q_goal: np.ndarray, duration: float, gripper: float) -> None:
-        """Straight line in joint space to `q_goal`, then a short settle; the IK follows."""
-        ticks = max(1, round(duration / self.config.control_dt))
+    def _joint_move(self, q_goal: np.ndarray, gripper: float) -> None:
+        """Straight line in joint space to `q_goal` (MotionLimits.joint_time), then a short settle; the
+        IK follows."""
         start = self.scene.data.qpos[:ARM_DOF].copy()
+        duration = self.config.limits.joint_time(start, q_goal)
+        ticks = max(1, round(duration / self.config.control_dt))
         for tick in range(1, ticks + 1):
             s = tick / ticks
             s = s * s * (3 - 2 * s)
@@ -141,7 +153,7 @@ class PickController:
             up[2, 3] = clear
             self.move(up, max((clear - tcp[2, 3]) / config.leave_speed, 0.2), float(data.ctrl[ARM_DOF]))
             self.ik.reset(data.qpos[:ARM_DOF])
-        self._joint_move(PANDA.home[:ARM_DOF], config.return_time, self.gripper.open_command)
+        self._joint_move(PANDA.home[:ARM_DOF], self.gripper.open_command)
 
     def execute(self, grasp: Grasp, instance_id: int | None) -> Outcome:
         """Approach (open to the grasp's opening, ready pose, above the pre-grasp, pre-grasp, grasp),
@@ -183,7 +195,7 @@ class PickController:
         the arm not following)."""
         wall = time.perf_counter()
         timings: dict[str, float] = {}
-        data, config = self.scene.data, self.config
+        data = self.scene.data
         closed = self.gripper.closed_command
         length = float(np.linalg.norm(push.T_world_end[:3, 3] - push.T_world_start[:3, 3]))
         outcome = Outcome(
@@ -202,7 +214,7 @@ class PickController:
             retreat[:3, 3] -= push.direction * push.back_off
             self.move(retreat, 0.3, closed)
             retreat[2, 3] += push.pregrasp_distance
-            self.move(retreat, config.pregrasp_time, closed)
+            self.move(retreat, "free", closed)
             self._phase(timings, "retreat", t0)
             if failed is not None:
                 outcome = Outcome(failed, detail=f"while pushing: {why}")
@@ -235,22 +247,22 @@ class PickController:
         """Ready pose, above the pre-grasp, the pre-grasp, then straight in to `goal` (phases open,
         pregrasp, approach; the planners ran the same moves on the arm alone: `ArmDryRun.way_in`): (None, "") or
         how it failed."""
-        data, config = self.scene.data, self.config
+        data = self.scene.data
         self.ik.reset(data.qpos[:ARM_DOF])
         above = pregrasp.copy()
         above[2, 3] += PANDA.transit_height
         t0 = data.time
-        self._joint_move(PANDA.ready, config.ready_time, gripper)
+        self._joint_move(PANDA.ready, gripper)
         self._phase(timings, "open", t0)
         t0 = data.time
-        failed, why = self.move(above, config.transit_time, gripper)
+        failed, why = self.move(above, "free", gripper)
         if failed is None:
-            failed, why = self.move(pregrasp, config.pregrasp_time, gripper, check_collision=True)
+            failed, why = self.move(pregrasp, "free", gripper, check_collision=True)
         self._phase(timings, "pregrasp", t0)
         if failed is not None:
             return failed, why
         t0 = data.time
-        failed, why = self.move(goal, config.approach_time, gripper, check_collision=True)
+        failed, why = self.move(goal, "approach", gripper, check_collision=True)
         self._phase(timings, "approach", t0)
         return failed, why
 
@@ -316,15 +328,15 @@ class PickController:
 
     def _lift(self, grasp: Grasp, timings: dict[str, float]) -> None:
         """Straight up by lift_height, or out of the bin where that is higher (the part, reaching
-        `grasp.hang` below the TCP at its estimate, `leave_clearance` above the rim: a deep tote), at the
-        lift's speed; then hold there."""
+        `grasp.hang` below the TCP at its estimate, `leave_clearance` above the rim: a deep tote), within
+        the limits of a hand carrying a part; then hold there."""
         config, data = self.config, self.scene.data
         t0 = data.time
         lifted = grasp.T_world_tcp.copy()
         out = self.scene.config.bin.rim_z + config.leave_clearance + grasp.hang - lifted[2, 3]
         rise = max(config.lift_height, out)
         lifted[2, 3] += rise
-        self.move(lifted, config.lift_time * rise / config.lift_height, self.gripper.closed_command)
+        self.move(lifted, "carry", self.gripper.closed_command)
         self._phase(timings, "lift", t0)
         t0 = data.time
         self._wait(config.hold_time, self.gripper.closed_command, hold=lifted)

@@ -1,5 +1,6 @@
 """How the hand moves: the controller's Cartesian moves (a smooth-step profile, the orientation slerped,
-the mink IK stepped once per control tick, then a settle), and the same moves run on the arm alone.
+the mink IK stepped once per control tick, then a settle), timed by the speeds and accelerations it may
+reach (`MotionLimits`), and the same moves run on the arm alone.
 
 The planners run a grasp's or a push's way in (`ArmDryRun.way_in`: the ready pose, `PANDA.transit_height`
 above the pre-grasp, the pre-grasp, the goal) on the arm's own model with its actuators before they
@@ -12,7 +13,8 @@ misses by a little the lagging arm may still settle on (the controller's toleran
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Literal
 
 import mujoco
 import numpy as np
@@ -21,25 +23,80 @@ from scipy.spatial.transform import Rotation, Slerp
 from binpick.sim.panda import PANDA
 from binpick.tasks.grasping.ik import ARM_DOF, TCP_SITE, ArmIK, pose_error, robot_model
 
+# The Panda's own limits (Franka's datasheet), rad/s and rad/s^2 per joint.
+JOINT_SPEED_LIMITS = np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61])
+JOINT_ACCELERATION_LIMITS = np.array([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0])
+
+Motion = Literal["free", "approach", "carry"]
+
+
+def smooth_step_time(distance: float, speed: float, acceleration: float) -> float:
+    """s a smooth-step move (s = 3 t^2 - 2 t^3) over `distance` takes at this peak speed and peak
+    acceleration: its peak speed is 1.5 d / T, its peak acceleration 6 d / T^2."""
+    distance = abs(float(distance))
+    return max(1.5 * distance / speed, float(np.sqrt(6.0 * distance / acceleration)))
+
+
+@dataclass(frozen=True)
+class MotionLimits:
+    """The peak speeds and accelerations of the controller's moves, within the Panda's own (1.7 m/s and
+    13 m/s^2 at the hand, 2.5 rad/s; the joints' JOINT_SPEED_LIMITS): each move takes as long as the
+    most limiting of them asks, and at least `min_time`. Before these, every move had a fixed duration
+    (above the pre-grasp in 1.5 s, a lift in 1.5 s per 0.15 m, the ready pose in 1 s, which drove the
+    first joint 9 % past its speed limit)."""
+
+    free_speed: float = 0.6  # m/s: the hand in free space (above the bin, to the pre-grasp)
+    free_acceleration: float = 3.0  # m/s^2
+    turn_speed: float = 2.2  # rad/s of the hand
+    turn_acceleration: float = 10.0  # rad/s^2
+    # The straight approach into the bin, toward the part and its neighbours: slower (0.1 m in 0.63 s).
+    approach_speed: float = 0.25
+    approach_acceleration: float = 1.5
+    # Holding a part: half the planner's load case for a suction hold (PLANNING_ACCELERATION, 2 m/s^2).
+    carry_speed: float = 0.4
+    carry_acceleration: float = 1.0
+    joint_speed_fraction: float = 0.9  # of JOINT_SPEED_LIMITS, in the joint-space moves
+    joint_acceleration_fraction: float = 0.5  # of JOINT_ACCELERATION_LIMITS
+    min_time: float = 0.2
+
+    def cartesian_time(self, start: np.ndarray, goal: np.ndarray, motion: Motion = "free") -> float:
+        """s a Cartesian move from pose `start` to `goal` takes (4x4 each)."""
+        speed, acceleration = {
+            "free": (self.free_speed, self.free_acceleration),
+            "approach": (self.approach_speed, self.approach_acceleration),
+            "carry": (self.carry_speed, self.carry_acceleration),
+        }[motion]
+        distance = float(np.linalg.norm(goal[:3, 3] - start[:3, 3]))
+        cos = np.clip((np.trace(start[:3, :3].T @ goal[:3, :3]) - 1) / 2, -1.0, 1.0)
+        angle = float(np.arccos(cos))
+        return max(
+            self.min_time,
+            smooth_step_time(distance, speed, acceleration),
+            smooth_step_time(angle, self.turn_speed, self.turn_acceleration),
+        )
+
+    def joint_time(self, start: np.ndarray, goal: np.ndarray) -> float:
+        """s a joint-space move from `start` to `goal` (the arm's joints) takes."""
+        delta = np.abs(np.asarray(goal[:ARM_DOF], float) - np.asarray(start[:ARM_DOF], float))
+        speeds = self.joint_speed_fraction * JOINT_SPEED_LIMITS
+        accelerations = self.joint_acceleration_fraction * JOINT_ACCELERATION_LIMITS
+        times = [smooth_step_time(d, v, a) for d, v, a in zip(delta, speeds, accelerations, strict=True)]
+        return max(self.min_time, *times)
+
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    """The pick controller's timings (s), tolerances (m, rad) and thresholds."""
+    """The pick controller's limits, tolerances (m, rad) and thresholds; times in s."""
 
     control_dt: float = 0.02
-    ready_time: float = 1.0  # observe pose -> ready pose, in joint space
-    transit_time: float = 1.5  # ready pose -> above the pre-grasp
-    pregrasp_time: float = 0.8
-    approach_time: float = 1.0
+    limits: MotionLimits = field(default_factory=MotionLimits)
     close_time_limit: float = 1.5
     # Closing ends once the finger gap has changed by less than close_still_gap for close_still_ticks
     # control ticks in a row (the fingers rest on the object or on each other).
     close_still_ticks: int = 5
     close_still_gap: float = 1e-4
     lift_height: float = 0.15
-    lift_time: float = 1.5
     hold_time: float = 1.0
-    return_time: float = 1.5
     # Before the arm turns home, the TCP rises straight up to this far above the bin's rim (from a deep
     # tote, a joint-space move home swept the open fingers through the wall: 0.2 m of wall, 0.19 m TCP).
     leave_clearance: float = 0.04
@@ -104,11 +161,14 @@ class ArmDryRun:
         mujoco.mj_forward(self.model, self.data)
         self.ik.reset(PANDA.ready)
 
-    def move(self, goal: np.ndarray, duration: float) -> bool:
-        """One of the controller's moves (`PickController.move`) from where the arm is: whether it gets
-        there (within the tolerances during the settle, or twice them at its end)."""
+    def move(self, goal: np.ndarray, motion: Motion | float = "free") -> bool:
+        """One of the controller's moves (`PickController.move`, timed by the `motion`'s limits or in
+        `motion` seconds) from where the arm is: whether it gets there (within the tolerances during the
+        settle, or twice them at its end)."""
         c = self.config
-        for waypoint in cartesian_waypoints(self.ik.tcp_pose(), goal, duration, c.control_dt):
+        start = self.ik.tcp_pose()
+        duration = c.limits.cartesian_time(start, goal, motion) if isinstance(motion, str) else motion
+        for waypoint in cartesian_waypoints(start, goal, duration, c.control_dt):
             self._tick(waypoint)
         for _ in range(int(c.settle_time_limit / c.control_dt)):
             self._tick(goal)
@@ -127,16 +187,11 @@ class ArmDryRun:
         """The arm's joints at `T_world_goal` when the controller's way in from the ready pose gets
         there, else None. With `arm_clear`, the arm's links must clear the bin at the pre-grasp and at
         the goal (GraspPlanner.arm_clear)."""
-        c = self.config
         above = T_world_pregrasp.copy()
         above[2, 3] += PANDA.transit_height
         self.start()
-        for goal, duration in (
-            (above, c.transit_time),
-            (T_world_pregrasp, c.pregrasp_time),
-            (T_world_goal, c.approach_time),
-        ):
-            if not self.move(goal, duration):
+        for goal, motion in ((above, "free"), (T_world_pregrasp, "free"), (T_world_goal, "approach")):
+            if not self.move(goal, motion):
                 return None
             if goal is not above and arm_clear is not None and not arm_clear(self.ik.q_arm):
                 return None
