@@ -91,7 +91,45 @@ def demo(summary: dict) -> str:
     return f"`make demo` on {machine}.\n\n{table(summary)}\n"
 
 
+def headline(record: dict) -> str:
+    """The README's headline: each estimator's AR on the held-out test export and its picks in the tray
+    with the jaw and in the tote with suction (scripts/bench_headline.py)."""
+    s, picks, poses = record["settings"], record["picks"], record.get("poses")
+    cells = list(picks)
+    estimators = s["estimators"].split(",")
+    truth = set().union(*(set(picks[c].get("ground_truth", [])) for c in cells))
+    pose_note = ""
+    if poses:
+        e = poses["settings"]
+        pose_note = (
+            f" AR: `scripts/bench_estimators.py` on a held-out {e['split']} export ({e['scenes']} scenes x "
+            f"{e['objects']} objects, seed {e['seed']}, {e['segmenter']} masks) on {_machine(poses)}."
+        )
+    rows = [
+        f"Picks: `scripts/bench_headline.py` on {_machine(record)}, {s['episodes']} held-out bins of "
+        f"{s['objects']} unseen test objects (seed {s['seed']}), each estimator on the same bins, objects "
+        f"found by the `{s['segmenter']}` segmenter.{pose_note}",
+        "",
+        "| estimator | AR (test export) | ADD(-S)-0.1d | "
+        + " | ".join(f"{c.replace('-', ' + ')}: grasp success (attempts), clearance" for c in cells)
+        + " |",
+        "|---|---|---|" + "---|" * len(cells),
+    ]
+    for name in estimators:
+        pose = (poses or {}).get("estimators", {}).get(name)
+        ar = "-" if pose is None else f"{pose['ar']:.3f}"
+        add = "-" if pose is None else _pct(pose["add_01d"])
+        label = f"`{name}`" + (" (ground truth)" if name in truth else "")
+        row = [label, ar, add]
+        for c in cells:
+            f = picks[c][name]
+            row.append(f"{_pct(f['success_rate'])} ({f['attempts']}), {_pct(f['clearance_rate'])}")
+        rows.append("| " + " | ".join(row) + " |")
+    return "\n".join(rows) + "\n"
+
+
 RENDERERS: dict[str, Callable[[dict], str]] = {
+    "headline": headline,
     "bench_parts": bench_parts,
     "bench_dense": bench_dense,
     "demo": demo,
