@@ -85,8 +85,8 @@ class PickSettings:
     depth_noise: bool = _setting(True, "perfect depth instead of sensor noise", flag="--no-depth-noise")
     attempt_timeout: float = _setting(
         DEFAULT_ATTEMPT_TIMEOUT,
-        "seconds allowed for estimation and for planning in one attempt (0: no limit); past it the attempt "
-        "is recorded as 'timeout' and a worker that does not respond is replaced",
+        "seconds allowed for the estimates and plans of one attempt together (0: no limit); past it the "
+        "attempt is recorded as 'timeout' and a worker that does not respond is replaced",
     )
 
     def __post_init__(self) -> None:

@@ -55,6 +55,22 @@ class Sleeps:
         time.sleep(3600)
 
 
+class SlowAndUnreachable:
+    """Takes 1.5 s per estimate and puts every part 2 cm under the table's top, below the overhead camera,
+    where every grasp collides with the table (refused fast): an attempt then plans for one detection
+    after another."""
+
+    name = "slow-unreachable"
+
+    def estimate(self, obs, target):
+        import time
+
+        time.sleep(1.5)
+        pose = np.eye(4)
+        pose[:3, 3] = [0.0, 0.0, 0.68]  # the camera is 0.65 m above the floor, 0.66 m above the table
+        return PoseEstimate(pose)
+
+
 class HangsIgnoringSignals:
     """Hangs where no signal reaches it (SIGALRM blocked, as native code may leave it): only the
     campaign's watchdog can end it, by killing the worker."""

@@ -85,6 +85,31 @@ def test_a_hung_estimator_is_recorded_as_a_timeout_and_the_campaign_finishes(tmp
     assert result.summary["estimators"]["oracle"]["attempts"] >= 1
 
 
+def test_one_attempt_s_limit_bounds_the_attempt_not_each_of_its_phases():
+    """Every detection a slow estimator (1.5 s an estimate) puts out of reach is planned for in turn
+    (pass-over): five detections need 7.5 s of estimates, each phase under the 4 s limit. The attempt's
+    estimates and plans share the limit, so it ends near 4 s with detections left unplanned."""
+    from broken_estimators import SlowAndUnreachable
+
+    from binpick.tasks.cell import PickCell, scene_seed
+    from binpick.tasks.settings import PickSettings
+
+    settings = PickSettings(objects=5, segmenter="gt", push=False, attempt_timeout=4.0)
+    cell = PickCell()
+    try:
+        cell.reset(settings, scene_seed(4), SlowAndUnreachable(), cell.segmenter("gt"))
+        assert len(cell.detections) == 5
+        report = cell.act(0).report
+    finally:
+        cell.close()
+    timeouts = [report.detail] + [
+        left["detail"] for left in report.passed_over if left["reason"] == "timeout"
+    ]
+    assert any("the 4 s attempt time limit" in detail for detail in timeouts), timeouts
+    assert len(report.passed_over) < 4  # not every detection was planned for
+    assert report.wall_time < 7.5  # the five estimates alone take 7.5 s
+
+
 def test_a_worker_stuck_beyond_the_limit_is_killed_and_replaced(tmp_path):
     config = CampaignConfig.of(
         estimators=("broken_estimators:HangsIgnoringSignals", "oracle"),

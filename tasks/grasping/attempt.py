@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -191,9 +192,11 @@ class _Planned:
 
 class PickAttempt:
     """Runs attempts on one scene with one estimator; the planner only ever sees the estimate and the
-    observation. Estimation and planning each get `timeout` seconds (0: no limit); past it the attempt
-    ends as `timeout`, naming the phase. With a `pusher`, a target no grasp reaches is pushed into free
-    space instead (`pushed`: not a pick; the next attempt sees it where it went)."""
+    observation. The estimates and plans of one attempt (every detection it plans for, the other tools
+    it plans with, the push it plans) share `timeout` seconds (0: no limit); past it the attempt ends as
+    `timeout`, naming the phase it was in, and detections not planned for yet are left. The motion is
+    simulated, bounded by the controller's own limits. With a `pusher`, a target no grasp reaches is
+    pushed into free space instead (`pushed`: not a pick; the next attempt sees it where it went)."""
 
     def __init__(
         self,
@@ -213,6 +216,17 @@ class PickAttempt:
         self.controller = controller
         self.rack = rack
         self._contexts: dict[str, ErrorContext] = {}
+        self._deadline: float | None = None  # perf_counter when this attempt's time limit runs out
+
+    def _phase(self, name: str) -> AbstractContextManager[None]:
+        """Phase `name` of the attempt, limited to what is left of the attempt's time limit; raises
+        AttemptTimeout at once when nothing is."""
+        if self._deadline is None:
+            return phase(name, 0)
+        left = self._deadline - time.perf_counter()
+        if left <= 0:
+            raise AttemptTimeout(name, self.timeout)
+        return phase(name, left, self.timeout)
 
     @property
     def planner(self) -> GraspPlanner | SuctionPlanner:
@@ -244,6 +258,7 @@ class PickAttempt:
         pushed; only then is `detection` refused. `AttemptReport.passed_over` lists the detections
         planned for and left."""
         start = time.perf_counter()
+        self._deadline = start + self.timeout if self.timeout > 0 else None
         first = self._plan(detection, obs, avoid, start)
         if first.ended is not None:
             return first.ended
@@ -256,8 +271,8 @@ class PickAttempt:
                 candidate = self._plan(other, obs, other_avoid, start)
                 candidate.avoid_pushes = other_pushes
                 planned.append(candidate)
-                if good(candidate):
-                    break
+                if good(candidate) or (candidate.ended and candidate.ended.reason == Reason.TIMEOUT):
+                    break  # a pick, or the attempt's time is spent
         for tool in self.rack.order() if several and not any(good(p) for p in planned) else ():
             for candidate in planned:  # only another tool reaches any well: a tool change
                 if candidate.tool != tool.name and not good(candidate):
@@ -311,7 +326,7 @@ class PickAttempt:
         # estimate_target hands the true pose to oracles only
         target = Target(detection.mask, model, T_cam_obj_true=T_cam_obj_true)
         try:
-            with phase("estimate", self.timeout):
+            with self._phase("estimate"):
                 estimate, elapsed, why = estimate_target(self.estimator, obs, target)
         except AttemptTimeout as timeout:
             report.estimator_runtime = time.perf_counter() - start
@@ -337,7 +352,7 @@ class PickAttempt:
         self, planned: _Planned, planner: GraspPlanner | SuctionPlanner, obs: Capture
     ) -> PlanResult:
         """Plan a grasp on an estimated detection with `planner`, within the plan phase's time limit."""
-        with phase("plan", self.timeout):
+        with self._phase("plan"):
             self._sync_ground_truth(planned)
             return planner.plan(
                 planned.T_world_obj_est,
@@ -422,7 +437,7 @@ class PickAttempt:
         why_not = ""
         for candidate in planned:
             try:
-                with phase("plan", self.timeout):
+                with self._phase("plan"):
                     self._sync_ground_truth(candidate)
                     pushed = self.pusher.plan(
                         candidate.T_world_obj_est,

@@ -52,15 +52,16 @@ def can_limit_here() -> bool:
 
 
 @contextmanager
-def phase(name: str, limit: float) -> Iterator[None]:
-    """Run the block as attempt phase `name`, raising AttemptTimeout after `limit` seconds (0: none)."""
+def phase(name: str, limit: float, attempt_limit: float | None = None) -> Iterator[None]:
+    """Run the block as attempt phase `name`, raising AttemptTimeout after `limit` seconds (0: none);
+    `attempt_limit`: the attempt's whole limit that `limit` is what is left of (the error names it)."""
     if _listener is not None:
         _listener(name)
     armed = limit > 0 and can_limit_here()
     if armed:
 
         def expire(_signum: int, _frame: object) -> None:
-            raise AttemptTimeout(name, limit)
+            raise AttemptTimeout(name, attempt_limit or limit)
 
         previous = signal.signal(signal.SIGALRM, expire)
         signal.setitimer(signal.ITIMER_REAL, limit)
