@@ -115,15 +115,20 @@ def headline(record: dict) -> str:
         + " |",
         "|---|---|---|" + "---|" * len(cells),
     ]
-    for name in estimators:
+    posed = list((poses or {}).get("estimators", {}))
+    for name in estimators + [n for n in posed if n not in estimators]:
         pose = (poses or {}).get("estimators", {}).get(name)
         ar = "-" if pose is None else f"{pose['ar']:.3f}"
         add = "-" if pose is None else _pct(pose["add_01d"])
         label = f"`{name}`" + (" (ground truth)" if name in truth else "")
         row = [label, ar, add]
         for c in cells:
-            f = picks[c][name]
-            row.append(f"{_pct(f['success_rate'])} ({f['attempts']}), {_pct(f['clearance_rate'])}")
+            f = picks[c].get(name)
+            row.append(
+                "-"
+                if f is None
+                else f"{_pct(f['success_rate'])} ({f['attempts']}), {_pct(f['clearance_rate'])}"
+            )
         rows.append("| " + " | ".join(row) + " |")
     return "\n".join(rows) + "\n"
 

@@ -129,9 +129,10 @@ class CupLoad:
 
 
 # The planner's load case: the part accelerating at this (m/s^2) in the worst direction, on top of its
-# weight. The controller's smooth-step lift peaks at 6 x 0.15 m / (1.5 s)^2 = 0.4 m/s^2; what the
-# execution's weld carried peaked at up to ~2 m/s^2 equivalent (the arm's settle, the part leaving the
-# floor): `hold_margin` with this and SUCTION.safety_factor is the planning margin over that.
+# weight. The controller's lift peaks at its carry limit, 1 m/s^2 (tasks.grasping.motion.MotionLimits;
+# 0.4 m/s^2 before those limits); what the execution's weld carried peaked at up to ~2 m/s^2 equivalent
+# (the arm's settle, the part leaving the floor): `hold_margin` with this and SUCTION.safety_factor is the
+# planning margin over that.
 PLANNING_ACCELERATION = 2.0
 
 
