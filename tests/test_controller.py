@@ -51,6 +51,11 @@ def test_the_executed_pregrasp_is_the_planned_one(binpick_scene, pregrasp_distan
     assert np.linalg.norm(back) == pytest.approx(pregrasp_distance, abs=1e-9)
     assert np.linalg.norm(reached[:3, 3] - pregrasp_goal[:3, 3]) < 2 * controller.config.position_tolerance
     np.testing.assert_allclose(goals[2], grasp.T_world_tcp, atol=1e-12)
+    _, at_grasp = controller.moves[2]  # the arm settled at the grasp before the fingers closed
+    assert (
+        np.linalg.norm(at_grasp[:3, 3] - grasp.T_world_tcp[:3, 3])
+        < controller.config.grasp_position_tolerance
+    )
 
 
 def test_the_planner_accepts_the_way_in_the_controller_can_make(binpick_scene):

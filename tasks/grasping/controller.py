@@ -94,9 +94,11 @@ class PickController:
         check_collision: bool = False,
     ) -> tuple[Reason | None, str]:
         """Interpolate the TCP from where the IK is to `goal` (in the time the `motion`'s limits give,
-        or in `motion` seconds), then let the arm settle on it: (None, "") when it got there, else
-        (COLLISION or IK_FAILED, what happened)."""
+        or in `motion` seconds), then let the arm settle on it (closer at the end of the approach:
+        `ControllerConfig.settle_tolerances`): (None, "") when it got there, else (COLLISION or
+        IK_FAILED, what happened)."""
         start = self.ik.tcp_pose()
+        near, turn = self.config.settle_tolerances(motion)
         if isinstance(motion, str):
             duration = self.config.limits.cartesian_time(start, goal, motion)
         else:
@@ -110,7 +112,7 @@ class PickController:
             q = self.ik.step(goal)
             self.tick(q, gripper)
             error = self._error(goal)
-            if error[0] < self.config.position_tolerance and error[1] < self.config.rotation_tolerance:
+            if error[0] < near and error[1] < turn:
                 return None, ""
         error = self._error(goal)
         if error[0] < self.config.position_tolerance * 2 and error[1] < self.config.rotation_tolerance * 2:

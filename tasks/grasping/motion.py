@@ -105,6 +105,11 @@ class ControllerConfig:
     settle_time_limit: float = 0.6  # extra time for the arm to catch up at the end of a move
     position_tolerance: float = 0.01
     rotation_tolerance: float = np.radians(6)
+    # At the grasp itself the arm settles closer before the fingers close or the cup presses (within
+    # settle_time_limit; past it the tolerances above hold): a hand still 1 cm off lands a finger on a
+    # part with 7 mm to spare (a 65 mm can in the 80 mm opening, missed once the moves got faster).
+    grasp_position_tolerance: float = 0.002
+    grasp_rotation_tolerance: float = np.radians(2)
     success_lift: float = 0.10
     # A target raised more than this (but less than success_lift), or still held, slipped; else missed.
     slip_lift: float = 0.01
@@ -113,6 +118,12 @@ class ControllerConfig:
     # pose error), that ends when the lip touches; then the bellows' travel into the surface.
     press_time: float = 1.0
     press_depth: float = 0.03
+
+    def settle_tolerances(self, motion: Motion | float) -> tuple[float, float]:
+        """(m, rad) within which a move's settle ends: the grasp's for the approach, else the move's."""
+        if motion == "approach":
+            return self.grasp_position_tolerance, self.grasp_rotation_tolerance
+        return self.position_tolerance, self.rotation_tolerance
 
 
 def cartesian_waypoints(start: np.ndarray, goal: np.ndarray, duration: float, dt: float) -> list[np.ndarray]:
@@ -164,8 +175,9 @@ class ArmDryRun:
     def move(self, goal: np.ndarray, motion: Motion | float = "free") -> bool:
         """One of the controller's moves (`PickController.move`, timed by the `motion`'s limits or in
         `motion` seconds) from where the arm is: whether it gets there (within the tolerances during the
-        settle, or twice them at its end)."""
+        settle, the grasp's for the approach, or twice the move's at its end)."""
         c = self.config
+        near, turn = c.settle_tolerances(motion)
         start = self.ik.tcp_pose()
         duration = c.limits.cartesian_time(start, goal, motion) if isinstance(motion, str) else motion
         for waypoint in cartesian_waypoints(start, goal, duration, c.control_dt):
@@ -173,7 +185,7 @@ class ArmDryRun:
         for _ in range(int(c.settle_time_limit / c.control_dt)):
             self._tick(goal)
             position, rotation = self._error(goal)
-            if position < c.position_tolerance and rotation < c.rotation_tolerance:
+            if position < near and rotation < turn:
                 return True
         position, rotation = self._error(goal)
         return position < 2 * c.position_tolerance and rotation < 2 * c.rotation_tolerance
