@@ -154,8 +154,7 @@ class SuctionCupSpec:
 
     # m from the `hand` body along its z to the cup's lip (the suction TCP): the hand's front is then
     # 0.234 m above the lip, so with the cup on a part on the floor of a 0.20 m tote the hand (a 0.21 m
-    # box) is above the rim (with 0.20 m it was 5 cm below, and parts within ~10 cm of a wall had no
-    # grasp: 20 example parts in the tote with three cups cleared 55 % of the bin, 77.5 % with 0.30 m)
+    # box) stays above the rim, and parts near a wall keep their grasps
     tcp_offset: float = 0.30
     shaft_radius: float = 0.012
     shaft_start: float = 0.058  # m along the hand's z where the shaft leaves the hand (the fingers' base)

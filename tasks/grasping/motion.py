@@ -41,9 +41,7 @@ def smooth_step_time(distance: float, speed: float, acceleration: float) -> floa
 class MotionLimits:
     """The peak speeds and accelerations of the controller's moves, within the Panda's own (1.7 m/s and
     13 m/s^2 at the hand, 2.5 rad/s; the joints' JOINT_SPEED_LIMITS): each move takes as long as the
-    most limiting of them asks, and at least `min_time`. Before these, every move had a fixed duration
-    (above the pre-grasp in 1.5 s, a lift in 1.5 s per 0.15 m, the ready pose in 1 s, which drove the
-    first joint 9 % past its speed limit)."""
+    most limiting of them asks, and at least `min_time`."""
 
     free_speed: float = 0.6  # m/s: the hand in free space (above the bin, to the pre-grasp)
     free_acceleration: float = 3.0  # m/s^2
