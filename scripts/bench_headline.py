@@ -4,10 +4,12 @@ Picks on held-out bins of unseen HOPE test objects, each estimator on the same b
 and identified by the trained segmenter: the tray with the parallel jaw and the deep tote with the
 suction cup. Beside them, each estimator's AR on the held-out test export, copied with its provenance
 from a `scripts/bench_estimators.py --results` file. `scripts/render_tables.py` renders the README's
-table from the output (`headline`).
+table from the output (`headline`). With `--cells` (bin-gripper pairs) and `--segmenter gt` the same
+script measures the docs' bin x gripper table (`bench_cells`).
 
 Run: .venv/bin/python scripts/bench_headline.py [--estimators matchu,ppf,oracle] [--episodes 10]
      [--objects 5] [--seed 73000] [--workers 2] [--pose-results scripts/results/bench_estimators_test.json]
+     [--cells tray-parallel,tote-suction] [--segmenter learned]
      [--runs runs/bench_headline] [--out scripts/results/headline.json]
 
 Every campaign keeps its run folder under --runs: an interrupted benchmark resumes with the same
@@ -20,8 +22,6 @@ import argparse
 import json
 from pathlib import Path
 
-CELLS = [("tray", "parallel"), ("tote", "suction")]  # (bin, gripper)
-
 
 def main() -> None:
     parser = argparse.ArgumentParser(
@@ -33,6 +33,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=73000)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--segmenter", default="learned")
+    parser.add_argument("--cells", default="tray-parallel,tote-suction", help="bin-gripper pairs")
     parser.add_argument(
         "--pose-results", type=Path, default=Path("scripts/results/bench_estimators_test.json")
     )
@@ -47,7 +48,7 @@ def main() -> None:
 
     estimators = tuple(args.estimators.split(","))
     picks: dict[str, dict] = {}
-    for bin_name, gripper in CELLS:
+    for bin_name, gripper in (cell.split("-", 1) for cell in args.cells.split(",")):
         config = CampaignConfig.of(
             estimators=estimators,
             episodes=args.episodes,

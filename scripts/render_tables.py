@@ -133,7 +133,36 @@ def headline(record: dict) -> str:
     return "\n".join(rows) + "\n"
 
 
+def bench_cells(record: dict) -> str:
+    """Every estimator in every bin x gripper cell on the same held-out bins (scripts/bench_headline.py
+    --cells ... --segmenter gt)."""
+    s, picks = record["settings"], record["picks"]
+    rows = [
+        f"Measured by `scripts/bench_headline.py --cells {s['cells']} --segmenter {s['segmenter']}` on "
+        f"{_machine(record)}: {s['episodes']} held-out bins of {s['objects']} unseen test objects (seed "
+        f"{s['seed']}), the same bins for every row; success per pick attempt (pushes apart), clearance of "
+        "the bins, picks per hour of simulated motion.",
+        "",
+        "| bin | gripper | estimator | success | attempts | clearance | pushes | longest failure run "
+        "| picks/h sim. | failures |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for cell, figures in picks.items():
+        bin_name, gripper = cell.split("-", 1)
+        truth = set(figures.get("ground_truth", []))
+        for name in s["estimators"].split(","):
+            f = figures[name]
+            label = f"`{name}`" + (" (ground truth)" if name in truth else "")
+            rows.append(
+                f"| {bin_name} | {gripper} | {label} | {_pct(f['success_rate'])} | {f['attempts']} | "
+                f"{_pct(f['clearance_rate'])} | {f['pushes']} | {f['longest_failure_run']} | "
+                f"{f['picks_per_hour_simulated']:.0f} | {_reasons(f['reasons'])} |"
+            )
+    return "\n".join(rows) + "\n"
+
+
 RENDERERS: dict[str, Callable[[dict], str]] = {
+    "bench_cells": bench_cells,
     "headline": headline,
     "bench_parts": bench_parts,
     "bench_dense": bench_dense,
