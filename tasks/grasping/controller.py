@@ -99,10 +99,7 @@ class PickController:
         IK_FAILED, what happened)."""
         start = self.ik.tcp_pose()
         near, turn = self.config.settle_tolerances(motion)
-        if isinstance(motion, str):
-            duration = self.config.limits.cartesian_time(start, goal, motion)
-        else:
-            duration = float(motion)
+        duration = self.config.move_time(start, goal, motion)
         for waypoint in cartesian_waypoints(start, goal, duration, self.config.control_dt):
             self.tick(self.ik.step(waypoint), gripper)
             touch = self._hand_touches_scenery() if check_collision else ""

@@ -117,6 +117,10 @@ class ControllerConfig:
     press_time: float = 1.0
     press_depth: float = 0.03
 
+    def move_time(self, start: np.ndarray, goal: np.ndarray, motion: Motion | float) -> float:
+        """s a Cartesian move from `start` to `goal` takes: the `motion`'s limits, or `motion` seconds."""
+        return self.limits.cartesian_time(start, goal, motion) if isinstance(motion, str) else float(motion)
+
     def settle_tolerances(self, motion: Motion | float) -> tuple[float, float]:
         """(m, rad) within which a move's settle ends: the grasp's for the approach, else the move's."""
         if motion == "approach":
@@ -177,7 +181,7 @@ class ArmDryRun:
         c = self.config
         near, turn = c.settle_tolerances(motion)
         start = self.ik.tcp_pose()
-        duration = c.limits.cartesian_time(start, goal, motion) if isinstance(motion, str) else motion
+        duration = c.move_time(start, goal, motion)
         for waypoint in cartesian_waypoints(start, goal, duration, c.control_dt):
             self._tick(waypoint)
         for _ in range(int(c.settle_time_limit / c.control_dt)):
