@@ -163,7 +163,7 @@ def test_in_process_run_matches_worker_run_for_a_deterministic_estimator(tmp_pat
 
 
 def test_ray_backend_matches_the_process_backend(tmp_path):
-    pytest.importorskip("ray")
+    pytest.importorskip("ray", minversion="2.9")  # a real Ray: a stray ray/ folder imports too
     config = CampaignConfig.of(estimators=(NOISY,), episodes=2, objects=2, overlay_episodes=0)
     run_campaign(config, tmp_path / "process", workers=2, progress=False)
     run_campaign(config, tmp_path / "ray", workers=2, backend="ray", progress=False)

@@ -281,7 +281,7 @@ def test_other_commands_and_the_environments_fail_at_the_door(tmp_path):
 
 
 def test_time_limits_hold_with_the_ray_backend(tmp_path):
-    pytest.importorskip("ray")
+    pytest.importorskip("ray", minversion="2.9")  # a real Ray: a stray ray/ folder imports too
     config = CampaignConfig.of(
         estimators=("broken_estimators:Sleeps", "broken_estimators:HangsIgnoringSignals", "oracle"),
         episodes=1,
