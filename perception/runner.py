@@ -55,10 +55,17 @@ def estimate_target(
 ) -> tuple[PoseEstimate | None, float, str | None]:
     """Call the estimator safely: (estimate or None, seconds, reason when None). The estimator gets the
     sensor observation only (never a Capture's ground truth) and the target, whose true pose only an
-    estimator that declares `uses_ground_truth` (an oracle) sees: this is the one door for it."""
-    obs = sensor_view(obs)
+    estimator that declares `uses_ground_truth` (an oracle) sees: this is the one door for it. Given a
+    Capture, an oracle's target without a true pose gets the true pose of the object its segment covers
+    most in that frame."""
     if not uses_ground_truth(estimator):
         target = dataclasses.replace(target, T_cam_obj_true=None)
+    elif target.T_cam_obj_true is None and isinstance(obs, Capture):
+        covered, _ = obs.truth.covered(np.asarray(target.mask, dtype=bool))
+        if covered is not None:
+            T_cam_obj_true = np.linalg.inv(obs.T_world_cam) @ obs.truth.poses[covered]
+            target = dataclasses.replace(target, T_cam_obj_true=T_cam_obj_true)
+    obs = sensor_view(obs)
     if not target.mask.any():
         return None, 0.0, "empty mask"
     if not np.any(obs.depth[target.mask] > 0):

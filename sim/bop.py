@@ -360,7 +360,10 @@ class BopDataset:
             camera=f"bop/{scene_id}/{im_id}",
         )
         truth = GroundTruth(
-            mask=mask, ids=np.unique(mask[mask > 0]), names={t.instance_id: t.name for t in truths}
+            mask=mask,
+            ids=np.unique(mask[mask > 0]),
+            names={t.instance_id: t.name for t in truths},
+            poses={t.instance_id: T_world_cam @ t.T_cam_obj for t in truths},
         )
         return Capture(observation, truth), truths
 

@@ -3,7 +3,8 @@
 - `Observation`: the sensor data a robot has, and all that pose estimators (and segmenters) receive:
   `rgb`, `depth`, `K`, `T_world_cam` and the camera's name.
 - `GroundTruth`: what the renderer knows about the same frame: every instance's visible mask, the
-  visible ids, the names, the unoccluded (amodal) silhouettes. Only scorers, overlays and oracles use it.
+  visible ids, the names, the true poses, the unoccluded (amodal) silhouettes. Only scorers, overlays,
+  oracles and the `privileged` planning mode use it.
 - `Capture`: one rendered frame, both together (`scene.capture()`, `BopDataset.load()`); its
   `.observation` is what goes past the sensor.
 """
@@ -37,15 +38,34 @@ class Observation:
 @dataclass
 class GroundTruth:
     """The renderer's knowledge of one frame. `mask` holds 0 for background and the instance id
-    elsewhere; `ids` lists the visible instance ids, `names` maps every instance id to its object name."""
+    elsewhere; `ids` lists the visible instance ids, `names` maps every instance id to its object name,
+    `poses` every instance still in the scene to its true T_world_obj at the frame."""
 
     mask: np.ndarray  # (H, W) int32 instance ids
     ids: np.ndarray  # (M,) visible instance ids
     names: dict[int, str] = field(default_factory=dict)
     full_masks: dict[int, np.ndarray] = field(default_factory=dict)  # amodal silhouettes, if rendered
+    poses: dict[int, np.ndarray] = field(default_factory=dict)  # (4, 4) T_world_obj
 
     def instance_mask(self, instance_id: int) -> np.ndarray:
         return self.mask == instance_id
+
+    def covered(self, segment: np.ndarray, instance_id: int | None = None) -> tuple[int | None, float]:
+        """The instance a segment (an (H, W) bool mask) covers most, among those in the scene, and the
+        IoU of the segment with its visible mask; (None, 0.0) for a segment on no object. A segment
+        that names its instance (a ground-truth segmenter's) is scored against that one."""
+        if instance_id is None:
+            counts = np.bincount(self.mask[segment], minlength=1)
+            counts[0] = 0
+            for other in range(1, len(counts)):
+                if other not in self.poses:
+                    counts[other] = 0
+            if counts.max() == 0:
+                return None, 0.0
+            instance_id = int(counts.argmax())
+        truth = self.mask == instance_id
+        union = np.count_nonzero(truth | segment)
+        return instance_id, float(np.count_nonzero(truth & segment) / max(union, 1))
 
 
 @dataclass

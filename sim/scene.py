@@ -279,6 +279,11 @@ class BinScene:
                 ids=ids,
                 names={inst.instance_id: inst.name for inst in self.instances},
                 full_masks=silhouettes,
+                poses={
+                    inst.instance_id: self.object_pose(inst.instance_id)
+                    for inst in self.instances
+                    if self.in_play(inst.instance_id)
+                },
             ),
         )
 

@@ -147,7 +147,8 @@ class PickCell:
     # ---- a bin ----------------------------------------------------------------------------------
     def reset(self, settings: PickSettings, seed: int, estimator: Any, segmenter: Any) -> None:
         """A new bin of scene seed `seed` with these settings, estimator and segmenter, captured and
-        segmented (`detections`)."""
+        segmented (`detections`). `estimator` None: no pick is made through the cell (`act`); a
+        low-level agent (BinPickEEF-v0) drives the mounted tool's controller itself."""
         self.close()
         self.settings = settings
         self.scene_seed = int(seed)
@@ -210,6 +211,8 @@ class PickCell:
         passing over, or push), learn from what happened, and capture the bin again."""
         if self.scene is None:
             raise RuntimeError("reset the cell before acting")
+        if self.active_estimator is None:
+            raise RuntimeError("the cell was reset without an estimator: it cannot pick a detection")
         self.attempts += 1
         step = CellStep(
             self.attempts,
@@ -252,13 +255,13 @@ class PickCell:
 
     def _learn(self, report: AttemptReport, detection: Detection) -> None:
         """Remember a push that did not help and a grasp that failed at the part, on the segment acted
-        on; believe the part picked when the gripper's sensors say it holds something."""
+        on; believe the part picked when the gripper's sensors say it holds something. Only what the
+        robot sensed counts, never the evaluation's verdict."""
         if report.push is not None:
             made = PastPush(tuple(report.push["direction"]), bool(report.push["on_top"]))
             self._push_memory.record(detection.mask, made)
-        outcome = report.grasp_outcome
-        if report.grasp is not None and outcome and Reason(outcome).failed_at_the_part:
-            dropped = report.grasp.get("hold_margin") if outcome == str(Reason.DROPPED) else None
+        if report.grasp is not None and report.sensed_failure:  # its sensors say it holds nothing
+            dropped = report.grasp.get("hold_margin") if report.vacuum_lost else None
             failed = FailedGrasp(
                 np.array(report.grasp["T_world_tcp"]),
                 report.grasp.get("index"),

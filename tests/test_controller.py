@@ -7,6 +7,7 @@ import pytest
 
 from binpick.sim.panda import PANDA
 from binpick.tasks.grasping.controller import PickController
+from binpick.tasks.grasping.evaluation import judge
 from binpick.tasks.grasping.ik import ArmIK
 from binpick.tasks.grasping.outcome import Reason
 from binpick.tasks.grasping.planner import GraspPlanner, PlannerConfig
@@ -41,7 +42,7 @@ def test_the_executed_pregrasp_is_the_planned_one(binpick_scene, pregrasp_distan
     ik, grasp, instance = _plan(scene, pregrasp_distance)
     controller = RecordingController(scene, ik)
     controller.moves = []
-    outcome = controller.execute(grasp, instance)
+    outcome = judge(controller.execute(grasp), instance, controller.config)
     assert outcome.reason not in (Reason.IK_FAILED, Reason.SIM_UNSTABLE), outcome.detail
     goals = [goal for goal, _ in controller.moves]
     # above the pre-grasp, the pre-grasp, the grasp, the lift
@@ -168,7 +169,8 @@ def test_a_part_picked_from_the_tote_is_lifted_out_over_its_rim(binpick_scene):
     plan = planner.plan(pose, model, capture.observation, capture.mask == 1)
     assert plan.ok, plan.detail
     assert plan.grasp.hang > 0.01  # the part reaches below the TCP
-    outcome = PickController(scene, ik).execute(plan.grasp, 1)
+    controller = PickController(scene, ik)
+    outcome = judge(controller.execute(plan.grasp), 1, controller.config)
     assert outcome.reason is Reason.SUCCESS, outcome.detail
     held = scene.object_pose(1)
     lowest = float((model.vertices @ held[2, :3]).min() + held[2, 3])

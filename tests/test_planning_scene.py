@@ -15,7 +15,7 @@ from binpick.tasks.grasping.planner import GraspPlanner
 from binpick.tasks.grasping.planning_scene import PARKED, PlanningScene
 from binpick.tasks.grasping.privileged import sync_ground_truth
 
-from planning_helpers import planning_scene
+from planning_helpers import planning_scene, true_poses
 
 ROOT = Path(__file__).resolve().parents[1]
 # Every module a planner runs: none may import the simulation or name its ground truth.
@@ -82,7 +82,7 @@ def test_the_privileged_scene_knows_the_other_objects_only_once_synced(clean_sce
     assert planning.ground_truth and not planning_scene(scene).ground_truth
     centre = np.array([*scene.config.bin.center_xy, scene.config.bin.floor_z])
     assert planning.known_near(centre, 1.0) == []  # nothing placed before the sync
-    sync_ground_truth(planning, scene, target_instance=1)
+    sync_ground_truth(planning, true_poses(scene), target_instance=1)
     known = planning.known_near(centre, 1.0)
     expected = sum(len(m.collision_parts) for m in scene.object_models[1:])
     assert len(known) == expected  # every object but the target

@@ -15,7 +15,7 @@ from binpick.tasks.grasping.outcome import Reason
 from binpick.tasks.grasping.planner import GraspPlanner, PlannerConfig
 from binpick.tasks.grasping.sensed import SensedObstacles
 
-from planning_helpers import planning_scene
+from planning_helpers import planning_scene, true_poses
 
 
 @pytest.fixture(scope="module")
@@ -86,9 +86,10 @@ def test_both_modes_plan_and_neither_planner_reads_the_simulation(bin_scene, mon
     def read(self, name):
         pytest.fail(f"a planner read the simulation: BinScene.{name}")
 
+    poses = true_poses(scene)
     for i in (1, 2, 3, 4):
         model, pose, mask = scene.object_models[i - 1], scene.object_pose(i), capture.mask == i
-        sync_ground_truth(privileged.planning, scene, i)
+        sync_ground_truth(privileged.planning, poses, i)
         monkeypatch.setattr(BinScene, "__getattribute__", read)
         planned["privileged"] += privileged.plan(pose, model).ok
         planned["sensed"] += sensed.plan(pose, model, capture.observation, mask).ok

@@ -151,8 +151,7 @@ def _run(config: CampaignConfig, estimator: str, episode: int, out: Path | None,
         depth = cell.last_observation.depth  # the frame after the attempt
         unchanged = bool(info.get("bin_unchanged", Reason(info["reason"]).leaves_bin_unchanged))
         memory.record(mask, unchanged, depth)
-        outcome = info.get("grasp_outcome")
-        if outcome and Reason(outcome).failed_at_the_part:
+        if info.get("sensed_failure"):  # the hand reached it and its sensors said it held nothing
             memory.record_failure(mask)
         row["set_aside"] = memory.set_aside_count  # parts set aside in this bin so far
         if info["reason"] == str(Reason.NO_REACHABLE_GRASP):  # every detection planned for had nothing

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from binpick.objects.model import ObjectModel
 from binpick.perception.estimator import PoseEstimator
 from binpick.perception.metrics import ErrorContext, pose_errors
 from binpick.perception.runner import estimate_target, uses_ground_truth
@@ -18,11 +19,12 @@ from binpick.perception.types import Target
 from binpick.sim.observation import Capture
 from binpick.sim.scene import BinScene
 from binpick.tasks.grasping.controller import PickController
+from binpick.tasks.grasping.evaluation import judge
 from binpick.tasks.grasping.limits import AttemptTimeout, phase
-from binpick.tasks.grasping.outcome import Outcome, Reason
+from binpick.tasks.grasping.outcome import Execution, Reason
 from binpick.tasks.grasping.planner import GraspPlanner, PlanResult
 from binpick.tasks.grasping.policy import FailedGrasp, PastPush
-from binpick.tasks.grasping.privileged import sync_ground_truth
+from binpick.tasks.grasping.privileged import sync_to_frame
 from binpick.tasks.grasping.push import Push, PushPlanner
 from binpick.tasks.grasping.suction_planner import SuctionPlanner
 from binpick.tasks.grasping.tools import Tool, ToolRack
@@ -33,13 +35,16 @@ from binpick.tasks.settings import DEFAULT_ATTEMPT_TIMEOUT
 class AttemptReport:
     """Everything measured about one attempt (the Gymnasium `info` and campaign rows come from here).
 
-    `instance_id` / `object_name` are the true object the segment covers most (evaluation only: 0 and
-    "" for a segment on no object); `identified` is what the segmenter said it is."""
+    The evaluation fields (`instance_id` / `object_name`: the true object the segment covers most, 0
+    and "" for a segment on no object; `identity_correct`, `mask_iou`, `pose_errors`, the judged
+    `reason` and `grasp_outcome`, `lift_height`) are filled after the action (`PickAttempt._evaluate`);
+    `identified` is what the segmenter said it is; `believed_picked`, `sensed_failure` and
+    `vacuum_lost` are what the robot's own sensors told it, which is all it learns from."""
 
-    instance_id: int
-    object_name: str
     estimator: str
     reason: Reason
+    instance_id: int = 0
+    object_name: str = ""
     detail: str = ""
     identified: str = ""
     identity_correct: bool = True
@@ -58,6 +63,9 @@ class AttemptReport:
     hold_margin: float | None = None  # suction: the smallest margin the vacuum held the part by
     # the robot's belief, from its own sensors (Outcome.senses_hold): it took the part it identified
     believed_picked: bool = False
+    # the hand reached the part and its sensors then said it held nothing (a grasp not worth repeating)
+    sensed_failure: bool = False
+    vacuum_lost: bool = False  # suction: the vacuum engaged, then let go
     wall_time: float = 0.0
     T_cam_obj_est: np.ndarray | None = None
     uses_ground_truth: bool = False  # the estimator was given the true pose (an oracle)
@@ -95,28 +103,10 @@ class AttemptReport:
             **({"tool": self.tool} if self.tool else {}),
             **({} if self.hold_margin is None else {"hold_margin": self.hold_margin}),
             "believed_picked": self.believed_picked,
+            "sensed_failure": self.sensed_failure,
             "wall_time": self.wall_time,
             "passed_over": [dict(entry) for entry in self.passed_over],
         }
-
-
-def covered_instance(detection: Detection, capture: Capture, in_play: set[int]) -> tuple[int | None, float]:
-    """The object a segment covers most and the IoU with its visible mask (evaluation only)."""
-    if detection.instance_id is not None:
-        truth = capture.truth.mask == detection.instance_id
-        union = np.count_nonzero(truth | detection.mask)
-        return detection.instance_id, np.count_nonzero(truth & detection.mask) / max(union, 1)
-    under = capture.truth.mask[detection.mask]
-    counts = np.bincount(under, minlength=1)
-    counts[0] = 0
-    for instance_id in range(1, len(counts)):
-        if instance_id not in in_play:
-            counts[instance_id] = 0
-    if counts.max() == 0:
-        return None, 0.0
-    instance_id = int(counts.argmax())
-    truth = capture.truth.mask == instance_id
-    return instance_id, float(counts[instance_id] / np.count_nonzero(truth | detection.mask))
 
 
 # A part whose top is covered beyond this (SensedObstacles.covered: another part lies on it) is picked
@@ -138,11 +128,11 @@ def _good(planned: _Planned) -> bool:
 @dataclass
 class _Planned:
     """A detection estimated and planned for, before anything moves: its report so far, the estimate
-    and the plan, or (`ended`) the report of an attempt that ended before a plan (timeout, no estimate)."""
+    and the plan, or (`ended`) the report of an attempt that ended before a plan (timeout, no estimate);
+    after a grasp, what its motion did (`execution`), judged in the evaluation."""
 
     detection: Detection
     report: AttemptReport
-    instance_id: int | None
     start: float  # perf_counter when the attempt began
     T_world_obj_est: np.ndarray | None = None
     plan: PlanResult | None = None
@@ -150,17 +140,12 @@ class _Planned:
     avoid_pushes: Sequence[PastPush] = ()  # pushes that did not move this part
     avoid: Sequence[FailedGrasp] = ()  # grasps that already failed on this part
     tool: str = ""  # the tool `plan` is for
+    execution: Execution | None = None
 
     def finish(self, reason: Reason, detail: str) -> AttemptReport:
-        """The attempt's reason; a wrong identity is named first, whatever happened after it."""
+        """The attempt's reason as the robot knows it (the evaluation may restate it)."""
         report = self.report
         report.bin_unchanged = reason.leaves_bin_unchanged
-        if self.instance_id is not None and not report.identity_correct:
-            what = "lifted it" if reason.is_success else f"then {reason}" + (f": {detail}" if detail else "")
-            reason, detail = (
-                Reason.WRONG_IDENTITY,
-                f"identified as {report.identified}, it is {report.object_name}; {what}",
-            )
         report.reason, report.detail = reason, detail
         report.wall_time = time.perf_counter() - self.start
         return report
@@ -233,8 +218,7 @@ class PickAttempt:
         """The mounted tool's planner."""
         return self.rack.current.planner if self.rack is not None else self._planner
 
-    def _context(self, instance_id: int) -> ErrorContext:
-        model = self.scene.object_models[instance_id - 1]
+    def _context(self, model: ObjectModel) -> ErrorContext:
         if model.name not in self._contexts:
             self._contexts[model.name] = ErrorContext.for_model(model, geometric=True)
         return self._contexts[model.name]
@@ -261,6 +245,7 @@ class PickAttempt:
         self._deadline = start + self.timeout if self.timeout > 0 else None
         first = self._plan(detection, obs, avoid, start)
         if first.ended is not None:
+            self._evaluate(first, obs)
             return first.ended
         first.avoid_pushes = avoid_pushes
         planned = [first]
@@ -291,6 +276,8 @@ class PickAttempt:
             )
         report.detection = acted.detection
         left = [p for p in planned if p is not acted]
+        for candidate in planned:  # the action is over: now the ground truth, for the report only
+            self._evaluate(candidate, obs)
         report.passed_over = [p.passed_over_entry() for p in left]
         report.passed_over_detections = [p.detection for p in left]
         report.wall_time = time.perf_counter() - start
@@ -300,31 +287,20 @@ class PickAttempt:
         self, detection: Detection, obs: Capture, avoid: Sequence[FailedGrasp], start: float
     ) -> _Planned:
         """Estimate the pose of `detection` and plan a grasp on it (nothing moves yet)."""
-        in_play = {i.instance_id for i in self.scene.instances if self.scene.in_play(i.instance_id)}
-        instance_id, iou = covered_instance(detection, obs, in_play)
-        true_name = self.scene.object_models[instance_id - 1].name if instance_id else ""
-        T_cam_obj_true = None
-        if instance_id is not None:
-            T_cam_obj_true = np.linalg.inv(obs.T_world_cam) @ self.scene.object_pose(instance_id)
         model = detection.model
         report = AttemptReport(
-            instance_id or 0,
-            true_name,
             self.estimator.name,
             Reason.NO_ESTIMATE,
             identified=model.name,
-            identity_correct=bool(instance_id) and true_name == model.name,
             detection_score=float(detection.score),
             identity_score=float(detection.identity_score),
-            mask_iou=float(iou),
             uses_ground_truth=uses_ground_truth(self.estimator),
         )
-        planned = _Planned(detection, report, instance_id, start, avoid=avoid)
+        planned = _Planned(detection, report, start, avoid=avoid)
         tool = self._first_tool(avoid)
         planned.tool = tool.name if tool is not None else ""
         planner = tool.planner if tool is not None else self.planner
-        # estimate_target hands the true pose to oracles only
-        target = Target(detection.mask, model, T_cam_obj_true=T_cam_obj_true)
+        target = Target(detection.mask, model)  # estimate_target adds the true pose for oracles only
         try:
             with self._phase("estimate"):
                 estimate, elapsed, why = estimate_target(self.estimator, obs, target)
@@ -336,11 +312,6 @@ class PickAttempt:
             return planned.end(Reason.NO_ESTIMATE, why or "")
         report.estimator_runtime = float(estimate.runtime)
         report.T_cam_obj_est = estimate.T_cam_obj
-        if instance_id is not None and report.identity_correct:
-            errors = pose_errors(
-                estimate.T_cam_obj, T_cam_obj_true, self._context(instance_id), obs.K, obs.depth
-            )
-            report.pose_errors = errors.as_dict()
         planned.T_world_obj_est = obs.T_world_cam @ estimate.T_cam_obj
         try:
             planned.plan = self._grasp_plan(planned, planner, obs)
@@ -353,7 +324,7 @@ class PickAttempt:
     ) -> PlanResult:
         """Plan a grasp on an estimated detection with `planner`, within the plan phase's time limit."""
         with self._phase("plan"):
-            self._sync_ground_truth(planned)
+            self._sync_ground_truth(planned, obs)
             return planner.plan(
                 planned.T_world_obj_est,
                 planned.detection.model,
@@ -362,13 +333,13 @@ class PickAttempt:
                 avoid=planned.avoid,
             )
 
-    def _sync_ground_truth(self, planned: _Planned) -> None:
+    def _sync_ground_truth(self, planned: _Planned, obs: Capture) -> None:
         """The privileged mode only: the planning scene's known objects at their true poses, all but the
         one the detection covers (ground truth, marked in every report; the sensed mode learns nothing
         from the simulation)."""
         planning = self.planner.planning
         if planning.ground_truth:
-            sync_ground_truth(planning, self.scene, planned.instance_id)
+            sync_to_frame(planning, obs.truth, planned.detection)
 
     def _first_tool(self, avoid: Sequence[FailedGrasp]) -> Tool | None:
         """The tool to plan a part with first: the mounted one, unless a grasp of it already failed on
@@ -406,22 +377,27 @@ class PickAttempt:
 
     def _execute(self, planned: _Planned) -> AttemptReport:
         """Execute the planned grasp (after a tool change when it was planned for the other tool)."""
-        report, instance_id, grasp = planned.report, planned.instance_id, planned.plan.grasp
+        report, grasp = planned.report, planned.plan.grasp
         report.grasp = grasp.as_dict()
         change = self._mount(planned.tool)
         report.tool = planned.tool
         with phase("execute", 0):  # simulated: bounded by the controller's phase time limits
-            outcome: Outcome = self.controller.execute(grasp, instance_id)
+            execution = self.controller.execute(grasp)
         if change:
-            outcome.timings = {"tool_change": change, **outcome.timings}
-        report.grasp_outcome = str(outcome.reason)
-        report.timings, report.lift_height = outcome.timings, outcome.lift_height
-        report.hold_margin = outcome.hold_margin
-        report.believed_picked = outcome.senses_hold
-        if outcome.success and instance_id is not None:
-            self.scene.remove_object(instance_id)
+            execution.timings = {"tool_change": change, **execution.timings}
+        self.controller.place(execution)
+        planned.execution = execution
+        report.timings = execution.timings
+        report.hold_margin = execution.hold_margin
+        report.believed_picked = execution.senses_hold
+        report.sensed_failure = execution.reached_the_part and not execution.senses_hold
+        report.vacuum_lost = bool(execution.dropped)
         self.controller.go_home()
-        return planned.finish(outcome.reason, outcome.detail)
+        if execution.failure is not None:
+            return planned.finish(execution.failure.reason, execution.failure.detail)
+        # the robot's own account until the evaluation judges it: it holds something, or it does not
+        held = "the gripper holds a part" if execution.senses_hold else "the gripper holds nothing"
+        return planned.finish(Reason.SUCCESS if execution.senses_hold else Reason.MISSED, held)
 
     def _push_or_refuse(
         self, planned: list[_Planned], obs: Capture, others: int
@@ -438,7 +414,7 @@ class PickAttempt:
         for candidate in planned:
             try:
                 with self._phase("plan"):
-                    self._sync_ground_truth(candidate)
+                    self._sync_ground_truth(candidate, obs)
                     pushed = self.pusher.plan(
                         candidate.T_world_obj_est,
                         candidate.detection.model,
@@ -455,8 +431,7 @@ class PickAttempt:
 
     def _execute_push(self, planned: _Planned, push: Push) -> AttemptReport:
         """Push the part into free space as planned."""
-        report, instance_id = planned.report, planned.instance_id
-        before = self.scene.object_pose(instance_id)[:3, 3] if instance_id is not None else None
+        report = planned.report
         change = self._mount("parallel")  # the closed hand pushes
         report.tool = "parallel"
         with phase("execute", 0):
@@ -464,9 +439,39 @@ class PickAttempt:
         if change:
             outcome.timings = {"tool_change": change, **outcome.timings}
         report.push = push.as_dict()
-        if before is not None:  # evaluation only: how far the object really went
-            moved = self.scene.object_pose(instance_id)[:3, 3] - before
-            report.push["object_moved_mm"] = round(float(np.linalg.norm(moved[:2])) * 1000, 1)
         report.timings = outcome.timings
         self.controller.go_home()
         return planned.finish(outcome.reason, outcome.detail)
+
+    def _evaluate(self, planned: _Planned, obs: Capture) -> None:
+        """Score a detection's attempt against the frame's ground truth, after the action: the object
+        its segment covered, the identity, the pose error of its estimate, what the grasp did to that
+        object (`evaluation.judge`), how far a push moved it. A wrong identity is named as the reason
+        first, whatever happened after it."""
+        report, detection = planned.report, planned.detection
+        instance_id, iou = obs.truth.covered(detection.mask, detection.instance_id)
+        report.instance_id = instance_id or 0
+        report.object_name = obs.truth.names.get(instance_id, "") if instance_id else ""
+        report.mask_iou = iou
+        report.identity_correct = bool(instance_id) and report.object_name == detection.model.name
+        if instance_id is not None and report.identity_correct and report.T_cam_obj_est is not None:
+            T_cam_obj_true = np.linalg.inv(obs.T_world_cam) @ obs.truth.poses[instance_id]
+            errors = pose_errors(
+                report.T_cam_obj_est, T_cam_obj_true, self._context(detection.model), obs.K, obs.depth
+            )
+            report.pose_errors = errors.as_dict()
+        reason, detail = report.reason, report.detail
+        if planned.execution is not None:
+            outcome = judge(planned.execution, instance_id, self.controller.config)
+            report.grasp_outcome, report.lift_height = str(outcome.reason), outcome.lift_height
+            reason, detail = outcome.reason, outcome.detail
+        if report.push is not None and instance_id is not None and self.scene.in_play(instance_id):
+            moved = self.scene.object_pose(instance_id)[:3, 3] - obs.truth.poses[instance_id][:3, 3]
+            report.push["object_moved_mm"] = round(float(np.linalg.norm(moved[:2])) * 1000, 1)
+        if instance_id is not None and not report.identity_correct:
+            what = "lifted it" if reason.is_success else f"then {reason}" + (f": {detail}" if detail else "")
+            reason, detail = (
+                Reason.WRONG_IDENTITY,
+                f"identified as {report.identified}, it is {report.object_name}; {what}",
+            )
+        report.reason, report.detail = reason, detail

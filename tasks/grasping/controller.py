@@ -17,7 +17,7 @@ from binpick.tasks.errors import SimulationUnstable
 from binpick.tasks.grasping.gripper import Gripper, SuctionCup, make_gripper
 from binpick.tasks.grasping.ik import ARM_DOF, ArmIK, pose_error
 from binpick.tasks.grasping.motion import ControllerConfig, Motion, cartesian_waypoints
-from binpick.tasks.grasping.outcome import Outcome, Reason
+from binpick.tasks.grasping.outcome import Execution, Outcome, Reason
 from binpick.tasks.grasping.planner import Grasp
 from binpick.tasks.grasping.push import Push
 
@@ -154,32 +154,47 @@ class PickController:
             self.ik.reset(data.qpos[:ARM_DOF])
         self._joint_move(PANDA.home[:ARM_DOF], self.gripper.open_command)
 
-    def execute(self, grasp: Grasp, instance_id: int | None) -> Outcome:
+    def execute(self, grasp: Grasp) -> Execution:
         """Approach (open to the grasp's opening, ready pose, above the pre-grasp, pre-grasp, grasp),
-        close, lift and hold, then judge: an Outcome. `instance_id` is the object the grasp was planned
-        for (None when the segment covered no object: then whatever is lifted is the wrong object)."""
+        close or press, lift and hold: what the motion did (`Execution`), judged against a target only
+        afterwards (`tasks.grasping.evaluation.judge`)."""
         wall = time.perf_counter()
         timings: dict[str, float] = {}
         rest_heights = self._rest_heights()
         suction = isinstance(self.gripper, SuctionCup)
         if suction:
             self.gripper.lowest_margin = float("inf")  # this attempt's hold only
+        execution = Execution()
         try:
-            failure = self._approach(grasp, timings)
-            if failure is None:
-                failure = self._seal(grasp, instance_id, timings) if suction else self._close(grasp, timings)
-            if failure is None:
+            execution.failure = self._approach(grasp, timings)
+            if execution.failure is None:
+                if suction:
+                    execution.failure, execution.seals = self._seal(grasp, timings)
+                else:
+                    execution.failure = self._close(grasp, timings)
+            if execution.failure is None and not execution.seals:
                 self._lift(grasp, timings)
+                execution.lifts, execution.held = self._hold_state(rest_heights)
         except SimulationUnstable:
-            failure = Outcome(Reason.SIM_UNSTABLE, detail="the simulation diverged")
-        outcome = failure or self._judge(instance_id, rest_heights)
-        outcome.senses_hold = failure is None and self.senses_hold()
+            execution.failure = Outcome(Reason.SIM_UNSTABLE, detail="the simulation diverged")
+            execution.lifts, execution.held = {}, frozenset()
+        holding = execution.failure is None and not execution.seals
+        execution.senses_hold = holding and self.senses_hold()
         if suction:
+            execution.dropped = self.gripper.dropped
             if np.isfinite(self.gripper.lowest_margin):
-                outcome.hold_margin = round(float(self.gripper.lowest_margin), 3)
+                execution.hold_margin = round(float(self.gripper.lowest_margin), 3)
             self.gripper.release()
-        outcome.timings, outcome.wall_time = timings, time.perf_counter() - wall
-        return outcome
+        execution.timings, execution.wall_time = timings, time.perf_counter() - wall
+        return execution
+
+    def place(self, execution: Execution) -> tuple[int, ...]:
+        """Take what the gripper held up by `success_lift` to the place, out of the scene (the place
+        itself is not simulated); returns their instance ids."""
+        placed = tuple(i for i in sorted(execution.held) if execution.lifts[i] >= self.config.success_lift)
+        for instance_id in placed:
+            self.scene.remove_object(instance_id)
+        return placed
 
     def senses_hold(self) -> bool:
         """Whether the gripper's own sensors say it holds something: the vacuum still engaged (a real
@@ -281,10 +296,11 @@ class PickController:
             return Outcome(Reason.MISSED, detail=f"the fingers closed to {self.gripper.gap() * 1000:.1f} mm")
         return None
 
-    def _seal(self, grasp: Grasp, instance_id: int | None, timings: dict[str, float]) -> Outcome | None:
+    def _seal(self, grasp: Grasp, timings: dict[str, float]) -> tuple[Outcome | None, dict[int, str]]:
         """Press along the approach until the lip touches something, then the seal model on the true
         surface under the lip of each part it touches: the vacuum engages on the one it seals on (which
-        may be a neighbour: then `wrong_object`), else NO_SEAL with why."""
+        may be a neighbour: then `wrong_object`). Returns (NO_SEAL when the lip touched nothing, else
+        None; why each touched part gave no seal, when none did)."""
         config, data = self.config, self.scene.data
         gripper = self.gripper
         assert isinstance(gripper, SuctionCup)
@@ -305,7 +321,7 @@ class PickController:
         touched |= gripper.touching()
         self._phase(timings, "seal", t0)
         if not touched:
-            return Outcome(Reason.NO_SEAL, detail="the cup touched nothing where the part was expected")
+            return Outcome(Reason.NO_SEAL, detail="the cup touched nothing where the part was expected"), {}
         # Physics, not intent: the vacuum seals on the part whose surface the lip sits on, the nearest
         # sealing one under the lip's centre when it touches several.
         found = {candidate: gripper.seal(candidate) for candidate in sorted(touched)}
@@ -318,12 +334,8 @@ class PickController:
                 return float(np.linalg.norm(T[:3, :3] @ found[c].point + T[:3, 3] - lip))
 
             gripper.engage(min(sealing, key=gap))
-            return None
-        reasons = [  # the report names the planned target's reason first
-            found[c].reason if c == instance_id else f"instance {c}: {found[c].reason}"
-            for c in sorted(found, key=lambda c: c != instance_id)
-        ]
-        return Outcome(Reason.NO_SEAL, detail="; ".join(reasons), target_contact=instance_id in touched)
+            return None, {}
+        return None, {c: found[c].reason for c in sorted(found)}
 
     def _lift(self, grasp: Grasp, timings: dict[str, float]) -> None:
         """Straight up by lift_height, or out of the bin where that is higher (the part, reaching
@@ -341,32 +353,8 @@ class PickController:
         self._wait(config.hold_time, self.gripper.closed_command, hold=lifted)
         self._phase(timings, "hold", t0)
 
-    def _judge(self, instance_id: int | None, rest_heights: dict[int, float]) -> Outcome:
-        """SUCCESS when the target is up by success_lift and held; else what was lifted, or how it failed."""
-        data, config = self.scene.data, self.config
-        if instance_id is None:
-            lift, held = 0.0, False
-        else:
-            lift = float(data.xpos[self.scene.body_id(instance_id)][2]) - rest_heights[instance_id]
-            held = self.gripper.holds(instance_id)
-        if instance_id is not None and lift >= config.success_lift and held:
-            return Outcome(Reason.SUCCESS, lift_height=lift, target_contact=True, lifted_instance=instance_id)
-        for other, z in rest_heights.items():
-            if (
-                other != instance_id
-                and float(data.xpos[self.scene.body_id(other)][2]) - z >= config.success_lift
-            ):
-                return Outcome(
-                    Reason.WRONG_OBJECT,
-                    detail=f"instance {other} was lifted instead",
-                    lift_height=lift,
-                    lifted_instance=other,
-                )
-        if isinstance(self.gripper, SuctionCup) and self.gripper.dropped:
-            return Outcome(Reason.DROPPED, detail=self.gripper.dropped, lift_height=lift)
-        return Outcome(
-            Reason.SLIPPED if lift > config.slip_lift or held else Reason.MISSED,
-            detail=f"target lifted {lift * 1000:.0f} mm",
-            lift_height=lift,
-            target_contact=held,
-        )
+    def _hold_state(self, rest_heights: dict[int, float]) -> tuple[dict[int, float], frozenset[int]]:
+        """At the end of the hold: how far each object rose from its rest height, and what is held."""
+        data = self.scene.data
+        lifts = {i: float(data.xpos[self.scene.body_id(i)][2]) - z for i, z in rest_heights.items()}
+        return lifts, frozenset(i for i in rest_heights if self.gripper.holds(i))

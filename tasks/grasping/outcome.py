@@ -63,6 +63,31 @@ _FAILED_AT_THE_PART = frozenset({Reason.MISSED, Reason.SLIPPED, Reason.NO_SEAL, 
 
 
 @dataclass
+class Execution:
+    """What a grasp's motion did, before anyone judges it against the target (the controller knows no
+    target; `tasks.grasping.evaluation.judge` says what it means for one).
+
+    `failure` is set when the motion failed on its own terms (the arm, a collision, the fingers closing
+    on nothing, the cup touching nothing, the physics); otherwise `lifts` and `held` describe the end of
+    the hold, and `seals` the parts the lip touched when it sealed on none."""
+
+    failure: Outcome | None = None
+    lifts: dict[int, float] = field(default_factory=dict)  # m each object rose from its rest, at the hold
+    held: frozenset[int] = frozenset()  # the objects the gripper held then
+    seals: dict[int, str] = field(default_factory=dict)  # suction, no seal: why not, per part touched
+    dropped: str = ""  # suction: why the vacuum let go, when it did
+    timings: dict[str, float] = field(default_factory=dict)  # simulated seconds per phase
+    wall_time: float = 0.0
+    hold_margin: float | None = None  # suction: the smallest margin the vacuum held by
+    senses_hold: bool = False  # the gripper's own sensors after the hold (see Outcome.senses_hold)
+
+    @property
+    def reached_the_part(self) -> bool:
+        """The hand got to the part and closed or pressed there (whatever it then held)."""
+        return self.failure is None or self.failure.reason in (Reason.MISSED, Reason.NO_SEAL)
+
+
+@dataclass
 class Outcome:
     """The result of executing one pick attempt."""
 

@@ -1,13 +1,17 @@
 """The `privileged` planning mode's ground truth: the one place a planning scene learns from the
-simulation. It holds one body per object in the bin, put at its true pose before each plan (the target
-itself left out), so the hand is checked against the other objects' true geometry: an upper bound of
+simulation. It holds one body per object in the bin, put at its true pose in the frame planned from
+before each plan (the target itself left out), so the hand is checked against the other objects' true geometry: an upper bound of
 what sensing could give, marked as ground truth in every report."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+
+import numpy as np
 
 from binpick.objects.model import ObjectModel
+from binpick.perception.segmentation.types import Detection
+from binpick.sim.observation import GroundTruth
 from binpick.sim.scene import BinScene
 from binpick.tasks.grasping.planning_scene import PlanningScene
 
@@ -17,14 +21,20 @@ def ground_truth_planning_scene(scene: BinScene, catalogue: Sequence[ObjectModel
     return PlanningScene(scene.config, catalogue, known=scene.object_models)
 
 
-def sync_ground_truth(planning: PlanningScene, scene: BinScene, target_instance: int | None) -> None:
-    """Put the planning scene's known objects where the simulation has them: those still in the bin
-    except `target_instance` (the one planned for, which the planner sees at its estimate)."""
+def sync_ground_truth(
+    planning: PlanningScene, poses: Mapping[int, np.ndarray], target_instance: int | None
+) -> None:
+    """Put the planning scene's known objects at their true poses (`poses`: T_world_obj by instance id,
+    of those still in the bin), all but `target_instance` (planned for, it is seen at its estimate)."""
     planning.place_known(
         [
-            scene.object_pose(i.instance_id)
-            if scene.in_play(i.instance_id) and i.instance_id != target_instance
-            else None
-            for i in scene.instances
+            poses.get(instance_id) if instance_id != target_instance else None
+            for instance_id in range(1, len(planning.known_models) + 1)
         ]
     )
+
+
+def sync_to_frame(planning: PlanningScene, truth: GroundTruth, target: Detection) -> None:
+    """`sync_ground_truth` to a frame's ground truth, leaving out the object `target`'s segment covers."""
+    covered, _ = truth.covered(target.mask, target.instance_id)
+    sync_ground_truth(planning, truth.poses, covered)
