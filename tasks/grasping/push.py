@@ -30,6 +30,7 @@ from binpick.sim.panda import PANDA
 from binpick.tasks.grasping.planner import GraspPlanner, sensed_obstacles
 from binpick.tasks.grasping.policy import PastPush
 from binpick.tasks.grasping.push_sim import PushPrediction, PushSimulator, translated
+from binpick.tasks.grasping.search import Ranking, best_first
 from binpick.tasks.grasping.sensed import NoSensorData, SensedObstacles, surface_samples
 
 
@@ -299,22 +300,37 @@ class PushPlanner:
     def _choose(
         self, options: list[Push], T_world_obj: np.ndarray, model: ObjectModel, around: _Surroundings
     ) -> PushPlan:
-        """The first push, best first, that is clear and reachable and leaves the part where a grasp
-        reaches it; else the first that gives it room enough; else why none."""
+        """The first push, best first (the grasp planners' search, `search.best_first`, with the closed
+        hand's margin along the push as its clearance), that is reachable and leaves the part where a
+        grasp reaches it; else the first that gives it room enough; else why none."""
         c, planner = self.config, self.grasps
         graspable: dict[tuple, bool] = {}  # by where the object ends (either wrist turn gets there)
+        ends = [_end(push) for push in options]
+
+        def margins(ks: list[int]) -> list[float]:  # a push ending where no grasp reaches is not checked
+            return [
+                -np.inf if graspable.get(ends[k]) is False else self._hand_margin(options[k], around)
+                for k in ks
+            ]
+
+        ranking = Ranking(
+            poses=np.array([push.T_world_start for push in options]),
+            upper=np.array([push.score for push in options]),
+            order=np.argsort([-push.score for push in options], kind="stable"),
+            gaps=margins,
+            score=lambda k, margin: options[k].score,
+            min_clearance=0.0,
+            chunk=1,  # each check walks the whole path: one at a time, only as far as needed
+        )
         progress: Push | None = None  # the best clear, reachable push that gives it room enough
         try:
-            for push in options:
-                angle = round(float(np.arctan2(push.direction[1], push.direction[0])), 6)
-                end = (angle, push.lateral, push.travel, push.on_top)
+            for _, k, _ in best_first(ranking):
+                push, end = options[k], ends[k]
                 if graspable.get(end) is False:
                     continue
                 if len(graspable) >= c.max_grasp_checks and end not in graspable:
                     break
-                if not (
-                    self._hand_clear(push, around.hand_obstacles, around.sensed) and self._reachable(push)
-                ):
+                if not self._reachable(push):
                     continue
                 if progress is None and push.room_gain >= c.min_room_gain:
                     progress = push
@@ -432,15 +448,30 @@ class PushPlanner:
             and planner.sensed_clearance(sensed, T, width=0.0, opening=0.0) >= planner.config.min_clearance
         )
 
-    def _hand_clear(self, push: Push, obstacles: list[int], sensed: SensedObstacles) -> bool:
-        """The closed hand clears the workcell and the sensed obstacles coming down and along the path."""
+    def _hand_margin(self, push: Push, around: _Surroundings) -> float:
+        """The closed hand's smallest margin coming down and along the push path: beyond
+        `workcell_clearance` from the workcell and beyond the planner's min_clearance from the sensed
+        obstacles (m; negative at the first pose where it is not clear)."""
+        planner = self.grasps
         length = float(np.linalg.norm(push.T_world_end[:3, 3] - push.T_world_start[:3, 3]))
+        margin = np.inf
         for s in np.append(np.arange(0.0, length, self.config.path_step), length):
             T = push.T_world_start.copy()
             T[:3, 3] += push.direction * s
-            if not self._hand_clear_at(T, obstacles, sensed):
-                return False
-        return True
+            workcell = (
+                planner.clearance(T, around.hand_obstacles, planner.config.clearance_cap, opening=0.0)
+                - self.config.workcell_clearance
+            )
+            if workcell < 0:
+                return workcell
+            sensed = (
+                planner.sensed_clearance(around.sensed, T, width=0.0, opening=0.0)
+                - planner.config.min_clearance
+            )
+            if sensed < 0:
+                return sensed
+            margin = min(margin, workcell, sensed)
+        return float(margin)
 
     def _reachable(self, push: Push) -> bool:
         """The arm makes the controller's way in to the start and the push along it
@@ -450,6 +481,12 @@ class PushPlanner:
             return False
         length = float(np.linalg.norm(push.T_world_end[:3, 3] - push.T_world_start[:3, 3]))
         return arm.move(push.T_world_end, push.duration(length)) and arm_clear(arm.ik.q_arm)
+
+
+def _end(push: Push) -> tuple:
+    """Where a push leaves the part, as a key (either wrist turn of one push ends the same)."""
+    angle = round(float(np.arctan2(push.direction[1], push.direction[0])), 6)
+    return angle, push.lateral, push.travel, push.on_top
 
 
 def _wall_room(points: np.ndarray, bin_config) -> float:

@@ -1,6 +1,7 @@
-"""The one search every grasp planner uses (jaw and suction; the push planner asks the jaw's): candidates
-ranked best first by an upper bound of their score, their clearance checked a chunk at a time only as far
-as the ranking needs, then the first that no failure rules out and the arm reaches."""
+"""The one search every planner uses (jaw and suction grasps, pushes): candidates ranked best first by an
+upper bound of their score, their clearance checked a chunk at a time only as far as the ranking needs,
+then the first that no failure rules out and the arm reaches (`first_reachable`, for grasps; the push
+planner walks `best_first` itself, asking the jaw's search where each push would leave the part)."""
 
 from __future__ import annotations
 
