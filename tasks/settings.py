@@ -50,7 +50,7 @@ class PickSettings:
     )
     gripper: str = _setting(
         "parallel",
-        "the end effector: 'parallel' (the Franka hand), 'suction' (a 22 mm cup on a 0.2 m tool, with a "
+        "the end effector: 'parallel' (the Franka hand), 'suction' (a 22 mm cup on a 0.3 m tool, with a "
         "seal model and the vacuum's force limits; 'suction10', 'suction16', 'suction32', 'suction40': "
         "other cups), or several joined by '+' on a tool changer ('parallel+suction', "
         "'suction+suction10'): the first mounted, another when only it reaches a part or the mounted one "
@@ -173,10 +173,17 @@ def add_arguments(parser: argparse.ArgumentParser, **defaults: Any) -> None:
 
 def from_arguments(args: argparse.Namespace) -> PickSettings:
     """The settings the flags of `add_arguments` gave (`--object-names` sets the number of objects)."""
-    values = {name: getattr(args, name) for name in NAMES if hasattr(args, name)}
+    return PickSettings(
+        **objects_follow_names({name: getattr(args, name) for name in NAMES if hasattr(args, name)})
+    )
+
+
+def objects_follow_names(values: dict[str, Any]) -> dict[str, Any]:
+    """Settings by name where a list of `object_names` also sets `objects` (the flag's and the
+    environment's rule; `PickSettings` itself refuses a list whose length disagrees)."""
     if values.get("object_names"):
-        values["objects"] = len(values["object_names"])
-    return PickSettings(**values)
+        return {**values, "objects": len(values["object_names"])}
+    return values
 
 
 def parse_object_names(text: str | None) -> tuple[str, ...] | None:

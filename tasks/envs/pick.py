@@ -16,7 +16,7 @@ from binpick.sim.scene import BinScene
 from binpick.tasks.cell import PickCell
 from binpick.tasks.errors import SettingsError
 from binpick.tasks.settings import NAMES as SETTING_NAMES
-from binpick.tasks.settings import PickSettings
+from binpick.tasks.settings import PickSettings, objects_follow_names
 
 
 def camera_spaces() -> dict[str, spaces.Box]:
@@ -222,10 +222,8 @@ def _with_overrides(settings: PickSettings, overrides: dict[str, Any]) -> tuple[
         changes["segmenter"] = str(getattr(segmenter, "name", type(segmenter).__name__))
     else:
         segmenter = None
-    if changes.get("object_names"):
-        changes["objects"] = len(changes["object_names"])
     try:
-        return settings.with_(**changes), segmenter
+        return settings.with_(**objects_follow_names(changes)), segmenter
     except SettingsError as error:
         unknown = set(changes) - set(SETTING_NAMES)
         if unknown:  # the environment's words: its options are the settings plus the estimator
