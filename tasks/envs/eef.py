@@ -4,7 +4,6 @@ BinPick-v0 (an object at least 0.10 m above its resting height, held by both fin
 
 from __future__ import annotations
 
-from dataclasses import replace
 from typing import ClassVar
 
 import numpy as np
@@ -12,18 +11,12 @@ from gymnasium import spaces
 from scipy.spatial.transform import Rotation
 
 from binpick.perception.segmentation import segmenter as segmenters
-from binpick.perception.segmentation.types import label_image
-from binpick.sim.config import BinConfig, SceneConfig
 from binpick.sim.panda import PANDA
 from binpick.sim.scene import BinScene
+from binpick.tasks.cell import PickCell
 from binpick.tasks.envs.pick import SceneEnv, camera_spaces
-from binpick.tasks.grasping.controller import (
-    ControllerConfig,
-    PickController,
-    SimulationUnstable,
-)
+from binpick.tasks.grasping.controller import SimulationUnstable
 from binpick.tasks.grasping.gripper import SuctionCup
-from binpick.tasks.grasping.ik import ArmIK
 from binpick.tasks.settings import PickSettings
 
 MAX_STEP_TRANSLATION = 0.02  # m per step at |action| = 1
@@ -82,7 +75,7 @@ class BinPickEEFEnv(SceneEnv):
             }
         )
         self.action_space = spaces.Box(-1.0, 1.0, (7,), np.float32)
-        self.scene: BinScene | None = None
+        self.cell = PickCell(pickable_only=False)  # the engine: bins, capture, segmentation, the tool
         # checked as every pick setting is (tasks.settings), the catalogue loaded once
         PickSettings(
             objects=num_objects, split=split, catalogue=catalogue, bin=bin, gripper=gripper
@@ -90,17 +83,24 @@ class BinPickEEFEnv(SceneEnv):
         if max_steps < 1:
             raise ValueError(f"max_steps must be at least 1, got {max_steps}")
 
+    @property
+    def scene(self) -> BinScene | None:
+        """The cell's physics scene (for rendering and scoring)."""
+        return self.cell.scene
+
+    def close(self) -> None:
+        self.cell.close()
+
     def _observe(self) -> dict[str, np.ndarray]:
-        assert self.scene is not None
-        obs = self.scene.capture(noise=self.depth_noise, visibility=False)
-        detections = segmenters.segment_frame(self.segmenter, obs, self.scene.object_models)
+        self.cell.capture()  # rendered and segmented by the engine, as BinPick-v0's frames are
+        obs = self.cell.last_observation
         tcp = self.controller.tcp_pose()
         x, y, z, w = Rotation.from_matrix(tcp[:3, :3]).as_quat()
         gap = np.clip([self.controller.finger_gap()], 0.0, 0.1)
         return {
             "rgb": obs.rgb,
             "depth": obs.depth,
-            "segmentation": label_image(detections, obs.depth.shape),
+            "segmentation": self.cell.labels.copy(),
             "tcp_pose": np.array([*tcp[:3, 3], w, x, y, z]),
             "finger_gap": gap,
         }
@@ -108,28 +108,28 @@ class BinPickEEFEnv(SceneEnv):
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
         super().reset(seed=seed)
         options = options or {}
-        if self.scene is not None:
-            self.scene.close()
-        config = SceneConfig(
-            num_objects=int(options.get("num_objects", self.num_objects)),
+        settings = PickSettings(
+            objects=int(options.get("num_objects", self.num_objects)),
             split=options.get("split", self.split),
             catalogue=options.get("catalogue", self.catalogue),
-            bin=BinConfig.preset(options.get("bin", self.bin)),
+            bin=options.get("bin", self.bin),
             gripper=self.gripper,
+            depth_noise=self.depth_noise,
+            push=False,
         )
-        if not self.depth_noise:
-            config = replace(config, depth_noise=None)
-        self.scene = BinScene(config, seed=int(self.np_random.integers(2**31 - 1)))
-        self.ik = ArmIK(PANDA.ready, gripper=config.gripper)
-        self.controller = PickController(self.scene, self.ik, ControllerConfig())
+        # the engine builds the bin, the tool and its controller; the agent drives the controller itself
+        self.cell.reset(settings, int(self.np_random.integers(2**31 - 1)), None, self.segmenter)
+        self.controller = self.cell.pick_attempt.controller
+        self.ik = self.controller.ik
+        bin_config = self.scene.config.bin
         ready = np.eye(4)
         ready[:3, :3] = np.diag([1.0, -1.0, -1.0])
         # beside the bin, not between the overhead camera and it (there the hand filled the whole image)
-        x, y = config.bin.center_xy
+        x, y = bin_config.center_xy
         ready[:3, 3] = [
             x,
-            y + config.bin.inner_size[1] / 2 + READY_SIDE_OFFSET,
-            config.bin.floor_z + READY_HEIGHT,
+            y + bin_config.inner_size[1] / 2 + READY_SIDE_OFFSET,
+            bin_config.floor_z + READY_HEIGHT,
         ]
         self.controller.move(ready, 2.0, PANDA.gripper_open)
         self._target_pose = ready
@@ -138,9 +138,6 @@ class BinPickEEFEnv(SceneEnv):
             i.instance_id: float(self.scene.object_pose(i.instance_id)[2, 3]) for i in self.scene.instances
         }
         self._steps = 0
-        prepare = getattr(self.segmenter, "prepare", None)
-        if prepare is not None:  # e.g. the templates of the bin's parts
-            prepare(list(self.scene.object_models))
         info = {
             "objects": {i.instance_id: i.name for i in self.scene.instances},  # for scoring, not acting
             "segmenter": self.segmenter.name,
