@@ -12,6 +12,8 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+from binpick.tasks.campaign.atomic import write_atomically, write_text_atomically
+
 AXES = ("rotation", "translation", "both")
 DEFAULT_ROTATION_DEG = (0.0, 5.0, 10.0, 20.0, 40.0)
 DEFAULT_TRANSLATION_MM = (0.0, 2.5, 5.0, 10.0, 20.0)
@@ -145,7 +147,7 @@ def write_outputs(out: Path, results: dict, target: float) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    (out / "tolerance.json").write_text(json.dumps(results, indent=1) + "\n")
+    write_text_atomically(out / "tolerance.json", json.dumps(results, indent=1) + "\n")
     axes = list(next(iter(results.values())))
     lines = [
         "| part | " + " | ".join(f"largest {a} error with >= {target:.0%} success" for a in axes) + " |",
@@ -163,7 +165,7 @@ def write_outputs(out: Path, results: dict, target: float) -> None:
                 cells.append(f"{t['label']}{more} ({_pct(t['success_rate'])}, {_pct(low)}-{_pct(high)})")
         lines.append(f"| {part} | " + " | ".join(cells) + " |")
     table = "\n".join(lines)
-    (out / "tolerance.md").write_text(table + "\n")
+    write_text_atomically(out / "tolerance.md", table + "\n")
     figure, panels = plt.subplots(1, len(axes), figsize=(5 * len(axes), 4), squeeze=False)
     for panel, axis in zip(panels[0], axes, strict=True):
         for part, answer in results.items():
@@ -187,19 +189,20 @@ def write_outputs(out: Path, results: dict, target: float) -> None:
         panel.set_title(axis)
         panel.legend(fontsize=7)
     figure.tight_layout()
-    figure.savefig(out / "tolerance.png", dpi=110)
+    write_atomically(out / "tolerance.png", lambda tmp: figure.savefig(tmp, dpi=110))
     plt.close(figure)
     rows = "".join(
         "<tr>" + "".join(f"<td>{html.escape(c.strip())}</td>" for c in line.strip("|").split("|")) + "</tr>"
         for line in lines[2:]
     )
     head = "".join(f"<th>{html.escape(c.strip())}</th>" for c in lines[0].strip("|").split("|"))
-    (out / "report.html").write_text(
+    write_text_atomically(
+        out / "report.html",
         "<!doctype html><html><head><meta charset='utf-8'><title>binpick tolerance</title></head><body>"
         "<h1>How accurate must perception be?</h1><p>Grasp success with the true pose perturbed by "
         "<code>oracle-noisy</code> (objects found by the <code>gt</code> segmenter: ground truth, so only the "
         f"pose error varies), target {target:.0%}. Per-part campaigns: the part folders.</p>"
-        f"<table border='1' cellpadding='4'><tr>{head}</tr>{rows}</table><img src='tolerance.png'></body></html>\n"
+        f"<table border='1' cellpadding='4'><tr>{head}</tr>{rows}</table><img src='tolerance.png'></body></html>\n",
     )
 
 

@@ -148,3 +148,31 @@ def test_the_hostile_input_benchmark_passes_on_a_fast_subset(tmp_path):
     for name in FAST_SUBSET:
         result = bench.run_case(cases[name], tmp_path / "cases")
         assert all(result["checks"].values()), result
+
+
+def test_run_folder_files_are_replaced_whole_or_not_at_all(tmp_path):
+    """A writer that fails half way leaves the old file as it was and no temporary file behind; the
+    temporary file keeps the suffix, so that matplotlib writes the format the name asks for."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from binpick.tasks.campaign.atomic import write_atomically
+
+    target = tmp_path / "summary.md"
+    target.write_text("the old summary\n")
+
+    def half_then_fail(path: Path) -> None:
+        path.write_text("half of a new")
+        raise OSError("disk full")
+
+    with pytest.raises(OSError, match="disk full"):
+        write_atomically(target, half_then_fail)
+    assert target.read_text() == "the old summary\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["summary.md"]
+    figure = plt.figure()
+    write_atomically(tmp_path / "plot.png", lambda path: figure.savefig(path))
+    plt.close(figure)
+    assert (tmp_path / "plot.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["plot.png", "summary.md"]

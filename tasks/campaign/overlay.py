@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from binpick.objects.model import ObjectModel
+from binpick.tasks.campaign.atomic import write_atomically
 
 TRUE_COLOUR = (0, 220, 0)
 ESTIMATE_COLOUR = (255, 0, 255)
@@ -63,4 +64,12 @@ def draw_overlay(
             if 0 <= u < crop.shape[1] and 0 <= v < crop.shape[0]:
                 cv2.circle(crop, (int(u), int(v)), 1, colour, -1)
     path.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(path), cv2.cvtColor(crop, cv2.COLOR_RGB2BGR))
+    image = cv2.cvtColor(crop, cv2.COLOR_RGB2BGR)
+    write_atomically(path, lambda tmp: _write_image(tmp, image))
+
+
+def _write_image(path: Path, image: np.ndarray) -> None:
+    import cv2
+
+    if not cv2.imwrite(str(path), image):
+        raise OSError(f"could not write the overlay image {path}")

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from binpick.tasks.campaign.atomic import write_atomically
+
 ROTATION_BINS = (0.0, 2.0, 5.0, 10.0, 20.0, 45.0, 180.0)  # degrees
 TRANSLATION_BINS = (0.0, 2.0, 5.0, 10.0, 20.0, 50.0, np.inf)  # millimetres
 PLOT_FILES = ("success_vs_pose_error.png", "pose_error_histograms.png", "latency.png")
@@ -69,7 +71,7 @@ def write_plots(folder: Path, rows_by_estimator: dict[str, list[dict]]) -> list[
         axes[0].legend(fontsize=8)
     fig.suptitle("Grasp success vs. pose error (numbers: attempts per bin)")
     fig.tight_layout()
-    fig.savefig(paths[0], dpi=110)
+    write_atomically(paths[0], lambda tmp: fig.savefig(tmp, dpi=110))
     plt.close(fig)
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
@@ -86,7 +88,7 @@ def write_plots(folder: Path, rows_by_estimator: dict[str, list[dict]]) -> list[
         axes[0].legend(fontsize=8)
     fig.suptitle("Pose errors of the estimates the grasps were planned from")
     fig.tight_layout()
-    fig.savefig(paths[1], dpi=110)
+    write_atomically(paths[1], lambda tmp: fig.savefig(tmp, dpi=110))
     plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(6, 4))
@@ -99,6 +101,6 @@ def write_plots(folder: Path, rows_by_estimator: dict[str, list[dict]]) -> list[
     ax.set_ylabel("estimator latency per attempt (s)")
     ax.grid(alpha=0.3, axis="y")
     fig.tight_layout()
-    fig.savefig(paths[2], dpi=110)
+    write_atomically(paths[2], lambda tmp: fig.savefig(tmp, dpi=110))
     plt.close(fig)
     return paths
