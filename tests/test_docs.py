@@ -30,6 +30,12 @@ def test_the_readme_is_short_and_names_no_commit():
     assert not COMMIT.findall(readme), COMMIT.findall(readme)
 
 
+def test_no_docs_page_nor_the_changelog_names_a_commit():
+    """The pages say what is true now; history is the changelog's, in words, not commit hashes."""
+    for path in [*sorted((ROOT / "docs").rglob("*.md")), ROOT / "CHANGELOG.md"]:
+        assert not COMMIT.findall(path.read_text()), (path.name, COMMIT.findall(path.read_text())[:5])
+
+
 def test_the_commit_pattern_finds_a_hash_and_nothing_else():
     assert COMMIT.findall("measured at 3e33cd1, then at 0060e7b5453e") == ["3e33cd1", "0060e7b5453e"]
     assert not COMMIT.findall("1234567 deadbeef a6 3e33cd")
