@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -109,6 +110,37 @@ def test_identification_tells_texture_variants_apart(tmp_path, monkeypatch):
     assert [model.name for model, _, _ in found] == truth
     for (_, score, runner_up), name in zip(found, truth, strict=True):
         assert runner_up and all(score > other for _, other in runner_up), (name, score, runner_up)
+
+
+def test_identification_tells_plain_parts_of_one_colour_apart_by_shape(tmp_path):
+    """The five example parts all in one grey: colour says nothing, the observed surface's shape does
+    (without the shape term, colour and size alone name 2 of the 5)."""
+    import re
+    import shutil
+
+    from binpick.perception.segmentation.descriptor import describe
+    from binpick.perception.segmentation.identify import IdentifyConfig, identify
+    from binpick.sim import BinScene, SceneConfig
+
+    parts = Path(__file__).resolve().parents[1] / "objects" / "examples" / "parts"
+    for mesh in parts.glob("*.stl"):
+        shutil.copy(mesh, tmp_path / mesh.name)
+    grey = re.sub(r"color = \[[0-9, ]+\]", "color = [150, 152, 158]", (parts / "catalogue.toml").read_text())
+    (tmp_path / "catalogue.toml").write_text(grey)
+    names = ("bracket", "flange", "pin", "hex_spacer", "t_block")
+    config = SceneConfig(object_names=names, catalogue=str(tmp_path / "catalogue.toml"), depth_noise=None)
+    with BinScene(config, seed=2) as scene:
+        capture = scene.capture()
+        shown = [i for i in scene.instances if i.visib_fract["overhead"] >= 0.5]
+        segments = [
+            describe(capture.rgb, capture.depth, capture.K, capture.mask == i.instance_id) for i in shown
+        ]
+        truth = [i.name for i in shown]
+        by_shape = identify(segments, scene.object_models, IdentifyConfig(assign=False))
+        by_colour = identify(segments, scene.object_models, IdentifyConfig(assign=False, shape_weight=0.0))
+    assert len(truth) == 5
+    assert [model.name for model, _, _ in by_shape] == truth
+    assert sum(model.name == name for (model, _, _), name in zip(by_colour, truth, strict=True)) <= 3
 
 
 def test_templates_are_cached_by_content(tmp_path, monkeypatch):

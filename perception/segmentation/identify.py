@@ -19,16 +19,30 @@ from binpick.perception.segmentation.templates import Templates, templates_for
 class IdentifyConfig:
     size_slack: float = 1.15  # a segment may be this much larger than its object's largest silhouette
     size_weight: float = 2.0  # score lost per unit of relative excess size
+    # Shape: per view, the log-ratios of the segment's surface shape (SegmentDescriptor.shape) to the
+    # view's, weighted by this (0: colour and size alone) ...
+    shape_weight: float = 1.0
+    shape_floor: float = 0.01  # m added to every shape figure: a flat part's depth relief is noise
+    # ... a segment smaller than the view counting this much of its ratio (occlusion shrinks it), and
+    # the mismatch capped: a merged or split segment's shape says little, and colour keeps its say
+    occluded_discount: float = 0.3
+    shape_cap: float = 0.3
     assign: bool = True  # one segment per catalogue copy while copies last
 
 
 def similarity(segment: SegmentDescriptor, templates: Templates, config: IdentifyConfig) -> float:
-    """Best Bhattacharyya coefficient of colour over the views, less a penalty for a segment larger
-    than the object can look."""
-    colour = float(np.max(np.sqrt(templates.colour * segment.colour[None]).sum(axis=1)))
+    """The best view's Bhattacharyya coefficient of colour less its shape mismatch (the segment's
+    observed surface against the view's: a part of one colour is told apart by its shape), less a
+    penalty for a segment larger than the object can look in any view."""
+    per_view = np.sqrt(templates.colour * segment.colour[None]).sum(axis=1)
+    if config.shape_weight:
+        floor = config.shape_floor
+        ratio = np.log((segment.shape[None] + floor) / (templates.shape + floor))
+        mismatch = np.where(ratio > 0, ratio, -config.occluded_discount * ratio).sum(axis=1)
+        per_view = per_view - config.shape_weight * np.minimum(mismatch, config.shape_cap)
     limit = templates.max_extents * config.size_slack
     excess = np.maximum(segment.extents / np.maximum(limit, 1e-6) - 1.0, 0.0)
-    return colour - config.size_weight * float(excess.sum())
+    return float(per_view.max()) - config.size_weight * float(excess.sum())
 
 
 def identify(

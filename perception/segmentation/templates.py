@@ -26,6 +26,7 @@ class Templates:
     name: str
     colour: np.ndarray  # (V, B) colour histograms
     extents: np.ndarray  # (V, 2) metric (major, minor) extents of the silhouette, metres
+    shape: np.ndarray  # (V, 4) the visible surface's principal extents and sqrt(area), metres
 
     @property
     def max_extents(self) -> np.ndarray:
@@ -82,7 +83,8 @@ def templates_for(model: ObjectModel) -> Templates:
         return {
             "colour": np.stack([v.colour for v in views]),
             "extents": np.stack([v.extents for v in views]),
+            "shape": np.stack([v.shape for v in views]),
         }
 
     arrays = cache.cached(CACHE_KIND, _key(model), compute)
-    return Templates(model.name, arrays["colour"], arrays["extents"])
+    return Templates(model.name, arrays["colour"], arrays["extents"], arrays["shape"])
