@@ -152,6 +152,9 @@ class SceneConfig:
     hand_camera: bool = False  # an extra RGB-D camera "hand" on the Panda hand, looking along the approach
     timestep: float = 0.002
     n_procedural: int = 500  # procedural objects available to the train split
+    # every object rendered in this one plain RGB colour instead of its texture (training data for bins
+    # of untextured parts; None: their own textures)
+    plain_colour: tuple[int, int, int] | None = None
 
     def __post_init__(self) -> None:
         if self.object_names is None and not 1 <= self.num_objects <= MAX_OBJECTS:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 
 import mujoco
@@ -60,6 +61,9 @@ class BinScene:
         self.rng = np.random.default_rng(seed)
         names = choose_objects(self.config, self.rng)
         self.object_models: list[ObjectModel] = [object_model(self.config, name) for name in names]
+        if self.config.plain_colour is not None:
+            plain = np.full((4, 4, 3), self.config.plain_colour, dtype=np.uint8)
+            self.object_models = [dataclasses.replace(m, texture=plain) for m in self.object_models]
         built = build_spec(self.config, self.object_models, self.rng)
         try:
             self.model = built.spec.compile()

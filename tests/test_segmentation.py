@@ -324,3 +324,25 @@ def test_segmenter_training_data_can_mix_bins_and_names_an_unknown_one():
     assert (
         render_scene_frames(0, mixed)[0].depth.tobytes() == render_scene_frames(0, mixed)[0].depth.tobytes()
     )
+
+
+def test_training_bins_of_plain_copies_are_drawn_apart_from_the_others():
+    """`plain` and `copies` make a share of the training scenes one colour and one object; a config
+    without them draws exactly the scenes it drew before (their own generator)."""
+    from binpick.perception.segmentation.data import SegDataConfig, _industrial
+    from binpick.sim import SceneConfig
+
+    base = SceneConfig(num_objects=12, split="train")
+    assert _industrial(base, 5, SegDataConfig()) is base
+    both = _industrial(base, 5, SegDataConfig(plain=1.0, copies=1.0))
+    assert both.object_names is not None and len(set(both.object_names)) == 1 and len(both.object_names) == 12
+    assert both.plain_colour is not None and all(0 <= c <= 255 for c in both.plain_colour)
+    assert _industrial(base, 5, SegDataConfig(plain=1.0, copies=1.0)) == both  # seeded
+
+
+def test_a_plain_scene_renders_every_object_in_its_one_colour():
+    from binpick.sim import BinScene, SceneConfig
+
+    with BinScene(SceneConfig(num_objects=2, split="val", plain_colour=(150, 152, 158)), seed=3) as scene:
+        for model in scene.object_models:
+            assert (model.texture == np.array([150, 152, 158], np.uint8)).all()

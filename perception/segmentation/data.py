@@ -30,6 +30,10 @@ class SegDataConfig:
     # draw the bins from a user's catalogue (objects.catalogue) instead of `split`
     catalogue: str | None = None
     bin: str = "tray"  # the bin preset (sim.config.BIN_PRESETS); "tray,tote": each scene draws one
+    # the share of scenes whose objects are all one plain colour (a grey metal, or a tinted one), and of
+    # scenes that hold copies of one object only: bins of untextured industrial parts, touching
+    plain: float = 0.0
+    copies: float = 0.0
 
 
 @dataclass
@@ -75,6 +79,7 @@ def render_scene_frames(seed: int, config: SegDataConfig, visibility: bool = Fal
         randomization=RandomizationConfig(),
         n_procedural=config.n_procedural,
     )
+    scene_config = _industrial(scene_config, seed, config)
     try:
         scene = BinScene(scene_config, seed=seed)
     except SceneError:
@@ -88,6 +93,27 @@ def render_scene_frames(seed: int, config: SegDataConfig, visibility: bool = Fal
                 scene.remove_object(int(instance_id))
             frames.append(_frame(scene.capture(visibility=visibility), config.stride, visibility))
     return frames
+
+
+def _industrial(scene_config, seed: int, config: SegDataConfig):
+    """The scene made plain (one colour for every object) and/or copies of one object, each with its
+    share of the seeds; drawn from a generator of their own, so configs without them render the very
+    scenes they rendered before."""
+    from dataclasses import replace
+
+    from binpick.sim.scene import choose_objects
+
+    if not (config.plain or config.copies):
+        return scene_config
+    rng = np.random.default_rng([seed, 31])
+    if rng.random() < config.copies:
+        name = choose_objects(replace(scene_config, num_objects=1), rng)[0]
+        scene_config = replace(scene_config, object_names=(name,) * scene_config.num_objects)
+    if rng.random() < config.plain:
+        grey = rng.uniform(70, 220)
+        colour = np.clip(grey + rng.uniform(-12, 12, size=3), 0, 255).round().astype(int)
+        scene_config = replace(scene_config, plain_colour=tuple(int(c) for c in colour))
+    return scene_config
 
 
 def shard_path(folder: Path, seed: int) -> Path:

@@ -244,6 +244,19 @@ def train(config: SegTrainConfig, out: Path, init_weights: Path | None = None) -
         net.load_state_dict(initial["state_dict"])
         print(f"initial weights from {init_weights}")
     log = open(out / "train_log.jsonl", "a")
+    if step == 0 and init_weights is not None and not resume.exists():
+        # the weights to beat: a fine-tune keeps best.pt only where it scores above its start
+        scores = validate(net, val_frames, config.grouping, config.precision)
+        log.write(
+            json.dumps(
+                {"step": 0, "frames_seen": 0, "elapsed_s": 0.0, **{f"val_{k}": v for k, v in scores.items()}}
+            )
+            + "\n"
+        )
+        log.flush()
+        best = scores["ap50"]
+        save_segmenter(out / "best.pt", net, config, {"step": 0, "val": scores, "initial": str(init_weights)})
+        print(f"initial weights: validation AP50 {best:.3f}")
     frames = load_frames([p for p in paths if p.exists()])
     start = time.time()
     progress = tqdm(total=config.steps, initial=step, desc="segmenter", unit="step")
