@@ -64,3 +64,17 @@ def assert_pick_rate(tmp_path: Path) -> Callable[..., dict]:
         return check(estimator, min_rate, **kwargs)
 
     return run
+
+
+@pytest.fixture
+def assert_not_worse(tmp_path: Path) -> Callable[..., Any]:
+    """`assert_not_worse(candidate, baseline, episodes=10, seed=0, margin=0.0, objects=3, ...)`: both on
+    the same seeded bins in a run folder under the test's tmp_path; fails only when the candidate is
+    worse beyond the paired 95 % interval (see tasks.testing.assert_not_worse)."""
+    from binpick.tasks.testing import assert_not_worse as check
+
+    def run(candidate: str, baseline: str, **kwargs: Any) -> Any:
+        kwargs.setdefault("out", tmp_path / "not-worse")
+        return check(candidate, baseline, **kwargs)
+
+    return run

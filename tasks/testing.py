@@ -6,9 +6,12 @@ from __future__ import annotations
 import json
 import tempfile
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from binpick.tasks.settings import PickSettings
+
+if TYPE_CHECKING:
+    from binpick.tasks.campaign.compare import PairedComparison
 
 
 def estimator_spec(estimator: str, options: dict[str, Any] | None = None) -> str:
@@ -62,3 +65,49 @@ def assert_pick_rate(
             f"run folder: {folder} (open {result.report})"
         )
     return summary
+
+
+def assert_not_worse(
+    candidate: str,
+    baseline: str,
+    episodes: int = 10,
+    seed: int = 0,
+    margin: float = 0.0,
+    out: Path | str | None = None,
+    workers: int = 1,
+    settings: PickSettings | None = None,
+    **overrides: Any,
+) -> PairedComparison:
+    """Run `candidate` and `baseline` on the same seeded bins and fail only when the candidate's grasp
+    success is worse than the baseline's beyond the paired 95 % interval (by more than `margin`): the
+    regression check that does not flip on noise (`tasks.campaign.compare`: a bootstrap over bins).
+
+    Args:
+        candidate, baseline: registry names, import paths or 'name?key=value' specs.
+        margin: a drop (a fraction, e.g. 0.05) the check tolerates even when it is resolved.
+        settings: the pick settings; `overrides` change any of them by name, as for `assert_pick_rate`.
+
+    Returns:
+        The paired comparison (its `sentence()` says the verdict).
+
+    Raises:
+        AssertionError: the whole interval of candidate minus baseline lies below `-margin`.
+    """
+    from binpick.tasks.campaign import CampaignConfig, run_campaign
+    from binpick.tasks.campaign.compare import compare_rows, rows_by_estimator
+
+    if candidate == baseline:
+        raise ValueError(f"the candidate and the baseline are the same estimator '{candidate}'")
+    chosen = (settings or PickSettings()).with_(**overrides)
+    folder = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="binpick-not-worse-"))
+    config = CampaignConfig((candidate, baseline), episodes=episodes, seed=seed, settings=chosen)
+    result = run_campaign(config, folder, workers=workers, progress=False)
+    rows = rows_by_estimator(folder)
+    comparison = compare_rows(rows.get(candidate, []), rows.get(baseline, []), (candidate, baseline))
+    if comparison.high < -margin:
+        raise AssertionError(
+            f"{comparison.sentence()}: worse than the baseline beyond the interval"
+            + (f" and the {margin:.0%} allowed" if margin else "")
+            + f"; run folder: {folder} (open {result.report})"
+        )
+    return comparison

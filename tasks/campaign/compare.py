@@ -141,7 +141,12 @@ def compare_estimators(
     return found
 
 
-def _rows_by_estimator(folder: Path) -> dict[str, list[dict]]:
+def rows_by_estimator(folder: Path) -> dict[str, list[dict]]:
+    """A run folder's rows of complete episodes, by estimator.
+
+    Raises:
+        CampaignError: the folder holds no episodes file.
+    """
     from binpick.tasks.campaign.store import EPISODES_FILE, complete_episodes, read_rows
 
     if not (folder / EPISODES_FILE).exists():
@@ -169,7 +174,7 @@ def compare_folders(before: Path, after: Path, estimator: str | None = None) -> 
         raise CampaignError(
             f"{before} and {after} were not run on the same bins ({', '.join(changed)} differ): no paired comparison"
         )
-    rows_before, rows_after = _rows_by_estimator(before), _rows_by_estimator(after)
+    rows_before, rows_after = rows_by_estimator(before), rows_by_estimator(after)
     common = [name for name in rows_after if name in rows_before]
     name = estimator or (common[0] if len(common) == 1 else None)
     if name is None or name not in common:
@@ -199,7 +204,7 @@ def run(args: argparse.Namespace) -> int:
     if len(args.runs) == 2:
         print(compare_folders(args.runs[0], args.runs[1], args.estimator).sentence())
         return 0
-    comparisons = compare_estimators(_rows_by_estimator(args.runs[0]), args.baseline)
+    comparisons = compare_estimators(rows_by_estimator(args.runs[0]), args.baseline)
     if not comparisons:
         raise CampaignError(f"{args.runs[0]}: fewer than two estimators with pick attempts in shared bins")
     for comparison in comparisons:
