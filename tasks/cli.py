@@ -15,7 +15,7 @@ def build_parser() -> argparse.ArgumentParser:
     from binpick.sim import cli as sim_cli
     from binpick.tasks import bench, demo, objects_cli, tolerance
     from binpick.tasks.campaign import cli as campaign_cli
-    from binpick.tasks.campaign import compare
+    from binpick.tasks.campaign import compare, replay
 
     parser = argparse.ArgumentParser(
         prog="binpick",
@@ -32,6 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
     segmentation_cli.add_parser(subparsers)
     campaign_cli.add_parser(subparsers)
     compare.add_parser(subparsers)
+    replay.add_parser(subparsers)
     demo.add_parser(subparsers)
     bench.add_parser(subparsers)
     tolerance.add_parser(subparsers)

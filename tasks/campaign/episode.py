@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import re
 import traceback
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -56,15 +57,25 @@ def _row(config: CampaignConfig, estimator: str, episode: int, attempt: int, **f
     }
 
 
-def run_episode(config: CampaignConfig, estimator: str, episode: int, out: Path | None = None) -> list[dict]:
+def run_episode(
+    config: CampaignConfig,
+    estimator: str,
+    episode: int,
+    out: Path | None = None,
+    clips: ClipRequest | None = None,
+) -> list[dict]:
     """All attempt rows of one episode. Policy: the least-tried object, highest first; an object whose
     attempt ended before the fingers closed (no estimate, no reachable grasp, IK failure, the hand
     touching the tray) waits until another pick changes the bin; the episode ends when the bin is empty,
     nothing is left worth a try, or the attempt budget is spent. `attempts_in_episode` is set on each
-    row at the end (a resumed run uses it to tell complete episodes from cut ones)."""
+    row at the end (a resumed run uses it to tell complete episodes from cut ones). With `out`, the
+    first `overlay_episodes` episodes save an overlay per attempt and a clip of each failed attempt
+    (`clips` asks for others: `binpick replay`)."""
     rows: list[dict] = []
+    if clips is None and out is not None and episode < config.overlay_episodes:
+        clips = ClipRequest(out)
     try:
-        _run(config, estimator, episode, out, rows)
+        _run(config, estimator, episode, out, rows, clips)
     except (Exception, AttemptTimeout) as error:  # a crash or a hung phase is recorded, the run goes on
         rows.append(
             _row(
@@ -92,13 +103,44 @@ def crash_rows(config: CampaignConfig, task: tuple[str, int], detail: str) -> li
     return [{**row, "attempts_in_episode": 1}]
 
 
-def _run(config: CampaignConfig, estimator: str, episode: int, out: Path | None, rows: list[dict]) -> None:
+@dataclass(frozen=True)
+class ClipRequest:
+    """Which attempts of an episode get a clip, and where it goes (`folder/overlays/clips/`): every
+    failed one by default, or the attempts named (a replay: whatever their outcome)."""
+
+    folder: Path
+    attempts: frozenset[int] | None = None  # None: every failed attempt
+    subfolder: str = "overlays/clips"
+
+    def wants(self, attempt: int, row: dict) -> bool:
+        if self.attempts is not None:
+            return attempt in self.attempts
+        return not row.get("is_success") and row.get("reason") != str(Reason.PUSHED)
+
+    def records(self, attempt: int) -> bool:
+        return self.attempts is None or attempt in self.attempts
+
+
+def _run(
+    config: CampaignConfig,
+    estimator: str,
+    episode: int,
+    out: Path | None,
+    rows: list[dict],
+    clips: ClipRequest | None = None,
+) -> None:
     from binpick.tasks.cell import scene_seed
     from binpick.tasks.grasping.policy import AttemptMemory, choose_detection
 
     cell, estimator_object, segmenter = _cell(config, estimator)
     seed = scene_seed(config.seed + episode)  # the bin BinPick-v0.reset(seed=config.seed + episode) builds
     cell.reset(config.settings, seed, estimator_object, segmenter)
+    recorder = None
+    if clips is not None:
+        from binpick.tasks.campaign.clips import ClipRecorder
+
+        recorder = ClipRecorder(cell.scene)
+        cell.pick_attempt.controller.observers.append(recorder)
     memory = AttemptMemory()
     while True:
         detections = cell.detections
@@ -118,7 +160,10 @@ def _run(config: CampaignConfig, estimator: str, episode: int, out: Path | None,
             index = choose_detection(cell.last_observation.depth, cell.labels, candidates, memory)
         seen = cell.last_observation
         poses_before = {i: cell.scene.object_pose(i) for i in remaining}
+        if recorder is not None and clips.records(len(rows) + 1):
+            recorder.start()
         info = cell.act(index).as_row()
+        frames = recorder.stop() if recorder is not None else []
         acted = info.get("detection_index", index)  # another detection when the target was passed over
         mask = detections[acted].mask if detections else None
         first_try = mask is None or memory.tries(mask) == 0
@@ -145,6 +190,8 @@ def _run(config: CampaignConfig, estimator: str, episode: int, out: Path | None,
             row["overlay"] = _save_overlay(
                 out, estimator, episode, len(rows) + 1, seen, instance, T_cam_obj_true, cell
             )
+        if frames and clips.wants(len(rows) + 1, row):
+            row["clip"] = _save_clip(clips, estimator, episode, len(rows) + 1, frames, cell, info)
         rows.append(row)
         if mask is None:
             break
@@ -160,6 +207,19 @@ def _run(config: CampaignConfig, estimator: str, episode: int, out: Path | None,
         # (nothing seen now: the next turn records it and ends the episode)
         if cell.detections and cell.attempts >= cell.max_attempts:
             break
+
+
+def _save_clip(
+    clips: ClipRequest, estimator: str, episode: int, attempt: int, frames: list, cell: Any, info: dict
+) -> str:
+    """The attempt's clip (the viewer camera, the planned grasp drawn) in the request's folder; returns
+    its path relative to the folder."""
+    from binpick.tasks.campaign.clips import compose, save_clip
+
+    relative = Path(clips.subfolder) / f"{safe_name(estimator)}_ep{episode:03d}_a{attempt:02d}.gif"
+    caption = f"episode {episode} attempt {attempt}: {info.get('object') or '?'}, {info.get('reason')}"
+    save_clip(clips.folder / relative, compose(cell.scene, frames, info.get("grasp")), caption)
+    return str(relative)
 
 
 def _save_overlay(

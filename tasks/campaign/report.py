@@ -20,6 +20,7 @@ from binpick.tasks.campaign.summary import (
 )
 
 REPORT_FILE = "report.html"
+MAX_CLIPS = 24
 MAX_OVERLAYS = 24
 
 _STYLE = """
@@ -114,7 +115,29 @@ def write_report(folder: Path, summary: dict, rows_by_estimator: dict[str, list[
             parts.append(
                 f"<figure><img src='{html.escape(row['overlay'])}'><figcaption><code>{html.escape(name)}</code> "
                 f"episode {row['episode']} attempt {row['attempt']}: {html.escape(str(row.get('object', '?')))}, "
-                f"{error_text}, <span class='{css}'>{html.escape(row['reason'])}</span></figcaption></figure>"
+                f"{error_text}, <span class='{css}'>{html.escape(row['reason'])}</span>"
+                + (f" (<a href='{html.escape(row['clip'])}'>clip</a>)" if row.get("clip") else "")
+                + "</figcaption></figure>"
+            )
+        parts.append("</div>")
+    clips = [
+        (name, row)
+        for name, rows in rows_by_estimator.items()
+        for row in rows
+        if row.get("clip") and (folder / row["clip"]).exists()
+    ][:MAX_CLIPS]
+    if clips:
+        parts.append(
+            "<h2>Clips of failed attempts</h2><p>The viewer camera, the planned grasp in yellow; any attempt "
+            "replays with <code>binpick replay RUN --estimator NAME --episode E --attempt A</code>.</p>"
+            "<div class='grid'>"
+        )
+        for name, row in clips:
+            parts.append(
+                f"<figure><img src='{html.escape(row['clip'])}'><figcaption><code>{html.escape(name)}</code> "
+                f"episode {row['episode']} attempt {row['attempt']}: {html.escape(str(row.get('object', '?')))}, "
+                f"<span class='fail'>{html.escape(row['reason'])}</span> {html.escape(row.get('detail', ''))}"
+                "</figcaption></figure>"
             )
         parts.append("</div>")
     parts.append("</body></html>")

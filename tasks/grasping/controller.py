@@ -6,6 +6,7 @@ touches, the seal model on the surface it touches, and the vacuum."""
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 import mujoco
 import numpy as np
@@ -36,6 +37,7 @@ class PickController:
         self.ik = ik
         self.config = config or ControllerConfig()
         self.gripper = gripper or make_gripper(scene)
+        self.observers: list[Callable[[], None]] = []  # called after every control tick
         model = scene.model
         self._steps_per_tick = max(1, round(self.config.control_dt / model.opt.timestep))
         self._hand_bodies = {model.body(n).id for n in PANDA.hand_bodies} | self.gripper.bodies
@@ -65,6 +67,8 @@ class PickController:
         if not np.all(np.isfinite(data.qpos)) or data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
             raise SimulationUnstable()
         self.gripper.update()
+        for observer in self.observers:  # e.g. a clip recorder: reads the simulation, changes nothing
+            observer()
 
     def _hand_touches_scenery(self) -> str:
         """What of the hand touches what of the workcell ("left_finger on bin_wall_xpos"), or ""."""
