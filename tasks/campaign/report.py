@@ -32,6 +32,7 @@ img.plot { max-width: 100%; margin: 0.5em 0; }
 .grid { display: flex; flex-wrap: wrap; gap: 8px; }
 .grid figure { margin: 0; width: 320px; font-size: 12px; }
 .grid img { width: 320px; }
+.grid figure.clip, .grid figure.clip img { width: 640px; }
 .ok { color: #176f2c; } .fail { color: #a11; }
 """
 
@@ -128,13 +129,14 @@ def write_report(folder: Path, summary: dict, rows_by_estimator: dict[str, list[
     ][:MAX_CLIPS]
     if clips:
         parts.append(
-            "<h2>Clips of failed attempts</h2><p>The viewer camera, the planned grasp in yellow; any attempt "
+            "<h2>Clips of failed attempts</h2><p>The overhead camera and a side view, the planned grasp in "
+            "yellow; any attempt "
             "replays with <code>binpick replay RUN --estimator NAME --episode E --attempt A</code>.</p>"
             "<div class='grid'>"
         )
         for name, row in clips:
             parts.append(
-                f"<figure><img src='{html.escape(row['clip'])}'><figcaption><code>{html.escape(name)}</code> "
+                f"<figure class='clip'><img src='{html.escape(row['clip'])}'><figcaption><code>{html.escape(name)}</code> "
                 f"episode {row['episode']} attempt {row['attempt']}: {html.escape(str(row.get('object', '?')))}, "
                 f"<span class='fail'>{html.escape(row['reason'])}</span> {html.escape(row.get('detail', ''))}"
                 "</figcaption></figure>"
