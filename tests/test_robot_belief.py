@@ -51,29 +51,3 @@ def test_the_summary_counts_how_often_the_robots_belief_was_wrong():
     ]
     figures = bin_picking_figures(rows)
     assert figures["belief_wrong"] == 2 and figures["belief_wrong_rate"] == 0.5
-
-
-def test_a_detection_of_uncertain_identity_is_picked_after_the_sure_ones():
-    """Two detections, the higher one's identity within the margin of its runner-up: the lower, sure
-    one is chosen; once only doubtful ones are left, the highest of them; tries still come first."""
-    import numpy as np
-
-    from binpick.objects.library import load_object
-    from binpick.perception.segmentation.types import Detection, label_image
-    from binpick.tasks.grasping.policy import UNCERTAIN_IDENTITY_MARGIN, AttemptMemory, choose_detection
-
-    high, low = np.zeros((20, 20), bool), np.zeros((20, 20), bool)
-    high[2:8, 2:8], low[12:18, 12:18] = True, True
-    depth = np.full((20, 20), 0.65, np.float32)
-    depth[high] = 0.55  # nearer the camera: the higher part
-    model = load_object("ketchup")
-    doubt = Detection(high, model, identity_score=0.80, runner_up=(("green_ketchup", 0.79),))
-    sure = Detection(low, model, identity_score=0.90, runner_up=(("green_ketchup", 0.40),))
-    assert doubt.identity_margin < UNCERTAIN_IDENTITY_MARGIN <= sure.identity_margin
-    labels = label_image([doubt, sure], depth.shape)
-    memory = AttemptMemory()
-    assert choose_detection(depth, labels, [0, 1], memory) == 0  # without doubts: the highest
-    assert choose_detection(depth, labels, [0, 1], memory, frozenset({0})) == 1
-    assert choose_detection(depth, labels, [0], memory, frozenset({0})) == 0
-    memory.record(low, True, depth)  # the sure one tried once: the untried doubtful one first
-    assert choose_detection(depth, labels, [0, 1], memory, frozenset({0})) == 0

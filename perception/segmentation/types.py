@@ -34,11 +34,6 @@ class Detection:
     def pixels(self) -> int:
         return int(np.count_nonzero(self.mask))
 
-    @property
-    def identity_margin(self) -> float:
-        """How far the chosen identity's score is above the best other one (inf: no other candidate)."""
-        return self.identity_score - self.runner_up[0][1] if self.runner_up else float("inf")
-
 
 def label_image(detections: list[Detection], shape: tuple[int, int]) -> np.ndarray:
     """(H, W) int32: 0 = background, k + 1 where detection k is (later detections do not overwrite)."""

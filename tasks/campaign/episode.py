@@ -130,7 +130,7 @@ def _run(
     clips: ClipRequest | None = None,
 ) -> None:
     from binpick.tasks.cell import scene_seed
-    from binpick.tasks.grasping.policy import UNCERTAIN_IDENTITY_MARGIN, AttemptMemory, choose_detection
+    from binpick.tasks.grasping.policy import AttemptMemory, choose_detection
 
     cell, estimator_object, segmenter = _cell(config, estimator)
     seed = scene_seed(config.seed + episode)  # the bin BinPick-v0.reset(seed=config.seed + episode) builds
@@ -157,10 +157,7 @@ def _run(
         elif not candidates:  # nothing left worth another try
             break
         else:
-            doubtful = frozenset(
-                k for k in candidates if detections[k].identity_margin < UNCERTAIN_IDENTITY_MARGIN
-            )
-            index = choose_detection(cell.last_observation.depth, cell.labels, candidates, memory, doubtful)
+            index = choose_detection(cell.last_observation.depth, cell.labels, candidates, memory)
         seen = cell.last_observation
         poses_before = {i: cell.scene.object_pose(i) for i in remaining}
         if recorder is not None and clips.records(len(rows) + 1):

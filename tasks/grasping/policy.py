@@ -170,23 +170,11 @@ class PushMemory:
         self._made.append((mask, push))
 
 
-# A detection whose identity is within this of its runner-up's score (Detection.identity_margin) is
-# picked after the sure ones: each pick shrinks what the robot believes is in the bin, and the one-to-one
-# identification of what is left often settles the doubt.
-UNCERTAIN_IDENTITY_MARGIN = 0.05
-
-
 def choose_detection(
-    depth: np.ndarray,
-    labels: np.ndarray,
-    candidates: list[int],
-    memory: AttemptMemory,
-    uncertain: frozenset[int] = frozenset(),
+    depth: np.ndarray, labels: np.ndarray, candidates: list[int], memory: AttemptMemory
 ) -> int:
-    """The least-tried detection (index into the frame's detections), those whose identity is sure
-    (not in `uncertain`) before the others, highest first among equals."""
+    """The least-tried detection (index into the frame's detections), highest first among equals."""
     tries = {k: memory.tries(labels == k + 1) for k in candidates}
     fewest = min(tries.values())
-    least = [k for k in candidates if tries[k] == fewest]
-    sure = [k for k in least if k not in uncertain] or least
-    return highest_first(depth, labels, [k + 1 for k in sure])[0] - 1
+    least = [k + 1 for k in candidates if tries[k] == fewest]
+    return highest_first(depth, labels, least)[0] - 1
