@@ -1,7 +1,8 @@
 """Clips of pick attempts: the overhead camera beside the viewer camera (cropped to the bin), a few
 frames a simulated second while the arm moves, the planned grasp drawn in both, saved as an animated
-GIF (browsers play it in the report, no codec needed). Recording only reads the simulation (rendering
-steps nothing), so a recorded attempt is the same attempt: the rows do not change."""
+GIF (browsers play it in the report, no codec needed). Recording keeps the joint positions only;
+rendering them afterwards puts the scene's state back as it was, so a recorded attempt is the same
+attempt: the rows do not change (tested)."""
 
 from __future__ import annotations
 
@@ -20,31 +21,54 @@ FRAME_MS = 100  # ms a frame shows in the GIF: twice real time
 @dataclass
 class ClipRecorder:
     """Called after every control tick of a PickController (`PickController.observers`); keeps every
-    `every`-th tick's (overhead, viewer) images while `recording`."""
+    `every`-th tick's joint positions while `recording` (a copy: cheap, so every attempt of the overlay
+    episodes is recorded and only the failed ones are rendered, by `render_states`)."""
 
     scene: object  # sim.scene.BinScene
     every: int = TICKS_PER_FRAME
     recording: bool = False
-    frames: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
+    states: list[np.ndarray] = field(default_factory=list)
     _ticks: int = 0
 
     def start(self) -> None:
-        self.recording, self.frames, self._ticks = True, [], 0
+        self.recording, self.states, self._ticks = True, [], 0
 
-    def stop(self) -> list[tuple[np.ndarray, np.ndarray]]:
+    def stop(self) -> list[np.ndarray]:
         self.recording = False
-        frames, self.frames = self.frames, []
-        return frames
+        states, self.states = self.states, []
+        return states
 
     def __call__(self) -> None:
         if not self.recording:
             return
         if self._ticks % self.every == 0:
-            from binpick.sim.builder import OVERHEAD, VIEWER
-
-            renderer, data = self.scene.renderer, self.scene.data
-            self.frames.append((renderer.rgb(data, OVERHEAD), renderer.rgb(data, VIEWER)))
+            self.states.append(self.scene.data.qpos.copy())
         self._ticks += 1
+
+
+def render_states(scene: object, states: list[np.ndarray]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(overhead, viewer) images of the scene at each recorded joint state, with a renderer of their
+    own (no shadows: a fifth of the scene renderer's time); the scene's state is put back as it was,
+    bit for bit (kinematics only, from the restored joint positions)."""
+    import mujoco
+
+    from binpick.sim.builder import OVERHEAD, VIEWER
+    from binpick.sim.render import Renderer
+
+    model, data = scene.model, scene.data
+    saved = data.qpos.copy()
+    renderer = Renderer(model, scene.renderer.width, scene.renderer.height, shadows=False)
+    images = []
+    try:
+        for qpos in states:
+            data.qpos[:] = qpos
+            mujoco.mj_kinematics(model, data)
+            images.append((renderer.rgb(data, OVERHEAD), renderer.rgb(data, VIEWER)))
+    finally:
+        renderer.close()
+        data.qpos[:] = saved
+        mujoco.mj_kinematics(model, data)
+    return images
 
 
 def camera_projection(scene: object, camera: str) -> tuple[np.ndarray, np.ndarray]:

@@ -212,10 +212,11 @@ def _run(
 def _save_clip(
     clips: ClipRequest, estimator: str, episode: int, attempt: int, frames: list, cell: Any, info: dict
 ) -> str:
-    """The attempt's clip (the viewer camera, the planned grasp drawn) in the request's folder; returns
-    its path relative to the folder."""
-    from binpick.tasks.campaign.clips import compose, save_clip
+    """The attempt's clip from its recorded joint states (`frames`: the overhead and viewer cameras,
+    the planned grasp drawn) in the request's folder; returns its path relative to the folder."""
+    from binpick.tasks.campaign.clips import compose, render_states, save_clip
 
+    frames = render_states(cell.scene, frames)
     relative = Path(clips.subfolder) / f"{safe_name(estimator)}_ep{episode:03d}_a{attempt:02d}.gif"
     caption = f"episode {episode} attempt {attempt}: {info.get('object') or '?'}, {info.get('reason')}"
     save_clip(clips.folder / relative, compose(cell.scene, frames, info.get("grasp")), caption)
