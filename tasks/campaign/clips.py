@@ -8,10 +8,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from binpick.tasks.campaign.atomic import write_atomically
+
+if TYPE_CHECKING:
+    from binpick.sim.scene import BinScene
 
 FRAME_SIZE = (320, 240)  # pixels of each camera's panel in a saved frame
 TICKS_PER_FRAME = 10  # control ticks (50 Hz) between frames: 5 frames a simulated second
@@ -24,7 +28,7 @@ class ClipRecorder:
     `every`-th tick's joint positions while `recording` (a copy: cheap, so every attempt of the overlay
     episodes is recorded and only the failed ones are rendered, by `render_states`)."""
 
-    scene: object  # sim.scene.BinScene
+    scene: BinScene
     every: int = TICKS_PER_FRAME
     recording: bool = False
     states: list[np.ndarray] = field(default_factory=list)
@@ -46,7 +50,7 @@ class ClipRecorder:
         self._ticks += 1
 
 
-def render_states(scene: object, states: list[np.ndarray]) -> list[tuple[np.ndarray, np.ndarray]]:
+def render_states(scene: BinScene, states: list[np.ndarray]) -> list[tuple[np.ndarray, np.ndarray]]:
     """(overhead, viewer) images of the scene at each recorded joint state, with a renderer of their
     own (no shadows: a fifth of the scene renderer's time); the scene's state is put back as it was,
     bit for bit (kinematics only, from the restored joint positions)."""
@@ -71,7 +75,7 @@ def render_states(scene: object, states: list[np.ndarray]) -> list[tuple[np.ndar
     return images
 
 
-def camera_projection(scene: object, camera: str) -> tuple[np.ndarray, np.ndarray]:
+def camera_projection(scene: BinScene, camera: str) -> tuple[np.ndarray, np.ndarray]:
     """(K, T_cam_world) of one of the scene's cameras in the OpenCV convention, at the render size."""
     model, data = scene.model, scene.data
     index = model.camera(camera).id
@@ -93,7 +97,7 @@ def _project(points: np.ndarray, K: np.ndarray, T_cam_world: np.ndarray) -> np.n
 
 
 def bin_crop(
-    scene: object, K: np.ndarray, T_cam_world: np.ndarray, margin: float = 0.12
+    scene: BinScene, K: np.ndarray, T_cam_world: np.ndarray, margin: float = 0.12
 ) -> tuple[int, int, int, int]:
     """(left, top, right, bottom) pixels around the bin and `margin` m beyond it, at the panel's aspect."""
     bin_config = scene.config.bin
@@ -138,7 +142,7 @@ def draw_grasp(frame: np.ndarray, K: np.ndarray, T_cam_world: np.ndarray, grasp:
 
 
 def compose(
-    scene: object, frames: list[tuple[np.ndarray, np.ndarray]], grasp: dict | None
+    scene: BinScene, frames: list[tuple[np.ndarray, np.ndarray]], grasp: dict | None
 ) -> list[np.ndarray]:
     """Each (overhead, viewer) pair as one image: both panels at FRAME_SIZE, the viewer cropped to the
     bin, the planned grasp drawn in both."""

@@ -163,7 +163,7 @@ def _run(
         if recorder is not None and clips.records(len(rows) + 1):
             recorder.start()
         info = cell.act(index).as_row()
-        frames = recorder.stop() if recorder is not None else []
+        states = recorder.stop() if recorder is not None else []
         acted = info.get("detection_index", index)  # another detection when the target was passed over
         mask = detections[acted].mask if detections else None
         first_try = mask is None or memory.tries(mask) == 0
@@ -190,8 +190,8 @@ def _run(
             row["overlay"] = _save_overlay(
                 out, estimator, episode, len(rows) + 1, seen, instance, T_cam_obj_true, cell
             )
-        if frames and clips.wants(len(rows) + 1, row):
-            row["clip"] = _save_clip(clips, estimator, episode, len(rows) + 1, frames, cell, info)
+        if states and clips.wants(len(rows) + 1, row):
+            row["clip"] = _save_clip(clips, estimator, episode, len(rows) + 1, states, cell, info)
         rows.append(row)
         if mask is None:
             break
@@ -210,13 +210,13 @@ def _run(
 
 
 def _save_clip(
-    clips: ClipRequest, estimator: str, episode: int, attempt: int, frames: list, cell: Any, info: dict
+    clips: ClipRequest, estimator: str, episode: int, attempt: int, states: list, cell: Any, info: dict
 ) -> str:
-    """The attempt's clip from its recorded joint states (`frames`: the overhead and viewer cameras,
-    the planned grasp drawn) in the request's folder; returns its path relative to the folder."""
+    """The attempt's clip from its recorded joint states (the overhead and viewer cameras, the planned
+    grasp drawn) in the request's folder; returns its path relative to the folder."""
     from binpick.tasks.campaign.clips import compose, render_states, save_clip
 
-    frames = render_states(cell.scene, frames)
+    frames = render_states(cell.scene, states)
     relative = Path(clips.subfolder) / f"{safe_name(estimator)}_ep{episode:03d}_a{attempt:02d}.gif"
     caption = f"episode {episode} attempt {attempt}: {info.get('object') or '?'}, {info.get('reason')}"
     save_clip(clips.folder / relative, compose(cell.scene, frames, info.get("grasp")), caption)

@@ -37,6 +37,18 @@ img.plot { max-width: 100%; margin: 0.5em 0; }
 """
 
 
+def _rows_with_file(
+    folder: Path, rows_by_estimator: dict[str, list[dict]], key: str
+) -> list[tuple[str, dict]]:
+    """(estimator, row) of the rows whose `key` names a file that exists in the run folder."""
+    return [
+        (name, row)
+        for name, rows in rows_by_estimator.items()
+        for row in rows
+        if row.get(key) and (folder / row[key]).exists()
+    ]
+
+
 def write_report(folder: Path, summary: dict, rows_by_estimator: dict[str, list[dict]]) -> Path:
     c = summary["config"]
     parts = [
@@ -97,12 +109,7 @@ def write_report(folder: Path, summary: dict, rows_by_estimator: dict[str, list[
     for plot in PLOT_FILES:
         if (folder / plot).exists():
             parts.append(f"<img class='plot' src='{plot}' alt='{plot}'>")
-    overlays = [
-        (name, row)
-        for name, rows in rows_by_estimator.items()
-        for row in rows
-        if row.get("overlay") and (folder / row["overlay"]).exists()
-    ][:MAX_OVERLAYS]
+    overlays = _rows_with_file(folder, rows_by_estimator, "overlay")[:MAX_OVERLAYS]
     if overlays:
         parts.append("<h2>Estimated (magenta) vs. true (green) poses</h2><div class='grid'>")
         for name, row in overlays:
@@ -121,12 +128,7 @@ def write_report(folder: Path, summary: dict, rows_by_estimator: dict[str, list[
                 + "</figcaption></figure>"
             )
         parts.append("</div>")
-    clips = [
-        (name, row)
-        for name, rows in rows_by_estimator.items()
-        for row in rows
-        if row.get("clip") and (folder / row["clip"]).exists()
-    ][:MAX_CLIPS]
+    clips = _rows_with_file(folder, rows_by_estimator, "clip")[:MAX_CLIPS]
     if clips:
         parts.append(
             "<h2>Clips of failed attempts</h2><p>The overhead camera and a side view, the planned grasp in "
