@@ -23,7 +23,7 @@ def _rows(folder):
     return [{k: v for k, v in r.items() if k not in {*WALL_CLOCK_FIELDS, "clip", "overlay"}} for r in rows]
 
 
-SETTINGS = {"objects": 3, "segmenter": "gt", "max_attempts": 4}
+SETTINGS = {"objects": 3, "segmenter": "gt", "max_attempts": 6}  # room for failures to clip
 BROWSER = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
 
 
