@@ -159,7 +159,6 @@ def _run(
         else:
             index = choose_detection(cell.last_observation.depth, cell.labels, candidates, memory)
         seen = cell.last_observation
-        poses_before = {i: cell.scene.object_pose(i) for i in remaining}
         if recorder is not None and clips.records(len(rows) + 1):
             recorder.start()
         info = cell.act(index).as_row()
@@ -185,8 +184,8 @@ def _run(
                 if k in info["grasp"]
             }
         instance = int(info.get("instance_id") or 0)
-        if out is not None and episode < config.overlay_episodes and instance in poses_before:
-            T_cam_obj_true = np.linalg.inv(seen.T_world_cam) @ poses_before[instance]
+        if out is not None and episode < config.overlay_episodes and instance in seen.truth.poses:
+            T_cam_obj_true = np.linalg.inv(seen.T_world_cam) @ seen.truth.poses[instance]
             row["overlay"] = _save_overlay(
                 out, estimator, episode, len(rows) + 1, seen, instance, T_cam_obj_true, cell
             )
