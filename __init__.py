@@ -9,13 +9,19 @@ Gymnasium 1.x has no entry-point group for environment plug-ins.
 
 import os
 
-# The one environment variable binpick sets: MuJoCo picks its GL backend when it is first imported, and
-# every binpick module that imports mujoco runs this file first. Headless EGL unless the user chose.
+# The one place binpick sets environment variables, and only those the user has not set: what the
+# libraries read once, when they load, and every binpick module runs this file first. MuJoCo's GL
+# backend (headless EGL), and the x86-64 level every numerical library's kernels are pinned to, so
+# that a seeded run gives the same rows on another CPU (binpick.tasks.numerics; BINPICK_NUMERICS).
 if not os.environ.get("MUJOCO_GL"):
     os.environ["MUJOCO_GL"] = "egl"
 
+from binpick.tasks.numerics import pin as _pin_numerics
+
+_pin_numerics()
+
 __version__ = "0.1.0"
 
-from binpick.tasks.envs.registration import register_envs  # after the GL backend is chosen
+from binpick.tasks.envs.registration import register_envs  # noqa: E402 (after the backend and the pins)
 
 register_envs()

@@ -1,5 +1,6 @@
 """Where a figure came from: binpick's version and commit, the command, the machine (CPU model and
-x86-64 instruction-set level), thread settings and the versions of the numerical packages.
+x86-64 instruction-set level), the level its numerical kernels are pinned to (`binpick.tasks.numerics`),
+thread settings and the versions of the numerical packages.
 
 Every run folder keeps one (`provenance.json`, shown at the top of `summary.md` and `report.html`), and
 so does every benchmark output, so that a difference between two figures can be traced to the code,
@@ -27,10 +28,10 @@ ISA_LEVELS = (
     ("x86-64-v4", {"avx512f", "avx512bw", "avx512cd", "avx512dq", "avx512vl"}),
 )
 # What must agree for a resumed run's rows to be comparable with its first rows.
-ENVIRONMENT_KEYS = ("binpick", "cpu", "isa", "packages", "python")
+ENVIRONMENT_KEYS = ("binpick", "cpu", "isa", "numerics", "packages", "python")
 
 
-def _cpu() -> tuple[str, set[str]]:
+def cpu() -> tuple[str, set[str]]:
     """(model name, instruction-set flags) of the first CPU in /proc/cpuinfo."""
     model, flags = None, set()
     try:
@@ -110,7 +111,10 @@ def provenance(command: list[str] | None = None) -> dict:
     """
     import torch
 
-    model, flags = _cpu()
+    from binpick.tasks import numerics
+
+    model, flags = cpu()
+    pins = numerics.state()
     commit, dirty = _commit()
     return {
         "binpick": _version("binpick"),
@@ -121,6 +125,8 @@ def provenance(command: list[str] | None = None) -> dict:
         "cpu": model,
         "isa": isa_level(flags),
         "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
+        "numerics": pins.pop("level"),  # the x86-64 level the numerical libraries are pinned to
+        "numerics_detail": pins,
         "cores": os.cpu_count(),
         "threads": {"torch": torch.get_num_threads(), **{v: os.environ.get(v) for v in THREAD_VARIABLES}},
         "python": platform.python_version(),
@@ -140,7 +146,8 @@ def describe(record: dict) -> str:
     return (
         f"binpick {record.get('binpick')} ({where}), {record.get('date')}; {record.get('cpu')} "
         f"({record.get('isa')}, {record.get('cores')} cores, torch {record.get('threads', {}).get('torch')} "
-        f"threads); Python {record.get('python')}, {packages}; command: `{record.get('command')}`"
+        f"threads, kernels: {record.get('numerics', '?')}); Python {record.get('python')}, {packages}; "
+        f"command: `{record.get('command')}`"
     )
 
 

@@ -93,7 +93,9 @@ def test_gym_make_needs_no_import_of_binpick(tmp_path):
     assert result.stdout.splitlines() == ["binpick.tasks.envs.pick", "[]"]
 
 
-def test_importing_binpick_sets_no_environment_variable_but_a_missing_gl_backend(tmp_path):
+def test_importing_binpick_sets_only_the_gl_backend_and_the_numerics_pins_the_user_left_unset(tmp_path):
+    from binpick.tasks.numerics import LEVELS, chosen_level
+
     code = (
         "import os\n"
         "import cv2, open3d, torch, trimesh  # opencv sets LD_LIBRARY_PATH itself: not binpick's doing\n"
@@ -103,10 +105,15 @@ def test_importing_binpick_sets_no_environment_variable_but_a_missing_gl_backend
         "changed.discard('PYOPENGL_PLATFORM')  # set by mujoco itself when it loads the backend\n"
         "print(sorted(changed), os.environ['MUJOCO_GL'])\n"
     )
-    assert run_python(["-c", code], cwd=tmp_path).stdout.strip() == "['MUJOCO_GL'] egl"
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"} | {"MUJOCO_GL": "osmesa"}
+    pins = sorted(LEVELS.get(chosen_level("auto"), {}))
+    assert run_python(["-c", code], cwd=tmp_path).stdout.strip() == f"{sorted(['MUJOCO_GL', *pins])} egl"
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     chosen = subprocess.run(
-        [sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True
+        [sys.executable, "-c", code],
+        cwd=tmp_path,
+        env=env | {"MUJOCO_GL": "osmesa", "BINPICK_NUMERICS": "native"},
+        capture_output=True,
+        text=True,
     )
     assert chosen.stdout.strip() == "[] osmesa"
 

@@ -9,6 +9,7 @@ from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
 from pathlib import Path
 
+from binpick.tasks import numerics
 from binpick.tasks.campaign.config import CampaignConfig, CampaignError
 from binpick.tasks.campaign.episode import close_cells, crash_rows, run_episode
 
@@ -236,6 +237,8 @@ def run_ray(
 
     clear(out)
     env_vars = dict(SINGLE_THREADED)
+    # the level this process pins to: each worker pins to it where its own CPU has it (numerics.pin)
+    env_vars[numerics.VARIABLE] = numerics.state()["level"]
     if not address:  # a local instance: its workers import what this process can (a user's plug-ins)
         import sys
 
