@@ -17,6 +17,8 @@ import argparse
 import json
 from pathlib import Path
 
+SPLITS = ("test", "val", "val-near-symmetric")
+
 
 def main() -> None:
     parser = argparse.ArgumentParser(
@@ -26,22 +28,93 @@ def main() -> None:
     parser.add_argument("--scenes", type=int, default=20)
     parser.add_argument("--objects", type=int, default=5)
     parser.add_argument("--seed", type=int, default=1000, help="first scene seed of the held-out export")
+    parser.add_argument("--split", choices=SPLITS, default="test", help="objects of the export")
     parser.add_argument(
-        "--split", choices=("test", "val", "val-near-symmetric"), default="test", help="objects of the export"
+        "--exports",
+        default=None,
+        help="several exports, pooled: 'split:seed:scenes,...' (e.g. the pooled validation set: "
+        "val:3000:10,val:5000:20,val-near-symmetric:7000:16); overrides --split/--seed/--scenes",
     )
     parser.add_argument("--segmenter", default="gt", help="where targets come from (gt: ground-truth masks)")
     parser.add_argument("--out", type=Path, default=Path("runs/bench_est"))
     parser.add_argument("--results", type=Path, default=None, help="a results file to write (JSON)")
     args = parser.parse_args()
 
+    from binpick.sim.bop import held_out_export
+
+    exports = _exports(args)
+    measured = {}
+    for split, seed, scenes in exports:
+        dataset = held_out_export(args.out, split, scenes, seed, args.objects)
+        measured[dataset.root.name] = _measure(args, dataset, split, seed, scenes)
+    if args.results is None:
+        return
+    from binpick.tasks.provenance import provenance
+
+    if len(exports) == 1:  # one export: its settings and figures
+        split, seed, scenes = exports[0]
+        settings = {
+            "split": split,
+            "scenes": scenes,
+            "objects": args.objects,
+            "seed": seed,
+            "segmenter": args.segmenter,
+        }
+        record = {
+            "provenance": provenance(),
+            "settings": settings,
+            "estimators": next(iter(measured.values())),
+        }
+    else:  # several: each export's figures and the targets pooled
+        settings = {"exports": args.exports, "objects": args.objects, "segmenter": args.segmenter}
+        record = {
+            "provenance": provenance(),
+            "settings": settings,
+            "exports": measured,
+            "pooled": pooled(measured),
+        }
+    args.results.write_text(json.dumps(record, indent=1) + "\n")
+
+
+def _exports(args: argparse.Namespace) -> list[tuple[str, int, int]]:
+    """(split, first seed, scenes) of each export: `--exports` or the one of --split/--seed/--scenes."""
+    if not args.exports:
+        return [(args.split, args.seed, args.scenes)]
+    exports = []
+    for item in args.exports.split(","):
+        split, seed, scenes = item.strip().split(":")
+        if split not in SPLITS:
+            raise SystemExit(f"--exports: unknown split {split!r} (known: {', '.join(SPLITS)})")
+        exports.append((split, int(seed), int(scenes)))
+    return exports
+
+
+def pooled(measured: dict[str, dict]) -> dict[str, dict]:
+    """Every figure of each estimator over all the exports' targets (each export weighted by its targets)."""
+    out: dict[str, dict] = {}
+    for name in next(iter(measured.values())):
+        parts = [summary[name] for summary in measured.values()]
+        targets = sum(p["targets"] for p in parts)
+        out[name] = {"targets": targets}
+        for key in ("ar", "ar_vsd", "ar_mssd", "ar_mspd", "add_01d"):
+            out[name][key] = sum(p[key] * p["targets"] for p in parts) / targets
+        out[name]["median_time_range"] = [
+            min(p["median_time"] or 0 for p in parts),
+            max(p["median_time"] or 0 for p in parts),
+        ]
+    return out
+
+
+def _measure(args: argparse.Namespace, dataset, split: str, seed: int, scenes: int) -> dict:
+    """Every estimator on one export: prints its per-object and overall figures, returns the overall."""
     from binpick.perception import create
     from binpick.perception.estimator import parse_spec
     from binpick.perception.runner import read_results, run_on_dataset, write_results
     from binpick.perception.scoring import score_results
-    from binpick.sim.bop import held_out_export
 
-    dataset = held_out_export(args.out, args.split, args.scenes, args.seed, args.objects)
     root = dataset.root
+    out = args.out / f"estimates_{root.name}"  # beside the export, one folder of CSVs per export
+    out.mkdir(parents=True, exist_ok=True)
     segmenter = None
     if args.segmenter != "gt":
         from binpick.perception.segmentation.segmenter import create as create_segmenter
@@ -52,12 +125,12 @@ def main() -> None:
         name, options = parse_spec(spec)
         estimator = create(name, **options)
         safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in spec)
-        csv_path = args.out / f"{safe}_on_{args.segmenter.replace(':', '_')}.csv"
+        csv_path = out / f"{safe}_on_{args.segmenter.replace(':', '_')}.csv"
         write_results(run_on_dataset(estimator, dataset, segmenter=segmenter), csv_path)
         reports[spec] = score_results(dataset, read_results(csv_path), progress=False)
     names = list(reports)
     print(
-        f"\nheld-out {args.split} export: {args.scenes} scenes x {args.objects} objects (seed {args.seed}), {root}; "
+        f"\nheld-out {split} export: {scenes} scenes x {args.objects} objects (seed {seed}), {root}; "
         f"targets from the {args.segmenter} segmenter"
     )
     print(f"{'object':24s} " + " ".join(f"{n[:22]:>22s}" for n in names) + "   (AR / ADD-0.1d / median s)")
@@ -92,13 +165,8 @@ def main() -> None:
             f"{n[:24]:24s} {o.ar:6.3f} {o.ar_vsd:7.3f} {o.ar_mssd:7.3f} {o.ar_mspd:7.3f} {o.add_01d:6.3f} "
             f"{o.median_time or 0:6.3f} {o.p90_time or 0:6.3f} {o.targets:4d}"
         )
-    (args.out / f"summary_{args.segmenter.replace(':', '_')}.json").write_text(json.dumps(summary, indent=1))
-    if args.results is not None:
-        from binpick.tasks.provenance import provenance
-
-        settings = {k: args.__dict__[k] for k in ("split", "scenes", "objects", "seed", "segmenter")}
-        record = {"provenance": provenance(), "settings": settings, "estimators": summary}
-        args.results.write_text(json.dumps(record, indent=1) + "\n")
+    (out / f"summary_{args.segmenter.replace(':', '_')}.json").write_text(json.dumps(summary, indent=1))
+    return summary
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@ an uninterrupted run of the same seed.
 Prints how many faults were injected, how many were recorded with the right reason, how many rows were
 lost (must be 0), and whether the resumed summary equals the clean one.
 
-Run: .venv/bin/python scripts/bench_faults.py [--out runs/bench_faults] [--timeout 3]
+Run: .venv/bin/python scripts/bench_faults.py [--out runs/bench_faults] [--timeout 3] [--json FILE]
 """
 
 from __future__ import annotations
@@ -149,8 +149,12 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=ROOT / "runs" / "bench_faults")
     parser.add_argument("--timeout", type=float, default=3.0, help="the campaign's attempt time limit (s)")
     parser.add_argument("--episodes", type=int, default=2, help="episodes per plug-in")
+    parser.add_argument("--json", type=Path, default=None, help="write the figures (with provenance) here")
     args = parser.parse_args()
     sys.path.insert(0, str(TESTS))
+    from binpick.tasks.provenance import provenance
+
+    started = provenance()
     if args.out.exists():
         shutil.rmtree(args.out)
     faults = fault_campaign(args.out / "faults", args.timeout, args.episodes)
@@ -169,7 +173,10 @@ def main() -> None:
         f"workers left after the kill {kill['workers_left_after_kill_9']}; resumed summary equals the clean "
         f"one: {kill['resumed_summary_equals_clean']}"
     )
-    (args.out / "bench_faults.json").write_text(json.dumps({"faults": faults, "kill_resume": kill}, indent=1))
+    record = {"provenance": started, "faults": faults, "kill_resume": kill}
+    for path in (args.out / "bench_faults.json", args.json):
+        if path is not None:
+            path.write_text(json.dumps(record, indent=1) + "\n")
 
 
 if __name__ == "__main__":

@@ -50,7 +50,12 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=3000, help="first scene seed of the held-out export")
     parser.add_argument("--split", choices=("test", "val", "val-near-symmetric"), default="val")
     parser.add_argument("--out", type=Path, default=Path("runs/bench_est"), help="where the export lives")
-    parser.add_argument("--json", type=Path, default=None, help="also write the figures (with provenance)")
+    parser.add_argument(
+        "--json",
+        type=Path,
+        default=None,
+        help="also write the figures (with provenance) into this file, beside other exports' (one entry each)",
+    )
     args = parser.parse_args()
 
     from tqdm import tqdm
@@ -117,8 +122,9 @@ def main() -> None:
         )
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        record = {"provenance": started, "export": str(root), "figures": figures}
-        args.json.write_text(json.dumps(record, indent=1) + "\n")
+        exports = json.loads(args.json.read_text())["exports"] if args.json.exists() else {}
+        exports[root.name] = {"provenance": started, "export": str(root), "figures": figures}
+        args.json.write_text(json.dumps({"exports": exports}, indent=1) + "\n")
 
 
 if __name__ == "__main__":

@@ -14,6 +14,8 @@ means the pins cover every library the imitation does. Wall times are those of t
 
 Run: .venv/bin/python scripts/bench_isa.py [--episodes 2] [--estimators oracle,ppf,matchu]
          [--results scripts/results/bench_isa.json]
+     .venv/bin/python scripts/bench_isa.py --cost --results scripts/results/bench_isa_cost.json
+         (`binpick bench` at each level, side by side: what the pins cost)
 """
 
 from __future__ import annotations
@@ -48,6 +50,7 @@ IMITATIONS: dict[str, dict[str, str]] = {
     },
 }
 ALL = "everything above together"
+NATIVE = "native"
 ROW_FIELDS_IGNORED = {"estimator_runtime", "wall_time", "segmenter_runtime", "clip", "overlay"}
 
 
@@ -209,6 +212,26 @@ def pins(level: str) -> dict[str, str]:
     return {"BINPICK_NUMERICS": level, **json.loads(out.stdout)}
 
 
+def cost(args: argparse.Namespace) -> int:
+    """`binpick bench` under each level's pins, one after the other on this machine: what pinning costs."""
+    levels = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for level in (NATIVE, "x86-64-v3", "x86-64-v2"):
+            env = {"MUJOCO_GL": "egl", **USER_ENVIRONMENT, **(pins(level) if level != NATIVE else {})}
+            env["BINPICK_NUMERICS"] = level
+            out = Path(tmp) / f"{level}.json"
+            command = [sys.executable, "-m", "binpick.tasks.cli", "bench", "--out", str(out)]
+            subprocess.run(command, env=env, check=True, stdout=subprocess.DEVNULL)
+            levels[level] = json.loads(out.read_text())
+            print(level, "done", flush=True)
+    from binpick.tasks.provenance import provenance
+
+    record = {"provenance": provenance(), "levels": levels}
+    if args.results is not None:
+        args.results.write_text(json.dumps(record, indent=1) + "\n")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -218,12 +241,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0, help="episode e uses seed + e (default: 0)")
     parser.add_argument("--only", help="comma-separated imitation names (default: each, then all)")
     parser.add_argument("--results", type=Path, help="write the comparison (with provenance) here")
+    parser.add_argument(
+        "--cost",
+        action="store_true",
+        help="instead: `binpick bench` at each level (native, x86-64-v3, x86-64-v2), side by side",
+    )
     parser.add_argument("--child", type=Path, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child is not None:
         args.tape = args.child
         taped_run(args)
         return 0
+    if args.cost:
+        return cost(args)
     imitations = dict(IMITATIONS)
     imitations[ALL] = {k: v for env in IMITATIONS.values() for k, v in env.items()}
     if args.only:

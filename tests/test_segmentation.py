@@ -209,7 +209,9 @@ def test_the_segmenter_is_scored_on_a_users_parts_and_names_its_confusions(tmp_p
     ]
     result = subprocess.run([*command, *options], capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stderr
-    scores = json.loads(out.read_text())["gt"]
+    record = json.loads(out.read_text())
+    scores = record["segmenters"]["gt"]
+    assert record["provenance"]["cpu"] and record["provenance"]["packages"]["torch"]
     assert scores["identification"] == 1.0 and scores["confusions"] == []
     assert scores["bins"]["object_names"] == ["pin", "pin", "flange"]
     bins = BinSet(

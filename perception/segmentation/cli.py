@@ -60,7 +60,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         help="comma-separated: exactly these parts in every bin, copies by repeating a name (e.g. pin,pin,pin)",
     )
-    score.add_argument("--json", type=Path, default=None, help="also write the figures here")
+    score.add_argument(
+        "--json", type=Path, default=None, help="also write the figures (with provenance) here"
+    )
     score.set_defaults(func=run_score)
 
 
@@ -85,7 +87,9 @@ def run_score(args: argparse.Namespace) -> int:
 
     from binpick.perception.segmentation.evaluate import BinSet, score_segmenter
     from binpick.perception.segmentation.segmenter import create
+    from binpick.tasks.provenance import provenance
 
+    started = provenance()  # the code and machine the figures come from, taken before they are measured
     names = tuple(n.strip() for n in args.object_names.split(",") if n.strip()) if args.object_names else None
     bins = BinSet(
         args.split,
@@ -115,5 +119,5 @@ def run_score(args: argparse.Namespace) -> int:
             print(f"\n{spec} took {taken}")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(results, indent=1))
+        args.json.write_text(json.dumps({"provenance": started, "segmenters": results}, indent=1) + "\n")
     return 0
