@@ -73,12 +73,21 @@ def split_file() -> SplitFile:
 
 
 def split_names(split: str, n_procedural: int = DEFAULT_PROCEDURAL, pickable_only: bool = False) -> list[str]:
-    """Object names in a split ('train', 'val', 'test', 'val-near-symmetric' or 'all'); train ends with
-    `n_procedural` procedural ones (proc-0 ...), val with `DEFAULT_VAL_PROCEDURAL` from
+    """Object names in a split.
+
+    Train ends with `n_procedural` procedural ones (proc-0 ...), val with `DEFAULT_VAL_PROCEDURAL` from
     `VAL_PROCEDURAL_BASE` on; 'val-near-symmetric' is `VAL_NEAR_SYMMETRIC` validation parts of their own
     (`split_of` says 'val'), out of the default validation draw.
-    `pickable_only` leaves out the test objects the Panda hand cannot pick from a bin (every training
-    object fits the hand by construction of the split)."""
+
+    Args:
+        split: 'train', 'val', 'test', 'val-near-symmetric' or 'all'.
+        n_procedural: the procedural objects at the end of the train split.
+        pickable_only: leave out the test objects the Panda hand cannot pick from a bin (every training
+            object fits the hand by construction of the split).
+
+    Raises:
+        ValueError: an unknown split.
+    """
     splits = split_file()
     if split == "test":
         return [n for n in splits.test if not (pickable_only and n in splits.test_not_pickable)]
@@ -100,7 +109,17 @@ def split_names(split: str, n_procedural: int = DEFAULT_PROCEDURAL, pickable_onl
 
 
 def split_of(name: str) -> str:
-    """Which split an object belongs to ('excluded' for shipped objects that fit no split)."""
+    """Which split an object belongs to.
+
+    Args:
+        name: a shipped or procedural object's name.
+
+    Returns:
+        'train', 'val', 'test', or 'excluded' (shipped objects that fit no split).
+
+    Raises:
+        UnknownObjectError: a name no split knows.
+    """
     splits = split_file()
     if name in splits.test:
         return "test"
@@ -131,7 +150,16 @@ def _load_cached(name: str) -> ObjectModel:
 
 
 def load_object(name: str) -> ObjectModel:
-    """Load an object by name (memoised per process; on-disk caches make a fresh process fast too)."""
+    """Load a shipped or procedural object by name (memoised per process; on-disk caches make a fresh
+    process fast too).
+
+    Args:
+        name: a name of a split (`split_names`) or `proc-N`.
+
+    Raises:
+        UnknownObjectError: a name no split knows.
+        ObjectLoadError: its mesh could not be read.
+    """
     return _load_cached(name)
 
 

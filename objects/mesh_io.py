@@ -199,9 +199,15 @@ def load_mesh_file(
 ) -> ObjectModel:
     """Load a mesh file as an ObjectModel in metres.
 
-    `units` is "m", "cm" or "mm"; None detects it from the size and logs what it chose. `recentre`
-    moves the object frame to the bounding-box centre; keep the file's frame (False) when poses given in
-    it must stay valid, as for BOP models.
+    Args:
+        path: an STL, OBJ, PLY, GLB/GLTF or OFF file (`SUPPORTED_SUFFIXES`).
+        units: "m", "cm" or "mm"; None detects it from the size and logs what it chose.
+        name: the object's name (default: the file's stem).
+        recentre: move the object frame to the bounding-box centre; keep the file's frame (False) when
+            poses given in it must stay valid, as for BOP models.
+
+    Raises:
+        ObjectLoadError: a missing, unsupported, malformed or oversized file.
     """
     path = Path(path)
     if not path.exists():

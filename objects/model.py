@@ -24,6 +24,19 @@ class ObjectModel:
     Texture coordinates follow MuJoCo's convention: u -> column, v -> row counted from the top row of
     `texture`. Every object has exactly one texture (vertex colours and multi-material meshes are baked
     into one at load), so the renderer and the CAD cloud always agree on colour.
+
+    Attributes:
+        name: the object's name (a catalogue's, a split's, or `proc-N`).
+        source: where it came from (a mesh file, a package, `procedural`).
+        vertices: (V, 3) float64, metres.
+        faces: (F, 3) int64.
+        face_uvs: (F, 3, 2) float32 texture coordinates of each face's corners.
+        texture: (H, W, 3) uint8.
+        mass: kg.
+        symmetries_discrete: (K, 4, 4) the discrete symmetries (BOP models_info).
+        symmetries_continuous: the continuous ones (an axis through an offset).
+        friction: the sliding friction coefficient the physics uses.
+        metadata: anything else the loader knew (units, the catalogue entry, its suction cup).
     """
 
     name: str
@@ -51,14 +64,17 @@ class ObjectModel:
 
     @property
     def bbox_min(self) -> np.ndarray:
+        """(3,) the corner of the bounding box with the smallest coordinates, metres."""
         return self.vertices.min(axis=0)
 
     @property
     def bbox_size(self) -> np.ndarray:
+        """(3,) the bounding box's extents, metres."""
         return self.vertices.max(axis=0) - self.vertices.min(axis=0)
 
     @cached_property
     def face_normals(self) -> np.ndarray:
+        """(F, 3) unit face normals."""
         return geometry.face_areas_normals(self.vertices, self.faces)[1]
 
     @cached_property
@@ -72,7 +88,12 @@ class ObjectModel:
         return np.divide(acc, norm, out=np.zeros_like(acc), where=norm > 0)
 
     def sample_surface(self, n: int, rng: np.random.Generator) -> SurfaceSample:
-        """`n` area-uniform surface points with normals and texture colours, drawn from `rng`."""
+        """Area-uniform surface points with their normals and texture colours.
+
+        Args:
+            n: how many.
+            rng: the generator they are drawn from.
+        """
         points, normals, colors = geometry.sample_surface(
             self.vertices, self.faces, n, rng, self.face_uvs, self.texture
         )
@@ -91,6 +112,9 @@ class ObjectModel:
 
         Follows BOP: every combination of a discretised continuous rotation with each discrete
         symmetry (and the identity).
+
+        Args:
+            continuous_steps: the rotations each continuous axis is discretised into.
         """
         return symmetry_transforms(self.symmetries_discrete, self.symmetries_continuous, continuous_steps)
 

@@ -17,7 +17,13 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class SurfaceSample:
-    """Points on the object surface in the object frame: the CAD cloud P of MatchU."""
+    """Points on the object surface in the object frame: the CAD cloud P of MatchU.
+
+    Attributes:
+        points: (N, 3) metres.
+        normals: (N, 3) unit, outward for consistently wound meshes.
+        colors: (N, 3) float in [0, 1], from the texture.
+    """
 
     points: np.ndarray  # (N, 3) metres
     normals: np.ndarray  # (N, 3) unit, outward for consistently wound meshes

@@ -13,7 +13,12 @@ from binpick.objects import cache, geometry
 
 @dataclass(frozen=True)
 class ContinuousSymmetry:
-    """Rotational symmetry about `axis` through `offset` (BOP models_info convention; offset in metres)."""
+    """Rotational symmetry about `axis` through `offset` (BOP models_info convention).
+
+    Attributes:
+        axis: the direction of the axis in the object frame.
+        offset: a point on it, metres.
+    """
 
     axis: tuple[float, float, float]
     offset: tuple[float, float, float] = (0.0, 0.0, 0.0)

@@ -34,7 +34,17 @@ class PoseEstimator(Protocol):
 
     name: str
 
-    def estimate(self, obs: Observation, target: Target) -> PoseEstimate | None: ...
+    def estimate(self, obs: Observation, target: Target) -> PoseEstimate | None:
+        """The pose of `target` in the camera frame.
+
+        Args:
+            obs: the sensor observation (RGB, depth, intrinsics, camera pose), never the ground truth.
+            target: the segment's mask and the identified CAD model.
+
+        Returns:
+            The estimate, or None when the estimator can give no pose.
+        """
+        ...
 
 
 @dataclass(frozen=True)
@@ -73,12 +83,18 @@ _REGISTRY: dict[str, EstimatorSpec] = dict(BUILTIN_ESTIMATORS)
 
 
 def register(name: str, entry_point: str | Callable[..., PoseEstimator], **defaults: Any) -> None:
-    """Make `create(name, **options)` build an estimator with `factory(**defaults, **options)`;
-    `entry_point` is the factory or its import path 'package.module:Factory'."""
+    """Make `create(name, **options)` build an estimator with `factory(**defaults, **options)`.
+
+    Args:
+        name: the registry name (what `--estimators` and campaign rows call it).
+        entry_point: the factory, or its import path 'package.module:Factory'.
+        **defaults: options every estimator of this name gets unless `create` overrides them.
+    """
     _REGISTRY[name] = EstimatorSpec(entry_point, dict(defaults))
 
 
 def available() -> list[str]:
+    """The registered estimator names, sorted."""
     return sorted(_REGISTRY)
 
 
@@ -150,7 +166,19 @@ class EstimatorRef:
 
 
 def create(name: str, **options: Any) -> PoseEstimator:
-    """A registered estimator by name, or a user's one by import path `package.module:Class`."""
+    """A registered estimator by name, or a user's one by import path.
+
+    Args:
+        name: a registry name (`available()`) or an import path 'package.module:Class'.
+        **options: keyword arguments for the estimator's factory.
+
+    Returns:
+        The estimator, checked against the protocol (a str `name` and `estimate(obs, target)`).
+
+    Raises:
+        EstimatorError: an unknown name, an import path that does not import, a factory that refuses
+            the options, or an object that does not fit the protocol.
+    """
     if ":" in name:
         estimator = _from_import_path(name, options)
     elif name in _REGISTRY:

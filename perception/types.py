@@ -18,6 +18,12 @@ class Target:
     `T_cam_obj_true` (the true pose of the object the segment covers) is filled only for estimators that
     declare `uses_ground_truth = True` (the oracles); every other estimator sees None. Nothing names the
     true instance: seed a random generator from the mask and the model (`target_seed`).
+
+    Attributes:
+        mask: (H, W) bool, the segment at camera resolution.
+        model: the identified CAD model.
+        obj_id: the model's BOP object id, where the target comes from a BOP export.
+        T_cam_obj_true: (4, 4) the true pose, for oracles only.
     """
 
     mask: np.ndarray  # (H, W) bool
@@ -37,7 +43,14 @@ def target_seed(target: Target) -> int:
 
 @dataclass
 class PoseEstimate:
-    """An estimated pose of the target in the camera frame, best hypothesis first."""
+    """An estimated pose of the target in the camera frame, best hypothesis first.
+
+    Attributes:
+        T_cam_obj: (4, 4) the pose of the model in the camera frame.
+        score: the estimator's own confidence (higher is surer).
+        runtime: seconds, filled by the caller when the estimator leaves it at 0.
+        hypotheses: the ranked (pose, score) alternatives, where the estimator keeps them.
+    """
 
     T_cam_obj: np.ndarray  # (4, 4)
     score: float = 1.0
@@ -45,4 +58,5 @@ class PoseEstimate:
     hypotheses: list[tuple[np.ndarray, float]] = field(default_factory=list)  # (pose, score), ranked
 
     def is_finite(self) -> bool:
+        """Whether the pose and the score are finite numbers."""
         return bool(np.all(np.isfinite(self.T_cam_obj)) and np.isfinite(self.score))

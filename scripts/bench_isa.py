@@ -15,7 +15,7 @@ means the pins cover every library the imitation does. Wall times are those of t
 Run: .venv/bin/python scripts/bench_isa.py [--episodes 2] [--estimators oracle,ppf,matchu]
          [--results scripts/results/bench_isa.json]
      .venv/bin/python scripts/bench_isa.py --cost --results scripts/results/bench_isa_cost.json
-         (`binpick bench` at each level, side by side: what the pins cost)
+         (`binpick bench` at each level in turn, twice: what the pins cost)
 """
 
 from __future__ import annotations
@@ -213,20 +213,22 @@ def pins(level: str) -> dict[str, str]:
 
 
 def cost(args: argparse.Namespace) -> int:
-    """`binpick bench` under each level's pins, one after the other on this machine: what pinning costs."""
-    levels = {}
+    """`binpick bench` under each level's pins, the levels in turn `--repeats` times on this machine
+    (each run's figures kept; the renderer takes each figure's best over the repeats)."""
+    runs: dict[str, list[dict]] = {level: [] for level in (NATIVE, "x86-64-v3", "x86-64-v2")}
     with tempfile.TemporaryDirectory() as tmp:
-        for level in (NATIVE, "x86-64-v3", "x86-64-v2"):
-            env = {"MUJOCO_GL": "egl", **USER_ENVIRONMENT, **(pins(level) if level != NATIVE else {})}
-            env["BINPICK_NUMERICS"] = level
-            out = Path(tmp) / f"{level}.json"
-            command = [sys.executable, "-m", "binpick.tasks.cli", "bench", "--out", str(out)]
-            subprocess.run(command, env=env, check=True, stdout=subprocess.DEVNULL)
-            levels[level] = json.loads(out.read_text())
-            print(level, "done", flush=True)
+        for repeat in range(args.repeats):
+            for level in runs:
+                env = {"MUJOCO_GL": "egl", **USER_ENVIRONMENT, **(pins(level) if level != NATIVE else {})}
+                env["BINPICK_NUMERICS"] = level
+                out = Path(tmp) / f"{level}-{repeat}.json"
+                command = [sys.executable, "-m", "binpick.tasks.cli", "bench", "--out", str(out)]
+                subprocess.run(command, env=env, check=True, stdout=subprocess.DEVNULL)
+                runs[level].append(json.loads(out.read_text()))
+                print(level, repeat, "done", flush=True)
     from binpick.tasks.provenance import provenance
 
-    record = {"provenance": provenance(), "levels": levels}
+    record = {"provenance": provenance(), "repeats": args.repeats, "levels": runs}
     if args.results is not None:
         args.results.write_text(json.dumps(record, indent=1) + "\n")
     return 0
@@ -245,6 +247,9 @@ def main(argv: list[str] | None = None) -> int:
         "--cost",
         action="store_true",
         help="instead: `binpick bench` at each level (native, x86-64-v3, x86-64-v2), side by side",
+    )
+    parser.add_argument(
+        "--repeats", type=int, default=2, help="with --cost: rounds of the levels (default: 2)"
     )
     parser.add_argument("--child", type=Path, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)

@@ -16,7 +16,14 @@ CV_FROM_MJ = np.diag([1.0, -1.0, -1.0])
 
 @dataclass(frozen=True)
 class CameraIntrinsics:
-    """Pinhole intrinsics; MuJoCo renders square pixels with the principal point at the image centre."""
+    """Pinhole intrinsics; MuJoCo renders square pixels with the principal point at the image centre.
+
+    Attributes:
+        width: pixels.
+        height: pixels.
+        fx: the focal length along x, pixels.
+        fy: the focal length along y, pixels (equal to `fx`: square pixels).
+    """
 
     width: int = 640
     height: int = 480
@@ -25,14 +32,17 @@ class CameraIntrinsics:
 
     @property
     def cx(self) -> float:
+        """The principal point's x, pixels (the image centre)."""
         return (self.width - 1) / 2.0
 
     @property
     def cy(self) -> float:
+        """The principal point's y, pixels (the image centre)."""
         return (self.height - 1) / 2.0
 
     @property
     def K(self) -> np.ndarray:
+        """(3, 3) the intrinsic matrix."""
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
     @property

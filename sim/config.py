@@ -43,7 +43,17 @@ class BinConfig:
     walls because the Panda hand's palm is 0.21 m wide and sits 4 cm above the fingertips' grasp centre
     (with 0.12 m walls only ~40 % of the objects had a collision-free parallel-jaw grasp; with 0.06 m
     walls ~90 %, scripts/bench_picking.py); and `tote`, a deep industrial tote 0.40 x 0.30 x 0.20 m
-    inside, the bin suction cells pick from."""
+    inside, the bin suction cells pick from.
+
+    Attributes:
+        inner_size: (x, y, height) inside, metres.
+        wall_thickness: metres.
+        floor_thickness: metres.
+        center_xy: the bin's centre on the table, in the robot's base frame.
+        drop_fraction: objects are dropped over this central fraction of the floor (each axis): from
+            there they tumble and pile up, and fewer come to rest against a wall.
+        name: the preset it came from (recorded in configs and reports).
+    """
 
     inner_size: tuple[float, float, float] = (0.44, 0.34, 0.05)
     wall_thickness: float = 0.01
@@ -56,22 +66,35 @@ class BinConfig:
 
     @property
     def floor_z(self) -> float:
+        """The height of the bin's floor, metres."""
         return self.floor_thickness
 
     @property
     def rim_z(self) -> float:
+        """The height of the bin's rim, metres."""
         return self.floor_thickness + self.inner_size[2]
 
     @classmethod
     def preset(cls, name: str) -> BinConfig:
-        """The named bin: one of BIN_PRESETS."""
+        """The named bin.
+
+        Args:
+            name: one of BIN_PRESETS ('tray', 'tote').
+
+        Raises:
+            ValueError: an unknown name.
+        """
         if name not in BIN_PRESETS:
             raise ValueError(f"unknown bin '{name}'; expected one of {sorted(BIN_PRESETS)}")
         return BIN_PRESETS[name]
 
     @classmethod
     def presets(cls, names: str) -> list[BinConfig]:
-        """The bins of a comma-separated list of preset names ("tray,tote": training data of both)."""
+        """The bins of a comma-separated list of preset names.
+
+        Args:
+            names: e.g. "tray,tote" (training data of both).
+        """
         return [cls.preset(name.strip()) for name in names.split(",")]
 
 
@@ -85,7 +108,15 @@ BIN_PRESETS: dict[str, BinConfig] = {
 
 @dataclass(frozen=True)
 class CameraConfig:
-    """The overhead RGB-D camera: straight down over the bin centre, image x along world +x."""
+    """The overhead RGB-D camera: straight down over the bin centre, image x along world +x.
+
+    Attributes:
+        intrinsics: the pinhole camera (resolution, focal lengths, principal point).
+        height_above_floor: metres above the bin's floor.
+        near: the near clipping plane, metres.
+        far: the far clipping plane, metres.
+        shadows: render shadows (off for clips, which re-render recorded states).
+    """
 
     intrinsics: CameraIntrinsics = field(default_factory=CameraIntrinsics)
     height_above_floor: float = 0.65
@@ -96,7 +127,15 @@ class CameraConfig:
 
 @dataclass(frozen=True)
 class SettleConfig:
-    """When dropped objects count as at rest, and how hard to try to keep them in the bin."""
+    """When dropped objects count as at rest, and how hard to try to keep them in the bin.
+
+    Attributes:
+        max_time: simulated seconds per settling round.
+        min_time: simulated seconds before anything counts as at rest.
+        max_linear_speed: m/s below which an object is at rest.
+        max_angular_speed: rad/s below which an object is at rest.
+        max_respawns: times an object that left the bin is dropped again.
+    """
 
     max_time: float = 4.0  # simulated seconds per settling round
     min_time: float = 0.4
@@ -107,7 +146,18 @@ class SettleConfig:
 
 @dataclass(frozen=True)
 class DepthNoiseConfig:
-    """RealSense/Kinect-like depth noise; every term can be switched off by setting it to zero."""
+    """RealSense/Kinect-like depth noise; every term can be switched off by setting it to zero.
+
+    Attributes:
+        axial_base: metres, the axial sigma at zero depth.
+        axial_quadratic: metres per m^2: sigma = base + quadratic * z^2.
+        edge_threshold: metres, the depth jump that counts as a discontinuity.
+        edge_dropout: the probability a pixel on a discontinuity is lost.
+        grazing_angle_deg: beyond this angle between the ray and the surface normal ...
+        grazing_dropout: ... pixels are lost with this probability.
+        random_dropout: the probability any pixel is lost.
+        quantization: metres, the depth step (0: none).
+    """
 
     axial_base: float = 0.0005  # m, sigma at zero depth
     axial_quadratic: float = 0.0025  # m per m^2: sigma = base + quadratic * z^2
@@ -121,7 +171,15 @@ class DepthNoiseConfig:
 
 @dataclass(frozen=True)
 class RandomizationConfig:
-    """Domain randomisation for training data."""
+    """Domain randomisation for training data.
+
+    Attributes:
+        light_position_jitter: metres.
+        light_color_jitter: the per-channel multiplicative range.
+        table_bin_textures: random textures on the table and the bin.
+        camera_position_jitter: metres.
+        camera_rotation_jitter_deg: degrees.
+    """
 
     light_position_jitter: float = 0.3  # m
     light_color_jitter: float = 0.25  # per-channel multiplicative range
@@ -132,7 +190,29 @@ class RandomizationConfig:
 
 @dataclass(frozen=True)
 class SceneConfig:
-    """Everything that defines a bin scene besides its seed."""
+    """Everything that defines a bin scene besides its seed.
+
+    Attributes:
+        num_objects: objects dropped into the bin (1 to MAX_OBJECTS), unless `object_names` names them.
+        split: the object split drawn from ('train', 'val', 'test').
+        object_names: these objects instead of a draw from `split` (copies repeat a name).
+        catalogue: a user's catalogue (`objects.catalogue`: a mesh folder, a .toml/.json file or
+            bop:DIR) instead of `split`.
+        pickable_only: leave out test objects the Panda hand cannot pick (`objects.library`).
+        bin: the bin.
+        camera: the overhead camera.
+        settle: when dropped objects are at rest.
+        depth_noise: the sensor's depth noise (None: perfect depth).
+        randomization: domain randomisation (None: none; training data only).
+        with_robot: the Panda in the scene.
+        gripper: the end effector: "parallel" (the Franka hand), "suction", "suction10" ...
+            "suction40", or several joined by "+" on a tool changer ("parallel+suction").
+        hand_camera: an extra RGB-D camera "hand" on the Panda hand, looking along the approach.
+        timestep: the physics step, seconds.
+        n_procedural: procedural objects available to the train split.
+        plain_colour: every object rendered in this one RGB colour instead of its texture (None: their
+            own textures).
+    """
 
     num_objects: int = 5
     split: str = "test"

@@ -53,6 +53,15 @@ class BinScene:
 
     Ground truth is in `instances` (instance ids 1..N in drop order); `capture()` renders the overhead
     RGB-D camera into a Capture (sensor observation + ground truth).
+
+    Args:
+        config: the scene (default: `SceneConfig()`, 5 test objects in the tray).
+        seed: the scene's seed: which objects, where they drop, the noise; the same seed gives the
+            same scene.
+
+    Raises:
+        SceneError: the scene did not compile (an object's mesh) or went unstable while settling.
+        RenderError: at the first capture, when no off-screen GL context starts.
     """
 
     def __init__(self, config: SceneConfig | None = None, seed: int = 0) -> None:
@@ -91,6 +100,7 @@ class BinScene:
     # ---- state ----------------------------------------------------------------------------------
     @property
     def has_robot(self) -> bool:
+        """Whether the Panda is in the scene."""
         return self.config.with_robot
 
     def _reset_robot(self) -> None:
@@ -100,7 +110,7 @@ class BinScene:
         mujoco.mj_forward(self.model, self.data)
 
     def object_pose(self, instance_id: int) -> np.ndarray:
-        """Current T_world_obj of an instance."""
+        """The current (4, 4) T_world_obj of an instance (ground truth)."""
         body = self._bodies[instance_id - 1]
         transform = np.eye(4)
         transform[:3, :3] = self.data.xmat[body].reshape(3, 3)
@@ -108,12 +118,19 @@ class BinScene:
         return transform
 
     def set_object_pose(self, instance_id: int, T_world_obj: np.ndarray) -> None:
+        """Place an instance at a pose, at rest (its velocities zeroed).
+
+        Args:
+            instance_id: the instance (1..N).
+            T_world_obj: (4, 4) its new pose.
+        """
         adr, dof = self._qpos_adr[instance_id - 1], self._dof_adr[instance_id - 1]
         x, y, z, w = Rotation.from_matrix(T_world_obj[:3, :3]).as_quat()
         self.data.qpos[adr : adr + 7] = [*T_world_obj[:3, 3], w, x, y, z]
         self.data.qvel[dof : dof + 6] = 0.0
 
     def body_id(self, instance_id: int) -> int:
+        """The MuJoCo body id of an instance."""
         return self._bodies[instance_id - 1]
 
     def in_play(self, instance_id: int) -> bool:
@@ -225,6 +242,7 @@ class BinScene:
     # ---- cameras --------------------------------------------------------------------------------
     @property
     def renderer(self) -> Renderer:
+        """The scene's off-screen renderer, started at the first use."""
         if self._renderer is None:
             intr = self.config.camera.intrinsics
             self._renderer = Renderer(self.model, intr.width, intr.height, shadows=self.config.camera.shadows)
@@ -257,8 +275,17 @@ class BinScene:
         return masks
 
     def capture(self, camera: str = OVERHEAD, noise: bool | None = None, visibility: bool = True) -> Capture:
-        """Render rgb, depth (noisy if `noise`, default: when configured) and the instance masks: the
-        sensor observation and the ground truth, apart (`capture.observation`, `capture.truth`)."""
+        """Render a frame: the sensor observation and the ground truth, apart.
+
+        Args:
+            camera: "overhead" or, with `hand_camera`, "hand".
+            noise: the configured depth noise on the depth (default: when configured).
+            visibility: also render each object alone, for its visible fraction (slower).
+
+        Returns:
+            The Capture (`capture.observation`: RGB, depth, intrinsics, camera pose; `capture.truth`:
+            instance masks, names, true poses).
+        """
         mujoco.mj_forward(self.model, self.data)
         K = self.config.camera.intrinsics.K
         rgb = self.renderer.rgb(self.data, camera)
@@ -292,6 +319,7 @@ class BinScene:
         )
 
     def close(self) -> None:
+        """Free the renderer's GL context (the scene is also a context manager)."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None

@@ -33,10 +33,9 @@ from binpick.perception.types import PoseEstimate, Target, target_seed
 from binpick.sim.observation import Observation
 
 PRESETS = {
-    # The flips: AR 0.726 against 0.638 without them on the near-symmetric validation parts (two seeds),
-    # +0.01-0.02 on the other validation exports; on 2,048 observed points it stays under 0.5 s a part.
-    # Verified and refined against 4,096 visible-surface samples: pooled validation AR (230 targets,
-    # seeds 0 / 1) 0.830 / 0.842 against 0.723 / 0.757 on the network's 1,024 points (docs/matchu.md).
+    # 20 hypotheses, ICP, the symmetry turns and the principal-axis flips on 2,048 observed points,
+    # verified and refined against 4,096 visible-surface samples (each part's effect: the ablation on
+    # docs/matchu.md, generated from scripts/results/bench_estimators_pooled-ablation.json).
     "matchu": PoseConfig(
         hypotheses=20,
         icp=True,
@@ -46,8 +45,7 @@ PRESETS = {
         surface_points=4096,
     ),
     # Five short RANSACs, ICP and the symmetry turns on 512 of the observed points, verified against
-    # 2,048 visible-surface samples: pooled validation AR 0.732 / 0.696 (seeds 0 / 1) against 0.662 on
-    # the network's points, in about FPFH's time per part.
+    # 2,048 visible-surface samples, in about FPFH's time per part.
     "matchu-fast": PoseConfig(
         hypotheses=5,
         ransac_iterations=100,

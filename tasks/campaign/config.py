@@ -24,11 +24,19 @@ class CampaignConfig:
     """The estimators, the seeded episodes and the pick settings of a campaign.
 
     Episode e of every estimator runs the scene of seed `seed + e`: all estimators see the same bins.
-    Estimators are registry names or import paths, optionally with options: 'matchu?hypotheses=5'.
-    `overlay_episodes`: the first this many episodes of each estimator save estimated-vs-true overlay
-    images of their attempts. `settings` (`tasks.settings.PickSettings`): what the bins hold, the bin,
-    the gripper, the segmenter, the planner and the episode's rules. `config.json` holds them all at
-    one level.
+    `config.json` holds them all at one level. `CampaignConfig.of` takes the settings by name.
+
+    Attributes:
+        estimators: registry names or import paths, optionally with options: 'matchu?hypotheses=5'.
+        episodes: seeded bins per estimator.
+        seed: the first episode's seed.
+        overlay_episodes: the first this many episodes of each estimator save estimated-vs-true overlay
+            images of their attempts and clips of their failures.
+        settings: what the bins hold, the bin, the gripper, the segmenter, the planner and the
+            episode's rules (`tasks.settings.PickSettings`).
+
+    Raises:
+        CampaignError: no estimator, a repeated or malformed one, or fewer than one episode.
     """
 
     estimators: tuple[str, ...]
@@ -60,7 +68,18 @@ class CampaignConfig:
         overlay_episodes: int = 2,
         **settings: Any,
     ) -> CampaignConfig:
-        """A campaign of `estimators` with the pick settings given by name (`PickSettings`' fields)."""
+        """A campaign with the pick settings given by name.
+
+        Args:
+            estimators: registry names or import paths, with options ('matchu?hypotheses=5').
+            episodes: seeded bins per estimator.
+            seed: episode e of every estimator runs the scene of seed `seed + e`.
+            overlay_episodes: the first this many episodes save overlays and clips.
+            **settings: `PickSettings`' fields (objects, bin, gripper, segmenter, planner, ...).
+
+        Raises:
+            CampaignError: no estimator, a repeated or malformed one, or a bad setting.
+        """
         return cls(tuple(estimators), episodes, seed, overlay_episodes, PickSettings().with_(**settings))
 
     def ref(self, estimator: str) -> EstimatorRef:
@@ -69,9 +88,11 @@ class CampaignConfig:
 
     @property
     def refs(self) -> tuple[EstimatorRef, ...]:
+        """The parsed references of all the campaign's estimators, in order."""
         return tuple(self._refs.values())
 
     def as_dict(self) -> dict:
+        """Every setting at one level (what config.json holds)."""
         return {
             "estimators": list(self.estimators),
             "episodes": self.episodes,
@@ -82,6 +103,11 @@ class CampaignConfig:
 
     @classmethod
     def from_dict(cls, data: dict) -> CampaignConfig:
+        """The campaign of a config.json's settings.
+
+        Raises:
+            CampaignError: an unknown setting.
+        """
         own = ("estimators", "episodes", "seed", "overlay_episodes")
         unknown = set(data) - set(own) - set(SETTING_NAMES)
         if unknown:
@@ -91,13 +117,15 @@ class CampaignConfig:
         return cls.of(data["estimators"], **{k: data[k] for k in own[1:] if k in data}, **settings)
 
     def write(self, folder: Path) -> None:
+        """Write config.json into `folder` (atomically)."""
         write_text_atomically(folder / CONFIG_FILE, json.dumps(self.as_dict(), indent=1) + "\n")
 
     @classmethod
     def read(cls, folder: Path) -> CampaignConfig:
+        """The campaign of `folder`'s config.json."""
         return cls.from_dict(json.loads((folder / CONFIG_FILE).read_text()))
 
     def differences(self, other: CampaignConfig) -> list[str]:
-        """'key: ours -> theirs' for every setting that differs."""
+        """'key: ours -> theirs' for every setting that differs from `other`'s."""
         mine, theirs = self.as_dict(), other.as_dict()
         return [f"{k}: {mine[k]!r} -> {theirs[k]!r}" for k in mine if mine[k] != theirs[k]]

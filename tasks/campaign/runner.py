@@ -97,13 +97,30 @@ def run_campaign(
     other_environment: bool = False,
 ) -> CampaignResult:
     """Run every (estimator, episode) not yet complete in `out`, then write the summary and report.
-    Episodes run in `workers` spawned processes with single-threaded maths (1 worker included: the
-    results do not depend on the count); workers=0 runs them in this process.
 
-    Every setting is checked first (CampaignError, nothing written); one campaign at a time writes a
-    run folder (a second gets CampaignError with the holder's pid); SIGINT or SIGTERM stops it within
-    seconds with the finished episodes kept (CampaignInterrupted: `resume=True` continues it, in the
-    same environment unless `other_environment`: provenance.json records where each part ran)."""
+    Every setting is checked first (nothing is written before); one campaign at a time writes a run
+    folder; SIGINT or SIGTERM stops it within seconds with the finished episodes kept.
+
+    Args:
+        config: the estimators, the seeded episodes and the pick settings.
+        out: the run folder (episodes.jsonl, summary.json / .md, report.html, overlays, provenance).
+        workers: spawned worker processes with single-threaded maths (the rows do not depend on the
+            count); 0 runs the episodes in this process.
+        backend: "process" or "ray".
+        resume: continue the campaign already in `out`.
+        progress: show a progress bar.
+        ray_address: a Ray cluster's address (the "ray" backend; default: a local instance).
+        other_environment: with `resume`, continue on another CPU level, kernel level or package set
+            (recorded in provenance.json beside the first).
+
+    Returns:
+        The summary and the paths of what was written.
+
+    Raises:
+        CampaignError: a bad setting, a folder that holds another campaign (or is being written by one,
+            naming its pid), or a resume from another environment.
+        CampaignInterrupted: SIGINT or SIGTERM; `resume=True` continues it.
+    """
     if backend not in BACKENDS:
         raise CampaignError(f"unknown backend '{backend}'; use one of {BACKENDS}")
     out = Path(out)

@@ -35,7 +35,22 @@ class BinPickEEFEnv(SceneEnv):
     terminates. `split` or `catalogue` (a user's parts; also reset options) choose the objects, `bin`
     ("tray" or "tote"; also a reset option) the bin. With `gripper="suction"` the last action switches
     the vacuum (<= 0: on, engaging on a part the lip touches and seals on; > 0: off), `finger_gap` reads 0
-    and "held" means held by the vacuum."""
+    and "held" means held by the vacuum.
+
+    Args:
+        split: the objects' split ("test"; also a reset option).
+        num_objects: objects per bin (5).
+        max_steps: steps before the episode is truncated (200).
+        catalogue: a user's parts instead of the split (also a reset option).
+        bin: "tray" or "tote" (also a reset option).
+        gripper: "parallel" (the Franka hand) or "suction".
+        depth_noise: the sensor's depth noise on.
+        render_mode: None or "rgb_array".
+        segmenter: "learned" (the camera only) or "gt" (ground truth).
+
+    Raises:
+        ValueError: an unknown gripper or render mode.
+    """
 
     metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 10}
 

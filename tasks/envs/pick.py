@@ -83,26 +83,23 @@ class BinPickEnv(SceneEnv):
     episode's error). In one process the limit is a SIGALRM timer, kept only when the environment steps
     in the main thread.
 
-    | argument | default | reset option |
-    |---|---|---|
-    | split | "test" | yes |
-    | catalogue | None (the split) | yes |
-    | bin | "tray" (or "tote": 0.40 x 0.30 x 0.20 m inside) | yes |
-    | gripper | "parallel" (the Franka hand), "suction" (a 22 mm cup) or "parallel+suction" (a tool changer) | yes |
-    | object_names | None (a seeded draw) | yes |
-    | num_objects | 5 | yes |
-    | estimator, estimator_options | "oracle", {} | yes |
-    | segmenter | "learned" | yes |
-    | max_attempts | 2 x num_objects | yes |
-    | planner | "sensed" | yes |
-    | push | True (parallel jaw only) | yes |
-    | pass_over | True | yes |
-    | attempt_timeout | 120 s (0: none) | yes |
-    | depth_noise | True | yes |
-    | settings | None (`tasks.settings.PickSettings` with 5 objects) | no |
-    | pickable_only | True | no |
-    | wall_clock_metrics | False | no |
-    | render_mode | None | no |
+    Args:
+        estimator: a registry name, an import path ('package.module:Class') or an estimator object
+            (default "oracle").
+        estimator_options: the estimator's options (default none).
+        settings: the pick settings (`tasks.settings.PickSettings`; default 5 objects); any of its fields
+            may also be given by name (`**overrides`) and, except the three below, as a reset option.
+        pickable_only: keep the test objects the hand cannot pick out of the bins (default True).
+        wall_clock_metrics: add the wall-clock figures to `info` (default False).
+        render_mode: None or "rgb_array".
+        **overrides: PickSettings' fields by name: split ("test"), catalogue (None: the split), bin
+            ("tray" or "tote"), gripper ("parallel", "suction" or "parallel+suction"), object_names
+            (None: a seeded draw), num_objects (5), segmenter ("learned"), max_attempts (2 x
+            num_objects), planner ("sensed"), push (True, parallel jaw only), pass_over (True),
+            attempt_timeout (120 s, 0: none), depth_noise (True).
+
+    Raises:
+        ValueError: an unknown render mode or setting.
     """
 
     def __init__(
@@ -146,6 +143,7 @@ class BinPickEnv(SceneEnv):
 
     @property
     def detections(self) -> list[Detection]:
+        """The segmenter's detections in the current frame, best first (action k picks detection k)."""
         return self.cell.detections
 
     @property

@@ -24,7 +24,14 @@ from binpick.tasks.grasping.push import Push
 
 
 class PickController:
-    """Runs the pick sequence on a BinScene and reports an Outcome."""
+    """Runs the pick sequence on a BinScene: approach, grasp, lift, place; and pushes.
+
+    Args:
+        scene: the physics scene the arm moves in.
+        ik: the arm's IK for the mounted tool's centre point.
+        config: timings, speeds and tolerances (default `ControllerConfig()`).
+        gripper: the mounted tool (default: the scene's own, the jaw or the cup).
+    """
 
     def __init__(
         self,
@@ -45,20 +52,35 @@ class PickController:
         self._tcp = model.site(PANDA.tcp_site).id
 
     def use(self, gripper: Gripper, ik: ArmIK) -> None:
-        """Drive another tool (a tool changer mounted it: `tasks.grasping.tools.ToolRack`), with the IK
-        of its centre point; the arm's joints carry over."""
+        """Drive another tool (a tool changer mounted it: `tasks.grasping.tools.ToolRack`); the arm's
+        joints carry over.
+
+        Args:
+            gripper: the tool now mounted.
+            ik: the IK of its centre point.
+        """
         self.gripper, self.ik = gripper, ik
         self._hand_bodies = {self.scene.model.body(n).id for n in PANDA.hand_bodies} | gripper.bodies
         ik.reset(self.scene.data.qpos[:ARM_DOF])
 
     # ---- low level --------------------------------------------------------------------------------
     def tcp_pose(self) -> np.ndarray:
+        """The (4, 4) pose of the tool's centre point in the physics scene now."""
         pose = np.eye(4)
         pose[:3, :3] = self.scene.data.site_xmat[self._tcp].reshape(3, 3)
         pose[:3, 3] = self.scene.data.site_xpos[self._tcp]
         return pose
 
     def tick(self, q_arm: np.ndarray | None, gripper: float) -> None:
+        """One control tick: command the arm's joints and the gripper, step the physics.
+
+        Args:
+            q_arm: the arm's joint targets (None: keep the last).
+            gripper: the gripper actuator's control (`gripper_command`).
+
+        Raises:
+            SimulationUnstable: the physics went unstable.
+        """
         data = self.scene.data
         if q_arm is not None:
             data.ctrl[:ARM_DOF] = q_arm
@@ -88,6 +110,7 @@ class PickController:
         return self.gripper.command(opening)
 
     def finger_gap(self) -> float:
+        """The gap between the fingers now, metres (0 for a suction cup)."""
         return self.gripper.gap()
 
     def move(
@@ -97,10 +120,18 @@ class PickController:
         gripper: float,
         check_collision: bool = False,
     ) -> tuple[Reason | None, str]:
-        """Interpolate the TCP from where the IK is to `goal` (in the time the `motion`'s limits give,
-        or in `motion` seconds), then let the arm settle on it (closer at the end of the approach:
-        `ControllerConfig.settle_tolerances`): (None, "") when it got there, else (COLLISION or
-        IK_FAILED, what happened)."""
+        """Interpolate the TCP from where the IK is to `goal`, then let the arm settle on it (closer at
+        the end of the approach: `ControllerConfig.settle_tolerances`).
+
+        Args:
+            goal: the (4, 4) TCP pose to reach.
+            motion: the move's speed and acceleration limits, or its duration in seconds.
+            gripper: the gripper's control during the move.
+            check_collision: stop when the hand touches the bin or the table.
+
+        Returns:
+            (None, "") when it got there, else (COLLISION or IK_FAILED, what happened).
+        """
         start = self.ik.tcp_pose()
         near, turn = self.config.settle_tolerances(motion)
         duration = self.config.move_time(start, goal, motion)
@@ -160,8 +191,15 @@ class PickController:
 
     def execute(self, grasp: Grasp) -> Execution:
         """Approach (open to the grasp's opening, ready pose, above the pre-grasp, pre-grasp, grasp),
-        close or press, lift and hold: what the motion did (`Execution`), judged against a target only
-        afterwards (`tasks.grasping.evaluation.judge`)."""
+        close or press, lift and hold.
+
+        Args:
+            grasp: the planned grasp (its TCP pose, width and opening, or the cup's seal).
+
+        Returns:
+            What the motion did (`Execution`), judged against a target only afterwards
+            (`tasks.grasping.evaluation.judge`).
+        """
         wall = time.perf_counter()
         timings: dict[str, float] = {}
         rest_heights = self._rest_heights()
@@ -194,7 +232,14 @@ class PickController:
 
     def place(self, execution: Execution) -> tuple[int, ...]:
         """Take what the gripper held up by `success_lift` to the place, out of the scene (the place
-        itself is not simulated); returns their instance ids."""
+        itself is not simulated).
+
+        Args:
+            execution: the grasp's execution (`execute`).
+
+        Returns:
+            The instance ids placed.
+        """
         placed = tuple(i for i in sorted(execution.held) if execution.lifts[i] >= self.config.success_lift)
         for instance_id in placed:
             self.scene.remove_object(instance_id)
@@ -209,8 +254,15 @@ class PickController:
 
     def push(self, push: Push) -> Outcome:
         """Close the hand, come down beside the object from above, slide along the push at the push's
-        speed and back up: PUSHED, or how the motion failed (the hand touching the bin or the table,
-        the arm not following)."""
+        speed and back up.
+
+        Args:
+            push: the planned push (its start and end poses, its speed).
+
+        Returns:
+            PUSHED, or how the motion failed (the hand touching the bin or the table, the arm not
+            following).
+        """
         wall = time.perf_counter()
         timings: dict[str, float] = {}
         data = self.scene.data

@@ -38,6 +38,7 @@ class Reason(StrEnum):
 
     @property
     def is_success(self) -> bool:
+        """Whether the attempt picked its target."""
         return self is Reason.SUCCESS
 
     @property

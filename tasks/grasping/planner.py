@@ -243,11 +243,20 @@ class GraspPlanner:
         opening: float | None = None,
         target: list[int] | tuple[int, ...] = (),
     ) -> float:
-        """Smallest distance (capped) from the hand proxy at this TCP pose, fingers `opening` apart
-        (default: fully open), to the obstacles. The floor and table must be cleared by support_clearance
-        but do not count toward the clearance; the `target`'s geoms must not touch the fingers' cores or the
-        palm and do not count either (a penetration returns its negative distance). The fingers' hull
-        boxes are checked against the workcell only (sim.panda.HULL_BOXES)."""
+        """Smallest distance (capped) from the hand proxy at a TCP pose to the obstacles.
+
+        The floor and table must be cleared by support_clearance but do not count toward the clearance;
+        the target's geoms must not touch the fingers' cores or the palm and do not count either (a
+        penetration returns its negative distance). The fingers' hull boxes are checked against the
+        workcell only (sim.panda.HULL_BOXES).
+
+        Args:
+            T_world_tcp: (4, 4) the TCP pose.
+            obstacles: the planning scene's geoms to clear.
+            cap: the distance beyond which nothing is measured.
+            opening: the finger gap (default: fully open).
+            target: the target's geoms.
+        """
         planning = self.planning
         for centre, geom in zip(_finger_centres(opening), self._finger_geoms, strict=True):
             planning.model.geom_pos[geom] = centre
@@ -277,7 +286,12 @@ class GraspPlanner:
         """Every grasp variant to consider, in the world frame: each annotation with both finger
         assignments, also turned about its closing axis to approach as straight down as it can (same
         contacts: on a flat object only near-vertical grasps keep the fingertips off the floor), each at
-        the depth offsets it allows."""
+        the depth offsets it allows.
+
+        Args:
+            T_world_obj: (4, 4) the estimated pose of the target.
+            model: the identified CAD model (its grasp annotations).
+        """
         grasps = jaw_grasps(model)
         base = np.einsum("ij,njk->nik", T_world_obj, grasps.poses)
         base = np.concatenate([base, base @ FLIP_ABOUT_APPROACH])
@@ -373,12 +387,22 @@ class GraspPlanner:
         """The best grasp on the identified `model` at its estimated pose, or why there is none.
 
         The `sensed` mode checks the hand against what the `observation` shows (less the target's
-        `target_mask` and what the estimate explains), the `privileged` mode against the planning
-        scene's known objects; the hand never enters the model itself at the estimate. IK is checked
-        from the ready pose, where every pick starts. `avoid`: grasps that already failed on this
-        segment (the same annotation of the same model, or a pose near one), not chosen again;
-        `sensed`: an obstacle model already built from this observation (e.g. to ask whether the
-        target would be graspable somewhere else).
+        pixels and what the estimate explains), the `privileged` mode against the planning scene's
+        known objects; the hand never enters the model itself at the estimate. IK is checked from the
+        ready pose, where every pick starts.
+
+        Args:
+            T_world_obj: (4, 4) the estimated pose of the target.
+            model: the identified CAD model.
+            observation: the frame the target was seen in (the sensed mode's obstacles).
+            target_mask: (H, W) bool, the target's segment.
+            avoid: grasps that already failed on this segment (the same annotation of the same model,
+                or a pose near one), not chosen again.
+            sensed: an obstacle model already built from this observation (e.g. to ask whether the
+                target would be graspable somewhere else).
+
+        Returns:
+            The chosen grasp, or the reason (`NO_REACHABLE_GRASP`) and a detail.
         """
         if len(jaw_grasps(model)) == 0:
             return PlanResult(None).fail(f"object '{model.name}' has no grasp the hand can make")
@@ -487,7 +511,13 @@ class GraspPlanner:
 
     def sensed_bounds(self, sensed: SensedObstacles, poses: np.ndarray, widths: np.ndarray) -> np.ndarray:
         """An upper bound of each pose's sensed clearance (capped): the distances at the patch centres
-        of the hand proxy's surface, which are points of it. Cheap: every candidate gets one."""
+        of the hand proxy's surface, which are points of it. Cheap: every candidate gets one.
+
+        Args:
+            sensed: the obstacles the depth image shows.
+            poses: (N, 4, 4) TCP poses.
+            widths: (N,) the grasps' widths (the fingers open past them).
+        """
         out = np.empty(len(poses))
         openings = np.array([self._sensed_opening(w) for w in widths])
         for opening in np.unique(openings):
@@ -504,9 +534,15 @@ class GraspPlanner:
         self, sensed: SensedObstacles, pose: np.ndarray, width: float, opening: float | None = None
     ) -> float:
         """The capped clearance of the hand proxy at one pose to the sensed obstacles (below
-        min_clearance: a collision), fingers opened for a grasp of `width` or `opening` apart. Patches of
-        the proxy's surface whose centre is farther from every obstacle than the cap plus the patch
-        radius are skipped (the distance field is 1-Lipschitz)."""
+        min_clearance: a collision). Patches of the proxy's surface whose centre is farther from every
+        obstacle than the cap plus the patch radius are skipped (the distance field is 1-Lipschitz).
+
+        Args:
+            sensed: the obstacles the depth image shows.
+            pose: (4, 4) the TCP pose.
+            width: the grasp's width (the fingers open past it).
+            opening: the finger gap instead.
+        """
         cap = self.config.clearance_cap
         gap = self._sensed_opening(width) if opening is None else opening
         proxy = _proxy_patches(gap, self.config.pregrasp_distance, sensed.cell)
