@@ -107,7 +107,10 @@ def kill_and_resume(out: Path) -> dict:
         return r["estimator"], r["episode"], r["attempt"]
 
     def without_timing(path: Path) -> dict:
+        """The summary less what differs between two runs of the same rows: wall-clock timing and
+        the provenance (dates, commands, a resume's record)."""
         summary = json.loads((path / "summary.json").read_text())
+        summary.pop("provenance", None)
         for figures in summary["estimators"].values():
             figures.pop("timing")
         return summary

@@ -7,8 +7,8 @@ the choices differ in the last bits of a sum; a RANSAC, a grasp ranking or a pus
 another branch, and a campaign's rows differ between two machines (`scripts/bench_isa.py` measures
 which stage moves; docs/benchmarks.md has its figures). `BINPICK_NUMERICS` chooses the level:
 
-- `x86-64-v3` (AVX2 and FMA: Intel since Haswell, AMD since Excavator), the default where the CPU has
-  it: an AVX2 machine gives the rows an AVX-512 one gives;
+- `x86-64-v3` (AVX2 and FMA: Intel Core since Haswell, AMD since Excavator), the default where the CPU has
+  it, so that an AVX2 machine and an AVX-512 one choose the same kernels;
 - `x86-64-v2` (SSE4.2): the same rows on any x86-64 CPU of the last fifteen years, slower;
 - `native`: each library's own choice.
 
@@ -59,7 +59,7 @@ _state: dict = {}
 
 
 def machine_level() -> str:
-    """The highest pinnable level this CPU has (None-like 'unknown' off x86 or below x86-64-v2)."""
+    """The highest pinnable level this CPU has ('unknown' off x86 or below x86-64-v2)."""
     from binpick.tasks.provenance import cpu, isa_level
 
     level = isa_level(cpu()[1]).split("+")[0]
@@ -104,16 +104,17 @@ def pin(wanted: str | None = None) -> dict:
 
 
 def state() -> dict:
-    """The level, the variables binpick set and the user's own, and whether they hold in this process
-    (not when a library had loaded before binpick, e.g. the user's `import numpy` first, or where a
-    variable is read only at a process's start); campaign workers start afresh, so they hold there."""
+    """The level, the variables binpick set and those already set (by the user, or inherited from the
+    binpick process that started this one), and whether the pins hold in this process (not when a
+    library had loaded before binpick, e.g. the user's `import numpy` first, or where a variable is
+    read only at a process's start); campaign workers start afresh, so they hold there."""
     variables = sorted({key for level in LEVELS.values() for key in level})
     pinned = _state.get("set_by_binpick", {})
-    own = {k: os.environ[k] for k in variables if k in os.environ and k not in pinned}
+    already = {k: os.environ[k] for k in variables if k in os.environ and k not in pinned}
     return {
         "level": _state.get("level", NATIVE),
         "holds_in_this_process": not _state.get("loaded_before") and not (AT_PROCESS_START & set(pinned)),
         "loaded_before": list(_state.get("loaded_before", [])),
         "set_by_binpick": dict(_state.get("set_by_binpick", {})),
-        "set_by_the_user": own,
+        "already_set": already,
     }

@@ -62,7 +62,7 @@ def test_the_level_never_asks_for_more_than_the_cpu_has(monkeypatch):
 def test_the_pins_keep_what_the_user_set_and_say_whether_they_hold():
     state = _python(STATE, BINPICK_NUMERICS="x86-64-v2", OPENBLAS_CORETYPE="Prescott")
     assert state["level"] == "x86-64-v2" and state["holds_in_this_process"] is False  # glibc's: at start
-    assert state["set_by_the_user"] == {"OPENBLAS_CORETYPE": "Prescott"}
+    assert state["already_set"] == {"OPENBLAS_CORETYPE": "Prescott"}
     assert state["set_by_binpick"]["ATEN_CPU_CAPABILITY"] == "default"
     loaded_first = _python("import numpy\n" + STATE, BINPICK_NUMERICS="x86-64-v3")
     assert loaded_first["loaded_before"] == ["numpy"] and loaded_first["holds_in_this_process"] is False

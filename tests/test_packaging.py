@@ -18,8 +18,17 @@ from setuptools import find_packages
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def _fresh_environment() -> dict[str, str]:
+    """This environment less what binpick set in this process (the GL backend, the numerics pins):
+    what a user's shell would hand a new process."""
+    from binpick.tasks.numerics import LEVELS, VARIABLE
+
+    ours = {"PYTHONPATH", "MUJOCO_GL", VARIABLE, *(k for level in LEVELS.values() for k in level)}
+    return {k: v for k, v in os.environ.items() if k not in ours}
+
+
 def run_python(args: list[str], cwd: Path, timeout: int = 600) -> subprocess.CompletedProcess:
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "MUJOCO_GL")}
+    env = _fresh_environment()
     return subprocess.run(
         [sys.executable, *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout
     )
@@ -107,11 +116,10 @@ def test_importing_binpick_sets_only_the_gl_backend_and_the_numerics_pins_the_us
     )
     pins = sorted(LEVELS.get(chosen_level("auto"), {}))
     assert run_python(["-c", code], cwd=tmp_path).stdout.strip() == f"{sorted(['MUJOCO_GL', *pins])} egl"
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     chosen = subprocess.run(
         [sys.executable, "-c", code],
         cwd=tmp_path,
-        env=env | {"MUJOCO_GL": "osmesa", "BINPICK_NUMERICS": "native"},
+        env=_fresh_environment() | {"MUJOCO_GL": "osmesa", "BINPICK_NUMERICS": "native"},
         capture_output=True,
         text=True,
     )
