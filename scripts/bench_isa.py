@@ -50,8 +50,7 @@ IMITATIONS: dict[str, dict[str, str]] = {
     },
 }
 ALL = "everything above together"
-NATIVE = "native"
-ROW_FIELDS_IGNORED = {"estimator_runtime", "wall_time", "segmenter_runtime", "clip", "overlay"}
+NATIVE = "native"  # binpick.tasks.numerics.NATIVE (binpick is imported here only after USER_ENVIRONMENT)
 
 
 # ---- the taped run (in a child process) --------------------------------------------------------------
@@ -168,10 +167,11 @@ def compare(native: dict, other: dict) -> dict:
         if size is not None:
             first = {"index": index, "stage": stage, "max_abs_difference": size, "of": len(native["tape"])}
             break
-    rows_a = {
-        _row_key(r): {k: v for k, v in r.items() if k not in ROW_FIELDS_IGNORED} for r in native["rows"]
-    }
-    rows_b = {_row_key(r): {k: v for k, v in r.items() if k not in ROW_FIELDS_IGNORED} for r in other["rows"]}
+    from binpick.tasks.campaign.episode import WALL_CLOCK_FIELDS
+
+    ignored = {*WALL_CLOCK_FIELDS, "clip", "overlay"}
+    rows_a = {_row_key(r): {k: v for k, v in r.items() if k not in ignored} for r in native["rows"]}
+    rows_b = {_row_key(r): {k: v for k, v in r.items() if k not in ignored} for r in other["rows"]}
     outcomes = lambda rows: sorted((k, r["reason"]) for k, r in rows.items())  # noqa: E731
     return {
         "first_difference": first,
