@@ -3,6 +3,8 @@ pick in the tote from the estimated pose."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import trimesh
@@ -228,3 +230,71 @@ def test_after_a_drop_the_next_suction_grasp_on_the_part_must_hold_more():
     missed = FailedGrasp(np.eye(4), 4, "carton")
     assert required_margin([dropped, missed], "carton") == pytest.approx(2.0 * DROP_MARGIN_STEP)
     assert required_margin([dropped], "bottle") == SUCTION.safety_factor  # another part's drop
+
+
+def test_a_part_the_planner_holds_with_margin_is_lifted_with_that_margin():
+    """One model of a hold: the lowest hold margin the execution's drop test sees while the 10 mm cup
+    lifts a part with the true pose is no less than the planner's (its load case is the lift's worst
+    acceleration). The arm's joint targets ramp over each control tick (`motion.step_arm`); when they
+    jumped once a tick, the jolts took this bin's second t_block from a planned x1.66 to x0.72: dropped."""
+    from binpick.tasks.cell import PickCell, create_estimator
+    from binpick.tasks.settings import PickSettings
+
+    settings = PickSettings(
+        catalogue=str(
+            Path(__file__).resolve().parents[1] / "objects" / "examples" / "parts" / "catalogue.toml"
+        ),
+        object_names=("t_block", "t_block", "t_block", "hex_spacer", "flange"),
+        objects=5,
+        bin="tray",
+        gripper="suction10",
+        segmenter="gt",
+    )
+    cell = PickCell()
+    cell.reset(settings, 700, create_estimator("oracle"), cell.segmenter("gt"))
+    for _ in range(2):
+        report = cell.act(0).report
+        assert report.reason == "success", report.detail
+        planned = report.grasp["hold_margin"]
+        assert report.hold_margin >= planned, (report.hold_margin, planned)
+    cell.close()
+
+
+def test_after_a_marginal_seal_failed_only_robust_patches_are_planned(binpick_scene):
+    """A rod lying on its side seals under the 10 mm cup only marginally (no patch is robust), so once
+    such a seal failed on it the planner refuses it with that cup, saying why, instead of trying the
+    same gamble on the next patch; a block with a robust top is still planned after one."""
+    from binpick.sim.config import BinConfig
+    from binpick.sim.panda import PANDA, cup_spec
+    from binpick.tasks.grasping.ik import ArmIK
+    from binpick.tasks.grasping.planner import PlannerConfig
+    from binpick.tasks.grasping.policy import FailedGrasp
+    from binpick.tasks.grasping.suction_grasps import object_suction_grasps
+    from binpick.tasks.grasping.suction_planner import SuctionPlanner
+
+    scene = binpick_scene(seed=2, objects=1, bin=BinConfig.preset("tray"), gripper="suction10")
+    planner = SuctionPlanner(
+        planning_scene(scene, True),
+        ArmIK(PANDA.ready, gripper="suction10"),
+        PlannerConfig(mode="privileged"),
+        cup=cup_spec(10),
+        tool="suction10",
+    )
+    rod = _solid_model(trimesh.creation.cylinder(radius=0.006, height=0.06, sections=32), "test_rod")
+    block = _solid_model(trimesh.creation.box(extents=(0.04, 0.03, 0.02)), "test_block")
+    lying = np.eye(4)
+    lying[:3, :3] = [[0, 0, 1], [0, 1, 0], [-1, 0, 0]]  # the rod's axis along x
+    lying[:3, 3] = [0.5, 0.0, 0.006]
+    flat = np.eye(4)
+    flat[:3, 3] = [0.5, 0.0, 0.01]
+    for model, pose, robust in ((rod, lying, False), (block, flat, True)):
+        first = planner.plan(pose, model)
+        assert first.ok and first.robust is robust, first.detail
+        patch = first.grasp.index
+        assert bool(object_suction_grasps(model, cup_spec(10)).robust[patch]) is robust
+        failed = FailedGrasp(first.grasp.T_world_tcp, patch, model.name, tool="suction10")
+        again = planner.plan(pose, model, avoid=[failed])
+        if robust:
+            assert again.ok and again.grasp.index != patch
+        else:
+            assert not again.ok and "a marginal seal of the 10 mm cup already failed" in again.detail

@@ -17,7 +17,7 @@ from binpick.sim.scene import BinScene
 from binpick.tasks.errors import SimulationUnstable
 from binpick.tasks.grasping.gripper import Gripper, SuctionCup, make_gripper
 from binpick.tasks.grasping.ik import ARM_DOF, ArmIK, pose_error
-from binpick.tasks.grasping.motion import ControllerConfig, Motion, cartesian_waypoints
+from binpick.tasks.grasping.motion import ControllerConfig, Motion, cartesian_waypoints, step_arm
 from binpick.tasks.grasping.outcome import Execution, Outcome, Reason
 from binpick.tasks.grasping.planner import Grasp
 from binpick.tasks.grasping.push import Push
@@ -72,7 +72,8 @@ class PickController:
         return pose
 
     def tick(self, q_arm: np.ndarray | None, gripper: float) -> None:
-        """One control tick: command the arm's joints and the gripper, step the physics.
+        """One control tick: command the gripper and the arm's joints (ramped over the tick: `step_arm`),
+        step the physics.
 
         Args:
             q_arm: the arm's joint targets (None: keep the last).
@@ -82,10 +83,8 @@ class PickController:
             SimulationUnstable: the physics went unstable.
         """
         data = self.scene.data
-        if q_arm is not None:
-            data.ctrl[:ARM_DOF] = q_arm
         data.ctrl[ARM_DOF] = gripper
-        mujoco.mj_step(self.scene.model, data, nstep=self._steps_per_tick)
+        step_arm(self.scene.model, data, q_arm, self._steps_per_tick)
         if not np.all(np.isfinite(data.qpos)) or data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
             raise SimulationUnstable()
         self.gripper.update()

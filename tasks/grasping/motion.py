@@ -30,6 +30,23 @@ JOINT_ACCELERATION_LIMITS = np.array([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0])
 Motion = Literal["free", "approach", "carry"]
 
 
+def step_arm(model: mujoco.MjModel, data: mujoco.MjData, q_arm: np.ndarray | None, substeps: int) -> None:
+    """One control tick of the arm: `substeps` physics steps with its joint targets ramped linearly from
+    the last command to `q_arm` (None: held), as a joint controller interpolates a planner's set points
+    (the Panda's own interface runs at 1 kHz under a 50 Hz plan). A target that jumps once a tick jolts the
+    arm: a part hanging from the 10 mm cup saw 4 times its static load on the first step after each jump
+    (its hold margin fell from 2.4 to 0.45 every 20 ms), and the cup let go of parts the planner had
+    accepted with margin."""
+    if q_arm is None:
+        mujoco.mj_step(model, data, nstep=substeps)
+        return
+    start = data.ctrl[:ARM_DOF].copy()
+    step = (np.asarray(q_arm, np.float64) - start) / substeps
+    for k in range(1, substeps + 1):
+        data.ctrl[:ARM_DOF] = start + k * step
+        mujoco.mj_step(model, data)
+
+
 def smooth_step_time(distance: float, speed: float, acceleration: float) -> float:
     """s a smooth-step move (s = 3 t^2 - 2 t^3) over `distance` takes at this peak speed and peak
     acceleration: its peak speed is 1.5 d / T, its peak acceleration 6 d / T^2."""
@@ -163,8 +180,7 @@ class ArmDryRun:
         return pose_error(current, goal)
 
     def _tick(self, goal: np.ndarray) -> None:
-        self.data.ctrl[:ARM_DOF] = self.ik.step(goal)
-        mujoco.mj_step(self.model, self.data, nstep=self._substeps)
+        step_arm(self.model, self.data, self.ik.step(goal), self._substeps)
 
     def start(self) -> None:
         """At rest in the ready pose, as every pick starts."""
