@@ -167,11 +167,10 @@ def compare(native: dict, other: dict) -> dict:
         if size is not None:
             first = {"index": index, "stage": stage, "max_abs_difference": size, "of": len(native["tape"])}
             break
-    from binpick.tasks.campaign.episode import WALL_CLOCK_FIELDS
+    from binpick.tasks.campaign.episode import seeded_fields
 
-    ignored = {*WALL_CLOCK_FIELDS, "clip", "overlay"}
-    rows_a = {_row_key(r): {k: v for k, v in r.items() if k not in ignored} for r in native["rows"]}
-    rows_b = {_row_key(r): {k: v for k, v in r.items() if k not in ignored} for r in other["rows"]}
+    rows_a = {_row_key(r): seeded_fields(r, ("clip", "overlay")) for r in native["rows"]}
+    rows_b = {_row_key(r): seeded_fields(r, ("clip", "overlay")) for r in other["rows"]}
     outcomes = lambda rows: sorted((k, r["reason"]) for k, r in rows.items())  # noqa: E731
     return {
         "first_difference": first,

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from binpick.tasks.campaign import CampaignConfig, CampaignError, run_campaign
-from binpick.tasks.campaign.episode import WALL_CLOCK_FIELDS
+from binpick.tasks.campaign.episode import seeded_fields
 from binpick.tasks.campaign.store import complete_episodes, read_rows
 from binpick.tasks.campaign.summary import wilson_interval
 from binpick.tasks.grasping.outcome import Reason
@@ -29,10 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def _deterministic(rows: list[dict]) -> list[dict]:
     """Rows without the wall-clock fields (their passed-over entries' too), in a canonical order."""
 
-    def clean(entry: dict) -> dict:
-        return {k: v for k, v in entry.items() if k not in WALL_CLOCK_FIELDS}
-
-    cleaned = [{**clean(r), "passed_over": [clean(p) for p in r.get("passed_over", [])]} for r in rows]
+    cleaned = [{"passed_over": [], **seeded_fields(r)} for r in rows]
     return sorted(cleaned, key=lambda r: (r["estimator"], r["episode"], r["attempt"]))
 
 

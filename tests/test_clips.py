@@ -13,14 +13,14 @@ import numpy as np
 import pytest
 
 from binpick.tasks.campaign import CampaignConfig, run_campaign
-from binpick.tasks.campaign.episode import WALL_CLOCK_FIELDS
+from binpick.tasks.campaign.episode import seeded_fields
 
 NOISY = "oracle-noisy?rotation_deg=40&translation_mm=20"  # misses some parts: failures to clip
 
 
 def _rows(folder):
     rows = [json.loads(line) for line in (folder / "episodes.jsonl").read_text().splitlines()]
-    return [{k: v for k, v in r.items() if k not in {*WALL_CLOCK_FIELDS, "clip", "overlay"}} for r in rows]
+    return [seeded_fields(r, ("clip", "overlay")) for r in rows]
 
 
 SETTINGS = {"objects": 3, "segmenter": "gt", "max_attempts": 6}  # room for failures to clip
@@ -56,10 +56,8 @@ def test_failed_attempts_get_clips_that_change_no_row_and_replay_the_same(clip_r
         assert row["clip"] in report
     path, replayed, stored = replay(folder, episode=0, attempt=1)
     assert path.exists() and path.parent.name == "replays"
-    ignored = {*WALL_CLOCK_FIELDS, "clip", "overlay", "attempts_in_episode", "set_aside"}
-    assert {k: v for k, v in replayed.items() if k not in ignored} == {
-        k: v for k, v in stored.items() if k not in ignored
-    }
+    ignored = ("clip", "overlay", "attempts_in_episode", "set_aside")
+    assert seeded_fields(replayed, ignored) == seeded_fields(stored, ignored)
     assert np.asarray(Image.open(path).convert("RGB")).std() > 0  # a picture, not a blank
 
 

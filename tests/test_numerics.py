@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from binpick.tasks import numerics
-from binpick.tasks.campaign.episode import WALL_CLOCK_FIELDS
+from binpick.tasks.campaign.episode import seeded_fields
 
 # An x86-64-v2 (SSE4.2) CPU as each library can be told to see this one (scripts/bench_isa.py measures
 # which stage each moves when binpick's pins are off).
@@ -78,7 +78,7 @@ def _campaign(out: Path, **extra: str) -> tuple[list[dict], dict]:
     result = subprocess.run(command, env=_environment(**extra), capture_output=True, text=True, timeout=900)
     assert result.returncode == 0, result.stderr[-2000:]
     rows = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
-    rows = [{k: v for k, v in r.items() if k not in WALL_CLOCK_FIELDS} for r in rows]
+    rows = [seeded_fields(r) for r in rows]
     return sorted(rows, key=lambda r: (r["estimator"], r["episode"], r["attempt"])), json.loads(
         (out / "provenance.json").read_text()
     )

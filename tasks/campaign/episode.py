@@ -19,6 +19,22 @@ from binpick.tasks.grasping.outcome import Reason
 # Row fields that depend on the machine's speed, not on the seed: left out when comparing runs.
 WALL_CLOCK_FIELDS = ("estimator_runtime", "wall_time", "segmenter_runtime")
 
+
+def seeded_fields(row: dict, ignored: tuple[str, ...] = ()) -> dict:
+    """What a rerun of a row's seed reproduces: the row without its WALL_CLOCK_FIELDS (its passed-over
+    entries' too, which time their own estimates) and without the fields in `ignored`."""
+    dropped = {*WALL_CLOCK_FIELDS, *ignored}
+    kept = {k: v for k, v in row.items() if k not in dropped}
+    if isinstance(kept.get("passed_over"), list):
+        kept["passed_over"] = [
+            {k: v for k, v in entry.items() if k not in WALL_CLOCK_FIELDS}
+            if isinstance(entry, dict)
+            else entry
+            for entry in kept["passed_over"]
+        ]
+    return kept
+
+
 _cells: dict[tuple, tuple[Any, Any, Any]] = {}  # per worker: one cell (and renderer) per estimator
 
 

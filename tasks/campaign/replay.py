@@ -69,7 +69,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from binpick.tasks.campaign.episode import WALL_CLOCK_FIELDS
+    from binpick.tasks.campaign.episode import seeded_fields
 
     clip, replayed, stored = replay(args.run, args.episode, args.attempt, args.estimator, args.out)
     print(f"clip: {clip}")
@@ -77,10 +77,9 @@ def run(args: argparse.Namespace) -> int:
     if stored is None:
         print("the run folder holds no row for this attempt (an episode not finished yet)")
         return 0
-    ignored = {*WALL_CLOCK_FIELDS, "clip", "overlay", "attempts_in_episode", "set_aside"}
-    differ = sorted(
-        k for k in set(stored) | set(replayed) if k not in ignored and stored.get(k) != replayed.get(k)
-    )
+    ignored = ("clip", "overlay", "attempts_in_episode", "set_aside")
+    stored, replayed = seeded_fields(stored, ignored), seeded_fields(replayed, ignored)
+    differ = sorted(k for k in set(stored) | set(replayed) if stored.get(k) != replayed.get(k))
     if differ:
         print(f"differs from the stored row in {', '.join(differ)} (another machine or package set?)")
         return 1
