@@ -205,9 +205,7 @@ class SuctionPlanner:
     ) -> PlanResult:
         """The best suction grasp on the identified `model` at its estimated pose, or why there is none;
         grasps near a pose in `avoid` (ones that already failed on this segment: the same patch of the
-        same model, or a pose near one) are not chosen again, and once a marginal one (not robust:
-        `SuctionSet.robust`) failed there, only robust patches are: a pin's side under the 10 mm cup,
-        marginal all round, sealed in 59 of 214 attempts, and retrying it spent a dense bin's attempts."""
+        same model, or a pose near one) are not chosen again."""
         c, s = self.config, self.suction
         self.use_proxy()
         grasps = object_suction_grasps(model, self.cup)
@@ -232,18 +230,10 @@ class SuctionPlanner:
             return result.fail(
                 f"no sealing patch in the cone holds '{model.name}' with the planning margin ({best})"
             )
-        avoid = [g for g in avoid if g.tool in ("", self.tool)]  # this cup's own failures
-        failed_index = failed_indices(avoid, model.name, self.tool)
-        if any(not grasps.robust[k] for k in failed_index if k < len(grasps)):
-            # a marginal seal failed on this part: its other marginal patches are the same gamble
-            held = held[grasps.robust[held]]
-            if len(held) == 0:
-                return result.fail(
-                    f"a marginal seal of the {self.cup.cup_radius * 2000:.0f} mm cup already failed on "
-                    f"'{model.name}' here, and no robust patch is in the cone"
-                )
         ranking, owner = self._ranking(grasps, points, approaches, margins, held, t, sensed)
         poses = ranking.poses
+        avoid = [g for g in avoid if g.tool in ("", self.tool)]  # this cup's own failures
+        failed_index = failed_indices(avoid, model.name, self.tool)
         hang = np.maximum(0.0, poses[:, 2, 3] - lowest_z(model, T_world_obj))  # the part below the TCP
         try:
             checks = first_reachable(
