@@ -251,11 +251,12 @@ def test_a_part_the_planner_holds_with_margin_is_lifted_with_that_margin():
         segmenter="gt",
     )
     cell = PickCell()
-    cell.reset(settings, 700, create_estimator("oracle"), cell.segmenter("gt"))
-    for _ in range(2):
-        report = cell.act(0).report
-        assert report.reason == "success", report.detail
-        planned = report.grasp["hold_margin"]
-        assert report.hold_margin >= planned, (report.hold_margin, planned)
-    cell.close()
-
+    try:
+        cell.reset(settings, 700, create_estimator("oracle"), cell.segmenter("gt"))
+        for _ in range(2):
+            report = cell.act(0).report
+            assert report.reason == "success", report.detail
+            planned = report.grasp["hold_margin"]
+            assert report.hold_margin >= planned, (report.hold_margin, planned)
+    finally:
+        cell.close()
