@@ -8,6 +8,7 @@ never an input to it."""
 from __future__ import annotations
 
 import time
+from collections.abc import Collection
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -176,6 +177,7 @@ class PickCell:
             timeout=settings.attempt_timeout,
             pusher=PushPlanner(jaw.planner) if settings.push and jaw is not None else None,
             rack=rack,
+            catalogue=self.manifest,
         )
         self.attempts = 0
         self._grasp_memory = GraspMemory()
@@ -206,9 +208,11 @@ class PickCell:
     def max_attempts(self) -> int:
         return self.settings.attempts_per_episode
 
-    def act(self, index: int) -> CellStep:
+    def act(self, index: int, set_aside: Collection[int] = ()) -> CellStep:
         """Act on detection `index` of the current frame (pick it, or another one a grasp reaches when
-        passing over, or push), learn from what happened, and capture the bin again."""
+        passing over, or push), learn from what happened, and capture the bin again. Detections in
+        `set_aside` (indices: parts the caller's policy left for the rest of the bin) are never picked
+        or pushed instead."""
         if self.scene is None:
             raise RuntimeError("reset the cell before acting")
         if self.active_estimator is None:
@@ -238,7 +242,7 @@ class PickCell:
             self.last_observation,
             avoid=self._grasp_memory.avoid(target.mask),
             avoid_pushes=self._push_memory.still(target.mask),
-            alternatives=self._alternatives(index) if self.settings.pass_over else (),
+            alternatives=self._alternatives(index, set_aside) if self.settings.pass_over else (),
         )
         self._learn(report, report.detection or target)
         index_of = {id(d): k for k, d in enumerate(self.detections)}
@@ -276,10 +280,12 @@ class PickCell:
                 self.believed.pop(names.index(detection.name))
         self.last_estimate = report.T_cam_obj_est
 
-    def _alternatives(self, index: int) -> list[tuple[Detection, list[FailedGrasp], list[PastPush]]]:
-        """The other detections, highest first, each with the grasps that already failed on it and the
-        pushes that did not move it."""
-        others = [k + 1 for k in range(len(self.detections)) if k != index]
+    def _alternatives(
+        self, index: int, set_aside: Collection[int] = ()
+    ) -> list[tuple[Detection, list[FailedGrasp], list[PastPush]]]:
+        """The other detections but those `set_aside`, highest first, each with the grasps that already
+        failed on it and the pushes that did not move it."""
+        others = [k + 1 for k in range(len(self.detections)) if k != index and k not in set_aside]
         order = [label - 1 for label in highest_first(self.last_observation.depth, self.labels, others)]
         return [
             (d, self._grasp_memory.avoid(d.mask), self._push_memory.still(d.mask))

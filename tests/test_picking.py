@@ -302,3 +302,22 @@ def test_a_part_that_keeps_failing_is_set_aside_and_counted():
     assert memory.set_aside_count == 1
     memory.record_failure(stuck)  # failing again does not count the part twice
     assert memory.set_aside_count == 1
+
+
+def test_a_thin_part_nudged_by_each_failed_attempt_is_still_set_aside_and_its_neighbour_is_not():
+    """A 12-pixel-wide pin rolled 5 pixels by each failed seal (its plain masks' IoU 0.41) is the same
+    part to the memory, and is set aside at SET_ASIDE_AFTER; a pin touching it is not."""
+    from binpick.tasks.grasping.policy import SET_ASIDE_AFTER, AttemptMemory
+
+    def pin(left: int) -> np.ndarray:
+        mask = np.zeros((120, 160), bool)
+        mask[30:90, left : left + 12] = True
+        return mask
+
+    memory = AttemptMemory()
+    for k in range(SET_ASIDE_AFTER):
+        assert not memory.set_aside(pin(40 + 5 * k))
+        memory.record(pin(40 + 5 * k), False)
+        memory.record_failure(pin(40 + 5 * k))
+    assert memory.set_aside(pin(40 + 5 * SET_ASIDE_AFTER))
+    assert not memory.set_aside(pin(40 + 5 * (SET_ASIDE_AFTER - 1) + 12))  # the pin beside it

@@ -37,6 +37,18 @@ class LyingSegmenter:
         ]
 
 
+class UnsureSegmenter(LyingSegmenter):
+    """True masks named wrong as in LyingSegmenter, but unsure: the true identity a close runner-up."""
+
+    name = "unsure"
+
+    def segment(self, obs, catalogue, truth=None):
+        detections = super().segment(obs, catalogue, truth)
+        for d, i in zip(detections, truth.ids, strict=True):
+            d.runner_up = ((truth.names[int(i)], d.identity_score - 0.1),)
+        return detections
+
+
 def test_registry_names_what_it_expects():
     with pytest.raises(SegmenterError, match=r"unknown segmenter 'nope'.*gt.*learned"):
         segmenters.create("nope")
@@ -267,6 +279,22 @@ def test_a_wrong_identity_is_named_and_the_pose_error_not_scored_against_the_wro
     assert info["reason"] == "wrong_identity" and reward == 0.0, info
     assert not info["identity_correct"] and info["identified"] != info["object"]
     assert info["pose_errors"] == {} and f"it is {info['object']}" in info["detail"]
+    env.close()
+
+
+@pytest.mark.e2e
+@pytest.mark.parametrize("estimator", ["oracle", "ppf"])
+def test_an_uncertain_identity_is_decided_by_which_model_fits_the_depth(estimator):
+    """A detection named wrong, with the right name a close runner-up: each candidate is estimated and
+    the one whose estimate fits the segment's depth is believed (and reported with the fits)."""
+    import gymnasium as gym
+
+    env = gym.make("binpick/BinPick-v0", num_objects=3, estimator=estimator, segmenter=UnsureSegmenter())
+    env.reset(seed=2)
+    _, _, _, _, info = env.step(0)
+    assert info["identity_correct"] and info["identified"] == info["object"], info
+    fits = info["identity_fits"]
+    assert len(fits) == 2 and fits[info["object"]] == max(fits.values()), fits
     env.close()
 
 

@@ -177,7 +177,8 @@ def _run(
         seen = cell.last_observation
         if recorder is not None and clips.records(len(rows) + 1):
             recorder.start()
-        info = cell.act(index).as_row()
+        left = [k for k, d in enumerate(detections) if memory.set_aside(d.mask)]
+        info = cell.act(index, set_aside=left).as_row()
         states = recorder.stop() if recorder is not None else []
         acted = info.get("detection_index", index)  # another detection when the target was passed over
         mask = detections[acted].mask if detections else None

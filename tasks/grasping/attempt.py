@@ -12,11 +12,12 @@ import numpy as np
 
 from binpick.objects.model import ObjectModel
 from binpick.perception.estimator import PoseEstimator
+from binpick.perception.fit import depth_fit
 from binpick.perception.metrics import ErrorContext, pose_errors
 from binpick.perception.runner import estimate_target, uses_ground_truth
 from binpick.perception.segmentation.types import Detection
-from binpick.perception.types import Target
-from binpick.sim.observation import Capture
+from binpick.perception.types import PoseEstimate, Target
+from binpick.sim.observation import Capture, sensor_view
 from binpick.sim.scene import BinScene
 from binpick.tasks.grasping.controller import PickController
 from binpick.tasks.grasping.evaluation import judge
@@ -50,6 +51,8 @@ class AttemptReport:
     identity_correct: bool = True
     detection_score: float = 1.0
     identity_score: float = 1.0
+    # an uncertain identity's candidates, each estimated: how well its estimate fits the segment's depth
+    identity_fits: dict[str, float] = field(default_factory=dict)
     mask_iou: float = 0.0  # of the segment with the true object's visible mask
     estimator_runtime: float = 0.0
     pose_errors: dict[str, float | bool] = field(default_factory=dict)
@@ -89,6 +92,7 @@ class AttemptReport:
             "identity_correct": self.identity_correct,
             "detection_score": self.detection_score,
             "identity_score": self.identity_score,
+            **({"identity_fits": dict(self.identity_fits)} if self.identity_fits else {}),
             "mask_iou": self.mask_iou,
             "estimator": self.estimator,
             "uses_ground_truth": self.uses_ground_truth,
@@ -111,8 +115,24 @@ class AttemptReport:
 
 # A part whose top is covered beyond this (SensedObstacles.covered: another part lies on it) is picked
 # only when no other detection a grasp reaches is free: lifted, it brings the other along (validation
-# tote bins: a flat box under a carton dropped three times in a row from the cup).
-COVER_LIMIT = 0.10
+# tote bins: a flat box under a carton dropped three times in a row from the cup). 10 % let parts with a
+# neighbour leaning on an edge through: a dense tray bin of example parts (seed 9400, three cups) dropped
+# t_blocks and a hex spacer 6 times with 3-7 % covered, the neighbour's weight tipping the cup, and
+# none at up to 2 %; on seed 7100's (2 bins each: tray + three cups, tote + four tools) 2 % gave 4 drops
+# in 110 suction actions where 10 % gave 7 in 109, and 60 picks against 59.
+COVER_LIMIT = 0.02
+
+
+# A detection whose identity is uncertain (a runner-up scored within IDENTITY_MARGIN of it by
+# `perception.segmentation.identify`) is estimated as each such candidate too, at most
+# IDENTITY_CANDIDATES of them, and is taken for the one whose estimate fits the segment's depth best
+# (`perception.fit.depth_fit`), by more than IDENTITY_FIT_MARGIN: plain parts of one colour differ only
+# in shape. Tuned on 2 tray bins of 12 grey example parts (seeds 41001-41002, learned segmenter): the
+# true identity was within 0.2 of the chosen one's score in 7 of the 9 wrong ones, and the true model
+# at the true pose fit 0.79-0.99 where every wrong one fit under 0.51.
+IDENTITY_MARGIN = 0.25
+IDENTITY_CANDIDATES = 3
+IDENTITY_FIT_MARGIN = 0.1
 
 
 def _clear(planned: _Planned) -> bool:
@@ -192,8 +212,10 @@ class PickAttempt:
         timeout: float = DEFAULT_ATTEMPT_TIMEOUT,
         pusher: PushPlanner | None = None,
         rack: ToolRack | None = None,
+        catalogue: Sequence[ObjectModel] = (),
     ) -> None:
         self.pusher = pusher
+        self.models = {model.name: model for model in catalogue}  # an uncertain identity's candidates
         self.timeout = float(timeout)
         self.scene = scene
         self.estimator = estimator
@@ -311,6 +333,10 @@ class PickAttempt:
         if estimate is None:
             return planned.end(Reason.NO_ESTIMATE, why or "")
         report.estimator_runtime = float(estimate.runtime)
+        try:
+            estimate = self._check_identity(planned, obs, estimate)
+        except AttemptTimeout as timeout:
+            return planned.end(Reason.TIMEOUT, str(timeout))
         report.T_cam_obj_est = estimate.T_cam_obj
         planned.T_world_obj_est = obs.T_world_cam @ estimate.T_cam_obj
         try:
@@ -318,6 +344,42 @@ class PickAttempt:
         except AttemptTimeout as timeout:
             return planned.end(Reason.TIMEOUT, str(timeout))
         return planned
+
+    def _check_identity(self, planned: _Planned, obs: Capture, estimate: PoseEstimate) -> PoseEstimate:
+        """Estimate an uncertain detection as its close runner-ups too (IDENTITY_MARGIN) and take it for
+        the candidate whose estimate fits its depth best: the detection's model, identity score and
+        runner-ups change to that candidate's (the robot's belief), and its estimate is returned; the
+        fits are reported (`identity_fits`). A sure detection's estimate is returned as it is."""
+        detection, report = planned.detection, planned.report
+        floor = detection.identity_score - IDENTITY_MARGIN
+        rivals = [
+            name
+            for name, score in detection.runner_up
+            if score >= floor and name in self.models and name != detection.model.name
+        ][:IDENTITY_CANDIDATES]
+        if not rivals:
+            return estimate
+        view = sensor_view(obs)
+        chosen = detection.model.name
+        fit = depth_fit(view, detection.mask, detection.model, estimate.T_cam_obj)
+        candidates = {chosen: (fit, estimate)}
+        for name in rivals:
+            with self._phase("estimate"):
+                other, _, _ = estimate_target(self.estimator, obs, Target(detection.mask, self.models[name]))
+            if other is not None:
+                fit = depth_fit(view, detection.mask, self.models[name], other.T_cam_obj)
+                candidates[name] = (fit, other)
+                report.estimator_runtime += float(other.runtime)
+        report.identity_fits = {name: round(fit.score, 3) for name, (fit, _) in candidates.items()}
+        best = max(candidates, key=lambda name: candidates[name][0].score)
+        if candidates[best][0].score <= candidates[chosen][0].score + IDENTITY_FIT_MARGIN:
+            return estimate
+        scores = {chosen: detection.identity_score, **dict(detection.runner_up)}
+        detection.model, detection.identity_score = self.models[best], scores[best]
+        others = [(name, score) for name, score in detection.runner_up if name != best]
+        detection.runner_up = tuple(sorted([*others, (chosen, scores[chosen])], key=lambda entry: -entry[1]))
+        report.identified, report.identity_score = best, float(scores[best])
+        return candidates[best][1]
 
     def _grasp_plan(
         self, planned: _Planned, planner: GraspPlanner | SuctionPlanner, obs: Capture

@@ -27,6 +27,11 @@ def highest_first(depth: np.ndarray, segmentation: np.ndarray, candidates: Itera
 
 
 SAME_OBJECT_IOU = 0.5  # a segment this close to an earlier one is taken for the same object
+# ... compared on both masks grown by this many pixels (~4 mm at the overhead camera): a thin part an
+# attempt nudged still overlaps its earlier segment (traced: 12 mm pins a cup pressed off their crest
+# rolled 3-5 mm, their plain masks' IoU fell under 0.5, and pins whose seals failed 6-8 times were never
+# set aside). Two parts lying side by side are still told apart (two touching pins' grown masks: 0.25).
+MATCH_GROWTH_PX = 4
 # A declined segment is tried again once the bin changed near it: the depth within CHANGE_RADIUS_PX of
 # the segment (8 cm at the overhead camera's ~1 mm a pixel: a neighbour's room, a push's reach) differs
 # by more than CHANGE_DEPTH (5 sigma of the depth noise) on more than CHANGE_FRACTION of those pixels.
@@ -44,6 +49,16 @@ def _iou(a: np.ndarray, b: np.ndarray) -> float:
     return np.count_nonzero(a & b) / union if union else 0.0
 
 
+def grown(mask: np.ndarray) -> np.ndarray:
+    """A segment grown by MATCH_GROWTH_PX, as segments are compared across frames."""
+    return ndimage.binary_dilation(mask, iterations=MATCH_GROWTH_PX)
+
+
+def _same(a_grown: np.ndarray, b_grown: np.ndarray) -> bool:
+    """Whether two grown segments (`grown`) are taken for the same object."""
+    return _iou(a_grown, b_grown) >= SAME_OBJECT_IOU
+
+
 def changed_near(mask: np.ndarray, before: np.ndarray, after: np.ndarray) -> bool:
     """Whether the depth image changed near a segment between two frames (see CHANGE_RADIUS_PX)."""
     near = ndimage.distance_transform_edt(~mask) <= CHANGE_RADIUS_PX
@@ -57,20 +72,22 @@ class AttemptMemory:
     """What a robot remembers between attempts, from its own segments and depth images only: how often
     it tried the object at a segment, and which segments' attempts left the bin unchanged (so trying them
     again would only repeat the attempt) while nothing near them changed since. Segments are matched
-    across frames by IoU."""
+    across frames by the IoU of their grown masks (MATCH_GROWTH_PX)."""
 
     def __init__(self) -> None:
-        self._tried: list[tuple[np.ndarray, int]] = []
-        self._declined: list[tuple[np.ndarray, np.ndarray | None]] = []
+        self._tried: list[tuple[np.ndarray, int]] = []  # (grown segment, tries)
+        self._declined: list[tuple[np.ndarray, np.ndarray, np.ndarray | None]] = []  # (+ the segment)
         self._failed: list[tuple[np.ndarray, int]] = []  # grasps that reached the part and failed
         self.set_aside_count = 0  # parts set aside so far (SET_ASIDE_AFTER)
 
     def tries(self, mask: np.ndarray) -> int:
-        return max((n for m, n in self._tried if _iou(m, mask) >= SAME_OBJECT_IOU), default=0)
+        near = grown(mask)
+        return max((n for m, n in self._tried if _same(m, near)), default=0)
 
     def failures(self, mask: np.ndarray) -> int:
         """How often a grasp reached the part at this segment and failed."""
-        return max((n for m, n in self._failed if _iou(m, mask) >= SAME_OBJECT_IOU), default=0)
+        near = grown(mask)
+        return max((n for m, n in self._failed if _same(m, near)), default=0)
 
     def set_aside(self, mask: np.ndarray) -> bool:
         """Whether the part at this segment failed SET_ASIDE_AFTER times: left for the rest of the bin."""
@@ -78,27 +95,28 @@ class AttemptMemory:
 
     def record_failure(self, mask: np.ndarray) -> None:
         """A grasp reached the part at `mask` and failed (call after `record`)."""
-        count = self.failures(mask) + 1
-        self._failed = [(m, n) for m, n in self._failed if _iou(m, mask) < SAME_OBJECT_IOU] + [(mask, count)]
+        near, count = grown(mask), self.failures(mask) + 1
+        self._failed = [(m, n) for m, n in self._failed if not _same(m, near)] + [(near, count)]
         if count == SET_ASIDE_AFTER:
             self.set_aside_count += 1
 
     def declined(self, mask: np.ndarray) -> bool:
-        return any(_iou(m, mask) >= SAME_OBJECT_IOU for m, _ in self._declined)
+        near = grown(mask)
+        return any(_same(m, near) for m, _, _ in self._declined)
 
     def record(self, mask: np.ndarray, left_bin_unchanged: bool, depth: np.ndarray | None = None) -> None:
         """An attempt on the segment `mask`, and the depth image after it (optional: without it, any
         change of the bin makes every declined segment worth another try)."""
-        self._tried = [(m, n) for m, n in self._tried if _iou(m, mask) < SAME_OBJECT_IOU] + [
-            (mask, self.tries(mask) + 1)
-        ]
+        near = grown(mask)
+        tries = self.tries(mask) + 1
+        self._tried = [(m, n) for m, n in self._tried if not _same(m, near)] + [(near, tries)]
         if left_bin_unchanged:
-            self._declined.append((mask, depth))
+            self._declined.append((near, mask, depth))
         else:
             self._declined = [
-                (m, before)
-                for m, before in self._declined
-                if before is not None and depth is not None and not changed_near(m, before, depth)
+                (m, segment, before)
+                for m, segment, before in self._declined
+                if before is not None and depth is not None and not changed_near(segment, before, depth)
             ]
 
 
@@ -124,7 +142,7 @@ def failed_indices(avoid: Iterable[FailedGrasp], model: str, tool: str) -> set[i
 class GraspMemory:
     """The grasps that failed once the hand reached the part (missed, slipped, no seal, dropped), by the
     segment they were planned on: the same grasp on the same object would most likely fail again, so
-    the planner avoids them (a robot's memory of its own actions; matched by segment IoU). A grasp is
+    the planner avoids them (a robot's memory of its own actions; matched as AttemptMemory matches). A grasp is
     the same by its pose or by the model's grasp it was: a missed grasp nudges the part, and the same
     contacts come back centimetres away."""
 
@@ -132,10 +150,11 @@ class GraspMemory:
         self._failed: list[tuple[np.ndarray, FailedGrasp]] = []
 
     def avoid(self, mask: np.ndarray) -> list[FailedGrasp]:
-        return [grasp for m, grasp in self._failed if _iou(m, mask) >= SAME_OBJECT_IOU]
+        near = grown(mask)
+        return [grasp for m, grasp in self._failed if _same(m, near)]
 
     def record(self, mask: np.ndarray, grasp: FailedGrasp) -> None:
-        self._failed.append((mask, grasp))
+        self._failed.append((grown(mask), grasp))
 
 
 STILL_IOU = 0.9  # a segment this close to the one a push was made on: the part did not move (~3 mm)
