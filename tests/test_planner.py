@@ -112,8 +112,8 @@ def test_a_grasp_that_failed_is_not_chosen_again_where_the_part_moved(planner_sc
     far_away = first.T_world_tcp.copy()
     far_away[:3, 3] += [0.0, 0.0, 0.5]  # no candidate is near this pose: only the index can match
     memory = GraspMemory()
-    mask = np.zeros((4, 4), bool)
-    mask[:2] = True
+    mask = np.zeros((60, 80), bool)
+    mask[:30] = True
     memory.record(mask, FailedGrasp(far_away, first.index, model.name))
     again = plan_instance(planner, scene, 1, avoid=memory.avoid(mask)).grasp
     assert again is not None and again.index != first.index
