@@ -13,6 +13,7 @@ from scipy.spatial import cKDTree
 
 from binpick.objects.model import ObjectModel
 from binpick.perception.pointcloud import lift_masked_depth
+from binpick.sim.camera import project
 from binpick.sim.observation import Observation
 
 FIT_TOLERANCE = 0.005  # m: three sigma of the depth noise at 0.65 m, plus the mask's edge pixels
@@ -38,6 +39,30 @@ class DepthFit:
         return self.explained * (1.0 - self.seen_through)
 
 
+def facing_pixels(
+    points: np.ndarray, normals: np.ndarray, K: np.ndarray, shape: tuple[int, int]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The camera-facing ones of a posed surface's points (camera frame) that project into an image of
+    `shape`: their pixels (u, v), depths, and indices among `points`."""
+    facing = np.nonzero(np.sum(normals * points, axis=1) < 0)[0]
+    facing = facing[points[facing, 2] > 1e-6]
+    uv = np.round(project(points[facing], K)).astype(int)
+    height, width = shape
+    inside = (uv[:, 0] >= 0) & (uv[:, 0] < width) & (uv[:, 1] >= 0) & (uv[:, 1] < height)
+    return uv[inside], points[facing[inside], 2], facing[inside]
+
+
+def in_front(depth: np.ndarray, z: np.ndarray, tolerance: float) -> tuple[float, float]:
+    """(fraction, median excess) of model depths `z` more than `tolerance` in front of the observed
+    `depth` at their pixels (valid readings only; (0, 0) without any)."""
+    valid = np.isfinite(depth) & (depth > 0)
+    if not valid.any():
+        return 0.0, 0.0
+    ahead = depth[valid] - z[valid]
+    front = ahead > tolerance
+    return float(front.mean()), float(np.median(ahead[front])) if front.any() else 0.0
+
+
 def depth_fit(
     observation: Observation, mask: np.ndarray, model: ObjectModel, T_cam_obj: np.ndarray
 ) -> DepthFit:
@@ -61,14 +86,9 @@ def depth_fit(
     points = surface.points @ R.T + t
     distance, _ = cKDTree(points).query(observed, k=1, distance_upper_bound=FIT_TOLERANCE)
     explained = float(np.isfinite(distance).mean())
-    facing = (np.sum((surface.normals @ R.T) * points, axis=1) < 0) & (points[:, 2] > 1e-6)
-    uvw = points[facing] @ np.asarray(observation.K, dtype=np.float64).T
-    uv = np.round(uvw[:, :2] / uvw[:, 2:3]).astype(np.int64)
-    height, width = observation.depth.shape
-    inside = (uv[:, 0] >= 0) & (uv[:, 0] < width) & (uv[:, 1] >= 0) & (uv[:, 1] < height)
-    depth = observation.depth[uv[inside, 1], uv[inside, 0]]
-    z = uvw[inside, 2]
-    valid = np.isfinite(depth) & (depth > 0)
-    if not valid.any():
+    K = np.asarray(observation.K, dtype=np.float64)
+    uv, z, _ = facing_pixels(points, surface.normals @ R.T, K, observation.depth.shape)
+    depth = observation.depth[uv[:, 1], uv[:, 0]]
+    if not np.any(np.isfinite(depth) & (depth > 0)):
         return DepthFit(explained, 1.0)
-    return DepthFit(explained, float(np.mean(depth[valid] > z[valid] + FIT_TOLERANCE)))
+    return DepthFit(explained, in_front(depth, z, FIT_TOLERANCE)[0])

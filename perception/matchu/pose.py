@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from binpick.perception.fit import facing_pixels, in_front
 from binpick.perception.matchu.inputs import CloudInputs, MatchUInputs
 from binpick.perception.matchu.losses import fine_patches, fine_scores
 from binpick.perception.matchu.sinkhorn import log_sinkhorn_dustbin
@@ -164,14 +165,7 @@ def _facing_pixels(pose: np.ndarray, inputs: MatchUInputs, obs, shape: tuple[int
     their index among the verified surface's points)."""
     model = _verified_surface(inputs)
     posed = model.points @ pose[:3, :3].T + pose[:3, 3]
-    normals = model.normals @ pose[:3, :3].T
-    facing = np.nonzero(np.sum(normals * posed, axis=1) < 0)[0]
-    facing = facing[posed[facing, 2] > 1e-6]
-    uvw = posed[facing] @ obs.K.T
-    uv = np.round(uvw[:, :2] / uvw[:, 2:3]).astype(int)
-    height, width = shape
-    inside = (uv[:, 0] >= 0) & (uv[:, 0] < width) & (uv[:, 1] >= 0) & (uv[:, 1] < height)
-    return uv[inside], posed[facing[inside], 2], facing[inside]
+    return facing_pixels(posed, model.normals @ pose[:3, :3].T, obs.K, shape)
 
 
 def free_space_violation(
@@ -183,18 +177,7 @@ def free_space_violation(
     something in front of it); a flat part placed on the far side of its own visible face (its bottom
     on the observed top: the same points, one thickness nearer the camera) violates all of them."""
     uv, z, _ = _facing_pixels(pose, inputs, obs, obs.depth.shape)
-    return _in_front(obs.depth[uv[:, 1], uv[:, 0]], z, 2 * config.verify_threshold * inputs.diameter)
-
-
-def _in_front(depth: np.ndarray, z: np.ndarray, tolerance: float) -> tuple[float, float]:
-    """(fraction, median excess) of model depths `z` more than `tolerance` in front of the observed
-    `depth` at their pixels (valid readings only)."""
-    valid = np.isfinite(depth) & (depth > 0)
-    if not valid.any():
-        return 0.0, 0.0
-    ahead = depth[valid] - z[valid]
-    front = ahead > tolerance
-    return float(front.mean()), float(np.median(ahead[front])) if front.any() else 0.0
+    return in_front(obs.depth[uv[:, 1], uv[:, 0]], z, 2 * config.verify_threshold * inputs.diameter)
 
 
 def verify(pose: np.ndarray, inputs: MatchUInputs, obs, mask: np.ndarray, config: PoseConfig) -> float:
@@ -222,7 +205,7 @@ def verify(pose: np.ndarray, inputs: MatchUInputs, obs, mask: np.ndarray, config
     observed_colors = obs.rgb[uv[seen, 1], uv[seen, 0]].astype(np.float64) / 255.0
     similarity = np.exp(-np.sum((colors[seen] - observed_colors) ** 2, axis=1) / (2 * config.color_sigma**2))
     agreement_rgb = float(similarity.mean()) * float(in_mask.mean())
-    violation, _ = _in_front(depth, z, depth_tolerance)
+    violation, _ = in_front(depth, z, depth_tolerance)
     return agreement_3d * (0.5 + 0.5 * agreement_rgb) * (1.0 - violation)
 
 

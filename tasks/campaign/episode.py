@@ -160,11 +160,8 @@ def _run(
     memory = AttemptMemory()
     while True:
         detections = cell.detections
-        candidates = [
-            k
-            for k, d in enumerate(detections)
-            if not memory.declined(d.mask) and not memory.set_aside(d.mask)
-        ]
+        left = [k for k, d in enumerate(detections) if memory.set_aside(d.mask)]  # for the bin's rest
+        candidates = [k for k, d in enumerate(detections) if k not in left and not memory.declined(d.mask)]
         remaining = cell.remaining()  # ground truth: for the rows, never to decide what to do
         if not detections:  # the robot sees nothing: the episode ends, recorded when parts are still there
             if not remaining:
@@ -177,7 +174,6 @@ def _run(
         seen = cell.last_observation
         if recorder is not None and clips.records(len(rows) + 1):
             recorder.start()
-        left = [k for k, d in enumerate(detections) if memory.set_aside(d.mask)]
         info = cell.act(index, set_aside=left).as_row()
         states = recorder.stop() if recorder is not None else []
         acted = info.get("detection_index", index)  # another detection when the target was passed over
