@@ -124,23 +124,28 @@ def test_identification_tells_texture_variants_apart(tmp_path, monkeypatch):
         assert runner_up and all(score > other for _, other in runner_up), (name, score, runner_up)
 
 
-def test_identification_tells_plain_parts_of_one_colour_apart_by_shape(tmp_path):
-    """The five example parts all in one grey: colour says nothing, the observed surface's shape does
-    (without the shape term, colour and size alone name 2 of the 5)."""
+def grey_parts(folder: Path) -> str:
+    """The example catalogue with every part in one grey (untextured metal), written into `folder`."""
     import re
     import shutil
 
+    parts = Path(__file__).resolve().parents[1] / "objects" / "examples" / "parts"
+    for mesh in parts.glob("*.stl"):
+        shutil.copy(mesh, folder / mesh.name)
+    grey = re.sub(r"color = \[[0-9, ]+\]", "color = [150, 152, 158]", (parts / "catalogue.toml").read_text())
+    (folder / "catalogue.toml").write_text(grey)
+    return str(folder / "catalogue.toml")
+
+
+def test_identification_tells_plain_parts_of_one_colour_apart_by_shape(tmp_path):
+    """The five example parts all in one grey: colour says nothing, the observed surface's shape does
+    (without the shape term, colour and size alone name 2 of the 5)."""
     from binpick.perception.segmentation.descriptor import describe
     from binpick.perception.segmentation.identify import IdentifyConfig, identify
     from binpick.sim import BinScene, SceneConfig
 
-    parts = Path(__file__).resolve().parents[1] / "objects" / "examples" / "parts"
-    for mesh in parts.glob("*.stl"):
-        shutil.copy(mesh, tmp_path / mesh.name)
-    grey = re.sub(r"color = \[[0-9, ]+\]", "color = [150, 152, 158]", (parts / "catalogue.toml").read_text())
-    (tmp_path / "catalogue.toml").write_text(grey)
     names = ("bracket", "flange", "pin", "hex_spacer", "t_block")
-    config = SceneConfig(object_names=names, catalogue=str(tmp_path / "catalogue.toml"), depth_noise=None)
+    config = SceneConfig(object_names=names, catalogue=grey_parts(tmp_path), depth_noise=None)
     with BinScene(config, seed=2) as scene:
         capture = scene.capture()
         shown = [i for i in scene.instances if i.visib_fract["overhead"] >= 0.5]
@@ -234,6 +239,48 @@ def test_the_segmenter_is_scored_on_a_users_parts_and_names_its_confusions(tmp_p
     taken = {(c["object"], c["identified_as"]): c["count"] for c in swapped["confusions"]}
     # the scene's catalogue is its own parts, flange and pin: each is taken for the other
     assert taken == {("pin", "flange"): 2, ("flange", "pin"): 1}, taken
+
+
+def test_small_parts_are_enlarged_until_they_look_as_large_as_the_training_parts(tmp_path, clean_scene):
+    """Touching grey example parts (median footprint 42 mm; the network learnt on 74 mm parts) merge at
+    the training stride: the learned segmenter enlarges the frame for them, and finds more of them; a
+    bin of groceries the training parts' size is seen as before."""
+    from binpick.objects.catalogue import load_catalogue
+    from binpick.perception.segmentation.evaluate import BinSet, score_segmenter
+
+    catalogue = load_catalogue(grey_parts(tmp_path))
+    parts = [catalogue.model(name) for name in catalogue.names]
+    learned = segmenters.create("learned")
+    obs = clean_scene.capture(visibility=False).observation
+    assert learned.zoom_for(obs, clean_scene.object_models) == 1.0
+    assert 1.5 <= learned.zoom_for(obs, parts) <= 2.0
+    assert segmenters.create("learned?zoom=1").zoom_for(obs, parts) == 1.0
+    bins = BinSet("test", scenes=2, objects=12, seed=39000, catalogue=grey_parts(tmp_path))
+    enlarged = score_segmenter(learned, bins, progress=False)
+    as_trained = score_segmenter(segmenters.create("learned?zoom=1"), bins, progress=False)
+    assert enlarged["recall"] >= as_trained["recall"] + 0.1, (enlarged, as_trained)
+    assert enlarged["ap50"] > as_trained["ap50"], (enlarged, as_trained)
+
+
+def test_a_zoom_outside_1_to_4_is_refused():
+    with pytest.raises(SegmenterError, match="zoom"):
+        segmenters.create("learned?zoom=0.5")
+
+
+def test_an_enlarged_frame_keeps_its_geometry(clean_obs):
+    """The network's input at any zoom: its intrinsics project a point where the resized image shows it."""
+    from binpick.perception.segmentation.inputs import downsample, resample
+
+    obs = clean_obs.observation
+    for a, b in zip(resample(obs, 2, 1.0), downsample(obs, 2), strict=True):
+        np.testing.assert_array_equal(a, b)
+    rgb, depth, K = resample(obs, 2, 1.5)
+    assert rgb.shape[:2] == depth.shape == (360, 480)
+    point = np.array([0.05, -0.03, 0.6])
+    u, v = (obs.K @ point)[:2] / point[2]
+    u2, v2 = (K @ point)[:2] / point[2]
+    assert u2 == pytest.approx((u + 0.5) * 0.75 - 0.5) and v2 == pytest.approx((v + 0.5) * 0.75 - 0.5)
+    assert np.isin(depth[depth > 0], obs.depth[obs.depth > 0]).all()  # readings kept, none blended
 
 
 def test_learned_segmenter_gives_an_empty_bin_nothing_and_survives_no_depth(clean_scene):

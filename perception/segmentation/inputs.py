@@ -42,6 +42,25 @@ def downsample(obs: Observation, stride: int) -> tuple[np.ndarray, np.ndarray, n
     return rgb, depth, K
 
 
+def resample(obs: Observation, stride: int, zoom: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(rgb, depth, K) at `zoom` / `stride` of the camera's resolution: `downsample` when `zoom` is 1,
+    else colour resized (area-averaged when shrinking, bilinear when enlarging), depth by its nearest
+    reading (never a mix of an object and the floor behind it), intrinsics scaled to the new pixels."""
+    if zoom == 1.0:
+        return downsample(obs, stride)
+    w, h = max(1, round(obs.width * zoom / stride)), max(1, round(obs.height * zoom / stride))
+    sx, sy = w / obs.width, h / obs.height
+    shrink = sx < 1.0
+    rgb = cv2.resize(obs.rgb, (w, h), interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR)
+    depth = cv2.resize(obs.depth.astype(np.float32), (w, h), interpolation=cv2.INTER_NEAREST)
+    K = obs.K.astype(np.float64).copy()
+    K[0, 0] *= sx
+    K[1, 1] *= sy
+    K[0, 2] = (K[0, 2] + 0.5) * sx - 0.5
+    K[1, 2] = (K[1, 2] + 0.5) * sy - 0.5
+    return rgb, np.ascontiguousarray(depth), K
+
+
 def depth_normals(depth: np.ndarray, K: np.ndarray) -> np.ndarray:
     """(H, W, 3) unit normals (camera frame, towards the camera) from a depth map; zero where a
     neighbour has no reading."""
