@@ -37,6 +37,26 @@ class LyingSegmenter:
         ]
 
 
+class RivalledSegmenter:
+    """True masks, each part's identity scored 0.45 and another catalogue part 0.05 (a weak name, its
+    runner-up outside the close ones' margin); with `lie`, the two names swapped."""
+
+    uses_ground_truth = True
+
+    def __init__(self, lie: bool) -> None:
+        self.name, self.lie = "rivalled", lie
+
+    def segment(self, obs, catalogue, truth=None):
+        by_name = {m.name: m for m in catalogue}
+        detections = []
+        for i in truth.ids:
+            true = truth.names[int(i)]
+            rival = next(name for name in by_name if name != true)
+            named, other = (rival, true) if self.lie else (true, rival)
+            detections.append(Detection(truth.mask == i, by_name[named], 1.0, 0.45, ((other, 0.05),)))
+        return detections
+
+
 class UnsureSegmenter(LyingSegmenter):
     """True masks named wrong as in LyingSegmenter, but unsure: the true identity a close runner-up."""
 
@@ -342,6 +362,37 @@ def test_an_uncertain_identity_is_decided_by_which_model_fits_the_depth(estimato
     assert info["identity_correct"] and info["identified"] == info["object"], info
     fits = info["identity_fits"]
     assert len(fits) == 2 and fits[info["object"]] == max(fits.values()), fits
+    env.close()
+
+
+@pytest.mark.e2e
+def test_a_weak_identity_whose_estimate_does_not_fit_the_depth_is_doubted_among_parts_of_its_colour(tmp_path):
+    """Grey parts: a weak wrong name (the true one far down) whose estimate fits the segment's depth
+    poorly is doubted, the parts of its colour are estimated too, and the one that fits is believed;
+    a weak right name that fits is estimated once. Groceries of other colours are not doubted: their
+    wrong name stays wrong (colour, not a fit, tells their labels apart)."""
+    import gymnasium as gym
+
+    grey = {
+        "catalogue": grey_parts(tmp_path),
+        "object_names": ("bracket", "flange", "t_block"),
+        "num_objects": 3,
+    }
+    for lie in (True, False):
+        env = gym.make("binpick/BinPick-v0", estimator="oracle", segmenter=RivalledSegmenter(lie), **grey)
+        env.reset(seed=2)
+        _, _, _, _, info = env.step(0)
+        assert info["identity_correct"] and info["identified"] == info["object"], info
+        if lie:
+            fits = info["identity_fits"]
+            assert len(fits) >= 2 and fits[info["object"]] == max(fits.values()) >= 0.6, fits
+        else:
+            assert "identity_fits" not in info, info
+        env.close()
+    env = gym.make("binpick/BinPick-v0", num_objects=3, estimator="oracle", segmenter=RivalledSegmenter(True))
+    env.reset(seed=2)
+    _, _, _, _, info = env.step(0)
+    assert info["reason"] == "wrong_identity" and "identity_fits" not in info, info
     env.close()
 
 

@@ -45,13 +45,21 @@ def similarity(segment: SegmentDescriptor, templates: Templates, config: Identif
     return float(per_view.max()) - config.size_weight * float(excess.sum())
 
 
+def colour_likeness(a: ObjectModel, b: ObjectModel) -> float:
+    """How alike two objects look in colour: the Bhattacharyya coefficient of their templates' mean
+    colour histograms (1: colour cannot tell them apart, as for plain parts of one metal)."""
+    mean_a, mean_b = (templates_for(m).colour.mean(axis=0) for m in (a, b))
+    return float(np.sqrt(mean_a * mean_b).sum())
+
+
 def identify(
     segments: Sequence[SegmentDescriptor],
     catalogue: Sequence[ObjectModel],
     config: IdentifyConfig | None = None,
 ) -> list[tuple[ObjectModel, float, tuple[tuple[str, float], ...]]]:
-    """(object, score, runner-ups) per segment. With `assign`, segments are matched one-to-one to the
-    catalogue's copies (Hungarian, best total similarity); segments beyond the copies take their best."""
+    """(object, score, runner-ups: every other part, best first) per segment. With `assign`, segments
+    are matched one-to-one to the catalogue's copies (Hungarian, best total similarity); segments
+    beyond the copies take their best."""
     config = config or IdentifyConfig()
     distinct: dict[str, ObjectModel] = {}
     for model in catalogue:
@@ -72,6 +80,6 @@ def identify(
     results = []
     for i in range(len(segments)):
         order = np.argsort(-scores[i])
-        runner_up = tuple((models[j].name, float(scores[i, j])) for j in order if j != choice[i])[:3]
+        runner_up = tuple((models[j].name, float(scores[i, j])) for j in order if j != choice[i])
         results.append((models[choice[i]], float(scores[i, choice[i]]), runner_up))
     return results

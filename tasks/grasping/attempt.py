@@ -15,6 +15,7 @@ from binpick.perception.estimator import PoseEstimator
 from binpick.perception.fit import depth_fit
 from binpick.perception.metrics import ErrorContext, pose_errors
 from binpick.perception.runner import estimate_target, uses_ground_truth
+from binpick.perception.segmentation.identify import colour_likeness
 from binpick.perception.segmentation.types import Detection
 from binpick.perception.types import PoseEstimate, Target
 from binpick.sim.observation import Capture, sensor_view
@@ -133,6 +134,21 @@ COVER_LIMIT = 0.02
 IDENTITY_MARGIN = 0.25
 IDENTITY_CANDIDATES = 3
 IDENTITY_FIT_MARGIN = 0.1
+# An identity is doubted when its own estimate fits the depth under IDENTITY_FIT_FLOOR (the true model at
+# the true pose fit 0.79 or better there) and it is uncertain or weak (scored under IDENTITY_DOUBT_SCORE).
+# Then the catalogue's parts that only the depth can tell from it (alike in colour:
+# `identify.colour_likeness` at least IDENTITY_COLOUR_LIKENESS; another mesh), runner-ups first, then the
+# parts the segmenter was not offered (the robot's belief of what is left can be wrong), at most
+# IDENTITY_DOUBT_CANDIDATES, are estimated, and the best fit is believed as above if it fits at least
+# IDENTITY_FIT_FLOOR itself. On 2 tray bins of 20 grey example parts (seed 41300, oracle, learned
+# segmenter) every wrong name scored under 0.5 and no runner-up came near: segments of touching plain
+# parts that took in a neighbour's pixels look larger than the right part can. Groceries of other
+# colours are never doubted: a poor estimate of the right can is no reason to believe a can of another
+# label whose estimate happened to fit.
+IDENTITY_FIT_FLOOR = 0.6
+IDENTITY_DOUBT_CANDIDATES = 4
+IDENTITY_DOUBT_SCORE = 0.5
+IDENTITY_COLOUR_LIKENESS = 0.9
 
 
 def _clear(planned: _Planned) -> bool:
@@ -346,22 +362,32 @@ class PickAttempt:
         return planned
 
     def _check_identity(self, planned: _Planned, obs: Capture, estimate: PoseEstimate) -> PoseEstimate:
-        """Estimate an uncertain detection as its close runner-ups too (IDENTITY_MARGIN) and take it for
-        the candidate whose estimate fits its depth best: the detection's model, identity score and
-        runner-ups change to that candidate's (the robot's belief), and its estimate is returned; the
-        fits are reported (`identity_fits`). A sure detection's estimate is returned as it is."""
+        """Estimate an uncertain detection as its close runner-ups too (IDENTITY_MARGIN), and a doubted
+        one (uncertain or weak, its estimate fitting its depth under IDENTITY_FIT_FLOOR) as the
+        catalogue's parts of its colour too, and take it for the candidate whose estimate fits its depth
+        best: the detection's model, identity score and runner-ups change to that candidate's (the
+        robot's belief), and its estimate is returned; the fits are reported (`identity_fits`). A sure
+        detection that fits is returned as it is."""
         detection, report = planned.detection, planned.report
-        floor = detection.identity_score - IDENTITY_MARGIN
-        rivals = [
-            name
-            for name, score in detection.runner_up
-            if score >= floor and name in self.models and name != detection.model.name
-        ][:IDENTITY_CANDIDATES]
-        if not rivals:
+        chosen = detection.model.name
+        ranked = [name for name, _ in detection.runner_up if name in self.models and name != chosen]
+        ranked += [name for name in self.models if name not in ranked and name != chosen]
+        if not ranked:
             return estimate
         view = sensor_view(obs)
-        chosen = detection.model.name
         fit = depth_fit(view, detection.mask, detection.model, estimate.T_cam_obj)
+        floor = detection.identity_score - IDENTITY_MARGIN
+        close = [name for name, score in detection.runner_up if score >= floor and name in ranked]
+        rivals = close = close[:IDENTITY_CANDIDATES]
+        if fit.score < IDENTITY_FIT_FLOOR and (close or detection.identity_score < IDENTITY_DOUBT_SCORE):
+            alike = [
+                n
+                for n in ranked
+                if n not in close and self._told_apart_by_shape(detection.model, self.models[n])
+            ]
+            rivals = (close + alike)[: max(len(close), IDENTITY_DOUBT_CANDIDATES)]
+        if not rivals:
+            return estimate
         candidates = {chosen: (fit, estimate)}
         for name in rivals:
             with self._phase("estimate"):
@@ -372,14 +398,26 @@ class PickAttempt:
                 report.estimator_runtime += float(other.runtime)
         report.identity_fits = {name: round(fit.score, 3) for name, (fit, _) in candidates.items()}
         best = max(candidates, key=lambda name: candidates[name][0].score)
-        if candidates[best][0].score <= candidates[chosen][0].score + IDENTITY_FIT_MARGIN:
+        best_fit = candidates[best][0].score
+        if best_fit <= candidates[chosen][0].score + IDENTITY_FIT_MARGIN:
             return estimate
-        scores = {chosen: detection.identity_score, **dict(detection.runner_up)}
+        if best not in close and best_fit < IDENTITY_FIT_FLOOR:
+            return estimate  # a doubted name's far rival must fit well to be believed instead
+        scores = {name: 0.0 for name in candidates}  # a part the segmenter was not offered: no score
+        scores |= {chosen: detection.identity_score, **dict(detection.runner_up)}
         detection.model, detection.identity_score = self.models[best], scores[best]
         others = [(name, score) for name, score in detection.runner_up if name != best]
         detection.runner_up = tuple(sorted([*others, (chosen, scores[chosen])], key=lambda entry: -entry[1]))
         report.identified, report.identity_score = best, float(scores[best])
         return candidates[best][1]
+
+    @staticmethod
+    def _told_apart_by_shape(model: ObjectModel, other: ObjectModel) -> bool:
+        """Two parts that only the depth can tell apart: alike in colour, different in shape (texture
+        variants of one mesh fit the depth alike, and colour names them)."""
+        return (
+            model.mesh_hash != other.mesh_hash and colour_likeness(model, other) >= IDENTITY_COLOUR_LIKENESS
+        )
 
     def _grasp_plan(
         self, planned: _Planned, planner: GraspPlanner | SuctionPlanner, obs: Capture
