@@ -62,9 +62,14 @@ def estimate_target(
         target = dataclasses.replace(target, T_cam_obj_true=None)
     elif target.T_cam_obj_true is None and isinstance(obs, Capture):
         covered, _ = obs.truth.covered(np.asarray(target.mask, dtype=bool))
-        if covered is not None:
-            T_cam_obj_true = np.linalg.inv(obs.T_world_cam) @ obs.truth.poses[covered]
-            target = dataclasses.replace(target, T_cam_obj_true=T_cam_obj_true)
+        if covered is None:
+            return (
+                None,
+                0.0,
+                "the segment covers no object (a false detection): an oracle has no true pose for it",
+            )
+        T_cam_obj_true = np.linalg.inv(obs.T_world_cam) @ obs.truth.poses[covered]
+        target = dataclasses.replace(target, T_cam_obj_true=T_cam_obj_true)
     obs = sensor_view(obs)
     if not target.mask.any():
         return None, 0.0, "empty mask"

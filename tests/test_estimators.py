@@ -164,6 +164,18 @@ def test_empty_mask_and_missing_depth(dataset):
     assert estimate_target(create("ppf"), blind, target)[2] == "no valid depth in the mask"
 
 
+def test_an_oracle_on_a_false_detection_is_told_why_it_has_no_pose(dataset):
+    """A segment over the bare bin floor covers no object: the oracle has no true pose, and says so."""
+    obs, truths = dataset.load(0, 0)
+    floor = (obs.mask == 0) & (obs.depth > 0)
+    ys, xs = np.nonzero(floor)
+    patch = np.zeros_like(floor)
+    patch[ys[0] : ys[0] + 3, xs[0] : xs[0] + 3] = True
+    patch &= floor
+    estimate, _, why = estimate_target(create("oracle"), obs, Target(patch, dataset.model(truths[0].obj_id)))
+    assert estimate is None and "covers no object" in why, why
+
+
 def test_missing_model_is_recorded(dataset, tmp_path):
     import shutil
 
