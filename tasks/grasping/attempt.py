@@ -141,10 +141,10 @@ IDENTITY_FIT_MARGIN = 0.1
 # parts the segmenter was not offered (the robot's belief of what is left can be wrong), at most
 # IDENTITY_DOUBT_CANDIDATES, are estimated, and the best fit is believed as above if it fits at least
 # IDENTITY_FIT_FLOOR itself. On 2 tray bins of 20 grey example parts (seed 41300, oracle, learned
-# segmenter) every wrong name scored under 0.5 and no runner-up came near: segments of touching plain
-# parts that took in a neighbour's pixels look larger than the right part can. Groceries of other
-# colours are never doubted: a poor estimate of the right can is no reason to believe a can of another
-# label whose estimate happened to fit.
+# segmenter) the wrong names scored -2.1 to 0.68, most with no runner-up near: segments of touching plain
+# parts that took in a neighbour's pixels look larger than the right part can. Right names of groceries
+# score from 0.35 (the README headline's bins), so colour, not the score, keeps them from doubt: a poor
+# estimate of the right can is no reason to believe a can of another label whose estimate fit.
 IDENTITY_FIT_FLOOR = 0.6
 IDENTITY_DOUBT_CANDIDATES = 4
 IDENTITY_DOUBT_SCORE = 0.5
