@@ -39,12 +39,13 @@ class LyingSegmenter:
 
 class RivalledSegmenter:
     """True masks, each part's identity scored 0.45 and another catalogue part 0.05 (a weak name, its
-    runner-up outside the close ones' margin); with `lie`, the two names swapped."""
+    runner-up outside the close ones' margin); with `lie`, the two names swapped; with `colour`, the
+    segment's colour said to match the true part better than the other."""
 
     uses_ground_truth = True
 
-    def __init__(self, lie: bool) -> None:
-        self.name, self.lie = "rivalled", lie
+    def __init__(self, lie: bool, colour: bool = False) -> None:
+        self.name, self.lie, self.colour = "rivalled", lie, colour
 
     def segment(self, obs, catalogue, truth=None):
         by_name = {m.name: m for m in catalogue}
@@ -53,7 +54,10 @@ class RivalledSegmenter:
             true = truth.names[int(i)]
             rival = next(name for name in by_name if name != true)
             named, other = (rival, true) if self.lie else (true, rival)
-            detections.append(Detection(truth.mask == i, by_name[named], 1.0, 0.45, ((other, 0.05),)))
+            colour = {true: 0.9, rival: 0.5} if self.colour else {}
+            detections.append(
+                Detection(truth.mask == i, by_name[named], 1.0, 0.45, ((other, 0.05),), colour_scores=colour)
+            )
         return detections
 
 
@@ -370,7 +374,8 @@ def test_a_weak_identity_whose_estimate_does_not_fit_the_depth_is_doubted_among_
     """Grey parts: a weak wrong name (the true one far down) whose estimate fits the segment's depth
     poorly is doubted, the parts of its colour are estimated too, and the one that fits is believed;
     a weak right name that fits is estimated once. Groceries of other colours are not doubted: their
-    wrong name stays wrong (colour, not a fit, tells their labels apart)."""
+    wrong name stays wrong (colour, not a fit, tells their labels apart), unless the segment's own
+    colour speaks for the right one."""
     import gymnasium as gym
 
     grey = {
@@ -393,6 +398,13 @@ def test_a_weak_identity_whose_estimate_does_not_fit_the_depth_is_doubted_among_
     env.reset(seed=2)
     _, _, _, _, info = env.step(0)
     assert info["reason"] == "wrong_identity" and "identity_fits" not in info, info
+    env.close()
+    # ... unless the segment's own colour matches the right part better than the name it was given
+    segmenter = RivalledSegmenter(True, colour=True)
+    env = gym.make("binpick/BinPick-v0", num_objects=3, estimator="oracle", segmenter=segmenter)
+    env.reset(seed=2)
+    _, _, _, _, info = env.step(0)
+    assert info["identity_correct"] and len(info["identity_fits"]) >= 2, info
     env.close()
 
 

@@ -45,6 +45,17 @@ def similarity(segment: SegmentDescriptor, templates: Templates, config: Identif
     return float(per_view.max()) - config.size_weight * float(excess.sum())
 
 
+def colour_scores(segment: SegmentDescriptor, catalogue: Sequence[ObjectModel]) -> dict[str, float]:
+    """How well the segment's colour alone matches each part: its best view's Bhattacharyya coefficient
+    (name -> 0..1), the part of the identity score that size and shape do not move."""
+    scores = {}
+    for model in catalogue:
+        if model.name not in scores:
+            colour = templates_for(model).colour
+            scores[model.name] = float(np.sqrt(colour * segment.colour[None]).sum(axis=1).max())
+    return scores
+
+
 def colour_likeness(a: ObjectModel, b: ObjectModel) -> float:
     """How alike two objects look in colour: the Bhattacharyya coefficient of their templates' mean
     colour histograms (1: colour cannot tell them apart, as for plain parts of one metal)."""

@@ -16,7 +16,7 @@ from binpick.perception.checkpoint_file import read_checkpoint
 from binpick.perception.errors import SegmenterError
 from binpick.perception.segmentation.descriptor import describe
 from binpick.perception.segmentation.grouping import GroupingConfig, group
-from binpick.perception.segmentation.identify import IdentifyConfig, identify
+from binpick.perception.segmentation.identify import IdentifyConfig, colour_scores, identify
 from binpick.perception.segmentation.inputs import network_input, resample
 from binpick.perception.segmentation.network import SegNet, SegNetConfig
 from binpick.perception.segmentation.types import Detection
@@ -165,6 +165,13 @@ class LearnedSegmenter:
         kept = [i for i, d in enumerate(descriptors) if d is not None]
         identities = identify([descriptors[i] for i in kept], catalogue, self.identify_config)
         return [
-            Detection(masks[i], model, float(scores[i]), score, runner_up)
+            Detection(
+                masks[i],
+                model,
+                float(scores[i]),
+                score,
+                runner_up,
+                colour_scores=colour_scores(descriptors[i], catalogue),
+            )
             for i, (model, score, runner_up) in zip(kept, identities, strict=True)
         ]

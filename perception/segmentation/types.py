@@ -3,7 +3,7 @@ how sure it is of both."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -16,7 +16,9 @@ class Detection:
 
     `mask` is at camera resolution. `model` is the catalogue object it was identified as; `score` is the
     segment's confidence, `identity_score` the identification's (0..1, higher is surer), `runner_up` the
-    next identities as (name, score), best first. `instance_id` is set by ground-truth segmenters only.
+    next identities as (name, score), best first. `colour_scores` says how well the segment's colour
+    alone matches each catalogue part (name -> 0..1; empty when the segmenter did not measure it).
+    `instance_id` is set by ground-truth segmenters only.
     """
 
     mask: np.ndarray  # (H, W) bool
@@ -25,6 +27,7 @@ class Detection:
     identity_score: float = 1.0
     runner_up: tuple[tuple[str, float], ...] = ()
     instance_id: int | None = None
+    colour_scores: dict[str, float] = field(default_factory=dict)
 
     @property
     def name(self) -> str:

@@ -136,8 +136,9 @@ IDENTITY_CANDIDATES = 3
 IDENTITY_FIT_MARGIN = 0.1
 # An identity is doubted when its own estimate fits the depth under IDENTITY_FIT_FLOOR (the true model at
 # the true pose fit 0.79 or better there) and it is uncertain or weak (scored under IDENTITY_DOUBT_SCORE).
-# Then the catalogue's parts that only the depth can tell from it (alike in colour:
-# `identify.colour_likeness` at least IDENTITY_COLOUR_LIKENESS; another mesh), runner-ups first, then the
+# Then the catalogue's parts that only the depth can tell from it (another mesh, and alike in colour:
+# `identify.colour_likeness` at least IDENTITY_COLOUR_LIKENESS, or the segment's own colour matching them
+# at least as well as the part named, `Detection.colour_scores`), runner-ups first, then the
 # parts the segmenter was not offered (the robot's belief of what is left can be wrong), at most
 # IDENTITY_DOUBT_CANDIDATES, are estimated, and the best fit is believed as above if it fits at least
 # IDENTITY_FIT_FLOOR itself. On 2 tray bins of 20 grey example parts (seed 41300, oracle, learned
@@ -381,9 +382,7 @@ class PickAttempt:
         rivals = close = close[:IDENTITY_CANDIDATES]
         if fit.score < IDENTITY_FIT_FLOOR and (close or detection.identity_score < IDENTITY_DOUBT_SCORE):
             alike = [
-                n
-                for n in ranked
-                if n not in close and self._told_apart_by_shape(detection.model, self.models[n])
+                n for n in ranked if n not in close and self._told_apart_by_shape(detection, self.models[n])
             ]
             rivals = (close + alike)[: max(len(close), IDENTITY_DOUBT_CANDIDATES)]
         if not rivals:
@@ -412,12 +411,19 @@ class PickAttempt:
         return candidates[best][1]
 
     @staticmethod
-    def _told_apart_by_shape(model: ObjectModel, other: ObjectModel) -> bool:
-        """Two parts that only the depth can tell apart: alike in colour, different in shape (texture
-        variants of one mesh fit the depth alike, and colour names them)."""
-        return (
-            model.mesh_hash != other.mesh_hash and colour_likeness(model, other) >= IDENTITY_COLOUR_LIKENESS
-        )
+    def _told_apart_by_shape(detection: Detection, other: ObjectModel) -> bool:
+        """Whether only the depth can tell the detection's part from `other`: another mesh (texture
+        variants of one mesh fit the depth alike, and colour names them), and colour does not speak
+        for the part named: the two alike in colour (their templates), or the segment's own colour
+        matching `other` at least as well (a segment that took in a neighbour's pixels can be named
+        after the neighbour)."""
+        model = detection.model
+        if model.mesh_hash == other.mesh_hash:
+            return False
+        if colour_likeness(model, other) >= IDENTITY_COLOUR_LIKENESS:
+            return True
+        scores = detection.colour_scores
+        return model.name in scores and scores.get(other.name, 0.0) >= scores[model.name]
 
     def _grasp_plan(
         self, planned: _Planned, planner: GraspPlanner | SuctionPlanner, obs: Capture
