@@ -34,7 +34,7 @@ def similarity(segment: SegmentDescriptor, templates: Templates, config: Identif
     """The best view's Bhattacharyya coefficient of colour less its shape mismatch (the segment's
     observed surface against the view's: a part of one colour is told apart by its shape), less a
     penalty for a segment larger than the object can look in any view."""
-    per_view = np.sqrt(templates.colour * segment.colour[None]).sum(axis=1)
+    per_view = colour_match(segment, templates)
     if config.shape_weight:
         floor = config.shape_floor
         ratio = np.log((segment.shape[None] + floor) / (templates.shape + floor))
@@ -45,15 +45,19 @@ def similarity(segment: SegmentDescriptor, templates: Templates, config: Identif
     return float(per_view.max()) - config.size_weight * float(excess.sum())
 
 
-def colour_scores(segment: SegmentDescriptor, catalogue: Sequence[ObjectModel]) -> dict[str, float]:
-    """How well the segment's colour alone matches each part: its best view's Bhattacharyya coefficient
-    (name -> 0..1), the part of the identity score that size and shape do not move."""
-    scores = {}
-    for model in catalogue:
-        if model.name not in scores:
-            colour = templates_for(model).colour
-            scores[model.name] = float(np.sqrt(colour * segment.colour[None]).sum(axis=1).max())
-    return scores
+def colour_match(segment: SegmentDescriptor, templates: Templates) -> np.ndarray:
+    """(V,) per template view: the Bhattacharyya coefficient of the segment's colour histogram and the
+    view's."""
+    return np.sqrt(templates.colour * segment.colour[None]).sum(axis=1)
+
+
+def colour_scores(
+    segments: Sequence[SegmentDescriptor], catalogue: Sequence[ObjectModel]
+) -> list[dict[str, float]]:
+    """How well each segment's colour alone matches each part: its best view's `colour_match` (name ->
+    0..1), the part of the identity score that size and shape do not move."""
+    templates = {m.name: templates_for(m) for m in {m.name: m for m in catalogue}.values()}
+    return [{name: float(colour_match(s, t).max()) for name, t in templates.items()} for s in segments]
 
 
 def colour_likeness(a: ObjectModel, b: ObjectModel) -> float:

@@ -101,9 +101,7 @@ class LearnedSegmenter:
         if self.zoom != "auto":
             return float(self.zoom)
         self._measure_footprints(catalogue)
-        footprint = float(
-            np.median([self._footprints[m.name] for m in {m.name: m for m in catalogue}.values()])
-        )
+        footprint = float(np.median([self._footprints[name] for name in {m.name for m in catalogue}]))
         valid = obs.depth > 0
         if not valid.any() or footprint <= 0:
             return 1.0
@@ -163,15 +161,10 @@ class LearnedSegmenter:
         masks, scores = self.masks(obs, self.zoom_for(obs, catalogue))
         descriptors = [describe(obs.rgb, obs.depth, obs.K, m) for m in masks]
         kept = [i for i, d in enumerate(descriptors) if d is not None]
-        identities = identify([descriptors[i] for i in kept], catalogue, self.identify_config)
+        segments = [descriptors[i] for i in kept]
+        identities = identify(segments, catalogue, self.identify_config)
+        colours = colour_scores(segments, catalogue)
         return [
-            Detection(
-                masks[i],
-                model,
-                float(scores[i]),
-                score,
-                runner_up,
-                colour_scores=colour_scores(descriptors[i], catalogue),
-            )
-            for i, (model, score, runner_up) in zip(kept, identities, strict=True)
+            Detection(masks[i], model, float(scores[i]), score, runner_up, colour_scores=colour)
+            for i, (model, score, runner_up), colour in zip(kept, identities, colours, strict=True)
         ]

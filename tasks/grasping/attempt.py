@@ -373,14 +373,14 @@ class PickAttempt:
         chosen = detection.model.name
         ranked = [name for name, _ in detection.runner_up if name in self.models and name != chosen]
         ranked += [name for name in self.models if name not in ranked and name != chosen]
-        if not ranked:
-            return estimate
-        view = sensor_view(obs)
-        fit = depth_fit(view, detection.mask, detection.model, estimate.T_cam_obj)
         floor = detection.identity_score - IDENTITY_MARGIN
         close = [name for name, score in detection.runner_up if score >= floor and name in ranked]
         rivals = close = close[:IDENTITY_CANDIDATES]
-        if fit.score < IDENTITY_FIT_FLOOR and (close or detection.identity_score < IDENTITY_DOUBT_SCORE):
+        if not close and detection.identity_score >= IDENTITY_DOUBT_SCORE:
+            return estimate  # sure: no fit needed
+        view = sensor_view(obs)
+        fit = depth_fit(view, detection.mask, detection.model, estimate.T_cam_obj)
+        if fit.score < IDENTITY_FIT_FLOOR:
             alike = [
                 n for n in ranked if n not in close and self._told_apart_by_shape(detection, self.models[n])
             ]
