@@ -30,6 +30,7 @@ from binpick.tasks.grasping.planning_scene import PlanningScene
 from binpick.tasks.grasping.policy import FailedGrasp, GraspMemory, PastPush, PushMemory, highest_first
 from binpick.tasks.grasping.privileged import ground_truth_planning_scene
 from binpick.tasks.grasping.push import PushPlanner
+from binpick.tasks.grasping.sensed import covers_part
 from binpick.tasks.grasping.tools import ToolRack
 from binpick.tasks.settings import PickSettings
 
@@ -187,7 +188,8 @@ class PickCell:
 
     def capture(self) -> None:
         """Render the overhead camera and segment the frame among what the robot believes is in the bin
-        (the manifest less what it believes it picked; all of it when that runs out)."""
+        (the manifest less what it believes it picked; all of it when that runs out); segments over the
+        known workcell, not a part (`sensed.covers_part`), are left out."""
         assert self.scene is not None
         self.last_observation = self.scene.capture(noise=self.settings.depth_noise, visibility=False)
         start = time.perf_counter()
@@ -196,6 +198,9 @@ class PickCell:
                 self.active_segmenter, self.last_observation, self.believed or list(self.manifest)
             )
         self.segmenter_runtime = time.perf_counter() - start
+        # a segment over the table or the bare floor covers no part (the workcell is known)
+        bin_config = self.scene.config.bin
+        found = [d for d in found if covers_part(self.last_observation, d.mask, bin_config)]
         self.detections = found[:MAX_OBJECTS]
         self.labels = label_image(self.detections, self.last_observation.mask.shape)
 

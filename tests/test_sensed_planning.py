@@ -13,7 +13,7 @@ from binpick.tasks.errors import PlanningInputError, SettingsError
 from binpick.tasks.grasping.ik import ArmIK
 from binpick.tasks.grasping.outcome import Reason
 from binpick.tasks.grasping.planner import GraspPlanner, PlannerConfig
-from binpick.tasks.grasping.sensed import SensedObstacles
+from binpick.tasks.grasping.sensed import SensedObstacles, covers_part, world_points
 
 from planning_helpers import planning_scene, true_poses
 
@@ -55,6 +55,31 @@ def test_the_height_map_sees_the_other_objects_but_not_the_target(bin_scene):
     assert sensed.clearance(_inside_point(scene, target)[None])[0] > 0
     # far above the bin: free and beyond the grid
     assert np.isinf(sensed.clearance(np.array([[0.5, 0.0, 1.0]]))[0])
+
+
+def test_a_segment_over_the_bare_floor_or_the_table_covers_no_part(bin_scene):
+    """The learned segmenter's false detections over the workcell are left out of a frame's detections:
+    every visible object's own mask rises from the bin; the bare floor and the table beside the bin do
+    not (all from the depth image and the known bin, no ground truth)."""
+    scene, capture = bin_scene
+    obs, bin_config = capture.observation, scene.config.bin
+    for instance in (1, 2, 3, 4):
+        if (capture.mask == instance).sum() > 200:
+            assert covers_part(obs, capture.mask == instance, bin_config)
+    everything = np.ones(capture.mask.shape, dtype=bool)
+    xyz = world_points(obs, everything).reshape(*capture.mask.shape, 3)
+    offset = np.abs(xyz[..., :2] - np.array(bin_config.center_xy))
+    half = np.array(bin_config.inner_size[:2]) / 2
+    background = (capture.mask == 0) & (np.asarray(obs.depth) > 0)
+    floor = background & np.all(offset < half - 0.02, axis=-1)
+    table = background & np.any(offset > half + 0.03, axis=-1)
+    rows, cols = np.nonzero(floor)
+    patch = floor & (np.abs(np.arange(floor.shape[0])[:, None] - rows[0]) < 6)
+    patch &= np.abs(np.arange(floor.shape[1])[None, :] - cols[0]) < 6
+    assert patch.sum() > 20 and table.sum() > 20
+    assert not covers_part(obs, patch, bin_config)
+    assert not covers_part(obs, table, bin_config)
+    assert not covers_part(obs, np.zeros_like(everything), bin_config)
 
 
 def test_the_space_below_an_observed_surface_counts_as_occupied(bin_scene):

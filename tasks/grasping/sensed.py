@@ -85,6 +85,36 @@ def world_points(observation: Observation, keep: np.ndarray, stride: int = 1) ->
     return camera @ T[:3, :3].T + T[:3, 3]
 
 
+def in_bin(points: np.ndarray, bin_config: BinConfig, floor_margin: float, wall_margin: float) -> np.ndarray:
+    """(N,) bool: which world points lie inside the bin, more than `floor_margin` above its floor and
+    more than `wall_margin` from its walls' inner faces below the rim: what is not the known workcell."""
+    half = np.array(bin_config.inner_size[:2]) / 2
+    offset = np.abs(points[:, :2] - np.array(bin_config.center_xy))
+    inside = np.all(offset < half, axis=1) & (points[:, 2] > bin_config.floor_z + floor_margin)
+    on_wall = np.any(offset > half - wall_margin, axis=1) & (points[:, 2] <= bin_config.rim_z + floor_margin)
+    return inside & ~on_wall
+
+
+# A segment is taken for a part only where at least PART_SHARE of its depth readings are not the known
+# workcell: inside the bin, more than PART_RISE above its floor (twice the depth noise's sigma at the
+# camera's 0.66 m: a part 3 mm thick lying flat keeps half its readings) and off its walls. A segment of
+# the learned segmenter's over the table outside a tote or over the bare floor covers nothing (traced:
+# the attempts on false detections among grey example parts in totes, segment scores 0.20-0.28).
+PART_RISE = 0.003
+PART_SHARE = 0.2
+
+
+def covers_part(observation: Observation, mask: np.ndarray, bin_config: BinConfig) -> bool:
+    """Whether what the depth image shows under a segment rises from the bin: at least PART_SHARE of its
+    valid readings inside the bin, above its floor and off its walls (False for a segment with none)."""
+    depth = np.asarray(observation.depth)
+    valid = np.asarray(mask, dtype=bool) & np.isfinite(depth) & (depth > 0)
+    if not valid.any():
+        return False
+    points = world_points(observation, valid)
+    return float(in_bin(points, bin_config, PART_RISE, PART_RISE).mean()) >= PART_SHARE
+
+
 @dataclass
 class SensedObstacles:
     """Distances (m) from free space to the nearest occupied voxel, on a grid from `origin`."""
@@ -128,13 +158,7 @@ class SensedObstacles:
         floor = bin_config.floor_z
         half = np.array(bin_config.inner_size[:2]) / 2
         centre = np.array(bin_config.center_xy)
-        inside = np.all(np.abs(points[:, :2] - centre) < half, axis=1) & (
-            points[:, 2] > floor + config.floor_margin
-        )
-        on_wall = np.any(np.abs(points[:, :2] - centre) > half - config.wall_margin, axis=1) & (
-            points[:, 2] <= bin_config.rim_z + config.floor_margin
-        )
-        points = points[inside & ~on_wall]
+        points = points[in_bin(points, bin_config, config.floor_margin, config.wall_margin)]
         lo = centre - half - config.pad
         shape_xy = np.ceil((2 * half + 2 * config.pad) / config.cell).astype(int)
         heights = np.full(shape_xy, floor)
