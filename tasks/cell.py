@@ -29,8 +29,9 @@ from binpick.tasks.grasping.planner import PlannerConfig
 from binpick.tasks.grasping.planning_scene import PlanningScene
 from binpick.tasks.grasping.policy import FailedGrasp, GraspMemory, PastPush, PushMemory, highest_first
 from binpick.tasks.grasping.privileged import ground_truth_planning_scene
-from binpick.tasks.grasping.push import PushPlanner
+from binpick.tasks.grasping.push import PushConfig, PushPlanner
 from binpick.tasks.grasping.sensed import covers_part
+from binpick.tasks.grasping.stir import StirPlanner
 from binpick.tasks.grasping.tools import ToolRack
 from binpick.tasks.settings import PickSettings
 
@@ -107,6 +108,31 @@ class CellStep:
         }
 
 
+def pushers(rack: ToolRack) -> list[PushPlanner]:
+    """The cell's pushes: the closed jaw's first, then one cup's (the smallest: it fits nearest a wall),
+    each made only where some tool of the cell then has a grasp on the part."""
+
+    def graspable(T_world_obj: np.ndarray, model: Any, sensed: Any) -> bool:
+        return any(tool.planner.plan(T_world_obj, model, sensed=sensed).ok for tool in rack.tools.values())
+
+    jaw = rack.tools.get("parallel")
+    cups = sorted(
+        (tool for tool in rack.tools.values() if tool.name != "parallel"),
+        key=lambda tool: tool.planner.cup.cup_radius,
+    )
+    return [
+        PushPlanner(
+            tool.planner,
+            PushConfig(room_pushes=tool is jaw),
+            graspable=graspable,
+            tool=tool.name,
+            holds=rack.holds,
+        )
+        for tool in [jaw, *cups[:1]]
+        if tool
+    ]
+
+
 class PickCell:
     """A pick cell over seeded bins: the physics scene, the robot's planning scene and tools, the
     estimator and segmenter, and the memories of one bin.
@@ -168,7 +194,6 @@ class PickCell:
         else:
             planning = PlanningScene(self.scene.config, self.manifest)
         rack = ToolRack(self.scene, planning, PlannerConfig(mode=settings.planner))
-        jaw = rack.tools.get("parallel")
         tool = rack.current
         self.pick_attempt = PickAttempt(  # estimate, plan, pick or push: one attempt end to end
             self.scene,
@@ -176,13 +201,15 @@ class PickCell:
             tool.planner,
             PickController(self.scene, tool.ik, gripper=tool.gripper),
             timeout=settings.attempt_timeout,
-            pusher=PushPlanner(jaw.planner) if settings.push and jaw is not None else None,
+            pushers=pushers(rack) if settings.push else (),
             rack=rack,
             catalogue=self.manifest,
         )
-        self.attempts = 0
+        self.attempts = 0  # every action: pick attempts, pushes and stirs
+        self.other_actions = 0  # pushes and stirs
         self._grasp_memory = GraspMemory()
         self._push_memory = PushMemory()
+        self._stirrer = StirPlanner()
         self.last_estimate = None
         self.capture()
 
@@ -212,6 +239,12 @@ class PickCell:
     @property
     def max_attempts(self) -> int:
         return self.settings.attempts_per_episode
+
+    @property
+    def budget_spent(self) -> bool:
+        """Whether the bin's budget is spent: `max_attempts` pick attempts, or as many other actions
+        (pushes and stirs: they open the way to picks and are bounded apart from them)."""
+        return max(self.attempts - self.other_actions, self.other_actions) >= self.max_attempts
 
     def act(self, index: int, set_aside: Collection[int] = ()) -> CellStep:
         """Act on detection `index` of the current frame (pick it, or another one a grasp reaches when
@@ -250,10 +283,43 @@ class PickCell:
             alternatives=self._alternatives(index, set_aside) if self.settings.pass_over else (),
         )
         self._learn(report, report.detection or target)
+        self.other_actions += report.push is not None
         index_of = {id(d): k for k, d in enumerate(self.detections)}
         step.report = report
         step.detection_index = index_of[id(report.detection or target)]
         step.passed_over_indices = [index_of[id(d)] for d in report.passed_over_detections]
+        step.planner, step.bin, step.gripper = (
+            self.settings.planner,
+            self.scene.config.bin.name,
+            self.scene.config.gripper,
+        )
+        self.capture()
+        return step
+
+    def stir(self) -> CellStep:
+        """At a dead end, sweep a tool through the pile (`PickAttempt.stir`) and capture the bin again;
+        a step with no report (reason NO_REACHABLE_GRASP, `detail` why) when no tool has a sweep."""
+        if self.scene is None:
+            raise RuntimeError("reset the cell before acting")
+        step = CellStep(
+            self.attempts + 1,
+            self.active_segmenter.name,
+            segmenters.uses_ground_truth(self.active_segmenter),
+            len(self.detections),
+            segmenter_runtime=self.segmenter_runtime,
+        )
+        rack = self.pick_attempt.rack
+        if rack is not None and not any(rack.holds(d.model) for d in self.detections):
+            step.reason = Reason.NO_REACHABLE_GRASP
+            step.detail = "no stir: no tool of the cell has a grasp on any part in view, wherever it lies"
+            return step
+        report = self.pick_attempt.stir(self.last_observation, self._stirrer)
+        if report.push is None:
+            step.reason, step.detail = report.reason, report.detail
+            return step
+        self.attempts += 1
+        self.other_actions += 1
+        step.report = report
         step.planner, step.bin, step.gripper = (
             self.settings.planner,
             self.scene.config.bin.name,

@@ -68,12 +68,21 @@ class PickSettings:
         "(privileged: ground truth, marked in the report)",
         choices=tuple(Planner),
     )
-    max_attempts: int | None = _setting(None, "pick attempts per episode (default 2 x objects)")
+    max_attempts: int | None = _setting(
+        None, "pick attempts per episode (default 2 x objects); pushes and stirs are bounded by as many"
+    )
     push: bool = _setting(
         True,
         "parallel jaw: refuse a target no grasp reaches (no_reachable_grasp) instead of pushing it into "
         "free space first (a 'pushed' row, counted apart from pick attempts)",
         flag="--no-push",
+    )
+    stir: bool = _setting(
+        True,
+        "end an episode at its first dead end (nothing in view has a grasp or a push) instead of sweeping "
+        "a tool through the pile first, up to 3 times without a pick between (rows with a push of kind "
+        "'stir', counted with the pushes)",
+        flag="--no-stir",
     )
     pass_over: bool = _setting(
         True,

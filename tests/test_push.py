@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+from pathlib import Path
+
 import numpy as np
 import pytest
 import trimesh
@@ -18,6 +21,7 @@ from binpick.tasks.grasping.planner import GraspPlanner
 from binpick.tasks.grasping.policy import PastPush, PushMemory
 from binpick.tasks.grasping.push import PushConfig, PushPlanner, _hand_poses
 from binpick.tasks.grasping.push_sim import PushSimulator
+from binpick.tasks.grasping.sensed import SensedObstacles
 
 from planning_helpers import planning_scene
 
@@ -233,3 +237,95 @@ def test_the_fingertips_of_a_simulated_push_from_the_top_press_and_drag_where_th
     assert predicted.rests_alone and predicted.plausible
     along = float((predicted.T_world_end[:3, 3] - T_box[:3, 3]) @ d)
     assert along > 0.03, f"dragged {along * 1000:.1f} mm of 50"
+
+
+def test_the_suction_tool_pushes_with_its_cup_its_vacuum_off(binpick_scene):
+    """A cell without the jaw pushes too: the cup and shaft come down behind the part, the lip at the
+    push's height (its TCP is at the lip), and slide it along as planned."""
+    from binpick.tasks.grasping.gripper import make_gripper
+    from binpick.tasks.grasping.suction_planner import SuctionPlanner
+
+    scene = binpick_scene(seed=3, objects=1, pickable_only=True, depth_noise=None, gripper="suction")
+    ik = ArmIK(PANDA.ready, gripper="suction")
+    planner = SuctionPlanner(planning_scene(scene), ik)
+    capture = scene.capture(visibility=False)
+    model, before = scene.object_models[0], scene.object_pose(1)
+    plan = PushPlanner(planner, tool="suction").plan(before, model, capture.observation, capture.mask == 1)
+    assert plan.ok, plan.detail
+    push = plan.push
+    floor = scene.config.bin.floor_z
+    assert floor + PushConfig().min_tip_height - 1e-6 <= push.T_world_start[2, 3] < floor + 0.02
+    outcome = PickController(scene, ik, gripper=make_gripper(scene, "suction")).push(push)
+    assert outcome.reason is Reason.PUSHED, outcome.detail
+    shift = scene.object_pose(1)[:3, 3] - before[:3, 3]
+    assert float(shift[:2] @ push.direction[:2]) > 0.3 * push.travel
+
+
+@pytest.mark.parametrize("tool", ["parallel", "suction"])
+def test_a_stir_sweeps_through_the_pile_from_free_floor_and_moves_its_parts(binpick_scene, tool):
+    """At a dead end the mounted tool sweeps through what the camera sees: it comes down where the
+    depth image shows free floor, stays clear of the bin's walls along the way, and moves parts."""
+    from binpick.tasks.grasping.gripper import make_gripper
+    from binpick.tasks.grasping.pusher import sensed_gap, workcell_gap
+    from binpick.tasks.grasping.stir import StirConfig, StirPlanner
+    from binpick.tasks.grasping.suction_planner import SuctionPlanner
+
+    scene = binpick_scene(seed=5, objects=8, pickable_only=True, gripper=tool)
+    ik = ArmIK(PANDA.ready, gripper=tool)
+    planning = planning_scene(scene)
+    planner = GraspPlanner(planning, ik) if tool == "parallel" else SuctionPlanner(planning, ik)
+    capture = scene.capture(visibility=False)
+    plan = StirPlanner().plan(planner, capture.observation)
+    assert plan.ok, plan.detail
+    stir = plan.stir
+    assert stir.stir and stir.as_dict()["kind"] == "stir"
+    sensed = SensedObstacles.everything(capture.observation, scene.config.bin)
+    planner.use_proxy()
+    assert sensed_gap(planner, sensed, stir.T_world_start) >= planner.config.min_clearance
+    for T in (stir.T_world_start, stir.T_world_end):
+        assert workcell_gap(planner, T, list(planning.static_geoms)) >= StirConfig().workcell_clearance
+    planning.park_proxy()
+    before = {i.instance_id: scene.object_pose(i.instance_id)[:3, 3] for i in scene.instances}
+    outcome = PickController(scene, ik, gripper=make_gripper(scene, tool)).push(stir)
+    assert outcome.reason is Reason.PUSHED, outcome.detail
+    assert "stirred the pile" in outcome.detail
+    moved = [np.linalg.norm(scene.object_pose(i)[:2, 3] - p[:2]) for i, p in before.items()]
+    assert max(moved) > 0.01
+
+
+def test_an_episode_at_a_dead_end_stirs_then_ends_after_stirs_without_a_pick():
+    """Hex spacers in the tray under the 22 mm cup: lying on their sides no patch faces up, so at the
+    dead end the cell stirs, at most STIRS_WITHOUT_PICK times in a row without a pick, and picks what
+    the stirs stood up; stirs are counted with the pushes, not as pick attempts. Without stirs the
+    episode ends at its first dead end."""
+    from binpick.tasks.campaign.config import CampaignConfig
+    from binpick.tasks.campaign.episode import run_episode
+    from binpick.tasks.grasping.policy import STIRS_WITHOUT_PICK
+
+    catalogue = Path(__file__).resolve().parents[1] / "objects" / "examples" / "parts" / "catalogue.toml"
+    config = CampaignConfig.of(
+        ["oracle"],
+        episodes=1,
+        seed=7,
+        catalogue=str(catalogue),
+        object_names=("hex_spacer",) * 3,
+        objects=3,
+        gripper="suction",
+        segmenter="gt",
+        max_attempts=20,
+    )
+    rows = run_episode(config, "oracle", 0)
+    stirs = [r for r in rows if (r.get("push") or {}).get("kind") == "stir"]
+    assert stirs, [r["reason"] for r in rows]
+    run = longest = 0
+    for r in rows:
+        run = 0 if r["is_success"] else run + (r in stirs)
+        longest = max(longest, run)
+    assert longest <= STIRS_WITHOUT_PICK
+    summary = summarize_estimator(rows)
+    assert summary["bin_picking"]["stirs"] == len(stirs)
+    assert summary["attempts"] == len(rows) - summary["pushes"] < 20  # it ended before its budget
+    assert summary["successes"] >= 1
+    plain = run_episode(replace(config, settings=config.settings.with_(stir=False)), "oracle", 0)
+    assert not any((r.get("push") or {}).get("kind") == "stir" for r in plain)
+    assert sum(r["is_success"] for r in plain) < summary["successes"]

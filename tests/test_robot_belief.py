@@ -8,7 +8,10 @@ import json
 from binpick.tasks.campaign.summary import bin_picking_figures
 
 
-def test_a_false_detection_in_an_empty_bin_is_tried_and_the_belief_is_recorded(tmp_path):
+def test_a_false_detection_over_the_table_is_left_out_and_the_belief_is_recorded(tmp_path):
+    """The ghost (a segment over the table, no part under it) is never acted on: the depth under it is
+    the known workcell (`sensed.covers_part`). Once the part is picked the robot sees nothing, and the
+    episode ends there, not at its budget."""
     from binpick.tasks.campaign import CampaignConfig, run_campaign
 
     config = CampaignConfig.of(
@@ -23,13 +26,8 @@ def test_a_false_detection_in_an_empty_bin_is_tried_and_the_belief_is_recorded(t
     rows = [json.loads(line) for line in (tmp_path / "run" / "episodes.jsonl").read_text().splitlines()]
     picked = [r for r in rows if r["is_success"]]
     assert len(picked) == 1 and picked[0]["believed_picked"], rows
-    after = [r for r in rows if r["attempt"] > picked[0]["attempt"]]
-    # the bin is empty, the ghost is still seen: the robot tries it (no part under it: no estimate)
-    assert after and all(r["objects_in_bin"] == 0 and r["instance_id"] == 0 for r in after), rows
-    assert all(r["reason"] != "no_detection" and not r["believed_picked"] for r in after)
-    assert (
-        len(rows) < config.settings.max_attempts
-    )  # a ghost that never changes is declined, then the episode ends
+    assert all(r["instance_id"] != 0 for r in rows), rows  # nothing was tried on the ghost
+    assert rows[-1] is picked[0], rows  # then it saw nothing, and the episode ended
 
 
 def test_the_summary_counts_how_often_the_robots_belief_was_wrong():

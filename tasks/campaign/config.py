@@ -112,8 +112,9 @@ class CampaignConfig:
         unknown = set(data) - set(own) - set(SETTING_NAMES)
         if unknown:
             raise CampaignError(f"unknown campaign settings {sorted(unknown)}")
-        # run folders from before pushes and passing over existed ran without them
-        settings = {"push": False, "pass_over": False, **{k: v for k, v in data.items() if k not in own}}
+        # run folders from before pushes, passing over and stirs existed ran without them
+        before = {"push": False, "pass_over": False, "stir": False}
+        settings = {**before, **{k: v for k, v in data.items() if k not in own}}
         return cls.of(data["estimators"], **{k: data[k] for k in own[1:] if k in data}, **settings)
 
     def write(self, folder: Path) -> None:

@@ -146,7 +146,7 @@ def _run(
     clips: ClipRequest | None = None,
 ) -> None:
     from binpick.tasks.cell import scene_seed
-    from binpick.tasks.grasping.policy import AttemptMemory, choose_detection
+    from binpick.tasks.grasping.policy import STIRS_WITHOUT_PICK, AttemptMemory, choose_detection
 
     cell, estimator_object, segmenter = _cell(config, estimator)
     seed = scene_seed(config.seed + episode)  # the bin BinPick-v0.reset(seed=config.seed + episode) builds
@@ -158,26 +158,41 @@ def _run(
         recorder = ClipRecorder(cell.scene)
         cell.pick_attempt.controller.observers.append(recorder)
     memory = AttemptMemory()
+    stirs = 0  # stirs since the last pick
     while True:
         detections = cell.detections
         left = [k for k, d in enumerate(detections) if memory.set_aside(d.mask)]  # for the bin's rest
         candidates = [k for k, d in enumerate(detections) if k not in left and not memory.declined(d.mask)]
         remaining = cell.remaining()  # ground truth: for the rows, never to decide what to do
+        stirring = False
         if not detections:  # the robot sees nothing: the episode ends, recorded when parts are still there
             if not remaining:
                 break
             index = 0
         elif not candidates:  # nothing left worth another try
-            break
+            # a dead end of the grasps (the last attempt found none for any detection, nor a push) is
+            # stirred; one of the estimator's (no estimate, a timeout) is not
+            dead_end = bool(rows) and rows[-1]["reason"] == str(Reason.NO_REACHABLE_GRASP)
+            if not (config.settings.stir and dead_end) or stirs >= STIRS_WITHOUT_PICK or cell.budget_spent:
+                break
+            stirring, index = True, -1
         else:
             index = choose_detection(cell.last_observation.depth, cell.labels, candidates, memory)
         seen = cell.last_observation
         if recorder is not None and clips.records(len(rows) + 1):
             recorder.start()
-        info = cell.act(index, set_aside=left).as_row()
+        step = cell.stir() if stirring else cell.act(index, set_aside=left)
+        if stirring and step.report is None:  # no tool has a sweep: the dead end stands
+            if recorder is not None:
+                recorder.stop()
+            break
+        info = step.as_row()
         states = recorder.stop() if recorder is not None else []
+        stirs = stirs + 1 if stirring else 0 if info.get("is_success") else stirs
+        if stirring:
+            info["detection_index"] = None
         acted = info.get("detection_index", index)  # another detection when the target was passed over
-        mask = detections[acted].mask if detections else None
+        mask = detections[acted].mask if detections and acted is not None else None
         first_try = mask is None or memory.tries(mask) == 0
         row = _row(
             config,
@@ -205,6 +220,9 @@ def _run(
         if states and clips.wants(len(rows) + 1, row):
             row["clip"] = _save_clip(clips, estimator, episode, len(rows) + 1, states, cell, info)
         rows.append(row)
+        if stirring:  # the pile moved: declined parts near what changed are worth another try
+            memory.bin_changed(cell.last_observation.depth)
+            continue
         if mask is None:
             break
         depth = cell.last_observation.depth  # the frame after the attempt
@@ -217,7 +235,7 @@ def _run(
             for k in info.get("passed_over_indices", []):  # either: not asked again until the bin
                 memory.record(detections[k].mask, True, depth)  # changes near them
         # (nothing seen now: the next turn records it and ends the episode)
-        if cell.detections and cell.attempts >= cell.max_attempts:
+        if cell.detections and cell.budget_spent:
             break
 
 

@@ -42,8 +42,14 @@ def percentile(values: list[float], q: float) -> float | None:
 
 
 def is_push(row: dict) -> bool:
-    """A row of a push (no grasp reached the target, the hand pushed it): an action, not a pick."""
-    return row.get("reason") == str(Reason.PUSHED)
+    """A row of a push (no grasp reached the target, a tool pushed it) or of a stir (a sweep through the
+    pile at a dead end), whatever stopped it: an action, not a pick attempt."""
+    return row.get("reason") == str(Reason.PUSHED) or row.get("push") is not None
+
+
+def is_stir(row: dict) -> bool:
+    """A row of a stir (`tasks.grasping.stir`)."""
+    return (row.get("push") or {}).get("kind") == "stir"
 
 
 def bin_picking_figures(rows: list[dict]) -> dict:
@@ -88,6 +94,7 @@ def bin_picking_figures(rows: list[dict]) -> dict:
         "clearance_rate": removed / objects if objects else None,
         "attempts_per_removed_object": len(rows) / removed if removed else None,
         "pushes": sum(is_push(r) for r in rows),
+        "stirs": sum(is_stir(r) for r in rows),
         "executed_grasps": len(executed),
         "success_per_executed_grasp": sum(r.get("is_success", False) for r in executed) / len(executed)
         if executed

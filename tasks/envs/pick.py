@@ -61,7 +61,7 @@ class BinPickEnv(SceneEnv):
     objects present), less those the robot believes it has picked (its sensors said it held something
     after the lift: `info["believed_picked"]`). Reward 1 for a successful pick. Terminated when the
     segmenter finds nothing (what the robot sees, not the simulation's count: false detections in an
-    empty bin are tried); truncated after `max_attempts` attempts. `info` carries the
+    empty bin are tried); truncated after `max_attempts` pick attempts (or as many pushes). `info` carries the
     attempt's metrics: is_success, reason, estimator and runtime, pose errors, grasp, timings (simulated
     seconds per phase). `wall_clock_metrics=True` adds the wall-clock figures (estimator_runtime,
     wall_time), which differ between identical runs (campaigns ask for them; replays and Gymnasium's
@@ -71,7 +71,8 @@ class BinPickEnv(SceneEnv):
     (default: the hand is checked against what the depth image shows) or "privileged" (against the
     other objects' true geometry: ground truth, an upper bound); `info["planner"]` says which. `push`
     (parallel jaw): a target no grasp reaches is pushed into free space instead (`reason` "pushed",
-    reward 0, `info["push"]` the push; it counts toward `max_attempts`); False: `no_reachable_grasp`.
+    reward 0, `info["push"]` the push; pushes are bounded by `max_attempts` apart from picks); False:
+    `no_reachable_grasp`.
     `pass_over`: when no grasp reaches the chosen detection, the other detections are planned for, highest
     first, and the first a grasp reaches is picked instead (a cell plans its parts before it moves);
     when none has one, the first of them all that a push helps is pushed; only then is the target
@@ -200,7 +201,7 @@ class BinPickEnv(SceneEnv):
         # The episode ends when the robot sees nothing to try, not when the simulation's bin is empty: a
         # segmenter's false detections in an empty bin are tried as a cell would try them.
         terminated = not self.cell.detections
-        truncated = not terminated and self.cell.attempts >= self.cell.max_attempts
+        truncated = not terminated and self.cell.budget_spent
         if step.report is not None and not self.wall_clock_metrics:
             for key in ("estimator_runtime", "wall_time", "segmenter_runtime"):
                 info.pop(key)

@@ -28,6 +28,7 @@ from binpick.tasks.grasping.planner import GraspPlanner, PlanResult
 from binpick.tasks.grasping.policy import FailedGrasp, PastPush
 from binpick.tasks.grasping.privileged import sync_to_frame
 from binpick.tasks.grasping.push import Push, PushPlanner
+from binpick.tasks.grasping.stir import StirPlanner
 from binpick.tasks.grasping.suction_planner import SuctionPlanner
 from binpick.tasks.grasping.tools import Tool, ToolRack
 from binpick.tasks.settings import DEFAULT_ATTEMPT_TIMEOUT
@@ -217,8 +218,9 @@ class PickAttempt:
     observation. The estimates and plans of one attempt (every detection it plans for, the other tools
     it plans with, the push it plans) share `timeout` seconds (0: no limit); past it the attempt ends as
     `timeout`, naming the phase it was in, and detections not planned for yet are left. The motion is
-    simulated, bounded by the controller's own limits. With a `pusher`, a target no grasp reaches is
-    pushed into free space instead (`pushed`: not a pick; the next attempt sees it where it went)."""
+    simulated, bounded by the controller's own limits. With `pushers` (one per tool that pushes, in the
+    order to try them), a target no grasp reaches is pushed into free space instead (`pushed`: not a pick;
+    the next attempt sees it where it went)."""
 
     def __init__(
         self,
@@ -227,11 +229,11 @@ class PickAttempt:
         planner: GraspPlanner,
         controller: PickController,
         timeout: float = DEFAULT_ATTEMPT_TIMEOUT,
-        pusher: PushPlanner | None = None,
+        pushers: Sequence[PushPlanner] = (),
         rack: ToolRack | None = None,
         catalogue: Sequence[ObjectModel] = (),
     ) -> None:
-        self.pusher = pusher
+        self.pushers = list(pushers)
         self.models = {model.name: model for model in catalogue}  # an uncertain identity's candidates
         self.timeout = float(timeout)
         self.scene = scene
@@ -514,32 +516,35 @@ class PickAttempt:
         detail = target.plan.detail
         if others:
             detail += f"; no grasp reaches any of the {others} other detections either"
-        if self.pusher is None:
+        if not self.pushers:
             return target, target.finish(Reason.NO_REACHABLE_GRASP, detail)
         why_not = ""
         for candidate in planned:
-            try:
-                with self._phase("plan"):
-                    self._sync_ground_truth(candidate, obs)
-                    pushed = self.pusher.plan(
-                        candidate.T_world_obj_est,
-                        candidate.detection.model,
-                        obs.observation,
-                        candidate.detection.mask,
-                        avoid=candidate.avoid_pushes,
-                    )
-            except AttemptTimeout as timeout:
-                return candidate, candidate.finish(Reason.TIMEOUT, str(timeout))
-            if pushed.ok:
-                return candidate, self._execute_push(candidate, pushed.push)
-            why_not = why_not or pushed.detail
+            for pusher in self.pushers:
+                try:
+                    with self._phase("plan"):
+                        self._sync_ground_truth(candidate, obs)
+                        pushed = pusher.plan(
+                            candidate.T_world_obj_est,
+                            candidate.detection.model,
+                            obs.observation,
+                            candidate.detection.mask,
+                            avoid=candidate.avoid_pushes,
+                        )
+                except AttemptTimeout as timeout:
+                    return candidate, candidate.finish(Reason.TIMEOUT, str(timeout))
+                if pushed.ok:
+                    return candidate, self._execute_push(candidate, pushed.push, pusher.tool)
+                why_not = why_not or (
+                    pushed.detail if len(self.pushers) == 1 else f"{pusher.tool}: {pushed.detail}"
+                )
         return target, target.finish(Reason.NO_REACHABLE_GRASP, f"{detail}; no push either: {why_not}")
 
-    def _execute_push(self, planned: _Planned, push: Push) -> AttemptReport:
-        """Push the part into free space as planned."""
+    def _execute_push(self, planned: _Planned, push: Push, tool: str = "parallel") -> AttemptReport:
+        """Push the part into free space as planned, with the `tool` it was planned for."""
         report = planned.report
-        change = self._mount("parallel")  # the closed hand pushes
-        report.tool = "parallel"
+        change = self._mount(tool)
+        report.tool = tool
         with phase("execute", 0):
             outcome = self.controller.push(push)
         if change:
@@ -548,6 +553,38 @@ class PickAttempt:
         report.timings = outcome.timings
         self.controller.go_home()
         return planned.finish(outcome.reason, outcome.detail)
+
+    def stir(self, obs: Capture, stirrer: StirPlanner) -> AttemptReport:
+        """At a dead end (nothing in view has a grasp or a push): sweep a tool through the pile, the
+        mounted one first, another only when the mounted one has no sweep (`tasks.grasping.stir`).
+
+        Returns:
+            A PUSHED report with the sweep (`push`, kind "stir"); NO_REACHABLE_GRASP saying why when no
+            tool has a sweep clear of the workcell that the arm reaches.
+        """
+        report = AttemptReport(self.estimator.name, Reason.NO_REACHABLE_GRASP, bin_unchanged=True)
+        tools = self.rack.order() if self.rack is not None else []
+        plans = [(tool.name, tool.planner) for tool in tools] or [("", self.planner)]
+        why = []
+        for name, planner in plans:
+            with phase("plan", self.timeout):
+                planned = stirrer.plan(planner, obs.observation)
+            if not planned.ok:
+                why.append(f"{name or 'the tool'}: {planned.detail}")
+                continue
+            change = self._mount(name)
+            report.tool = name
+            with phase("execute", 0):
+                outcome = self.controller.push(planned.stir)
+            if change:
+                outcome.timings = {"tool_change": change, **outcome.timings}
+            self.controller.go_home()
+            report.reason, report.detail = outcome.reason, outcome.detail
+            report.push, report.timings = planned.stir.as_dict(), outcome.timings
+            report.bin_unchanged = False
+            return report
+        report.detail = "no stir: " + "; ".join(why)
+        return report
 
     def _evaluate(self, planned: _Planned, obs: Capture) -> None:
         """Score a detection's attempt against the frame's ground truth, after the action: the object

@@ -269,7 +269,7 @@ class PickController:
         length = float(np.linalg.norm(push.T_world_end[:3, 3] - push.T_world_start[:3, 3]))
         outcome = Outcome(
             Reason.PUSHED,
-            detail=f"{'dragged it from its top' if push.on_top else 'pushed it'} {push.travel * 100:.0f} cm toward "
+            detail=f"{_push_verb(push)} {push.travel * 100:.0f} cm toward "
             f"({push.direction[0]:+.2f}, {push.direction[1]:+.2f})",
         )
         try:
@@ -413,3 +413,10 @@ class PickController:
         data = self.scene.data
         lifts = {i: float(data.xpos[self.scene.body_id(i)][2]) - z for i, z in rest_heights.items()}
         return lifts, frozenset(i for i in rest_heights if self.gripper.holds(i))
+
+
+def _push_verb(push: Push) -> str:
+    """What a push did, for its row's detail."""
+    if push.stir:
+        return "stirred the pile"
+    return "dragged it from its top" if push.on_top else "pushed it"

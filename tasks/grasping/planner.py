@@ -227,6 +227,10 @@ class GraspPlanner:
         mode the known objects near `near` (ground truth)."""
         return self.planning.obstacles(near, self.config.neighbour_reach)
 
+    def holds(self, model: ObjectModel) -> bool:
+        """Whether the hand has any grasp on this model, wherever it lies."""
+        return len(jaw_grasps(model)) > 0
+
     def arm_clear(self, q_arm: np.ndarray) -> bool:
         """Whether the arm's links clear the bin (by min_clearance) at this joint configuration."""
         return self.planning.arm_clear(q_arm, self.config.min_clearance)

@@ -41,6 +41,9 @@ CHANGE_RADIUS_PX = 80
 # and a part that still fails is wedged or beyond the tool; the cell goes on with the others.
 SET_ASIDE_AFTER = 3
 CHANGE_DEPTH = 0.008
+# At a dead end (every part in view declined or set aside, parts still there) the cell stirs the pile
+# (`tasks.grasping.stir`); after this many stirs in a row with no pick between them, the episode ends.
+STIRS_WITHOUT_PICK = 3
 CHANGE_FRACTION = 0.005
 
 
@@ -113,11 +116,16 @@ class AttemptMemory:
         if left_bin_unchanged:
             self._declined.append((near, mask, depth))
         else:
-            self._declined = [
-                (m, segment, before)
-                for m, segment, before in self._declined
-                if before is not None and depth is not None and not changed_near(segment, before, depth)
-            ]
+            self.bin_changed(depth)
+
+    def bin_changed(self, depth: np.ndarray | None) -> None:
+        """The bin changed (a pick, a push, a stir; `depth`: the frame after it): the declined segments
+        near what changed are worth another try (all of them without `depth`)."""
+        self._declined = [
+            (m, segment, before)
+            for m, segment, before in self._declined
+            if before is not None and depth is not None and not changed_near(segment, before, depth)
+        ]
 
 
 @dataclass(frozen=True)

@@ -1,24 +1,25 @@
 """A linear push, for a target no grasp reaches (Danielczuk et al., "Linear Push Policies to Increase
-Grasp Access for Robot Bin Picking", CASE 2018): the closed hand, fingers down, slides the object along
-the floor into free space where the jaw reaches it (e.g. away from a neighbour or from the palm's reach
-of a wall). The hand does not fit behind a part lying against a wall, so pushes are also tried along
-lines beside the part's centre: such a push on the part's end, slanted away from the wall, turns it and
-moves it off the wall. A part lying along a wall with no room behind it at all can be pushed from its
-top: the closed fingertips come down on it, press and drag it away from the wall (a bottle rolls off it).
-Where a push leaves the part is predicted by simulating it (`push_sim`: the part alone in the bin, at
-the estimated pose, pushed by the fingertips), not by translating it.
+Grasp Access for Robot Bin Picking", CASE 2018): the closed hand, fingers down, or a suction cup with its
+vacuum off (`tasks.grasping.pusher`) slides the object along the floor into free space where a grasp
+reaches it (e.g. away from a neighbour or from the palm's reach of a wall). The tool does not fit behind
+a part lying against a wall, so pushes are also tried along lines beside the part's centre: such a push
+on the part's end, slanted away from the wall, turns it and moves it off the wall. A part lying along a
+wall with no room behind it at all can be pushed from its top: the closed fingertips or the cup come
+down on it, press and drag it away from the wall (a bottle rolls off it). Where a push leaves the part is
+predicted by simulating it (`push_sim`: the part alone in the bin, at the estimated pose, pushed by the
+fingertips), not by translating it.
 
 Planned from the same inputs as a grasp: the estimated pose, the CAD model and the depth image (the
-object's path is checked against the sensed neighbours and the bin's walls; the hand's against the
+object's path is checked against the sensed neighbours and the bin's walls; the tool's against the
 workcell with MuJoCo and against what the camera sees, or the other objects' true geometry in the
 `privileged` planner mode). Pushes are ranked by the free space around the object where they leave it (the
-paper's "free space" policy: the most room for the fingers on every side), and one is made only if the
-grasp planner finds a reachable grasp on the object there.
+paper's "free space" policy: the most room for the fingers on every side), and one is made only if a
+grasp of the cell reaches the object there.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -27,9 +28,10 @@ import numpy as np
 from binpick.objects.model import ObjectModel
 from binpick.sim.observation import Observation
 from binpick.sim.panda import PANDA
-from binpick.tasks.grasping.planner import GraspPlanner, sensed_obstacles
+from binpick.tasks.grasping.planner import sensed_obstacles
 from binpick.tasks.grasping.policy import PastPush
 from binpick.tasks.grasping.push_sim import PushPrediction, PushSimulator, translated
+from binpick.tasks.grasping.pusher import ToolPlanner, below_tcp, half_breadth, sensed_gap, workcell_gap
 from binpick.tasks.grasping.search import Ranking, best_first
 from binpick.tasks.grasping.sensed import NoSensorData, SensedObstacles, surface_samples
 
@@ -57,6 +59,10 @@ class PushConfig:
     # Otherwise the best clear push that gives the object at least this much more room is made (a part
     # against a wall comes off it a step at a time); one that gives it less is not worth the motion.
     min_room_gain: float = 0.005
+    # ... only when this is on (the jaw's: its palm needs room); a cup needs room only where its lip and
+    # shaft meet a neighbour, which the grasp check after the push already sees (traced: hex spacers on
+    # their sides under the 22 mm cup were pushed for room 8 times in 21 actions, none then held)
+    room_pushes: bool = True
     free_space_cap: float = 0.06  # m of room around the pushed object beyond which it earns nothing
     centre_weight: float = 0.2  # preference for pushes toward the bin's centre, per unit cosine
     # Pushes from the part's top: the closed fingertips come down on it, this far into its top surface,
@@ -89,6 +95,7 @@ class Push:
     room_gain: float = 0.0  # m of room it gives the object (the room where it ends less the room now)
     back_off: float = 0.01  # m the hand backs off the part before it rises
     pregrasp_distance: float = PANDA.pregrasp_distance
+    stir: bool = False  # a sweep through the pile at a dead end (`tasks.grasping.stir`), not one part's push
 
     def duration(self, length: float) -> float:
         """s the hand takes along a push path `length` m long (at the push's speed, at least 0.2 s)."""
@@ -103,7 +110,7 @@ class Push:
 
     def as_dict(self) -> dict:
         return {
-            "kind": "push",
+            "kind": "stir" if self.stir else "push",
             "direction": [round(float(v), 4) for v in self.direction[:2]],
             "travel": round(self.travel, 4),
             "lateral": round(float(self.lateral), 4),
@@ -137,12 +144,40 @@ class PushPlan:
 
 
 class PushPlanner:
-    """Plans pushes with a GraspPlanner's hand proxy, workcell and obstacle model."""
+    """Plans pushes with one tool's planner (its proxy, workcell and obstacle model): the jaw's, closed,
+    or a suction cup's, its vacuum off (`tasks.grasping.pusher`).
 
-    def __init__(self, grasps: GraspPlanner, config: PushConfig | None = None) -> None:
+    Args:
+        grasps: the pushing tool's planner.
+        config: how pushes are planned.
+        graspable: whether the cell has a grasp on the part where a push would leave it (a pose, the
+            model and the sensed obstacles); by default the pushing tool's own planner is asked.
+        tool: the pushing tool's name in the cell's rack.
+        holds: whether the cell has a grasp on a model anywhere (a part it has none on is not pushed);
+            by default the pushing tool's own.
+    """
+
+    def __init__(
+        self,
+        grasps: ToolPlanner,
+        config: PushConfig | None = None,
+        graspable: Callable[[np.ndarray, ObjectModel, SensedObstacles], bool] | None = None,
+        tool: str = "parallel",
+        holds: Callable[[ObjectModel], bool] | None = None,
+    ) -> None:
         self.grasps = grasps
         self.config = config or PushConfig()
+        self.tool = tool
+        self.graspable = graspable or (lambda T, model, sensed: grasps.plan(T, model, sensed=sensed).ok)
+        self.holds = holds or grasps.holds
         self.simulator = PushSimulator(grasps.planning.bin, grasps.planning.timestep)
+
+    def _simulated(self, T_world_tcp: np.ndarray) -> np.ndarray:
+        """The pose the simulated fingertips take for the tool at this TCP pose: its lowest point at
+        theirs (the cup and shaft are simulated as the closed fingertips' block, of nearly their size)."""
+        T = T_world_tcp.copy()
+        T[2, 3] += PANDA.hand.tip_beyond_tcp - below_tcp(self.grasps)
+        return T
 
     def plan(
         self,
@@ -154,6 +189,8 @@ class PushPlanner:
     ) -> PushPlan:
         """The push that leaves the object the most room, or why there is none. Pushes like one in
         `avoid` (made on this segment, which left the part where it was) are not made again."""
+        if not self.holds(model):
+            return PushPlan(None, f"no tool of the cell has a grasp on '{model.name}' wherever it lies")
         planner = self.grasps
         planner.use_proxy()
         try:
@@ -175,7 +212,7 @@ class PushPlanner:
         around = _Surroundings(
             surface,
             sensed,
-            planner.obstacles(centre),
+            planner.planning.obstacles(centre, planner.config.neighbour_reach),
             _room_at(surface, sensed, bin_config),
             to_middle / max(float(np.linalg.norm(to_middle)), 1e-9),
         )
@@ -195,24 +232,22 @@ class PushPlanner:
         tip_z = bin_config.floor_z + max(c.min_tip_height, min(c.tip_height, height / 2))
         centre = T_world_obj[:3, 3]
         options: list[Push] = []
-        half_thickness = PANDA.hand.finger_thickness  # the closed fingers' half breadth across the push
+        half_across, half_along = half_breadth(self.grasps)  # what meets the part, across and along
         local = surface[:, :2] - centre[:2]
         for angle in np.arange(c.directions) * 2 * np.pi / c.directions:
             d = np.array([np.cos(angle), np.sin(angle), 0.0])
             across = local @ np.array([-d[1], d[0]])
-            reach = max(0.0, min(-across.min(), across.max()) - half_thickness)
+            reach = max(0.0, min(-across.min(), across.max()) - half_across)
             # squeezed between the fingers and a wall, a part has nowhere to go
             travels = [t for t in c.travels if not _into_wall(surface, d, t, bin_config)]
             if not travels:
                 continue
             for lateral in sorted({round(f * reach, 4) for f in c.lateral_fractions}, key=abs):
                 side = np.array([-d[1], d[0], 0.0]) * lateral
-                behind = _contact_offset(local - side[:2], d[:2], half_thickness)
-                # the fingers' front face (half a finger width ahead of the TCP) a gap behind the object
-                offset = behind - c.contact_gap - PANDA.hand.finger_width / 2
-                start = np.array(
-                    [*(centre[:2] + side[:2] + d[:2] * offset), tip_z + PANDA.hand.tip_beyond_tcp]
-                )
+                behind = _contact_offset(local - side[:2], d[:2], half_across)
+                # the tool's front face (half its breadth ahead of the TCP) a gap behind the object
+                offset = behind - c.contact_gap - half_along
+                start = np.array([*(centre[:2] + side[:2] + d[:2] * offset), tip_z + below_tcp(self.grasps)])
                 starts = [
                     T
                     for T in _hand_poses(d, start)
@@ -239,7 +274,13 @@ class PushPlanner:
         c, pushes = self.config, []
         for travel in travels:
             predicted = self.simulator.predict(
-                model, T_world_obj, starts[0], d, travel + c.contact_gap, c.speed, c.path_step
+                model,
+                T_world_obj,
+                self._simulated(starts[0]),
+                d,
+                travel + c.contact_gap,
+                c.speed,
+                c.path_step,
             )
             if not predicted.plausible:
                 continue
@@ -340,7 +381,7 @@ class PushPlanner:
                     return PushPlan(push)
         finally:
             planner.planning.park_proxy()
-        if progress is not None:  # no grasp there yet, but room enough that the next push may make one
+        if progress is not None and c.room_pushes:  # no grasp there yet, but room enough for the next
             return PushPlan(progress)
         if not graspable:
             return PushPlan(None, f"none of {len(options)} pushes is clear and reachable for the closed hand")
@@ -358,17 +399,18 @@ class PushPlanner:
     ) -> list[Push]:
         """Pushes along `d` from the part's top: the closed fingertips `press_depth` into its highest
         surface under them, above its centre, dragging it `travel` (its motion simulated)."""
-        c, hand = self.config, PANDA.hand
+        c = self.config
+        half_across, half_along = half_breadth(self.grasps)
         centre = T_world_obj[:3, 3]
         surface, sensed = around.surface, around.sensed
         local = surface[:, :2] - centre[:2]
-        under = (np.abs(local @ d[:2]) <= hand.finger_width / 2) & (
-            np.abs(local @ np.array([-d[1], d[0]])) <= hand.finger_thickness
+        under = (np.abs(local @ d[:2]) <= half_along) & (
+            np.abs(local @ np.array([-d[1], d[0]])) <= half_across
         )
         if not under.any():
             return []
         tip_z = float(surface[under, 2].max()) - c.press_depth
-        start = np.array([centre[0], centre[1], tip_z + hand.tip_beyond_tcp])
+        start = np.array([centre[0], centre[1], tip_z + below_tcp(self.grasps)])
         # one wrist turn (the first clear one): the part sees the same fingertips either way
         T_start = next(
             (T for T in _hand_poses(d, start) if self._hand_clear_at(T, around.hand_obstacles, sensed)), None
@@ -381,7 +423,7 @@ class PushPlanner:
             predicted = self.simulator.predict(
                 model,
                 T_world_obj,
-                T_start,
+                self._simulated(T_start),
                 d,
                 travel,
                 c.speed,
@@ -412,7 +454,10 @@ class PushPlanner:
         if moved is None:
             moved = T_world_obj.copy()
             moved[:3, 3] += push.direction * push.travel
-        return self.grasps.plan(moved, model, sensed=sensed).ok
+        try:
+            return self.graspable(moved, model, sensed)
+        finally:  # another tool's planner may have reshaped the planning scene's proxy
+            self.grasps.use_proxy()
 
     def _room(
         self,
@@ -443,9 +488,8 @@ class PushPlanner:
         obstacles by the planner's min_clearance (its palm box covers the descent from above)."""
         planner = self.grasps
         return (
-            planner.clearance(T, obstacles, planner.config.clearance_cap, opening=0.0)
-            >= self.config.workcell_clearance
-            and planner.sensed_clearance(sensed, T, width=0.0, opening=0.0) >= planner.config.min_clearance
+            workcell_gap(planner, T, obstacles) >= self.config.workcell_clearance
+            and sensed_gap(planner, sensed, T) >= planner.config.min_clearance
         )
 
     def _hand_margin(self, push: Push, around: _Surroundings) -> float:
@@ -458,16 +502,10 @@ class PushPlanner:
         for s in np.append(np.arange(0.0, length, self.config.path_step), length):
             T = push.T_world_start.copy()
             T[:3, 3] += push.direction * s
-            workcell = (
-                planner.clearance(T, around.hand_obstacles, planner.config.clearance_cap, opening=0.0)
-                - self.config.workcell_clearance
-            )
+            workcell = workcell_gap(planner, T, around.hand_obstacles) - self.config.workcell_clearance
             if workcell < 0:
                 return workcell
-            sensed = (
-                planner.sensed_clearance(around.sensed, T, width=0.0, opening=0.0)
-                - planner.config.min_clearance
-            )
+            sensed = sensed_gap(planner, around.sensed, T) - planner.config.min_clearance
             if sensed < 0:
                 return sensed
             margin = min(margin, workcell, sensed)

@@ -155,6 +155,30 @@ class SensedObstacles:
         observed = world_points(observation, valid, stride)  # everything seen, for the shadow test
         points = observed[~target_mask[::stride, ::stride][valid[::stride, ::stride]]]
         points = _drop_explained(points, model, T_world_obj, config)
+        return cls._of_points(points, observed, bin_config, config)
+
+    @classmethod
+    def everything(
+        cls, observation: Observation, bin_config: BinConfig, config: SensedConfig | None = None
+    ) -> SensedObstacles:
+        """The obstacle model of everything the camera sees in the bin, no target left out (where a
+        tool comes down beside the pile: `tasks.grasping.stir`); raises NoSensorData when the depth
+        image holds no valid reading."""
+        config = config or SensedConfig()
+        check_rigid(observation.T_world_cam)
+        depth = np.asarray(observation.depth)
+        valid = np.isfinite(depth) & (depth > 0)
+        if not valid.any():
+            raise NoSensorData("the depth image holds no valid reading to plan from")
+        observed = world_points(observation, valid, config.pixel_stride)
+        return cls._of_points(observed, observed, bin_config, config)
+
+    @classmethod
+    def _of_points(
+        cls, points: np.ndarray, observed: np.ndarray, bin_config: BinConfig, config: SensedConfig
+    ) -> SensedObstacles:
+        """The height map and distance field of the obstacle points (world), the workcell's left out;
+        `observed`: everything seen, for the shadow test."""
         floor = bin_config.floor_z
         half = np.array(bin_config.inner_size[:2]) / 2
         centre = np.array(bin_config.center_xy)

@@ -167,6 +167,11 @@ class SuctionPlanner:
         self._tool_geoms = planning.proxy_geoms[: len(self._tool_boxes)]
         self.use_proxy()
 
+    def holds(self, model: ObjectModel) -> bool:
+        """Whether this cup has any patch on this model that it seals on and holds it by, wherever it
+        lies."""
+        return len(object_suction_grasps(model, self.cup)) > 0
+
     def arm_clear(self, q_arm: np.ndarray) -> bool:
         """Whether the arm's links clear the bin (by min_clearance) at this joint configuration."""
         return self.planning.arm_clear(q_arm, self.config.min_clearance)
@@ -202,10 +207,12 @@ class SuctionPlanner:
         observation: Observation | None = None,
         target_mask: np.ndarray | None = None,
         avoid: Sequence[FailedGrasp] = (),
+        sensed: SensedObstacles | None = None,
     ) -> PlanResult:
         """The best suction grasp on the identified `model` at its estimated pose, or why there is none;
         grasps near a pose in `avoid` (ones that already failed on this segment: the same patch of the
-        same model, or a pose near one) are not chosen again."""
+        same model, or a pose near one) are not chosen again. `sensed`: the obstacles already built for
+        this target (where a push would leave it), instead of building them from the observation."""
         c, s = self.config, self.suction
         self.use_proxy()
         grasps = object_suction_grasps(model, self.cup)
@@ -213,7 +220,8 @@ class SuctionPlanner:
             why = f"object '{model.name}' has no flat patch the {self.cup.cup_radius * 2000:.0f} mm cup seals on"
             return PlanResult(None).fail(f"{why} (or none where the vacuum holds its weight)")
         try:
-            sensed = sensed_obstacles(self.planning, c, observation, target_mask, model, T_world_obj)
+            if sensed is None or c.mode != "sensed":
+                sensed = sensed_obstacles(self.planning, c, observation, target_mask, model, T_world_obj)
         except NoSensorData as why:
             return PlanResult(None).fail(str(why))
         R, t = T_world_obj[:3, :3], T_world_obj[:3, 3]

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from binpick.objects.model import ObjectModel
 from binpick.sim.config import gripper_tools
 from binpick.sim.panda import PANDA, tool_cup
 from binpick.sim.scene import BinScene
@@ -71,6 +72,10 @@ class ToolRack:
     @property
     def current(self) -> Tool:
         return self.tools[self.mounted]
+
+    def holds(self, model: ObjectModel) -> bool:
+        """Whether some tool of the cell has a grasp on this model, wherever it lies."""
+        return any(tool.planner.holds(model) for tool in self.tools.values())
 
     def order(self) -> list[Tool]:
         """The tools to plan with, the mounted one first."""
