@@ -64,15 +64,19 @@ def bench_dense(record: dict) -> str:
     rows = [
         f"Measured by `scripts/bench_dense.py` on {_machine(record)}: the oracle and the `gt` masks, "
         f"{s['objects']} objects a bin, {s['episodes']} bins a row (seed {s['seed']}), at most "
-        f"{s['max_attempts']} attempts a bin.",
+        f"{s['max_attempts']} pick attempts a bin (and as many pushes and stirs).",
         "",
         "| bin | gripper | success | attempts | clearance | longest failure run | pushes | set aside "
         "| tools used | picks/h sim. | failures |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
+    latest = record["provenance"].get("commit")
+    earlier = 0
     for case, f in record["bins"].items():
         contents, bin_name, gripper = case.split("-", 2)
         what = "20 example parts" if contents == "parts" else f"20 x `{contents}`"
+        if f.get("provenance", {}).get("commit") != latest:  # kept from an earlier run (`--only`)
+            what, earlier = what + " *", earlier + 1
         tools = ", ".join(f"{k} {v}" for k, v in f.get("tools", {}).items()) or "-"
         per_hour = f.get("picks_per_hour_simulated")
         rows.append(
@@ -80,6 +84,12 @@ def bench_dense(record: dict) -> str:
             f"{_pct(f['clearance_rate'])} | {f['longest_failure_run']} | {f['pushes']} | {f['set_aside']} | "
             f"{tools} | {'-' if per_hour is None else f'{per_hour:.0f}'} | {_reasons(f['reasons'])} |"
         )
+    if earlier:
+        rows += [
+            "",
+            "\\* Measured by an earlier run of the benchmark, at the code before the other rows' (kept by "
+            "`--only`; each row's provenance is in the results file).",
+        ]
     return "\n".join(rows) + "\n"
 
 

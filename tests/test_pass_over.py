@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import gymnasium as gym
 import numpy as np
 
@@ -101,15 +103,26 @@ def test_passed_over_detections_are_counted_in_the_summary_and_are_no_attempts()
 
 
 def test_a_campaign_ends_an_episode_once_nothing_in_view_has_a_grasp(tmp_path, monkeypatch):
-    """Every detection planned for and none with a grasp (nor a push): one refusal, not one per part."""
+    """Every detection planned for and none with a grasp (nor a push): one refusal, not one per part;
+    with stirs, one more after each stir that changed the bin near them, at most STIRS_WITHOUT_PICK."""
     from binpick.tasks.campaign import CampaignConfig, run_campaign
     from binpick.tasks.grasping.planner import GraspPlanner
+    from binpick.tasks.grasping.policy import STIRS_WITHOUT_PICK
 
     monkeypatch.setattr(GraspPlanner, "plan", lambda self, *args, **kwargs: PlanResult(None).fail("no room"))
     config = CampaignConfig.of(
-        estimators=("oracle",), episodes=1, seed=5, objects=3, segmenter="gt", push=False, overlay_episodes=0
-    )
+        estimators=("oracle",), episodes=1, seed=5, objects=3, segmenter="gt", push=False, stir=False,
+        overlay_episodes=0,
+    )  # fmt: skip
     result = run_campaign(config, tmp_path / "run", workers=0, progress=False)
     summary = result.summary["estimators"]["oracle"]
     assert summary["attempts"] == 1 and summary["reasons"] == {"no_reachable_grasp": 1}
     assert summary["passed_over"] == 2
+    stirred_config = replace(config, settings=config.settings.with_(stir=True))
+    stirred = run_campaign(stirred_config, tmp_path / "stirred", workers=0, progress=False)
+    summary = stirred.summary["estimators"]["oracle"]
+    stirs = summary["bin_picking"]["stirs"]
+    assert 1 <= stirs <= STIRS_WITHOUT_PICK and summary["pushes"] == stirs
+    assert (
+        summary["reasons"] == {"no_reachable_grasp": summary["attempts"]} and summary["attempts"] <= stirs + 1
+    )
