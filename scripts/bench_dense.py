@@ -74,6 +74,7 @@ def main() -> None:
             bin=bin_name,
             gripper=gripper,
             overlay_episodes=0,
+            stir=True,  # dense bins are where a dead end is stirred
         )
         folder = args.runs / case
         resume = (folder / "episodes.jsonl").exists()

@@ -64,7 +64,7 @@ def bench_dense(record: dict) -> str:
     rows = [
         f"Measured by `scripts/bench_dense.py` on {_machine(record)}: the oracle and the `gt` masks, "
         f"{s['objects']} objects a bin, {s['episodes']} bins a row (seed {s['seed']}), at most "
-        f"{s['max_attempts']} pick attempts a bin (and as many pushes and stirs).",
+        f"{s['max_attempts']} pick attempts a bin (and as many pushes and stirs), dead ends stirred (`--stir`).",
         "",
         "| bin | gripper | success | attempts | clearance | longest failure run | pushes | set aside "
         "| tools used | picks/h sim. | failures |",

@@ -78,11 +78,11 @@ class PickSettings:
         flag="--no-push",
     )
     stir: bool = _setting(
-        True,
-        "end an episode at its first dead end (nothing in view has a grasp or a push) instead of sweeping "
-        "a tool through the pile first, up to 3 times without a pick between (rows with a push of kind "
-        "'stir', counted with the pushes)",
-        flag="--no-stir",
+        False,
+        "at a dead end (nothing in view has a grasp or a push), sweep a tool through the pile, up to 3 "
+        "times without a pick between, instead of ending the episode (rows with a push of kind 'stir', "
+        "counted with the pushes; each stir's next attempt may find no grasp again, a refusal that counts)",
+        flag="--stir",
     )
     pass_over: bool = _setting(
         True,
@@ -161,9 +161,10 @@ def add_arguments(parser: argparse.ArgumentParser, **defaults: Any) -> None:
     for f in fields(PickSettings):
         default = defaults.get(f.name, f.default if f.default is not MISSING else None)
         flag = f.metadata.get("flag") or "--" + f.name.replace("_", "-")
-        if f.type in ("bool", bool):  # flags that turn a default-on setting off
+        if f.type in ("bool", bool):  # flags that turn a default-on setting off, or a default-off one on
             words = f"{f.metadata['help']} ({f.name}: %(default)s)"
-            parser.add_argument(flag, dest=f.name, action="store_false", default=default, help=words)
+            action = "store_false" if f.default else "store_true"
+            parser.add_argument(flag, dest=f.name, action=action, default=default, help=words)
         elif f.name == "object_names":
             parser.add_argument(
                 flag, dest=f.name, type=parse_object_names, default=default, help=f.metadata["help"]

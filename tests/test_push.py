@@ -313,6 +313,7 @@ def test_an_episode_at_a_dead_end_stirs_then_ends_after_stirs_without_a_pick():
         gripper="suction",
         segmenter="gt",
         max_attempts=20,
+        stir=True,
     )
     rows = run_episode(config, "oracle", 0)
     stirs = [r for r in rows if (r.get("push") or {}).get("kind") == "stir"]
