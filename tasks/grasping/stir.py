@@ -47,6 +47,8 @@ class StirConfig:
 
 @dataclass
 class StirPlan:
+    """A planned stir (a `Push` of kind stir), or why there is none."""
+
     stir: Push | None
     detail: str = ""
 
@@ -129,9 +131,7 @@ class StirPlanner:
                         break
                     start = np.array([*(origin + d * s0), tip_z])
                     poses = [
-                        T
-                        for T in _tool_poses(planner, d, start)
-                        if self._clear_start(planner, T, obstacles, sensed)
+                        T for T in _tool_poses(d, start) if self._clear_start(planner, T, obstacles, sensed)
                     ]
                     if not poses:
                         continue
@@ -208,7 +208,7 @@ def _to_wall(origin: np.ndarray, d: np.ndarray, middle: np.ndarray, half: np.nda
     return float(min(steps))
 
 
-def _tool_poses(planner: ToolPlanner, d: np.ndarray, tcp: np.ndarray) -> list[np.ndarray]:
+def _tool_poses(d: np.ndarray, tcp: np.ndarray) -> list[np.ndarray]:
     """TCP poses pointing down at `tcp`: the hand's x along the sweep and across it, each either way
     (the jaw's palm is 0.21 m one way and 0.065 m the other; the suction tool's hand is far above)."""
     down = np.array([0.0, 0.0, -1.0])
