@@ -256,13 +256,7 @@ class PickCell:
         if self.active_estimator is None:
             raise RuntimeError("the cell was reset without an estimator: it cannot pick a detection")
         self.attempts += 1
-        step = CellStep(
-            self.attempts,
-            self.active_segmenter.name,
-            segmenters.uses_ground_truth(self.active_segmenter),
-            len(self.detections),
-            segmenter_runtime=self.segmenter_runtime,
-        )
+        step = self._step(self.attempts)
         if not 0 <= index < len(self.detections):
             if not self.detections:
                 step.reason = Reason.NO_DETECTION
@@ -288,26 +282,14 @@ class PickCell:
         step.report = report
         step.detection_index = index_of[id(report.detection or target)]
         step.passed_over_indices = [index_of[id(d)] for d in report.passed_over_detections]
-        step.planner, step.bin, step.gripper = (
-            self.settings.planner,
-            self.scene.config.bin.name,
-            self.scene.config.gripper,
-        )
-        self.capture()
-        return step
+        return self._acted(step)
 
     def stir(self) -> CellStep:
         """At a dead end, sweep a tool through the pile (`PickAttempt.stir`) and capture the bin again;
         a step with no report (reason NO_REACHABLE_GRASP, `detail` why) when no tool has a sweep."""
         if self.scene is None:
             raise RuntimeError("reset the cell before acting")
-        step = CellStep(
-            self.attempts + 1,
-            self.active_segmenter.name,
-            segmenters.uses_ground_truth(self.active_segmenter),
-            len(self.detections),
-            segmenter_runtime=self.segmenter_runtime,
-        )
+        step = self._step(self.attempts + 1)
         rack = self.pick_attempt.rack
         if rack is not None and not any(rack.holds(d.model) for d in self.detections):
             step.reason = Reason.NO_REACHABLE_GRASP
@@ -320,6 +302,20 @@ class PickCell:
         self.attempts += 1
         self.other_actions += 1
         step.report = report
+        return self._acted(step)
+
+    def _step(self, attempt: int) -> CellStep:
+        """A step of action number `attempt` on the current frame, before its report."""
+        return CellStep(
+            attempt,
+            self.active_segmenter.name,
+            segmenters.uses_ground_truth(self.active_segmenter),
+            len(self.detections),
+            segmenter_runtime=self.segmenter_runtime,
+        )
+
+    def _acted(self, step: CellStep) -> CellStep:
+        """A step whose action was made: where it was made, and the bin captured again."""
         step.planner, step.bin, step.gripper = (
             self.settings.planner,
             self.scene.config.bin.name,
